@@ -1,0 +1,189 @@
+"""Build the MuJoCo scene: ground, light, one leader and N followers, from the parameter set.
+
+``models/quadrotor.xml`` supplies the layout (rotor directions, spin signs, visuals);
+the parameter set supplies every magnitude (mass, inertia, arm length, d/b, thrust limit),
+so a scenario's ``[quadrotor]`` overrides reach the physics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from quadformation.errors import ParameterError
+from quadformation.frames import euler_to_quat
+from quadformation.params import QuadrotorParams
+
+#: The bundled quadrotor model.
+QUADROTOR_XML = Path(__file__).resolve().parent.parent / "models" / "quadrotor.xml"
+
+#: Leader colour, then follower colours, RGBA (distinct, colour-blind friendly).
+DRONE_COLOURS = (
+    (0.85, 0.15, 0.15, 1.0),  # leader: red
+    (0.10, 0.45, 0.85, 1.0),  # blue
+    (0.10, 0.65, 0.30, 1.0),  # green
+    (0.95, 0.60, 0.05, 1.0),  # orange
+    (0.55, 0.25, 0.75, 1.0),  # purple
+    (0.05, 0.70, 0.75, 1.0),  # teal
+    (0.90, 0.40, 0.65, 1.0),  # pink
+    (0.45, 0.45, 0.45, 1.0),  # grey
+)
+
+#: MuJoCo integrators by the names scenario files use.
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A compiled scene and where each drone lives in it.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+    n_drones : int, leader plus followers; drone 0 is the leader.
+    names : tuple of str, body names (``leader``, ``follower1``, ...).
+    body_ids : (N,) int, body index of each drone (contiguous).
+    qpos_adr : (N,) int, start of each drone's 7 free-joint qpos entries.
+    qvel_adr : (N,) int, start of each drone's 6 free-joint qvel entries.
+    actuator_ids : (N, 4) int, actuator of rotor 1..4 of each drone.
+    params : QuadrotorParams the scene was built from.
+    """
+
+    model: mujoco.MjModel
+    n_drones: int
+    names: tuple[str, ...]
+    body_ids: np.ndarray
+    qpos_adr: np.ndarray
+    qvel_adr: np.ndarray
+    actuator_ids: np.ndarray
+    params: QuadrotorParams
+
+
+def _unit(v: np.ndarray, what: str) -> np.ndarray:
+    n = np.linalg.norm(v)
+    if n == 0:
+        raise ParameterError(f"{QUADROTOR_XML}: {what} sits at the body origin; "
+                             "it needs a direction")
+    return v / n
+
+
+def quadrotor_spec(params: QuadrotorParams, *, xml_path: Path = QUADROTOR_XML) -> mujoco.MjSpec:
+    """The quadrotor model with the parameter set's magnitudes applied."""
+    spec = mujoco.MjSpec.from_file(str(xml_path))
+    body = spec.body("quadrotor")
+    body.explicitinertial = True
+    body.mass = params.mass
+    body.inertia = np.array(params.inertia)
+    body.ipos = np.zeros(3)
+    for i in range(1, 5):
+        site = spec.site(f"rotor{i}")
+        site.pos = params.arm_length * _unit(np.array(site.pos), f"site rotor{i}")
+        act = spec.actuator(f"rotor{i}")
+        gear = np.array(act.gear, dtype=float)
+        sign = np.sign(gear[5])
+        if sign == 0:
+            raise ParameterError(f"{xml_path}: actuator rotor{i} gear has no yaw entry; "
+                                 "expected '0 0 1 0 0 +-d/b'")
+        act.gear = np.array([0, 0, 1, 0, 0, sign * params.yaw_torque_per_thrust])
+        act.ctrlrange = np.array([0.0, params.max_rotor_thrust])
+    # Rotor visuals follow the arm length.
+    for i in range(1, 5):
+        geom = spec.geom(f"prop{i}")
+        d = _unit(np.array(geom.pos[:2].tolist() + [0.0]), f"geom prop{i}")
+        geom.pos = np.array([d[0] * params.arm_length, d[1] * params.arm_length, geom.pos[2]])
+    for axis in ("x", "y"):
+        geom = spec.geom(f"arm_{axis}")
+        e = np.array([1.0, 0, 0]) if axis == "x" else np.array([0, 1.0, 0])
+        geom.fromto = np.concatenate([-params.arm_length * e, params.arm_length * e])
+    return spec
+
+
+def build_scene(
+    params: QuadrotorParams,
+    initial_positions: np.ndarray,
+    *,
+    initial_yaw: np.ndarray | None = None,
+    timestep: float = 0.001,
+    integrator: str = "euler",
+    trans_friction: bool = True,
+    render_size: tuple[int, int] = (1280, 720),
+    floor_size: float = 30.0,
+) -> Scene:
+    """Compile a scene of ``len(initial_positions)`` drones; the first is the leader.
+
+    Parameters
+    ----------
+    params : QuadrotorParams shared by every drone.
+    initial_positions : (N, 3) m, world frame; the model's ``qpos0``.
+    initial_yaw : (N,) rad, optional initial heading of each drone.
+    timestep : physics step, s.
+    integrator : one of :data:`INTEGRATORS`.
+    trans_friction : apply the paper's linear translational friction -K_ft v as free-joint
+        damping on the world-frame linear velocity (exact, integrated by MuJoCo each step).
+    render_size : (width, height) of the off-screen framebuffer, px.
+    floor_size : half-size of the floor plane, m.
+    """
+    pos0 = np.asarray(initial_positions, dtype=float)
+    if pos0.ndim != 2 or pos0.shape[1] != 3 or len(pos0) < 1:
+        raise ParameterError(f"initial positions must be (N, 3) with N >= 1, got {pos0.shape}")
+    n = len(pos0)
+    yaw0 = np.zeros(n) if initial_yaw is None else np.asarray(initial_yaw, dtype=float)
+    if integrator not in INTEGRATORS:
+        raise ParameterError(f"unknown integrator {integrator!r}; accepted: "
+                             f"{', '.join(INTEGRATORS)}")
+    if not (timestep > 0 and np.isfinite(timestep)):
+        raise ParameterError(f"physics timestep must be > 0 s, got {timestep!r}")
+
+    spec = mujoco.MjSpec()
+    spec.modelname = "quadformation"
+    spec.option.timestep = timestep
+    spec.option.integrator = INTEGRATORS[integrator]
+    spec.option.gravity = np.array([0.0, 0.0, -params.gravity])
+    spec.visual.global_.offwidth = int(render_size[0])
+    spec.visual.global_.offheight = int(render_size[1])
+    spec.visual.map.zfar = 200.0
+    spec.stat.extent = 10.0
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     mark=mujoco.mjtMark.mjMARK_EDGE, rgb1=[0.82, 0.84, 0.86],
+                     rgb2=[0.76, 0.78, 0.80], markrgb=[0.35, 0.38, 0.42],
+                     width=512, height=512)
+    spec.add_material(name="floor", textures=["", "grid"], texrepeat=[floor_size, floor_size],
+                      reflectance=0.0)
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                            size=[floor_size, floor_size, 0.1], material="floor")
+    spec.worldbody.add_light(name="sun", pos=[0, 0, 25], dir=[0, 0, -1],
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.7, 0.7, 0.7],
+                             specular=[0.1, 0.1, 0.1], castshadow=False)
+
+    names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
+    quat0 = euler_to_quat(np.stack([np.zeros(n), np.zeros(n), yaw0], axis=-1))
+    for i, name in enumerate(names):
+        child = quadrotor_spec(params)
+        child.option.timestep = timestep
+        rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
+        child.geom("hull").rgba = np.array(rgba)
+        child.geom("prop1").rgba = np.array(rgba[:3] + (0.5,))
+        frame = spec.worldbody.add_frame(pos=pos0[i], quat=quat0[i])
+        frame.attach_body(child.body("quadrotor"), f"{name}/", "")
+
+    model = spec.compile()
+    body_ids = np.array([model.body(f"{nm}/quadrotor").id for nm in names])
+    jnt_ids = np.array([model.joint(f"{nm}/root").id for nm in names])
+    act_ids = np.array([[model.actuator(f"{nm}/rotor{k}").id for k in range(1, 5)]
+                        for nm in names])
+    qvel_adr = model.jnt_dofadr[jnt_ids].copy()
+    if trans_friction:
+        for a in qvel_adr:
+            model.dof_damping[a:a + 3] = params.trans_friction
+    return Scene(model=model, n_drones=n, names=names, body_ids=body_ids,
+                 qpos_adr=model.jnt_qposadr[jnt_ids].copy(), qvel_adr=qvel_adr,
+                 actuator_ids=act_ids, params=params)
