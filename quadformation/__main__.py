@@ -1,0 +1,5 @@
+import sys
+
+from quadformation.cli import main
+
+sys.exit(main())

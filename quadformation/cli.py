@@ -1,0 +1,147 @@
+"""Command line: ``quadformation run | list | validate | keys``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from quadformation.errors import DivergenceError, QuadformationError
+
+EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="quadformation",
+        description="Leader-follower quadrotor formations under T-S fuzzy PDC/LQR control, "
+                    "simulated in MuJoCo (Saif et al.).")
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="fly a scenario; write logs, metrics, figures and video")
+    run.add_argument("scenario", help="a scenario TOML file, or a bundled name (x, xy, xyz, sine)")
+    run.add_argument("--out", metavar="DIR", help="output folder (default renders/<name>/)")
+    run.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
+    run.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="KEY=VALUE", help="override a scenario key by its dotted path, "
+                     "e.g. --set quadrotor.mass=0.5 (repeatable)")
+    vid = run.add_mutually_exclusive_group()
+    vid.add_argument("--video", metavar="PATH", help="where to write the MP4 "
+                     "(default <out>/<name>.mp4)")
+    vid.add_argument("--no-video", action="store_true", help="skip rendering")
+    run.add_argument("--no-progress", action="store_true", help="no progress bars")
+    sub.add_parser("list", help="list the bundled scenarios")
+    val = sub.add_parser("validate", help="T-S model vs nonlinear model vs MuJoCo under PRBS "
+                         "inputs (paper Fig. 4)")
+    val.add_argument("--out", metavar="DIR", help="output folder (default renders/validation/)")
+    sub.add_parser("keys", help="print every scenario key with default, unit and meaning")
+    return p
+
+
+def _summary(sc, metrics, written, video_path) -> str:
+    m = metrics
+    lines = [
+        f"scenario {sc.name}: {m.status}  ({m.sim_time_s:.1f} s simulated in "
+        f"{m.wall_time_s:.1f} s, {m.realtime_factor:.1f}x real time)",
+        f"  leader final error        {m.leader_final_error_m * 100:8.2f} cm",
+        f"  leader tracking RMSE      {m.leader_tracking_rmse_m * 100:8.2f} cm",
+        f"  formation radius error    {m.formation_radius_error_m * 100:8.2f} cm   "
+        f"(max |r_0i - R| over the last {m.final_window_s:g} s, R = {m.radius_m:g} m)",
+        f"  neighbour distance error  {m.neighbour_distance_error_m * 100:8.2f} cm   "
+        f"(d = {m.neighbour_distance_m:.3f} m)",
+        f"  min separation            {m.min_separation_m:8.3f} m",
+        f"  max tilt                  {m.max_tilt_deg:8.2f} deg",
+        f"  rotor saturation          {m.rotor_saturation_fraction * 100:8.3f} % of commands",
+    ]
+    out_dir = next(iter(written.files.values())).parent if written.files else None
+    if out_dir is not None:
+        lines.append(f"outputs in {out_dir}/: " + ", ".join(p.name for p in written.files.values()))
+    if video_path is not None:
+        lines.append(f"video: {video_path}")
+    for kind, err in written.errors.items():
+        lines.append(f"warning: could not write {kind}: {err}")
+    return "\n".join(lines)
+
+
+def cmd_run(args) -> int:
+    from quadformation import outputs
+    from quadformation.metrics import compute_metrics
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import Loop, simulate
+
+    sc = load_scenario(args.scenario, args.overrides)
+    if args.duration is not None and not args.duration > 0:
+        raise QuadformationError(f"--duration must be > 0 s, got {args.duration}")
+    video = sc.output.video and not args.no_video
+    if video:
+        from quadformation.render import check_gl
+
+        check_gl()  # fail before the flight, not after it, when EGL is missing
+    out_dir = sc.output_dir(args.out)
+    progress = not args.no_progress
+    loop = Loop.build(sc)
+    res = simulate(sc, duration=args.duration, progress=progress, loop=loop)
+    metrics = compute_metrics(res)
+    written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
+                                figures=sc.output.figures)
+    video_path = None
+    if video and len(res.t) > 1:
+        video_path = Path(args.video) if args.video else out_dir / f"{sc.name}.mp4"
+        try:
+            outputs.write_video(res, loop.scene, video_path, progress=progress)
+        except QuadformationError as exc:
+            written.errors["video"] = str(exc)
+            video_path = None
+    print(_summary(sc, metrics, written, video_path))
+    if res.status == "diverged":
+        print(f"error: the simulation diverged: {res.message}", file=sys.stderr)
+        return EXIT_DIVERGED
+    if res.status == "interrupted":
+        print(f"interrupted: {res.message}; partial results written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_ERROR if written.errors else EXIT_OK
+
+
+def cmd_list(_args) -> int:
+    from quadformation.scenario import bundled_scenarios, load_scenario
+
+    for path in bundled_scenarios():
+        sc = load_scenario(path)
+        print(f"{sc.name:8s} {path}  {sc.description}")
+    return EXIT_OK
+
+
+def cmd_validate(args) -> int:
+    from quadformation.validation import run_validate_cli
+
+    return run_validate_cli(args.out)
+
+
+def cmd_keys(_args) -> int:
+    from quadformation.scenario import describe_schema
+
+    print(describe_schema())
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    handler = {"run": cmd_run, "list": cmd_list, "validate": cmd_validate,
+               "keys": cmd_keys}[args.command]
+    try:
+        return handler(args)
+    except DivergenceError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_DIVERGED
+    except QuadformationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # output piped into e.g. `head`
+        sys.stderr.close()
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
