@@ -1,0 +1,153 @@
+"""Parallel distributed compensation with one LQR gain per local model (Eq. 17-24).
+
+Reading of Eq. (18) taken here (interpretation.md): the printed u = r - sum mu_i K_i x
+adds a 12-state reference to a 4-input command. Each rule instead regulates the tracking
+error around its own trim::
+
+    u = sum_i mu_i(xi) [u_i - K_i (x - x_ref)]          (trim="rules", the paper's form)
+    u = u_att(phi, theta) - sum_i mu_i(xi) K_i (x - x_ref)   (trim="attitude")
+
+with u_att = (m g / (cos phi cos theta), 0, 0, 0) the exact altitude-holding thrust at the
+drone's current attitude. x_ref is a full state (position *and* velocity), so a moving
+reference is tracked without lag; the yaw error is wrapped to (-pi, pi].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import control as ct
+import numpy as np
+
+from quadformation.errors import ParameterError
+from quadformation.frames import ANGLES, NU, NX, PHI, PSI, THETA, wrap_angle
+from quadformation.fuzzy import TSModel
+
+TRIMS = ("rules", "attitude")
+
+
+def _w(default: float, unit: str, doc: str):
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class LqrWeights:
+    """Diagonal LQR weights Q (12 x 12) and R (4 x 4) (Eq. 21), chosen here (not in the paper).
+
+    Bryson-style: each weight is 1 / (acceptable excursion)^2. The defaults were tuned
+    for the paper's 1 m steps: settle in ~3 s, tilt under ~15 deg, no rotor saturation.
+    """
+
+    angle: float = _w(4.0, "1/rad^2", "roll and pitch angle")
+    angle_rate: float = _w(0.5, "s^2/rad^2", "roll and pitch rate")
+    yaw: float = _w(4.0, "1/rad^2", "yaw angle")
+    yaw_rate: float = _w(0.5, "s^2/rad^2", "yaw rate")
+    pos_xy: float = _w(4.0, "1/m^2", "x and y position")
+    vel_xy: float = _w(2.0, "s^2/m^2", "x and y velocity")
+    pos_z: float = _w(16.0, "1/m^2", "z position")
+    vel_z: float = _w(4.0, "s^2/m^2", "z velocity")
+    thrust: float = _w(1.0, "1/N^2", "total thrust u1")
+    torque: float = _w(100.0, "1/N^2", "roll and pitch force differences u2, u3")
+    yaw_torque: float = _w(2000.0, "1/(N m)^2", "yaw torque u4")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ParameterError(f"lqr.{f.name} must be a finite number, got {v!r}")
+            if v < 0 or (v == 0 and f.name in ("thrust", "torque", "yaw_torque")):
+                raise ParameterError(
+                    f"lqr.{f.name} = {v!r}: Q weights must be >= 0 and R weights > 0 "
+                    f"({f.metadata['unit']}, {f.metadata['doc']})")
+
+    @property
+    def Q(self) -> np.ndarray:
+        return np.diag([self.angle, self.angle_rate, self.angle, self.angle_rate,
+                        self.yaw, self.yaw_rate, self.pos_xy, self.vel_xy,
+                        self.pos_xy, self.vel_xy, self.pos_z, self.vel_z])
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.diag([self.thrust, self.torque, self.torque, self.yaw_torque])
+
+
+@dataclass(frozen=True)
+class Gains:
+    """One LQR design per rule (Eq. 24).
+
+    Attributes
+    ----------
+    K : (r, 4, 12) state-feedback gains.
+    P : (r, 12, 12) Riccati solutions.
+    closed_loop_eigs : (r, 12) eigenvalues of A_i - B_i K_i.
+    Q : (12, 12), R : (4, 4) the weights used.
+    """
+
+    K: np.ndarray
+    P: np.ndarray
+    closed_loop_eigs: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+
+    @property
+    def max_real_eig(self) -> float:
+        return float(self.closed_loop_eigs.real.max())
+
+
+def design_lqr(model: TSModel, weights: LqrWeights = LqrWeights()) -> Gains:
+    """K_i = R^-1 B_i^T P_i with P_i from the Riccati equation of (A_i, B_i) (python-control)."""
+    Q, R = weights.Q, weights.R
+    Ks, Ps, eigs = [], [], []
+    for A, B in zip(model.local.A, model.local.B):
+        K, P, E = ct.lqr(A, B, Q, R)
+        Ks.append(np.asarray(K)); Ps.append(np.asarray(P)); eigs.append(np.asarray(E))
+    return Gains(K=np.array(Ks), P=np.array(Ps), closed_loop_eigs=np.array(eigs), Q=Q, R=R)
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """What the PDC law asks for, before the mixer.
+
+    Attributes
+    ----------
+    u : (N, 4) commands (u1 N, u2 N, u3 N, u4 N m).
+    mu : (N, r) rule activations.
+    """
+
+    u: np.ndarray
+    mu: np.ndarray
+
+
+class PDCController:
+    """The PDC law for a batch of drones; all gains precomputed.
+
+    Parameters
+    ----------
+    model : TSModel (rule base, local models, parameters).
+    gains : Gains from :func:`design_lqr`.
+    trim : "rules" (blend the rules' trims u_i, the paper's form) or "attitude" (exact
+        altitude-holding thrust at the current attitude; removes the ~1 cm altitude bias).
+    """
+
+    def __init__(self, model: TSModel, gains: Gains, *, trim: str = "attitude"):
+        if trim not in TRIMS:
+            raise ParameterError(f"control.trim must be one of {TRIMS}, got {trim!r}")
+        self.model = model
+        self.gains = gains
+        self.trim = trim
+        self._K = gains.K  # (r, 4, 12)
+        self._u_op = model.local.u_op  # (r, 4)
+        self._mg = model.params.hover_thrust
+
+    def command(self, x: np.ndarray, x_ref: np.ndarray) -> ControlOutput:
+        """PDC commands for states x (N, 12) tracking full-state references x_ref (N, 12)."""
+        mu = self.model.weights(x)
+        err = x - x_ref
+        err[:, PSI] = wrap_angle(err[:, PSI])
+        fb = np.einsum("nr,rij,nj->ni", mu, self._K, err)
+        if self.trim == "rules":
+            u = mu @ self._u_op - fb
+        else:
+            u = -fb
+            u[:, 0] += self._mg / (np.cos(x[:, PHI]) * np.cos(x[:, THETA]))
+        return ControlOutput(u=u, mu=mu)
