@@ -166,7 +166,7 @@ SECTIONS: dict[str, type] = {
 }
 TOP_LEVEL = {"name": "scenario name (default: the file name)",
              "description": "one line shown by `quadformation list`",
-             "seed": "seed of every random draw (int)"}
+             "seed": "seed of every random draw (int; the bundled flights draw none and are deterministic)"}
 
 
 @dataclass(frozen=True)

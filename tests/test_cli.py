@@ -1,0 +1,84 @@
+"""The command line as a user meets it: outputs, summaries, and errors without tracebacks."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def cli(*args, cwd=None):
+    env = dict(os.environ)
+    return subprocess.run([sys.executable, "-m", "quadformation", *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=600)
+
+
+def test_list_shows_the_four_cases():
+    out = cli("list")
+    assert out.returncode == 0
+    for name in ("x", "xy", "xyz", "sine"):
+        assert any(line.split()[0] == name for line in out.stdout.splitlines())
+
+
+@pytest.mark.slow
+def test_run_writes_every_output(tmp_path):
+    out = cli("run", "scenarios/x.toml", "--no-video", "--out", str(tmp_path / "r"),
+              "--duration", "6", "--set", "sim.final_window=2", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    r = tmp_path / "r"
+    for f in ("trajectory.npz", "trajectory.csv", "scenario.toml", "metrics.json",
+              "trajectories.png", "distances.png", "inputs.png"):
+        assert (r / f).stat().st_size > 0, f
+    metrics = json.loads((r / "metrics.json").read_text())
+    for key in ("leader_final_error_m", "leader_tracking_rmse_m", "formation_radius_error_m",
+                "neighbour_distance_error_m", "min_separation_m", "max_tilt_deg",
+                "rotor_saturation_fraction", "final_window_s", "sim_time_s", "wall_time_s",
+                "realtime_factor"):
+        assert isinstance(metrics[key], (int, float)), key
+    assert metrics["sim_time_s"] == pytest.approx(6.0)
+    z = np.load(r / "trajectory.npz")
+    assert z["state"].shape == (1501, 4, 12)  # time-major (T, N, 12) at 250 Hz
+    assert z["qpos"].shape == (1501, 4, 7)
+    assert "formation radius error" in out.stdout
+    # the resolved scenario re-runs to the identical log
+    again = cli("run", str(r / "scenario.toml"), "--no-video", "--out", str(tmp_path / "r2"),
+                "--duration", "6", "--no-progress")
+    assert again.returncode == 0, again.stderr
+    np.testing.assert_array_equal(np.load(tmp_path / "r2" / "trajectory.npz")["state"], z["state"])
+    csv_rows = (r / "trajectory.csv").read_text().count("\n")
+    assert csv_rows == 1 + 1501 * 4
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["run", "nope.toml", "--no-video"], "no such scenario"),
+    (["run", "x", "--no-video", "--set", "quadrotor.mass=-2"], "quadrotor.mass"),
+    (["run", "x", "--no-video", "--set", "formation.bogus=1"], "bogus"),
+    (["run", "x", "--no-video", "--duration", "-1"], "--duration"),
+])
+def test_bad_input_exits_nonzero_without_traceback(args, fragment):
+    out = cli(*args)
+    assert out.returncode == 2
+    assert fragment in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_malformed_file_names_the_file(tmp_path):
+    bad = tmp_path / "broken.toml"
+    bad.write_text("[sim\n")
+    out = cli("run", str(bad), "--no-video")
+    assert out.returncode == 2 and "broken.toml" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.slow
+def test_divergence_keeps_the_partial_results(tmp_path):
+    out = cli("run", "x", "--no-video", "--out", str(tmp_path), "--no-progress",
+              "--set", "formation.k_att=20", "--duration", "20")
+    assert out.returncode == 3
+    assert "diverged" in out.stderr and "Traceback" not in out.stderr
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["status"] == "diverged"
+    assert 0 < metrics["sim_time_s"] < 20
+    z = np.load(tmp_path / "trajectory.npz")
+    assert np.isfinite(z["state"]).all() and len(z["t"]) > 10

@@ -1,0 +1,123 @@
+"""Scenario files: the paper's cases, clear errors, overrides, reproducibility."""
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from quadformation.errors import ScenarioError
+from quadformation.scenario import (SCENARIO_DIR, bundled_scenarios, describe_schema,
+                                    load_scenario, scenario_from_dict)
+
+PAPER = {  # Section 6 (interpretation.md)
+    "x": ([1, 0, 2], [[0.5, -1.4, 2], [0.1, 1.2, 2], [2.5, 0.2, 2]], [7, 0, 2]),
+    "xy": ([1, 0, 2], [[0.5, -1.4, 2], [0.1, 1.2, 2], [2.5, 0.2, 2]], [7, 6, 2]),
+    "xyz": ([1, 0, 2], [[2.2, 0.8, 1.8], [-0.3, 0.7, 2.1], [1, -1.5, 1.7]], [7, 6, 8]),
+    "sine": ([1, 0, 2], [[2.2, 0.8, 1.8], [-0.3, 0.7, 2.1], [1, -1.5, 1.7]], None),
+}
+
+
+def test_bundled_scenarios_are_the_papers_four():
+    assert {p.stem for p in bundled_scenarios()} >= set(PAPER)
+
+
+@pytest.mark.parametrize("name", sorted(PAPER))
+def test_paper_initial_conditions(name):
+    sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
+    start, followers, goal = PAPER[name]
+    np.testing.assert_allclose(sc.initial_positions[0], start)
+    np.testing.assert_allclose(sc.follower_start, followers)
+    assert sc.formation.radius == 1.5 and sc.n_followers == 3
+    assert sc.d == pytest.approx(2.598, abs=5e-4)
+    path = sc.leader_path()
+    if goal is None:
+        np.testing.assert_allclose(path.at(0.0).pos, start)  # the sine starts at the leader
+        np.testing.assert_allclose(path.at(0.0).vel, 0.0, atol=1e-12)
+    else:
+        np.testing.assert_allclose(path.final_position, goal)
+        assert len(path.waypoints) == 7  # "in steps of 1": six 1 m steps
+
+
+def test_sine_stays_inside_the_ts_envelope():
+    sc = load_scenario("sine")
+    s = sc.leader.sine
+    peak_acc = np.max(np.array(s.amplitude) * np.array(s.omega) ** 2)
+    assert np.degrees(np.arctan(peak_acc / 9.81)) < 10.0  # "tilt well under 30 deg"
+
+
+def write(tmp_path, text, name="case.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("text,fragments", [
+    ("[quadrotor]\nmasss = 1.0\n", ["case.toml", "[quadrotor]", "masss", "accepted", "mass"]),
+    ("[leaderr]\nstart = [0, 0, 2]\n", ["case.toml", "leaderr", "accepted"]),
+    ("[quadrotor]\nmass = -1.0\n", ["case.toml", "mass", "> 0"]),
+    ("[quadrotor]\nmass = \"heavy\"\n", ["case.toml", "mass", "number"]),
+    ("[sim]\nintegrator = \"verlet\"\n", ["case.toml", "integrator", "'euler'", "'rk4'"]),
+    ("[formation]\nmode = \"flock\"\n", ["mode", "'potential'", "'offsets'"]),
+    ("[leader]\nstart = [1, 2]\n", ["start", "three numbers"]),
+    ("[sim]\ncontrol_rate = 300.0\n", ["control_rate", "whole number"]),
+    ("[sim]\nduration = 0\n", ["duration", "> 0"]),
+    ("[formation]\nfollowers = [[1.0, 0.0, 2.0]]\n", ["0.5 m"]),
+    ("[lqr]\nthrust = 0.0\n", ["lqr.thrust", "R weights > 0"]),
+    ("seed = -3\n", ["seed"]),
+    ("[sim\nduration = 1\n", ["case.toml", "not valid TOML"]),
+    ("[leader]\npath = \"waypoints\"\n", ["waypoints"]),
+    ("[leader.sine]\nomegaa = [1, 1, 1]\n", ["[leader.sine]", "omegaa"]),
+])
+def test_bad_input_is_a_clear_error(tmp_path, text, fragments):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(write(tmp_path, text))
+    for fragment in fragments:
+        assert fragment in str(info.value), (fragment, str(info.value))
+
+
+def test_missing_file_lists_the_bundled_ones():
+    with pytest.raises(ScenarioError, match="no such scenario.*sine.*x"):
+        load_scenario("no_such_case")
+
+
+def test_set_overrides_any_key_by_dotted_path():
+    sc = load_scenario("x", ["quadrotor.mass=0.5", "formation.k_att=0.7", "sim.integrator=rk4",
+                             "leader.goal=[5, 0, 2]", "video.shadows=true"])
+    assert sc.quadrotor.mass == 0.5
+    assert sc.formation.k_att == 0.7
+    assert sc.sim.integrator == "rk4"
+    np.testing.assert_allclose(sc.leader_path().final_position, [5, 0, 2])
+    assert sc.video.shadows is True
+    with pytest.raises(ScenarioError, match="massive"):
+        load_scenario("x", ["quadrotor.massive=1"])
+    with pytest.raises(ScenarioError, match="KEY=VALUE"):
+        load_scenario("x", ["quadrotor.mass"])
+
+
+def test_resolved_scenario_reloads_to_the_same_scenario(tmp_path):
+    import tomli_w
+
+    sc = load_scenario("xyz", ["formation.k_rep=2.0"])
+    resolved = sc.resolved()
+    p = write(tmp_path, tomli_w.dumps(resolved), "again.toml")
+    again = load_scenario(p)
+    assert again.resolved() == resolved
+    np.testing.assert_allclose(again.initial_positions, sc.initial_positions)
+
+
+def test_defaults_fill_a_minimal_scenario():
+    sc = scenario_from_dict({}, source="<empty>")
+    assert sc.n_followers == 3
+    np.testing.assert_allclose(np.linalg.norm(sc.follower_start - sc.leader.start, axis=1), 1.5)
+
+
+def test_scenarios_readme_documents_every_key():
+    readme = (SCENARIO_DIR / "README.md").read_text()
+    for line in describe_schema().splitlines()[2:]:
+        key = line.split("|")[1].strip()
+        assert key in readme, f"{key} is not documented in scenarios/README.md"
+
+
+def test_every_bundled_file_parses_as_toml():
+    for p in bundled_scenarios():
+        tomllib.loads(p.read_text())
