@@ -145,3 +145,32 @@ class FollowerReferences:
         self.last_force = force
         ref[:, POS] = p + force
         return ref
+
+
+def position_gain_limit(A: np.ndarray, B: np.ndarray, K: np.ndarray, *, upper: float = 100.0,
+                        tol: float = 1e-3) -> float:
+    """Largest k for which A - B K_k is Hurwitz, K_k = K with its position columns times k.
+
+    Feeding F = -k_att (r - R) u into the position reference scales the LQR's position
+    feedback on the radial error by k_att (Fig. 5's outer loop), so this is the linear
+    stability limit of k_att for one follower near its place (leader at rest, repulsion
+    inactive). Found by bisection on the largest real part of the eigenvalues.
+
+    Parameters
+    ----------
+    A : (12, 12), B : (12, 4), K : (4, 12) a rule's model and gain (hover rule in practice).
+    """
+    def stable(k: float) -> bool:
+        Kk = np.array(K, dtype=float)
+        Kk[:, POS] *= k
+        return np.linalg.eigvals(A - B @ Kk).real.max() < 0
+
+    lo, hi = 1e-6, upper
+    if not stable(lo):
+        return 0.0
+    if stable(hi):
+        return float("inf")
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo

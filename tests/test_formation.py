@@ -130,3 +130,27 @@ def test_attitude_feedforward_produces_the_acceleration(params, acc, yaw):
     frictionless = params.__class__(Kftx=0, Kfty=0, Kftz=0)
     xdot = paper_f(x, np.array([thrust, 0, 0, 0]), frictionless)
     np.testing.assert_allclose(xdot[frames.VEL], acc, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_k_att_limit_predicts_the_flights(params):
+    """The linear limit of the Fig. 5 outer loop separates flights that hold from crashes."""
+    from quadformation.control import design_lqr
+    from quadformation.formation import position_gain_limit
+    from quadformation.fuzzy import RuleBase, TSModel
+    from quadformation.metrics import compute_metrics
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    ts = TSModel.build(RuleBase.make("paper"), params)
+    gains = design_lqr(ts)
+    hover = 1  # the paper's rule base lists hover second
+    limit = position_gain_limit(ts.local.A[hover], ts.local.B[hover], gains.K[hover])
+    assert 3.5 < limit < 5.5  # docs/formation.md: 4.35 for the default Q, R
+    assert limit > 3 * load_scenario("x").formation.k_att  # the default keeps a 3x margin
+    ok = compute_metrics(simulate(load_scenario("x", [f"formation.k_att={0.5 * limit}"]),
+                                  progress=False))
+    bad = compute_metrics(simulate(load_scenario("x", [f"formation.k_att={2.0 * limit}",
+                                                       "sim.duration=20"]), progress=False))
+    assert ok.status == "completed" and ok.formation_radius_error_m < 0.05
+    assert bad.status == "diverged"
