@@ -2,8 +2,11 @@
 
 How each term of the paper's model reaches MuJoCo
 -------------------------------------------------
-* Rotor thrust and yaw reaction torque: the four ``<motor>`` actuators per drone
-  (``data.ctrl`` = per-rotor thrust, N).
+* Rotor thrust and yaw reaction torque: with ``actuation="rotors"`` (the paper's scenes)
+  the four ``<motor>`` actuators per drone (``data.ctrl`` = per-rotor thrust, N); with
+  ``"wrench"`` (large formations) the same total force and torque about the centre of mass,
+  rotated to the world frame and written to ``data.xfrc_applied`` before every physics step
+  (equal to the rotor path to rounding: ``tests/test_kernels.py``).
 * Translational friction -K_ft v: free-joint damping on the world-frame linear velocity
   (set by :func:`quadformation.scene.build_scene`), integrated by MuJoCo at every step.
 * Rotational friction -K_fa w|w| and the rotor gyroscopic torque J_r Omega_r (-q, p, 0):
@@ -18,9 +21,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from quadformation.dynamics import AeroSwitches, RigidState, aero_body_torque
+from quadformation import kernels
+from quadformation.dynamics import AeroSwitches, RigidState
 from quadformation.errors import ParameterError
-from quadformation.frames import mujoco_to_paper, paper_to_mujoco, quat_to_rotmat
+from quadformation.frames import mujoco_to_paper, paper_to_mujoco
 from quadformation.scene import Scene
 
 AERO_UPDATES = ("control", "physics")
@@ -58,9 +62,11 @@ class MujocoPlant:
         self.aero_update = aero_update
         self.n = scene.n_drones
         n = self.n
+        self.actuation = scene.actuation
         self._qpos = _block_view(self.data.qpos, scene.qpos_adr, 7)
         self._qvel = _block_view(self.data.qvel, scene.qvel_adr, 6)
-        self._ctrl = _block_view(self.data.ctrl, scene.actuator_ids[:, 0], 4)
+        self._ctrl = (_block_view(self.data.ctrl, scene.actuator_ids[:, 0], 4)
+                      if self.actuation == "rotors" else np.zeros((n, 4)))
         self._xfrc = _block_view(self.data.xfrc_applied.reshape(-1), 6 * scene.body_ids, 6)
         if any(v is None for v in (self._qpos, self._qvel, self._ctrl, self._xfrc)):
             raise ParameterError("scene layout is not one block per drone; "
@@ -68,6 +74,21 @@ class MujocoPlant:
         self._thrust = np.zeros((n, 4))
         self._rotor_speed = np.zeros((n, 4))
         self._any_aero = aero.rot_friction or aero.gyroscopic
+        # Constants of the compiled force kernels (formation/trim entries unused here).
+        self._c = np.zeros(kernels.N_CONST)
+        p = self.params
+        c = self._c
+        c[kernels.C_ARM], c[kernels.C_DB], c[kernels.C_JR] = (
+            p.arm_length, p.yaw_torque_per_thrust, p.rotor_inertia)
+        c[kernels.C_KFAX], c[kernels.C_KFAY], c[kernels.C_KFAZ] = p.rot_friction
+        c[kernels.C_ROT_FRICTION] = float(aero.rot_friction)
+        c[kernels.C_GYRO] = float(aero.gyroscopic)
+        #: True when step() must act before every physics step (not only once per call)
+        self.per_step_forces = self.actuation == "wrench" or (
+            aero_update == "physics" and self._any_aero)
+        # Where the aero torques of one control instant are held (world frame, columns
+        # 3:6): straight in xfrc_applied when nothing else writes there, else a buffer.
+        self._aero_held = (self._xfrc if self.actuation == "rotors" else np.zeros((n, 6)))
         mujoco.mj_forward(self.model, self.data)
 
     # --- state --------------------------------------------------------------------
@@ -79,6 +100,22 @@ class MujocoPlant:
     def qpos(self) -> np.ndarray:
         """(N, 7) view: position (m, world) and quaternion (w, x, y, z) of each drone."""
         return self._qpos
+
+    @property
+    def ctrl(self) -> np.ndarray:
+        """(N, 4) rotor thrusts, N: a view of ``data.ctrl`` ("rotors") or the plant's own
+        buffer ("wrench"). Write through :meth:`set_thrusts` or a compiled kernel."""
+        return self._ctrl
+
+    @property
+    def xfrc(self) -> np.ndarray:
+        """(N, 6) view of each drone's ``xfrc_applied`` (world force N, torque N m)."""
+        return self._xfrc
+
+    @property
+    def constants(self) -> np.ndarray:
+        """Packed constants of the compiled force kernels."""
+        return self._c
 
     @property
     def qvel(self) -> np.ndarray:
@@ -109,32 +146,57 @@ class MujocoPlant:
         self._qvel[:, 3:] = s.omega
         mujoco.mj_forward(self.model, self.data)
 
-    # --- inputs -------------------------------------------------------------------
+    # --- inputs ---------------------------------------------------------------------
     def set_thrusts(self, thrust: np.ndarray) -> None:
         """Per-rotor thrusts (N, 4), N, within [0, b w_max^2] (the mixer saturates)."""
-        self._thrust[:] = thrust
         self._ctrl[:] = thrust
-        np.sqrt(self._thrust / self.params.thrust_coeff, out=self._rotor_speed)
+        self._thrust = self._ctrl
+        np.sqrt(self._ctrl / self.params.thrust_coeff, out=self._rotor_speed)
+
+    def use_rotor_speeds(self, rotor_speed: np.ndarray) -> None:
+        """Rotor speeds (N, 4) rad/s for the gyroscopic term, when the thrusts were written
+        straight into :attr:`ctrl` (the compiled loop does this)."""
+        self._rotor_speed = rotor_speed
 
     @property
     def rotor_speed(self) -> np.ndarray:
         """(N, 4) rad/s of the current commands."""
         return self._rotor_speed
 
-    def _apply_aero(self) -> None:
-        if not self._any_aero:
-            return
-        omega = self._qvel[:, 3:]
-        tau_body = aero_body_torque(omega, self._rotor_speed, self.params, self.aero)
-        R = quat_to_rotmat(self._qpos[:, 3:])
-        self._xfrc[:, 3:] = np.einsum("nij,nj->ni", R, tau_body)
+    @property
+    def aero_buffer(self) -> np.ndarray:
+        """(N, 6) array whose columns 3:6 hold the aero torques (world frame) over a control
+        period when ``aero_update="control"``; the compiled loop writes them here."""
+        return self._aero_held
+
+    def hold_aero(self) -> None:
+        """Compute the aero torques at this instant into :attr:`aero_buffer`."""
+        if self._any_aero:
+            kernels.aero_world_torque(self._qpos, self._qvel, self._rotor_speed, self._c,
+                                      self._aero_held)
+
+    def apply_forces(self) -> None:
+        """Write this physics step's ``xfrc_applied``: the aero torques (held, or recomputed
+        with ``aero_update="physics"``) plus, for "wrench" actuation, the rotors' total
+        force and torque at the current attitude."""
+        if self.aero_update == "physics":
+            self.hold_aero()
+        if self.actuation == "wrench":
+            self._xfrc[:] = self._aero_held
+            kernels.rotor_world_wrench(self._qpos, self._ctrl, self._c, self._xfrc)
 
     def step(self, nstep: int = 1) -> None:
         """Advance ``nstep`` physics steps with the current thrusts."""
         if self.aero_update == "control":
-            self._apply_aero()
-            mujoco.mj_step(self.model, self.data, nstep)
-        else:
+            self.hold_aero()
+        self.step_held(nstep)
+
+    def step_held(self, nstep: int) -> None:
+        """Like :meth:`step`, for a caller (the compiled loop) that has already written
+        this control instant's aero torques into :attr:`aero_buffer`."""
+        if self.per_step_forces:
             for _ in range(nstep):
-                self._apply_aero()
+                self.apply_forces()
                 mujoco.mj_step(self.model, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data, nstep)

@@ -78,26 +78,24 @@ class WaypointPath:
     def final_position(self) -> np.ndarray:
         return np.asarray(self.waypoints[-1], dtype=float)
 
-    def at(self, t: float) -> ReferenceSample:
+    def at(self, t) -> ReferenceSample:
+        """Reference at time(s) t (scalar or (T,) s); fields (3,) or (T, 3)."""
         wp = np.asarray(self.waypoints, dtype=float)
+        t = np.asarray(t, dtype=float)
         n_moves = len(wp) - 1
+        if n_moves == 0:
+            shape = t.shape + (3,)
+            return ReferenceSample(np.broadcast_to(wp[0], shape).copy(), np.zeros(shape),
+                                   np.zeros(shape))
         period = self.move_time + self.dwell
-        tau = t - self.hold
-        if n_moves == 0 or tau <= 0:
-            z = np.zeros(3)
-            return ReferenceSample(wp[0].copy(), z, z.copy())
-        k = min(int(tau // period), n_moves - 1)
-        s = (tau - k * period) / self.move_time
-        if k == n_moves - 1 and s >= 1:
-            z = np.zeros(3)
-            return ReferenceSample(wp[-1].copy(), z, z.copy())
-        h, dh, ddh = _min_jerk(np.array(s))
+        tau = np.maximum(t - self.hold, 0.0)
+        k = np.minimum((tau // period).astype(int), n_moves - 1)
+        s = np.clip((tau - k * period) / self.move_time, 0.0, 1.0)
+        h, dh, ddh = _min_jerk(s)
         delta = wp[k + 1] - wp[k]
-        if s >= 1:  # dwelling at waypoint k + 1
-            z = np.zeros(3)
-            return ReferenceSample(wp[k + 1].copy(), z, z.copy())
-        return ReferenceSample(wp[k] + h * delta, dh / self.move_time * delta,
-                               ddh / self.move_time**2 * delta)
+        return ReferenceSample(wp[k] + h[..., None] * delta,
+                               (dh / self.move_time)[..., None] * delta,
+                               (ddh / self.move_time**2)[..., None] * delta)
 
 
 @dataclass(frozen=True)
@@ -120,12 +118,14 @@ class SinePath:
     def end_time(self) -> float:
         return self.hold
 
-    def at(self, t: float) -> ReferenceSample:
-        tau = max(t - self.hold, 0.0)
-        arg = np.asarray(self.omega) * tau + np.asarray(self.phase)
+    def at(self, t) -> ReferenceSample:
+        """Reference at time(s) t (scalar or (T,) s); fields (3,) or (T, 3)."""
+        t = np.asarray(t, dtype=float)[..., None]
+        tau = np.maximum(t - self.hold, 0.0)
         a = np.asarray(self.amplitude, dtype=float)
         w = np.asarray(self.omega, dtype=float)
-        moving = 1.0 if t > self.hold else 0.0
+        arg = w * tau + np.asarray(self.phase, dtype=float)
+        moving = (t > self.hold).astype(float)
         return ReferenceSample(np.asarray(self.centre) + a * np.sin(arg),
                                moving * a * w * np.cos(arg),
                                -moving * a * w**2 * np.sin(arg))
@@ -135,9 +135,8 @@ class SinePath:
         return None
 
 
-def attitude_for_acceleration(acc: np.ndarray, yaw: float, gravity: float
-                              ) -> tuple[float, float]:
-    """Roll and pitch (rad) at which thrust alone gives world acceleration ``acc`` (3,) m/s^2.
+def attitude_for_acceleration(acc: np.ndarray, yaw, gravity: float):
+    """Roll and pitch (rad) at which thrust alone gives world acceleration ``acc`` (..., 3) m/s^2.
 
     Inverts the translational rows of Eq. (2) (friction neglected): the thrust direction
     R e_z must be parallel to acc + g e_z. Used as the attitude part of the leader's
@@ -145,8 +144,37 @@ def attitude_for_acceleration(acc: np.ndarray, yaw: float, gravity: float
     """
     t = np.asarray(acc, dtype=float) + np.array([0.0, 0.0, gravity])
     c, s = np.cos(yaw), np.sin(yaw)
-    tx = c * t[0] + s * t[1]  # thrust direction in the yaw-rotated frame
-    ty = -s * t[0] + c * t[1]
-    theta = np.arctan2(tx, t[2])
-    phi = np.arctan2(-ty, np.hypot(tx, t[2]))
-    return float(phi), float(theta)
+    tx = c * t[..., 0] + s * t[..., 1]  # thrust direction in the yaw-rotated frame
+    ty = -s * t[..., 0] + c * t[..., 1]
+    theta = np.arctan2(tx, t[..., 2])
+    phi = np.arctan2(-ty, np.hypot(tx, t[..., 2]))
+    return phi, theta
+
+
+def leader_reference_table(path, t: np.ndarray, *, yaw: float, gravity: float,
+                           feedforward: bool, dt: float) -> np.ndarray:
+    """The leader's 12-state reference at every control time t (T,), computed once.
+
+    Position and velocity come from the path; with ``feedforward`` the roll and pitch
+    whose thrust makes the path's acceleration, and their rates (forward difference over
+    the control period ``dt``); yaw held at ``yaw``, rad.
+
+    Returns
+    -------
+    (T, 12) paper-state references (Eq. 5 order).
+    """
+    from quadformation.frames import DPHI, DTHETA, NX, PHI, POS, PSI, THETA, VEL
+
+    t = np.asarray(t, dtype=float)
+    ref = np.zeros(t.shape + (NX,))
+    now = path.at(t)
+    ref[..., POS] = now.pos
+    ref[..., VEL] = now.vel
+    ref[..., PSI] = yaw
+    if feedforward:
+        phi, theta = attitude_for_acceleration(now.acc, yaw, gravity)
+        phi_n, theta_n = attitude_for_acceleration(path.at(t + dt).acc, yaw, gravity)
+        ref[..., PHI], ref[..., THETA] = phi, theta
+        ref[..., DPHI] = (phi_n - phi) / dt
+        ref[..., DTHETA] = (theta_n - theta) / dt
+    return ref

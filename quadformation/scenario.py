@@ -49,6 +49,13 @@ class SimSection:
     aero_update: str = _f("control", "-", "recompute rotational friction and gyroscopic "
                           "torques every control update or every physics step", kind="str",
                           choices=("control", "physics"))
+    engine: str = _f("fast", "-", "fast: the compiled loop (quadformation/kernels.py); "
+                     "reference: the NumPy loop of the readable reference functions",
+                     kind="str", choices=("fast", "reference"))
+    actuation: str = _f("auto", "-", "rotors: four thrust motors per drone (the paper's "
+                        "scenes); wrench: the same total wrench through xfrc_applied (scales "
+                        "to large formations); auto: rotors up to 16 drones", kind="str",
+                        choices=("auto", "rotors", "wrench"))
     final_window: float = _f(5.0, "s", "window at the end of the run over which formation "
                              "metrics are taken", gt=0)
     max_tilt_deg: float = _f(80.0, "deg", "a drone tilted beyond this is taken to have "
@@ -493,5 +500,20 @@ def describe_schema() -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":  # pragma: no cover - regenerates the README table
-    print(describe_schema())
+README_MARKER = "<!-- generated: python -m quadformation.scenario --write-readme -->"
+
+
+def write_readme(path: Path = SCENARIO_DIR / "README.md") -> None:
+    """Regenerate the key table of scenarios/README.md (everything after the marker)."""
+    text = path.read_text(encoding="utf-8")
+    head = text.split(README_MARKER)[0]
+    path.write_text(head + README_MARKER + "\n\n" + describe_schema() + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    if "--write-readme" in sys.argv:
+        write_readme()
+    else:
+        print(describe_schema())

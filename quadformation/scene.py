@@ -32,6 +32,9 @@ DRONE_COLOURS = (
     (0.45, 0.45, 0.45, 1.0),  # grey
 )
 
+#: How rotor forces reach MuJoCo (see :func:`build_scene`).
+ACTUATIONS = ("rotors", "wrench")
+
 #: MuJoCo integrators by the names scenario files use.
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -53,8 +56,10 @@ class Scene:
     body_ids : (N,) int, body index of each drone (contiguous).
     qpos_adr : (N,) int, start of each drone's 7 free-joint qpos entries.
     qvel_adr : (N,) int, start of each drone's 6 free-joint qvel entries.
-    actuator_ids : (N, 4) int, actuator of rotor 1..4 of each drone.
+    actuator_ids : (N, 4) int, actuator of rotor 1..4 of each drone ((N, 0) for "wrench").
     params : QuadrotorParams the scene was built from.
+    actuation : "rotors" (four thrust motors per drone) or "wrench" (no actuators: the
+        plant applies the same rotor wrench through ``xfrc_applied``; see plant.py).
     """
 
     model: mujoco.MjModel
@@ -65,6 +70,7 @@ class Scene:
     qvel_adr: np.ndarray
     actuator_ids: np.ndarray
     params: QuadrotorParams
+    actuation: str = "rotors"
 
 
 def _unit(v: np.ndarray, what: str) -> np.ndarray:
@@ -116,6 +122,7 @@ def build_scene(
     trans_friction: bool = True,
     render_size: tuple[int, int] = (1280, 720),
     floor_size: float = 30.0,
+    actuation: str = "rotors",
 ) -> Scene:
     """Compile a scene of ``len(initial_positions)`` drones; the first is the leader.
 
@@ -130,6 +137,9 @@ def build_scene(
         damping on the world-frame linear velocity (exact, integrated by MuJoCo each step).
     render_size : (width, height) of the off-screen framebuffer, px.
     floor_size : half-size of the floor plane, m.
+    actuation : "rotors" (the paper's scenes: four site ``<motor>`` per drone) or "wrench"
+        (no actuators; for large formations, whose site-actuator transmissions dominate
+        MuJoCo's step: docs/performance.md).
     """
     pos0 = np.asarray(initial_positions, dtype=float)
     if pos0.ndim != 2 or pos0.shape[1] != 3 or len(pos0) < 1:
@@ -139,6 +149,8 @@ def build_scene(
     if integrator not in INTEGRATORS:
         raise ParameterError(f"unknown integrator {integrator!r}; accepted: "
                              f"{', '.join(INTEGRATORS)}")
+    if actuation not in ACTUATIONS:
+        raise ParameterError(f"unknown actuation {actuation!r}; accepted: {', '.join(ACTUATIONS)}")
     if not (timestep > 0 and np.isfinite(timestep)):
         raise ParameterError(f"physics timestep must be > 0 s, got {timestep!r}")
 
@@ -172,18 +184,22 @@ def build_scene(
         rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
         child.geom("hull").rgba = np.array(rgba)
         child.geom("prop1").rgba = np.array(rgba[:3] + (0.5,))
+        if actuation == "wrench":
+            for k in range(1, 5):
+                child.delete(child.actuator(f"rotor{k}"))
         frame = spec.worldbody.add_frame(pos=pos0[i], quat=quat0[i])
         frame.attach_body(child.body("quadrotor"), f"{name}/", "")
 
     model = spec.compile()
     body_ids = np.array([model.body(f"{nm}/quadrotor").id for nm in names])
     jnt_ids = np.array([model.joint(f"{nm}/root").id for nm in names])
-    act_ids = np.array([[model.actuator(f"{nm}/rotor{k}").id for k in range(1, 5)]
-                        for nm in names])
+    act_ids = (np.array([[model.actuator(f"{nm}/rotor{k}").id for k in range(1, 5)]
+                         for nm in names]) if actuation == "rotors" else
+               np.zeros((n, 0), dtype=int))
     qvel_adr = model.jnt_dofadr[jnt_ids].copy()
     if trans_friction:
         for a in qvel_adr:
             model.dof_damping[a:a + 3] = params.trans_friction
     return Scene(model=model, n_drones=n, names=names, body_ids=body_ids,
                  qpos_adr=model.jnt_qposadr[jnt_ids].copy(), qvel_adr=qvel_adr,
-                 actuator_ids=act_ids, params=params)
+                 actuator_ids=act_ids, params=params, actuation=actuation)

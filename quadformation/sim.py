@@ -18,11 +18,12 @@ from tqdm import tqdm
 from quadformation.control import PDCController, design_lqr
 from quadformation.dynamics import AeroSwitches
 from quadformation.formation import FollowerReferences
-from quadformation.frames import DPHI, DTHETA, NX, PHI, POS, PSI, THETA, VEL
+from quadformation import kernels
+from quadformation.frames import NX, PHI, POS, THETA
 from quadformation.fuzzy import TSModel
 from quadformation.mixer import Mixer
 from quadformation.plant import MujocoPlant
-from quadformation.references import attitude_for_acceleration
+from quadformation.references import leader_reference_table
 from quadformation.scenario import Scenario
 from quadformation.scene import Scene, build_scene
 
@@ -78,6 +79,17 @@ class SimResult:
         return float(self.t[-1]) if len(self.t) else 0.0
 
 
+#: With "auto" actuation, scenes of more drones than this use the wrench path: MuJoCo's
+#: site-actuator transmissions cost ~ actuators x DOF (docs/performance.md).
+AUTO_ROTOR_LIMIT = 16
+
+
+def resolve_actuation(sc: Scenario) -> str:
+    if sc.sim.actuation != "auto":
+        return sc.sim.actuation
+    return "rotors" if 1 + sc.n_followers <= AUTO_ROTOR_LIMIT else "wrench"
+
+
 @dataclass
 class Loop:
     """Everything a run needs, built once from a scenario (gains designed ahead of the loop)."""
@@ -96,7 +108,8 @@ class Loop:
                             initial_yaw=np.full(1 + sc.n_followers, np.deg2rad(sc.leader.yaw_deg)),
                             timestep=sc.sim.timestep, integrator=sc.sim.integrator,
                             trans_friction=sc.aero.trans_friction,
-                            render_size=(sc.video.width, sc.video.height))
+                            render_size=(sc.video.width, sc.video.height),
+                            actuation=resolve_actuation(sc))
         aero = AeroSwitches(rot_friction=sc.aero.rot_friction,
                             trans_friction=sc.aero.trans_friction,
                             gyroscopic=sc.aero.gyroscopic)
@@ -105,6 +118,102 @@ class Loop:
         controller = PDCController(model, design_lqr(model, sc.lqr), trim=sc.control.trim)
         followers = FollowerReferences(sc.formation_config(), sc.n_followers)
         return cls(sc, scene, plant, controller, Mixer(p), followers)
+
+
+@dataclass
+class _Log:
+    """Preallocated time-major log."""
+
+    t: np.ndarray
+    x: np.ndarray
+    q: np.ndarray
+    ref: np.ndarray
+    u: np.ndarray
+    f: np.ndarray
+    w: np.ndarray
+    sat: np.ndarray
+    mu: np.ndarray
+
+    @classmethod
+    def allocate(cls, T: int, n: int, r: int, dt: float) -> "_Log":
+        return cls(t=np.arange(T) * dt, x=np.zeros((T, n, NX)), q=np.zeros((T, n, 7)),
+                   ref=np.zeros((T, n, NX)), u=np.zeros((T, n, 4)), f=np.zeros((T, n, 4)),
+                   w=np.zeros((T, n, 4)), sat=np.zeros((T, n, 4), dtype=bool),
+                   mu=np.zeros((T, n, r)))
+
+
+def _divergence_message(names, drone: int, t: float, why: str, sc: Scenario) -> str:
+    return (f"drone {drone} ({names[drone]}) {why} at t = {t:.3f} s; the log up to there is "
+            "kept. Lower the formation gains, slow the leader, or check the parameters.")
+
+
+_WHY = {kernels.NONFINITE: "has a non-finite state",
+        kernels.TILTED: "tilted beyond sim.max_tilt_deg",
+        kernels.RUNAWAY: "went beyond sim.max_distance"}
+
+
+def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int, nsub: int, bar
+              ) -> tuple[int, int, int]:
+    """The compiled loop: one kernel call and one mj_step call per control update."""
+    sc = loop.scenario
+    plant, ctrl = loop.plant, loop.controller
+    c = kernels.pack_constants(sc.quadrotor, aero=plant.aero, trim=ctrl.trim,
+                               formation=loop.followers.config,
+                               max_tilt_deg=sc.sim.max_tilt_deg,
+                               max_distance=sc.sim.max_distance)
+    rules = ctrl.model.rules
+    K = np.ascontiguousarray(ctrl.gains.K)
+    u_op = np.ascontiguousarray(ctrl.model.local.u_op)
+    centres = np.ascontiguousarray(rules.centres)
+    inv_sigma = 1.0 / np.asarray(rules.sigmas, dtype=float)
+    offsets = np.ascontiguousarray(loop.followers.config.offsets, dtype=float).reshape(-1, 3)
+    minv = np.ascontiguousarray(loop.mixer.input_to_thrust)
+    qpos, qvel, ctrl_view, xfrc = plant.qpos, plant.qvel, plant.ctrl, plant.aero_buffer
+    step, w_log = kernels.control_step, log.w
+    for k in range(n_steps + 1):
+        status, drone = step(k, qpos, qvel, leader_refs, K, u_op, centres, inv_sigma, offsets,
+                             minv, c, ctrl_view, xfrc, log.x, log.q, log.ref, log.u, log.f,
+                             w_log, log.sat, log.mu)
+        if status != kernels.OK:
+            return k, status, drone
+        if k < n_steps:
+            plant.use_rotor_speeds(w_log[k])
+            plant.step_held(nsub)
+            if k % 250 == 249:
+                bar.update(250)
+    return n_steps + 1, kernels.OK, -1
+
+
+def _run_reference(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int, nsub: int,
+                   bar) -> tuple[int, int, int]:
+    """The NumPy loop of the readable reference functions (sim.engine = "reference")."""
+    sc = loop.scenario
+    plant, ctrl, mixer, followers = loop.plant, loop.controller, loop.mixer, loop.followers
+    max_cos_tilt = np.cos(np.deg2rad(sc.sim.max_tilt_deg))
+    x_ref = np.zeros((1 + sc.n_followers, NX))
+    for k in range(n_steps + 1):
+        x = plant.paper_state()
+        log.x[k] = x
+        log.q[k] = plant.qpos
+        if not np.isfinite(x).all():
+            return k, kernels.NONFINITE, int(np.argmin(np.isfinite(x).all(axis=1)))
+        cos_tilt = np.cos(x[:, PHI]) * np.cos(x[:, THETA])
+        if (cos_tilt < max_cos_tilt).any():
+            return k, kernels.TILTED, int(np.argmin(cos_tilt))
+        if (np.abs(x[:, POS]) > sc.sim.max_distance).any():
+            return k, kernels.RUNAWAY, int(np.argmax(np.abs(x[:, POS]).max(axis=1)))
+        x_ref[0] = leader_refs[k]
+        followers(x, out=x_ref[1:])
+        out = ctrl.command(x, x_ref)
+        mix = mixer.mix(out.u)
+        plant.set_thrusts(mix.thrust)
+        log.ref[k], log.u[k], log.f[k] = x_ref, out.u, mix.thrust
+        log.w[k], log.sat[k], log.mu[k] = mix.rotor_speed, mix.saturated, out.mu
+        if k < n_steps:
+            plant.step(nsub)
+            if k % 250 == 249:
+                bar.update(250)
+    return n_steps + 1, kernels.OK, -1
 
 
 def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = True,
@@ -119,89 +228,35 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     loop : a prebuilt :class:`Loop` (e.g. to reuse its scene for rendering).
     """
     loop = loop or Loop.build(sc)
-    plant, ctrl, mixer, followers = loop.plant, loop.controller, loop.mixer, loop.followers
     T_end = sc.sim.duration if duration is None else float(duration)
     dt_c = 1.0 / sc.sim.control_rate
-    nsub = sc.substeps
     n_steps = int(round(T_end / dt_c))
     n = 1 + sc.n_followers
-    r = ctrl.model.rules.size
-    path = sc.leader_path()
-    yaw_ref = np.deg2rad(sc.leader.yaw_deg)
-    max_cos_tilt = np.cos(np.deg2rad(sc.sim.max_tilt_deg))
-    feedforward = sc.leader.feedforward
-    g = sc.quadrotor.gravity
-
-    T = n_steps + 1
-    t_log = np.zeros(T)
-    x_log = np.zeros((T, n, NX))
-    q_log = np.zeros((T, n, 7))
-    ref_log = np.zeros((T, n, NX))
-    u_log = np.zeros((T, n, 4))
-    f_log = np.zeros((T, n, 4))
-    w_log = np.zeros((T, n, 4))
-    sat_log = np.zeros((T, n, 4), dtype=bool)
-    mu_log = np.zeros((T, n, r))
-    x_ref = np.zeros((n, NX))
-
+    log = _Log.allocate(n_steps + 1, n, loop.controller.model.rules.size, dt_c)
+    leader_refs = leader_reference_table(
+        sc.leader_path(), log.t, yaw=np.deg2rad(sc.leader.yaw_deg),
+        gravity=sc.quadrotor.gravity, feedforward=sc.leader.feedforward, dt=dt_c)
+    runner = _run_fast if sc.sim.engine == "fast" else _run_reference
     status, message = "completed", ""
     bar = tqdm(total=n_steps, desc=f"{sc.name}: flying", unit="step", disable=not progress,
                leave=False, mininterval=0.5)
     wall0 = time.perf_counter()
-    k = 0
+    keep = n_steps + 1
     try:
-        for k in range(T):
-            t = k * dt_c
-            x = plant.paper_state()
-            # Divergence: non-finite state, a crash-like tilt, or a runaway position.
-            cos_tilt = np.cos(x[:, PHI]) * np.cos(x[:, THETA])
-            if (not np.isfinite(x).all() or (cos_tilt < max_cos_tilt).any()
-                    or (np.abs(x[:, POS]) > sc.sim.max_distance).any()):
-                bad = int(np.argmin(np.where(np.isfinite(cos_tilt), cos_tilt, -2)))
-                status = "diverged"
-                message = (f"drone {bad} ({loop.scene.names[bad]}) left the safe envelope at "
-                           f"t = {t:.3f} s (tilt > {sc.sim.max_tilt_deg:g} deg, non-finite "
-                           f"state, or |position| > {sc.sim.max_distance:g} m); the log up to "
-                           "there is kept. Lower the formation gains or the leader's speed.")
-                break
-            ref = path.at(t)
-            x_ref[0] = 0.0
-            x_ref[0, POS] = ref.pos
-            x_ref[0, VEL] = ref.vel
-            x_ref[0, PSI] = yaw_ref
-            if feedforward:
-                phi_ff, theta_ff = attitude_for_acceleration(ref.acc, yaw_ref, g)
-                nxt = attitude_for_acceleration(path.at(t + dt_c).acc, yaw_ref, g)
-                x_ref[0, PHI], x_ref[0, THETA] = phi_ff, theta_ff
-                x_ref[0, DPHI] = (nxt[0] - phi_ff) / dt_c
-                x_ref[0, DTHETA] = (nxt[1] - theta_ff) / dt_c
-            followers(x, out=x_ref[1:])
-            out = ctrl.command(x, x_ref)
-            mix = mixer.mix(out.u)
-            plant.set_thrusts(mix.thrust)
-            t_log[k] = t
-            x_log[k] = x
-            q_log[k] = plant.qpos
-            ref_log[k] = x_ref
-            u_log[k] = out.u
-            f_log[k] = mix.thrust
-            w_log[k] = mix.rotor_speed
-            sat_log[k] = mix.saturated
-            mu_log[k] = out.mu
-            if k < n_steps:
-                plant.step(nsub)
-                if k % 100 == 99:
-                    bar.update(100)
-        else:
-            k = T
+        keep, code, drone = runner(loop, log, leader_refs, n_steps, sc.substeps, bar)
+        if code != kernels.OK:
+            status = "diverged"
+            message = _divergence_message(loop.scene.names, drone, log.t[keep], _WHY[code], sc)
+            keep = max(keep, 1)
     except KeyboardInterrupt:
-        status, message = "interrupted", f"interrupted by the user at t = {k * dt_c:.3f} s"
+        # the row being written may be partial: keep the ones before it
+        done = int(np.searchsorted(log.t, loop.plant.time - 1e-9))
+        keep = max(done, 1)
+        status, message = "interrupted", f"interrupted by the user at t = {loop.plant.time:.3f} s"
     finally:
         bar.close()
     wall = time.perf_counter() - wall0
-    keep = k if status != "completed" else T
-    keep = max(keep, 1)
-    return SimResult(scenario=sc, t=t_log[:keep], state=x_log[:keep], qpos=q_log[:keep],
-                     ref=ref_log[:keep], u=u_log[:keep], thrust=f_log[:keep],
-                     rotor_speed=w_log[:keep], saturated=sat_log[:keep], mu=mu_log[:keep],
+    return SimResult(scenario=sc, t=log.t[:keep], state=log.x[:keep], qpos=log.q[:keep],
+                     ref=log.ref[:keep], u=log.u[:keep], thrust=log.f[:keep],
+                     rotor_speed=log.w[:keep], saturated=log.sat[:keep], mu=log.mu[:keep],
                      status=status, message=message, wall_time_s=wall)
