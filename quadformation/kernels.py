@@ -58,7 +58,7 @@ def _wrap(a):
 
 
 @numba.njit(**_JIT)
-def _paper_state(qpos, qvel, x):
+def paper_state(qpos, qvel, x):
     """frames.mujoco_to_paper for all drones, into x (N, 12)."""
     for i in range(qpos.shape[0]):
         w, qx, qy, qz = qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6]
@@ -88,7 +88,7 @@ def _paper_state(qpos, qvel, x):
 
 
 @numba.njit(**_JIT)
-def _follower_refs(x, ref, offsets, c):
+def follower_refs(x, ref, offsets, c):
     """formation.FollowerReferences: refs of drones 1.. into ref[1:], leader's state copied."""
     n = x.shape[0]
     for i in range(1, n):
@@ -181,6 +181,87 @@ def rotor_world_wrench(qpos, thrust, c, xfrc):
 
 
 @numba.njit(**_JIT)
+def memberships(x, centres, inv_sigma, mu):
+    """fuzzy.memberships for all drones: mu (N, r) from states x (N, 12), log-space softmax."""
+    n, r = x.shape[0], centres.shape[0]
+    logw = np.empty(r)
+    for i in range(n):
+        top = -1e300
+        for m in range(r):
+            e0 = (x[i, 0] - centres[m, 0]) * inv_sigma[0]
+            e1 = (x[i, 2] - centres[m, 1]) * inv_sigma[1]
+            e2 = _wrap(x[i, 4] - centres[m, 2]) * inv_sigma[2]
+            logw[m] = -0.5 * (e0 * e0 + e1 * e1 + e2 * e2)
+            if logw[m] > top:
+                top = logw[m]
+        total = 0.0
+        for m in range(r):
+            logw[m] = math.exp(logw[m] - top)
+            total += logw[m]
+        for m in range(r):
+            mu[i, m] = logw[m] / total
+
+
+@numba.njit(**_JIT)
+def pdc(x, ref, mu, K, u_op, c, u):
+    """control.PDCController.command for all drones: u (N, 4)."""
+    n, r = x.shape[0], K.shape[0]
+    err = np.empty(12)
+    attitude_trim = c[C_TRIM_ATTITUDE] != 0.0
+    for i in range(n):
+        for j in range(12):
+            err[j] = x[i, j] - ref[i, j]
+        err[4] = _wrap(err[4])
+        for a in range(4):
+            acc = 0.0
+            for m in range(r):
+                fb = 0.0
+                for j in range(12):
+                    fb += K[m, a, j] * err[j]
+                if attitude_trim:
+                    acc -= mu[i, m] * fb
+                else:
+                    acc += mu[i, m] * (u_op[m, a] - fb)
+            u[i, a] = acc
+        if attitude_trim:
+            u[i, 0] += c[C_MASS] * c[C_G] / (math.cos(x[i, 0]) * math.cos(x[i, 2]))
+
+
+@numba.njit(**_JIT)
+def mix(u, input_to_thrust, c, thrust, ctrl, rotor_speed, saturated):
+    """mixer.Mixer.mix for all drones: exact inverse of Eq. (3), then reported saturation."""
+    fmax, b = c[C_FMAX], c[C_B]
+    for i in range(u.shape[0]):
+        for m in range(4):
+            f = 0.0
+            for a in range(4):
+                f += input_to_thrust[m, a] * u[i, a]
+            saturated[i, m] = f < 0.0 or f > fmax
+            if f < 0.0:
+                f = 0.0
+            elif f > fmax:
+                f = fmax
+            thrust[i, m] = f
+            ctrl[i, m] = f
+            rotor_speed[i, m] = math.sqrt(f / b)
+
+
+@numba.njit(**_JIT)
+def check_state(x, c):
+    """(status, drone) of the divergence checks on states x (N, 12)."""
+    for i in range(x.shape[0]):
+        for j in range(12):
+            if not math.isfinite(x[i, j]):
+                return NONFINITE, i
+        if math.cos(x[i, 0]) * math.cos(x[i, 2]) < c[C_MAX_COS_TILT]:
+            return TILTED, i
+        if (abs(x[i, 6]) > c[C_MAX_DIST] or abs(x[i, 8]) > c[C_MAX_DIST]
+                or abs(x[i, 10]) > c[C_MAX_DIST]):
+            return RUNAWAY, i
+    return OK, -1
+
+
+@numba.njit(**_JIT)
 def control_step(k, qpos, qvel, leader_refs, K, u_op, centres, inv_sigma, offsets,
                  input_to_thrust, c, ctrl, xfrc, x_log, q_log, ref_log, u_log, f_log, w_log,
                  sat_log, mu_log):
@@ -208,79 +289,20 @@ def control_step(k, qpos, qvel, leader_refs, K, u_op, centres, inv_sigma, offset
     On a status other than OK only ``x_log[k]`` and ``q_log[k]`` are written.
     """
     n = qpos.shape[0]
-    r = K.shape[0]
     x = x_log[k]
-    ref = ref_log[k]
-    u = u_log[k]
-    thrust = f_log[k]
-    rotor_speed = w_log[k]
-    saturated = sat_log[k]
-    mu = mu_log[k]
     for i in range(n):
         for j in range(7):
             q_log[k, i, j] = qpos[i, j]
-    _paper_state(qpos, qvel, x)
-    for i in range(n):
-        for j in range(12):
-            if not math.isfinite(x[i, j]):
-                return NONFINITE, i
-        if math.cos(x[i, 0]) * math.cos(x[i, 2]) < c[C_MAX_COS_TILT]:
-            return TILTED, i
-        if (abs(x[i, 6]) > c[C_MAX_DIST] or abs(x[i, 8]) > c[C_MAX_DIST]
-                or abs(x[i, 10]) > c[C_MAX_DIST]):
-            return RUNAWAY, i
+    paper_state(qpos, qvel, x)
+    status, drone = check_state(x, c)
+    if status != OK:
+        return status, drone
+    ref = ref_log[k]
     for j in range(12):
         ref[0, j] = leader_refs[k, j]
-    _follower_refs(x, ref, offsets, c)
-    err = np.empty(12)
-    logw = np.empty(r)
-    fmax, b = c[C_FMAX], c[C_B]
-    attitude_trim = c[C_TRIM_ATTITUDE] != 0.0
-    for i in range(n):
-        # memberships (fuzzy.memberships): softmax of the Gaussian log-weights
-        top = -1e300
-        for m in range(r):
-            e0 = (x[i, 0] - centres[m, 0]) * inv_sigma[0]
-            e1 = (x[i, 2] - centres[m, 1]) * inv_sigma[1]
-            e2 = _wrap(x[i, 4] - centres[m, 2]) * inv_sigma[2]
-            logw[m] = -0.5 * (e0 * e0 + e1 * e1 + e2 * e2)
-            if logw[m] > top:
-                top = logw[m]
-        total = 0.0
-        for m in range(r):
-            logw[m] = math.exp(logw[m] - top)
-            total += logw[m]
-        for m in range(r):
-            mu[i, m] = logw[m] / total
-        # PDC (control.PDCController.command)
-        for j in range(12):
-            err[j] = x[i, j] - ref[i, j]
-        err[4] = _wrap(err[4])
-        for a in range(4):
-            acc = 0.0
-            for m in range(r):
-                fb = 0.0
-                for j in range(12):
-                    fb += K[m, a, j] * err[j]
-                if attitude_trim:
-                    acc -= mu[i, m] * fb
-                else:
-                    acc += mu[i, m] * (u_op[m, a] - fb)
-            u[i, a] = acc
-        if attitude_trim:
-            u[i, 0] += c[C_MASS] * c[C_G] / (math.cos(x[i, 0]) * math.cos(x[i, 2]))
-        # mixer (mixer.Mixer.mix): exact inverse, then reported saturation
-        for m in range(4):
-            f = 0.0
-            for a in range(4):
-                f += input_to_thrust[m, a] * u[i, a]
-            saturated[i, m] = f < 0.0 or f > fmax
-            if f < 0.0:
-                f = 0.0
-            elif f > fmax:
-                f = fmax
-            thrust[i, m] = f
-            ctrl[i, m] = f
-            rotor_speed[i, m] = math.sqrt(f / b)
-    aero_world_torque(qpos, qvel, rotor_speed, c, xfrc)
+    follower_refs(x, ref, offsets, c)
+    memberships(x, centres, inv_sigma, mu_log[k])
+    pdc(x, ref, mu_log[k], K, u_op, c, u_log[k])
+    mix(u_log[k], input_to_thrust, c, f_log[k], ctrl, w_log[k], sat_log[k])
+    aero_world_torque(qpos, qvel, w_log[k], c, xfrc)
     return OK, -1

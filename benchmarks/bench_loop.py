@@ -1,0 +1,246 @@
+"""Closed-loop speed against MuJoCo's own stepping cost, measured side by side in one run.
+
+    python benchmarks/bench_loop.py [--quick] [--figure docs/figures/scaling.png]
+
+For N = 4 (the paper's x scenario) and N = 10, 30, 100 drones (a circle of N - 1 followers
+around the leader, flying the x path), on the same scene and integrator:
+
+(a) bare ``mj_step`` with constant hover controls: the floor;
+(b) the full quadformation closed loop (T-S PDC with all rules, formation layer, friction
+    and gyroscopic terms, logging), compiled engine;
+and, for N = 4, (c) the same loop on the NumPy reference engine.
+
+Prints real-time factors, the ratio (b)/(a), and the cost per control update of each stage.
+Measurements alternate (a), (b) three times and report the median, so a load on the other
+core hits both alike. No test asserts on these numbers (timed tests only flake).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from quadformation import kernels  # noqa: E402
+from quadformation.scenario import load_scenario  # noqa: E402
+from quadformation.sim import Loop, _Log, resolve_actuation, simulate  # noqa: E402
+
+TARGETS = {"ratio_4": 0.6, "rtf_4": 20.0, "rtf_100": 1.0}
+
+
+def scenario_for(n_drones: int, duration: float | None):
+    over = []
+    if n_drones != 4:
+        n = n_drones - 1
+        radius = max(1.5, 1.2 / (2 * np.sin(np.pi / n)))  # neighbours >= 1.2 m apart
+        over = ["formation.followers=[]", f"formation.n_followers={n}",
+                f"formation.radius={radius:.4f}"]
+    if duration is not None:
+        over += [f"sim.duration={duration}", f"sim.final_window={min(5.0, duration)}"]
+    return load_scenario("x", over)
+
+
+def bare_rate(sc, loop: Loop, sim_seconds: float) -> float:
+    """Real-time factor of mj_step alone on the loop's scene, constant hover controls."""
+    m = loop.plant.model
+    d = mujoco.MjData(m)
+    n = loop.scene.n_drones
+    if loop.scene.actuation == "rotors":
+        d.ctrl[:] = sc.quadrotor.hover_thrust / 4
+    else:
+        d.xfrc_applied[loop.scene.body_ids, 2] = sc.quadrotor.hover_thrust
+    steps = int(round(sim_seconds / m.opt.timestep))
+    mujoco.mj_step(m, d, 50)
+    t0 = time.perf_counter()
+    mujoco.mj_step(m, d, steps)
+    wall = time.perf_counter() - t0
+    assert d.qpos.reshape(n, 7)[:, 2].min() > 1.0  # still hovering: a fair floor
+    return steps * m.opt.timestep / wall
+
+
+def loop_rate(sc) -> tuple[float, float]:
+    """(real-time factor, wall s) of a full closed-loop run (loop built outside the timing)."""
+    loop = Loop.build(sc)
+    res = simulate(sc, progress=False, loop=loop)
+    if res.status != "completed":
+        raise SystemExit(f"benchmark run {sc.name} with N = {loop.scene.n_drones} "
+                         f"{res.status}: {res.message}")
+    return res.sim_time_s / res.wall_time_s, res.wall_time_s
+
+
+def per_call_us(fn, args, repeat: int) -> float:
+    fn(*args)
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        fn(*args)
+    return (time.perf_counter() - t0) / repeat * 1e6
+
+
+@kernels.numba.njit(cache=True)
+def _empty(a, b, c, d, e, f, g, h):
+    return 0
+
+
+def stage_costs(sc, repeat: int) -> dict[str, float]:
+    """us per control update of each compiled stage, and of mj_step for one period."""
+    loop = Loop.build(sc)
+    pl, ctrl = loop.plant, loop.controller
+    n = loop.scene.n_drones
+    r = ctrl.model.rules.size
+    c = kernels.pack_constants(sc.quadrotor, aero=pl.aero, trim=ctrl.trim,
+                               formation=loop.followers.config, max_tilt_deg=80,
+                               max_distance=1000)
+    log = _Log.allocate(2, n, r, 0.004)
+    x, ref, mu, u = log.x[0], log.ref[0], log.mu[0], log.u[0]
+    kernels.paper_state(pl.qpos, pl.qvel, x)
+    K = np.ascontiguousarray(ctrl.gains.K)
+    u_op = np.ascontiguousarray(ctrl.model.local.u_op)
+    centres = np.ascontiguousarray(ctrl.model.rules.centres)
+    inv_sigma = 1.0 / ctrl.model.rules.sigmas
+    offsets = np.ascontiguousarray(loop.followers.config.offsets).reshape(-1, 3)
+    minv = np.ascontiguousarray(loop.mixer.input_to_thrust)
+    leader_refs = np.zeros((2, 12))
+    leader_refs[:, 10] = 2.0
+    out = {
+        "state conversion": per_call_us(kernels.paper_state, (pl.qpos, pl.qvel, x), repeat),
+        "formation": per_call_us(kernels.follower_refs, (x, ref, offsets, c), repeat),
+        "memberships": per_call_us(kernels.memberships, (x, centres, inv_sigma, mu), repeat),
+        "PDC": per_call_us(kernels.pdc, (x, ref, mu, K, u_op, c, u), repeat),
+        "mixer": per_call_us(kernels.mix, (u, minv, c, log.f[0], pl.ctrl, log.w[0],
+                                           log.sat[0]), repeat),
+        "force application": per_call_us(kernels.aero_world_torque,
+                                          (pl.qpos, pl.qvel, log.w[0], c, pl.aero_buffer),
+                                          repeat),
+    }
+    if loop.scene.actuation == "wrench":
+        wrench = np.zeros((n, 6))
+        out["force application"] += sc.substeps * per_call_us(
+            kernels.rotor_world_wrench, (pl.qpos, log.f[0], c, wrench), repeat)
+    args = (0, pl.qpos, pl.qvel, leader_refs, K, u_op, centres, inv_sigma, offsets, minv, c,
+            pl.ctrl, pl.aero_buffer, log.x, log.q, log.ref, log.u, log.f, log.w, log.sat,
+            log.mu)
+    out["whole control_step (fused, with logging)"] = per_call_us(kernels.control_step, args,
+                                                                  repeat)
+    out["  of which: numba dispatch of 8 arrays"] = per_call_us(_empty, (x,) * 8, repeat)
+    out["mj_step, one control period"] = per_call_us(
+        lambda: mujoco.mj_step(pl.model, pl.data, sc.substeps), (), max(repeat // 10, 50))
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs (noisier)")
+    ap.add_argument("--figure", type=Path, help="write a log-log scaling figure here")
+    args = ap.parse_args()
+
+    print(f"quadformation closed-loop benchmark, {datetime.date.today()}")
+    print(f"machine: {platform.platform()}, {os.cpu_count()} cores, Python "
+          f"{platform.python_version()}, MuJoCo {mujoco.__version__}, numpy {np.__version__}")
+    sizes = [4, 10, 30, 100]
+    rows = []
+    print("warming up (numba compiles or loads its cache) ...", flush=True)
+    simulate(scenario_for(4, 1.0), progress=False)
+    for n in sizes:
+        duration = None if n == 4 else (4.0 if args.quick else 10.0)
+        if args.quick and n == 4:
+            duration = 10.0
+        sc = scenario_for(n, duration)
+        loop = Loop.build(sc)
+        sim_s = sc.sim.duration
+        bare, full = [], []
+        for _ in range(3):
+            bare.append(bare_rate(sc, loop, sim_s))
+            full.append(loop_rate(sc)[0])
+        row = dict(n=n, actuation=resolve_actuation(sc), sim_s=sim_s,
+                   bare=statistics.median(bare), full=statistics.median(full))
+        if n == 4:
+            ref_sc = load_scenario("x", [f"sim.duration={min(sim_s, 10.0)}", "sim.final_window=5",
+                                         "sim.engine=reference"])
+            row["reference"] = loop_rate(ref_sc)[0]
+        if n == 100:
+            # the same scene on the rotor actuators, for the cost of site transmissions
+            rot = scenario_for(n, duration)
+            rot = load_scenario("x", [*_overrides_of(rot), "sim.actuation=rotors"])
+            rl = Loop.build(rot)
+            row["bare_rotors"] = bare_rate(rot, rl, min(sim_s, 2.0))
+        rows.append(row)
+        print(f"  N = {n:3d} done", flush=True)
+
+    print()
+    print("| drones | actuation | bare mj_step (a) | closed loop (b) | (b)/(a) | per control update (b) |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        per = 1e6 / (r["full"] * 250.0)
+        print(f"| {r['n']} | {r['actuation']} | {r['bare']:.1f}x | {r['full']:.1f}x | "
+              f"{r['full'] / r['bare']:.2f} | {per:.0f} us |")
+    r4 = rows[0]
+    print(f"\nN = 4 on the NumPy reference engine: {r4['reference']:.1f}x real time "
+          f"(compiled engine {r4['full'] / r4['reference']:.1f}x faster)")
+    r100 = rows[-1]
+    print(f"N = 100, bare mj_step with 400 rotor site actuators: {r100['bare_rotors']:.1f}x real "
+          f"time; with the wrench path: {r100['bare']:.1f}x")
+
+    for n in (4, 100):
+        sc = scenario_for(n, 2.0)
+        costs = stage_costs(sc, 2000 if n == 4 else 500)
+        print(f"\ncost per control update, N = {n} (us, one call each, including numba's "
+              "call overhead):")
+        for k, v in costs.items():
+            print(f"  {k:42s} {v:8.2f}")
+
+    ok = {"ratio_4": r4["full"] / r4["bare"] >= TARGETS["ratio_4"],
+          "rtf_4": r4["full"] >= TARGETS["rtf_4"],
+          "rtf_100": r100["full"] >= TARGETS["rtf_100"]}
+    print("\ntargets: 4-drone loop >= 0.6 of bare mj_step: "
+          f"{'met' if ok['ratio_4'] else 'MISSED'}; 4-drone x >= 20x real time: "
+          f"{'met' if ok['rtf_4'] else 'MISSED'}; 100 drones >= 1x real time: "
+          f"{'met' if ok['rtf_100'] else 'MISSED'}")
+    if args.figure:
+        _figure(rows, args.figure)
+        print(f"figure: {args.figure}")
+    return 0
+
+
+def _overrides_of(sc) -> list[str]:
+    f = sc.formation
+    return ["formation.followers=[]", f"formation.n_followers={sc.n_followers}",
+            f"formation.radius={f.radius}", f"sim.duration={sc.sim.duration}",
+            f"sim.final_window={sc.sim.final_window}"]
+
+
+def _figure(rows, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = np.array([r["n"] for r in rows])
+    bare = np.array([r["bare"] for r in rows])
+    full = np.array([r["full"] for r in rows])
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    ax.loglog(n, 1e6 / (bare * 1000.0), "o-", label="bare mj_step (per physics step)")
+    ax.loglog(n, 1e6 / (full * 1000.0), "s-", label="closed loop (per physics step)")
+    ax.loglog(n, 1e6 / 1000.0 * np.ones_like(n, dtype=float), "k--", lw=1,
+              label="real time (1 ms per step)")
+    ax.set_xlabel("drones")
+    ax.set_ylabel("wall time per 1 ms physics step (us)")
+    ax.set_title("quadformation scaling (1 kHz physics, 250 Hz control)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
