@@ -152,9 +152,8 @@ _WHY = {kernels.NONFINITE: "has a non-finite state",
         kernels.RUNAWAY: "went beyond sim.max_distance"}
 
 
-def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int, nsub: int, bar
-              ) -> tuple[int, int, int]:
-    """The compiled loop: one kernel call and one mj_step call per control update."""
+def _fast_args(loop: Loop, log: _Log, leader_refs: np.ndarray) -> tuple:
+    """Arguments of kernels.control_step after k, for this loop and log."""
     sc = loop.scenario
     plant, ctrl = loop.plant, loop.controller
     c = kernels.pack_constants(sc.quadrotor, aero=plant.aero, trim=ctrl.trim,
@@ -168,12 +167,19 @@ def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int, nsub
     inv_sigma = 1.0 / np.asarray(rules.sigmas, dtype=float)
     offsets = np.ascontiguousarray(loop.followers.config.offsets, dtype=float).reshape(-1, 3)
     minv = np.ascontiguousarray(loop.mixer.input_to_thrust)
-    qpos, qvel, ctrl_view, xfrc = plant.qpos, plant.qvel, plant.ctrl, plant.aero_buffer
+    return (plant.qpos, plant.qvel, leader_refs, K, u_op, centres, inv_sigma, offsets, minv, c,
+            plant.ctrl, plant.aero_buffer, log.x, log.q, log.ref, log.u, log.f, log.w, log.sat,
+            log.mu)
+
+
+def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int, nsub: int, bar
+              ) -> tuple[int, int, int]:
+    """The compiled loop: one kernel call and one mj_step call per control update."""
+    plant = loop.plant
+    args = _fast_args(loop, log, leader_refs)
     step, w_log = kernels.control_step, log.w
     for k in range(n_steps + 1):
-        status, drone = step(k, qpos, qvel, leader_refs, K, u_op, centres, inv_sigma, offsets,
-                             minv, c, ctrl_view, xfrc, log.x, log.q, log.ref, log.u, log.f,
-                             w_log, log.sat, log.mu)
+        status, drone = step(k, *args)
         if status != kernels.OK:
             return k, status, drone
         if k < n_steps:
@@ -237,6 +243,9 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
         sc.leader_path(), log.t, yaw=np.deg2rad(sc.leader.yaw_deg),
         gravity=sc.quadrotor.gravity, feedforward=sc.leader.feedforward, dt=dt_c)
     runner = _run_fast if sc.sim.engine == "fast" else _run_reference
+    if sc.sim.engine == "fast":
+        # Compile (or load numba's cache) outside the timed loop: row 0 is computed again.
+        kernels.control_step(0, *_fast_args(loop, log, leader_refs))
     status, message = "completed", ""
     bar = tqdm(total=n_steps, desc=f"{sc.name}: flying", unit="step", disable=not progress,
                leave=False, mininterval=0.5)
