@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -123,8 +124,25 @@ def cmd_keys(_args) -> int:
     return EXIT_OK
 
 
+def _import_mujoco() -> str | None:
+    """Import MuJoCo once, up front: a broken OpenGL backend choice fails at import."""
+    try:
+        import mujoco  # noqa: F401
+    except Exception as exc:  # noqa: BLE001 - any import failure gets the same advice
+        gl = os.environ.get("MUJOCO_GL", "")
+        return (f"MuJoCo failed to import with MUJOCO_GL={gl!r} ({type(exc).__name__}: {exc}). "
+                "Unset MUJOCO_GL (quadformation then renders through EGL: `apt-get install "
+                "libegl1 libegl-mesa0 libgl1-mesa-dri`) or install that backend's library "
+                "(osmesa: `apt-get install libosmesa6`).")
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    problem = _import_mujoco()
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return EXIT_INPUT
     handler = {"run": cmd_run, "list": cmd_list, "validate": cmd_validate,
                "keys": cmd_keys}[args.command]
     try:

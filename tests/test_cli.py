@@ -82,3 +82,56 @@ def test_divergence_keeps_the_partial_results(tmp_path):
     assert 0 < metrics["sim_time_s"] < 20
     z = np.load(tmp_path / "trajectory.npz")
     assert np.isfinite(z["state"]).all() and len(z["t"]) > 10
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_video_run_writes_an_mp4_and_leaves_the_physics_alone(tmp_path):
+    import imageio.v3 as iio
+
+    small = ["--set", "video.width=320", "--set", "video.height=240", "--set", "video.fps=10"]
+    with_video = cli("run", "x", "--out", str(tmp_path / "v"), "--duration", "3",
+                     "--set", "sim.final_window=1", "--no-progress", *small)
+    assert with_video.returncode == 0, with_video.stderr
+    mp4 = tmp_path / "v" / "x.mp4"  # the default <out>/<scenario>.mp4
+    frames = iio.imread(mp4, index=None)
+    assert frames.shape == (31, 240, 320, 3)  # 3 s at 10 fps, frame 0 included
+    assert frames[-1].std() > 5 and np.abs(frames[-1].astype(float) - frames[0]).mean() > 0.5
+    without = cli("run", "x", "--out", str(tmp_path / "n"), "--duration", "3",
+                  "--set", "sim.final_window=1", "--no-progress", "--no-video", *small)
+    assert without.returncode == 0
+    assert not (tmp_path / "n" / "x.mp4").exists()
+    a = np.load(tmp_path / "v" / "trajectory.npz")
+    b = np.load(tmp_path / "n" / "trajectory.npz")
+    for key in ("state", "qpos", "u", "thrust", "ref", "mu"):
+        np.testing.assert_array_equal(a[key], b[key])
+    explicit = cli("run", "x", "--out", str(tmp_path / "e"), "--duration", "1",
+                   "--set", "sim.final_window=1", "--no-progress",
+                   "--video", str(tmp_path / "elsewhere.mp4"), *small)
+    assert explicit.returncode == 0 and (tmp_path / "elsewhere.mp4").stat().st_size > 0
+
+
+def _cli_env(**env):
+    e = dict(os.environ)
+    e.pop("DISPLAY", None)
+    e.update(env)
+    return subprocess.run([sys.executable, "-m", "quadformation", "run", "x", "--duration", "1",
+                           "--no-progress"], capture_output=True, text=True, env=e, timeout=300)
+
+
+def test_no_opengl_says_what_to_install_and_how_to_skip_video():
+    out = _cli_env(MUJOCO_GL="glfw")  # no display: GLFW cannot make a context
+    assert out.returncode == 2
+    assert "libegl1" in out.stderr and "--no-video" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_broken_gl_backend_at_import_is_a_clear_error():
+    import ctypes.util
+
+    if ctypes.util.find_library("OSMesa"):
+        pytest.skip("OSMesa is installed here, so MUJOCO_GL=osmesa works")
+    out = _cli_env(MUJOCO_GL="osmesa")
+    assert out.returncode == 2
+    assert "MUJOCO_GL='osmesa'" in out.stderr and "libosmesa6" in out.stderr
+    assert "Traceback" not in out.stderr

@@ -1,0 +1,170 @@
+"""Frames per second of quadformation.render at 1280x720, configurations side by side.
+
+Run from the repository root::
+
+    python benchmarks/bench_render.py [--seconds 8] [--fps 30] [--repeats 2]
+
+A 4-drone scene (the paper's start positions) flies open loop for ``--seconds`` s (hover
+thrust plus a little, one drone yawing, lateral initial velocities) and is rendered at
+1280x720, ``--fps`` frames per simulated second, in each configuration below. "render" rows
+draw frames to numpy only (``iter_frames``); "total" rows also encode the H.264 MP4
+(``render_video``). Each row includes creating the OpenGL context (~0.1-1 s). Repeats are
+interleaved (A B C ... A B C) so that load from other processes spreads over all rows; the
+table gives the median. The target is >= 15 frames/s for the default configuration, total.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime
+import os
+import platform
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import quadformation  # noqa: E402,F401  (sets MUJOCO_GL before mujoco is imported)
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from quadformation import render  # noqa: E402
+from quadformation.params import QuadrotorParams  # noqa: E402
+from quadformation.plant import MujocoPlant  # noqa: E402
+from quadformation.render import VideoOptions, iter_frames, render_video  # noqa: E402
+from quadformation.scene import build_scene  # noqa: E402
+
+#: The paper's initial positions, m (leader first).
+START = np.array([[1.0, 0.0, 2.0], [0.5, -1.4, 2.0], [0.1, 1.2, 2.0], [2.5, 0.2, 2.0]])
+#: Initial lateral velocities, m/s, so that the formation spreads and the camera works.
+START_VEL = np.array([[0.5, 0.0, 0.0], [0.3, -0.4, 0.0], [0.3, 0.5, 0.0], [0.8, 0.1, 0.0]])
+LOG_RATE = 250.0  # Hz
+
+
+def fly(seconds: float):
+    """Open-loop flight: (times (T,), qpos (T, 4, 7)) and the scene."""
+    params = QuadrotorParams()
+    scene = build_scene(params, START)
+    plant = MujocoPlant(scene)
+    plant.qvel[:, :3] = START_VEL
+    thrust = np.full((4, 4), 1.03 * params.mass * params.gravity / 4)
+    thrust[1] += 0.02 * np.array([1.0, -1.0, 1.0, -1.0])  # yaw torque on follower 1
+    plant.set_thrusts(thrust)
+    nstep = int(round(1.0 / (LOG_RATE * scene.model.opt.timestep)))
+    times, qpos = [], []
+    for _ in range(int(round(seconds * LOG_RATE)) + 1):
+        times.append(plant.time)
+        qpos.append(plant.qpos.copy())
+        plant.step(nstep)
+    return scene, np.array(times), np.array(qpos)
+
+
+@contextlib.contextmanager
+def plane_grid_as_built():
+    """Render the floor with the scene's own 0.1 m grid (disable render.py's coarsening)."""
+    saved = render.PLANE_RENDER_CELLS
+    render.PLANE_RENDER_CELLS = 10**9
+    try:
+        yield
+    finally:
+        render.PLANE_RENDER_CELLS = saved
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process (all threads, llvmpipe's too) and its waited-for children
+    (ffmpeg), s: a cost that does not depend on what else runs on the machine."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def gl_renderer_name() -> str:
+    try:
+        from OpenGL import GL
+
+        model = mujoco.MjModel.from_xml_string("<mujoco/>")
+        with mujoco.Renderer(model, 16, 16) as r:
+            r.render()  # makes the context current
+            return GL.glGetString(GL.GL_RENDERER).decode()
+    except Exception as err:  # informational only
+        return f"unknown ({type(err).__name__})"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=8.0, help="simulated seconds per row")
+    ap.add_argument("--fps", type=float, default=30.0)
+    ap.add_argument("--repeats", type=int, default=2)
+    args = ap.parse_args()
+
+    scene, times, qpos = fly(args.seconds)
+    base = dict(width=1280, height=720, fps=args.fps)
+    d = VideoOptions(**base)
+    rows = [  # label, mode, options, context
+        ("default", "total", d, None),
+        ("default", "render", d, None),
+        ("trails + links off", "render", VideoOptions(**base, trails=False, links=False), None),
+        ("shadows on", "render", VideoOptions(**base, shadows=True), None),
+        ("shadows on", "total", VideoOptions(**base, shadows=True), None),
+        ("MSAA 4 samples", "render", VideoOptions(**base, antialias_samples=4), None),
+        ("floor grid 0.1 m (as built)", "render", d, plane_grid_as_built),
+        ("x264 preset medium", "total", VideoOptions(**base, preset="medium"), None),
+        ("naive: MSAA 4, floor 0.1 m, medium", "total",
+         VideoOptions(**base, antialias_samples=4, preset="medium"), plane_grid_as_built),
+    ]
+    fps = {i: [] for i in range(len(rows))}
+    cpu = {i: [] for i in range(len(rows))}  # CPU ms/frame: this process + ffmpeg
+    n_frames = len(render.frame_times(float(times[-1]), args.fps))
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(args.repeats):
+            for i, (label, mode, opts, ctx) in enumerate(rows):
+                with (ctx() if ctx else contextlib.nullcontext()):
+                    c0 = cpu_seconds()
+                    t0 = time.perf_counter()
+                    if mode == "total":
+                        info = render_video(scene, times, qpos, Path(tmp) / f"{i}.mp4",
+                                            options=opts, progress=False)
+                        n, dt = info.frames, info.seconds_wall
+                    else:
+                        n = sum(1 for _ in iter_frames(scene, times, qpos, options=opts))
+                        dt = time.perf_counter() - t0
+                fps[i].append(n / dt)
+                cpu[i].append(1000 * (cpu_seconds() - c0) / n)
+                print(f"  [{rep + 1}/{args.repeats}] {label:36s} {mode:6s} {n / dt:6.1f} fps",
+                      file=sys.stderr, flush=True)
+    load1 = os.getloadavg()
+
+    stamp = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
+    print(f"\nquadformation render benchmark, {stamp}")
+    print(f"machine : {platform.platform()}, {platform.machine()}, {os.cpu_count()} CPUs "
+          f"({len(os.sched_getaffinity(0))} usable)")
+    print(f"python {platform.python_version()}, mujoco {mujoco.__version__}, "
+          f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}, GL renderer: {gl_renderer_name()}")
+    print(f"load average before/after: {load0[0]:.2f} / {load1[0]:.2f} "
+          "(other processes share the CPU if this exceeds ~0.5)")
+    print(f"video   : 1280x720, {args.fps:g} fps, {n_frames} frames ({args.seconds:g} s), "
+          f"4 drones; median of {args.repeats} interleaved runs\n")
+    print("frames/s and ms/frame are wall clock; CPU ms/frame sums all cores (render threads "
+          "and ffmpeg),\nso it does not depend on other load; frames/s <= "
+          f"{len(os.sched_getaffinity(0))} cores x 1000 / CPU ms.\n")
+    print(f"| {'configuration':36s} | {'mode':6s} | {'frames/s':>8s} | {'ms/frame':>8s} |"
+          f" {'range fps':>11s} | {'CPU ms/frame':>12s} |")
+    print(f"|{'-' * 38}|{'-' * 8}|{'-' * 10}|{'-' * 10}|{'-' * 13}|{'-' * 14}|")
+    for i, (label, mode, _, _) in enumerate(rows):
+        med = statistics.median(fps[i])
+        rng = f"{min(fps[i]):.1f}-{max(fps[i]):.1f}"
+        print(f"| {label:36s} | {mode:6s} | {med:8.1f} | {1000 / med:8.1f} | {rng:>11s} |"
+              f" {statistics.median(cpu[i]):12.1f} |")
+    med_default = statistics.median(fps[0])
+    verdict = "meets" if med_default >= 15 else "MISSES"
+    print(f"\ndefault total {med_default:.1f} frames/s {verdict} the 15 frames/s target")
+
+
+if __name__ == "__main__":
+    main()
