@@ -261,7 +261,11 @@ def test_default_size_renders(flight, tmp_path):
     assert info.frames == len(frames) == 4
     assert frames.shape[1:] == (720, 1280, 3) and meta["size"] == (1280, 720)
     assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
-    assert frames.reshape(4, -1).std(axis=1).min() > 20
+    # not blank: a varied picture, and the red leader's hull is in every frame
+    assert frames.reshape(4, -1).std(axis=1).min() > 8
+    f = frames.astype(int)
+    red = (f[..., 0] > 150) & (f[..., 1] < 90) & (f[..., 2] < 90)
+    assert red.reshape(4, -1).sum(axis=1).min() > 30
 
 
 def _arrays(obj) -> dict[str, np.ndarray]:

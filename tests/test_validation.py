@@ -1,0 +1,116 @@
+"""PRBS validation (Section 3.3, Fig. 4): T-S model and MuJoCo against the corrected Eq. (2).
+
+Default run: level hover at (0, 0, 2) m, per-rotor PRBS w_eq (1 +- 0.005), bits of 50 ms,
+seed 16, 2 s at dt = 1 ms. The bounds asserted are ``quadformation.validation.ACCEPT_*``;
+docs/control.md lists the measured values.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from quadformation import frames as F
+from quadformation import validation as V
+from quadformation.fuzzy import RuleBase, TSModel
+from quadformation.params import QuadrotorParams
+
+pytest.importorskip("cvxpy")
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    return V.validate(tmp_path_factory.mktemp("validation"), progress=False)
+
+
+def test_agreement_within_documented_bounds(result):
+    assert V.within_bounds(result) == []
+    # and the tighter figures measured for the default run (docs/control.md)
+    for name in ("phi", "theta", "psi"):
+        assert result.by_name(name).nrmse_ts < 0.01  # measured 1.3e-3, 4.6e-3, 1.6e-4
+    for name in ("phi", "theta", "x", "y", "z"):
+        assert result.by_name(name).nrmse_mujoco < 0.01  # measured <= 3.1e-3
+
+
+def test_the_run_is_informative(result):
+    """The PRBS really excites the attitude (else agreement would be trivial) and stays
+    inside the T-S envelope (|tilt| < 30 deg)."""
+    tilt = np.abs(result.x_nonlinear[:, [F.PHI, F.THETA]])
+    assert 0.05 < tilt.max() < np.deg2rad(30)  # measured 0.19 rad
+    assert result.by_name("x").range > 0.1 and result.by_name("y").range > 0.1
+    w = result.rotor_speed / QuadrotorParams().hover_rotor_speed
+    np.testing.assert_allclose(np.unique(w.round(12)), [0.995, 1.005])
+    assert result.t[-1] == pytest.approx(2.0) and result.x_ts.shape == (2001, 12)
+
+
+def test_ts_altitude_drift_is_the_blend_lift(result):
+    """The T-S model's z runs away from Eq. (2)'s because of its spurious lift at level
+    hover, a = sum_i mu_i(0) g (a_i tan a_i + cos a_i - 1) = 0.122 m/s^2: the gap at 2 s is
+    within a factor 1.5 of a T^2 / 2 (0.245 m; measured 0.309 m)."""
+    model = TSModel.build(RuleBase.make("paper"), QuadrotorParams())
+    a = V.ts_hover_vertical_acceleration(model)
+    tilt = np.deg2rad(30)
+    expected = 4 * 2.0**-4 / (3 + 6 * 2.0**-4) * 9.81 * (tilt * np.tan(tilt) + np.cos(tilt) - 1)
+    assert a == pytest.approx(expected, rel=1e-12)
+    gap = result.x_ts[-1, F.Z] - result.x_nonlinear[-1, F.Z]
+    assert 0.5 * a * 2.0**2 / 1.5 < gap < 1.5 * 0.5 * a * 2.0**2
+
+
+def test_mujoco_yaw_gap_is_the_small_angle_kinematics(result):
+    """Eq. (2) integrates body rates as Euler rates; MuJoCo is exact:
+    psi_dot = (q sin phi + r cos phi) / cos theta. The rate gap is that term's size."""
+    x = result.x_mujoco
+    rates_body = F.euler_rates_to_body_rates(x[:, F.ANGLES], x[:, F.RATES])
+    kinematic = np.abs(x[:, F.DPSI] - rates_body[:, 2]).max()
+    assert 0.2 * kinematic < result.by_name("psi_dot").max_abs_mujoco < 2 * kinematic
+    assert result.by_name("psi").max_abs_mujoco < V.ACCEPT_MAX_ABS_MUJOCO_PSI
+
+
+def test_files_are_written_and_parse(result):
+    assert result.figure_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert result.figure_path.stat().st_size > 20_000
+    doc = json.loads(result.json_path.read_text())
+    assert doc["horizon_s"] == 2.0 and doc["seed"] == 16 and doc["amplitude"] == 0.005
+    assert list(doc["states"]) == list(F.STATE_NAMES)
+    for name, entry in doc["states"].items():
+        a = result.by_name(name)
+        assert entry["nrmse_ts"] == pytest.approx(a.nrmse_ts)
+        assert entry["max_abs_mujoco"] == pytest.approx(a.max_abs_mujoco)
+        assert entry["unit"] == F.STATE_UNITS[F.STATE_NAMES.index(name)]
+    lmi = doc["pdc_lmi"]
+    assert lmi["feasible"] is False and lmi["n_rules"] == 7 and lmi["decay_rate"] < 0
+    eig = doc["lqr_closed_loop_max_real_eig"]
+    assert len(eig) == 9 and max(eig) < -1.0
+
+
+def test_same_seed_same_run(tmp_path):
+    a = V.validate(tmp_path / "a", horizon_s=0.2, lmi=False, progress=False)
+    b = V.validate(tmp_path / "b", horizon_s=0.2, lmi=False, progress=False)
+    c = V.validate(tmp_path / "c", horizon_s=0.2, lmi=False, progress=False, seed=17)
+    np.testing.assert_array_equal(a.x_mujoco, b.x_mujoco)
+    assert not np.array_equal(a.rotor_speed, c.rotor_speed)
+
+
+def test_cli_helper_prints_a_table_and_returns_zero(tmp_path, capsys, monkeypatch):
+    calls = {}
+    real = V.validate
+
+    def short(out_dir, **kw):  # the CLI's own defaults, but a short horizon and no LMI
+        calls["out_dir"] = out_dir
+        return real(out_dir, horizon_s=0.5, lmi=False, progress=False)
+
+    monkeypatch.setattr(V, "validate", short)
+    assert V.run_validate_cli(str(tmp_path / "v")) == 0
+    text = capsys.readouterr().out
+    assert calls["out_dir"] == tmp_path / "v"
+    for name in F.STATE_NAMES:
+        assert f"\n{name} " in text
+    assert (tmp_path / "v" / "validation.json").exists()
+
+
+def test_bad_settings_are_rejected(tmp_path):
+    from quadformation.errors import ParameterError
+    with pytest.raises(ParameterError, match="amplitude"):
+        V.validate(tmp_path, amplitude=1.5, progress=False)
+    with pytest.raises(ParameterError, match="horizon"):
+        V.validate(tmp_path, horizon_s=0.0, progress=False)
