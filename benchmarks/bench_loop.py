@@ -190,6 +190,14 @@ def main() -> int:
     print(f"N = 100, bare mj_step with 400 rotor site actuators: {r100['bare_rotors']:.1f}x real "
           f"time; with the wrench path: {r100['bare']:.1f}x")
 
+    print("\nintegrators, N = 4, bare mj_step and full closed loop (x case, 10 s):")
+    for integ in ("euler", "implicitfast", "rk4"):
+        sc = load_scenario("x", ["sim.duration=10", "sim.final_window=5",
+                                 f"sim.integrator={integ}"])
+        b = statistics.median(bare_rate(sc, Loop.build(sc), 10.0) for _ in range(3))
+        f = statistics.median(loop_rate(sc)[0] for _ in range(3))
+        print(f"  {integ:13s} bare {b:7.1f}x   closed loop {f:7.1f}x")
+
     for n in (4, 100):
         sc = scenario_for(n, 2.0)
         costs = stage_costs(sc, 2000 if n == 4 else 500)

@@ -112,7 +112,7 @@ def main() -> None:
         ("shadows on", "render", VideoOptions(**base, shadows=True), None),
         ("shadows on", "total", VideoOptions(**base, shadows=True), None),
         ("MSAA 4 samples", "render", VideoOptions(**base, antialias_samples=4), None),
-        ("floor grid 0.1 m (as built)", "render", d, plane_grid_as_built),
+        ("floor grid 0.1 m (fine)", "render", d, plane_grid_as_built),
         ("x264 preset medium", "total", VideoOptions(**base, preset="medium"), None),
         ("naive: MSAA 4, floor 0.1 m, medium", "total",
          VideoOptions(**base, antialias_samples=4, preset="medium"), plane_grid_as_built),
