@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 
 from quadformation import render  # noqa: E402
 from quadformation.params import QuadrotorParams  # noqa: E402
-from quadformation.plant import MujocoPlant  # noqa: E402
+from quadformation.plant import MujocoPlant, record_open_loop  # noqa: E402
 from quadformation.render import VideoOptions, iter_frames, render_video  # noqa: E402
 from quadformation.scene import build_scene  # noqa: E402
 
@@ -54,25 +54,24 @@ def fly(seconds: float):
     plant.qvel[:, :3] = START_VEL
     thrust = np.full((4, 4), 1.03 * params.mass * params.gravity / 4)
     thrust[1] += 0.02 * np.array([1.0, -1.0, 1.0, -1.0])  # yaw torque on follower 1
-    plant.set_thrusts(thrust)
-    nstep = int(round(1.0 / (LOG_RATE * scene.model.opt.timestep)))
-    times, qpos = [], []
-    for _ in range(int(round(seconds * LOG_RATE)) + 1):
-        times.append(plant.time)
-        qpos.append(plant.qpos.copy())
-        plant.step(nstep)
-    return scene, np.array(times), np.array(qpos)
+    times, qpos = record_open_loop(plant, thrust, seconds, log_rate=LOG_RATE)
+    return scene, times, qpos
 
 
 @contextlib.contextmanager
-def plane_grid_as_built():
-    """Render the floor with the scene's own 0.1 m grid (disable render.py's coarsening)."""
-    saved = render.PLANE_RENDER_CELLS
+def fine_floor_grid(scene):
+    """Render the floor with a 0.1 m render grid (MuJoCo's usual plane spacing): the
+    scene's floor spacing set to 0.1 m and render.py's coarsening off, for this block."""
+    saved_cells = render.PLANE_RENDER_CELLS
+    floors = np.flatnonzero(scene.model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+    saved_size = scene.model.geom_size[floors, 2].copy()
     render.PLANE_RENDER_CELLS = 10**9
+    scene.model.geom_size[floors, 2] = 0.1
     try:
         yield
     finally:
-        render.PLANE_RENDER_CELLS = saved
+        render.PLANE_RENDER_CELLS = saved_cells
+        scene.model.geom_size[floors, 2] = saved_size
 
 
 def cpu_seconds() -> float:
@@ -112,10 +111,10 @@ def main() -> None:
         ("shadows on", "render", VideoOptions(**base, shadows=True), None),
         ("shadows on", "total", VideoOptions(**base, shadows=True), None),
         ("MSAA 4 samples", "render", VideoOptions(**base, antialias_samples=4), None),
-        ("floor grid 0.1 m (fine)", "render", d, plane_grid_as_built),
+        ("floor render grid 0.1 m", "render", d, fine_floor_grid),
         ("x264 preset medium", "total", VideoOptions(**base, preset="medium"), None),
         ("naive: MSAA 4, floor 0.1 m, medium", "total",
-         VideoOptions(**base, antialias_samples=4, preset="medium"), plane_grid_as_built),
+         VideoOptions(**base, antialias_samples=4, preset="medium"), fine_floor_grid),
     ]
     fps = {i: [] for i in range(len(rows))}
     cpu = {i: [] for i in range(len(rows))}  # CPU ms/frame: this process + ffmpeg
@@ -124,7 +123,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for rep in range(args.repeats):
             for i, (label, mode, opts, ctx) in enumerate(rows):
-                with (ctx() if ctx else contextlib.nullcontext()):
+                with (ctx(scene) if ctx else contextlib.nullcontext()):
                     c0 = cpu_seconds()
                     t0 = time.perf_counter()
                     if mode == "total":

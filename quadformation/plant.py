@@ -200,3 +200,28 @@ class MujocoPlant:
                 mujoco.mj_step(self.model, self.data)
         else:
             mujoco.mj_step(self.model, self.data, nstep)
+
+
+def record_open_loop(plant: MujocoPlant, thrust: np.ndarray, seconds: float, *,
+                     log_rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fly open loop with constant rotor thrusts and log the motion.
+
+    Parameters
+    ----------
+    plant : MujocoPlant, from its current state.
+    thrust : (N, 4) N, held for the whole flight.
+    seconds : s of simulated time.
+    log_rate : Hz; a whole number of physics steps per sample.
+
+    Returns
+    -------
+    times (T,) s and qpos (T, N, 7), T = seconds * log_rate + 1 (the start included).
+    """
+    plant.set_thrusts(thrust)
+    nstep = int(round(1.0 / (log_rate * plant.model.opt.timestep)))
+    times, qpos = [], []
+    for _ in range(int(round(seconds * log_rate)) + 1):
+        times.append(plant.time)
+        qpos.append(plant.qpos.copy())
+        plant.step(nstep)
+    return np.array(times), np.array(qpos)

@@ -24,6 +24,13 @@ def _label(i: int) -> str:
     return "leader" if i == 0 else f"follower {i}"
 
 
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _formation_polygon(ax, pos: np.ndarray, axes: tuple[int, ...], style: str, alpha: float):
     """Draw the followers' polygon and leader links at one instant."""
     f = pos[1:]
@@ -68,10 +75,7 @@ def plot_trajectories(res: SimResult, path: Path) -> Path:
     ax3.legend(loc="upper left", fontsize=8)
     sc = res.scenario
     fig.suptitle(f"{sc.name}: {sc.description}  [{res.status}, t = {res.sim_time_s:.1f} s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_distances(res: SimResult, path: Path) -> Path:
@@ -101,10 +105,7 @@ def plot_distances(res: SimResult, path: Path) -> Path:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     a1.set_title(f"{sc.name}: formation distances (shaded: final window of the metrics)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_inputs(res: SimResult, path: Path) -> Path:
@@ -125,7 +126,4 @@ def plot_inputs(res: SimResult, path: Path) -> Path:
     a2.set_xlabel("time (s)")
     for ax in (a1, a2):
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

@@ -14,7 +14,7 @@ import pytest
 from quadformation import render
 from quadformation.errors import RenderError
 from quadformation.params import QuadrotorParams
-from quadformation.plant import MujocoPlant
+from quadformation.plant import MujocoPlant, record_open_loop
 from quadformation.render import (
     VideoOptions,
     camera_path,
@@ -43,14 +43,8 @@ def fly(scene, seconds: float = T_END):
     plant.qvel[:, :3] = START_VEL
     thrust = np.full((scene.n_drones, 4), 1.05 * params.mass * params.gravity / 4)
     thrust[1] += 0.02 * np.array([1.0, -1.0, 1.0, -1.0])
-    plant.set_thrusts(thrust)
-    nstep = int(round(1.0 / (LOG_RATE * scene.model.opt.timestep)))
-    times, qpos = [], []
-    for _ in range(int(round(seconds * LOG_RATE)) + 1):
-        times.append(plant.time)
-        qpos.append(plant.qpos.copy())
-        plant.step(nstep)
-    return plant, np.array(times), np.array(qpos)
+    times, qpos = record_open_loop(plant, thrust, seconds, log_rate=LOG_RATE)
+    return plant, times, qpos
 
 
 @pytest.fixture(scope="module")
