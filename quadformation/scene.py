@@ -83,6 +83,10 @@ def _unit(v: np.ndarray, what: str) -> np.ndarray:
 
 def quadrotor_spec(params: QuadrotorParams, *, xml_path: Path = QUADROTOR_XML) -> mujoco.MjSpec:
     """The quadrotor model with the parameter set's magnitudes applied."""
+    if not Path(xml_path).is_file():
+        raise ParameterError(f"quadrotor model {xml_path} not found: quadformation reads "
+                             "models/ from its checkout; install it editable from the "
+                             "repository (`pip install -e .`, as scripts/setup.sh does)")
     spec = mujoco.MjSpec.from_file(str(xml_path))
     body = spec.body("quadrotor")
     body.explicitinertial = True
