@@ -132,6 +132,8 @@ def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):
 
     v = res.scenario.video
     options = VideoOptions(width=v.width, height=v.height, fps=v.fps, camera=v.camera,
-                           shadows=v.shadows, trails=v.trails, links=v.links)
+                           shadows=v.shadows, trails=v.trails, links=v.links,
+                           trail_stride=v.trail_stride, antialias_samples=v.antialias_samples,
+                           preset=v.preset)
     path.parent.mkdir(parents=True, exist_ok=True)
     return render_video(scene, res.t, res.qpos, path, options=options, progress=progress)

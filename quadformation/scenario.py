@@ -22,12 +22,12 @@ from quadformation.formation import MODES, FormationConfig, neighbour_distance, 
 from quadformation.fuzzy import RuleBase
 from quadformation.params import QuadrotorParams
 from quadformation.references import SinePath, WaypointPath, step_waypoints
+from quadformation.render import CAMERAS, X264_PRESETS
 from quadformation.scene import INTEGRATORS
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SCENARIO_DIR = REPO_ROOT / "scenarios"
 PATHS = ("steps", "waypoints", "sine")
-CAMERAS = ("tracking", "overview")
 
 
 def _f(default, unit: str, doc: str, *, kind: str = "float", choices=None, gt=None, ge=None):
@@ -162,6 +162,11 @@ class VideoSection:
     shadows: bool = _f(False, "-", "draw shadows (costly on CPU rendering)", kind="bool")
     trails: bool = _f(True, "-", "draw each drone's path", kind="bool")
     links: bool = _f(True, "-", "draw leader-follower links", kind="bool")
+    trail_stride: int = _f(1, "-", "use every k-th frame as a trail point", kind="int", gt=0)
+    antialias_samples: int = _f(0, "-", "multisample anti-aliasing samples (0 = off; 4 "
+                                "halves the frame rate on CPU rendering)", kind="int", ge=0)
+    preset: str = _f("veryfast", "-", "x264 speed preset", kind="str",
+                     choices=X264_PRESETS)
 
 
 #: Top-level sections and the dataclass of each (quadrotor and lqr use the model's own).

@@ -121,3 +121,16 @@ def test_scenarios_readme_documents_every_key():
 def test_every_bundled_file_parses_as_toml():
     for p in bundled_scenarios():
         tomllib.loads(p.read_text())
+
+
+def test_video_section_mirrors_the_renderer_options():
+    import dataclasses
+
+    from quadformation.render import VideoOptions
+    from quadformation.scenario import VideoSection
+
+    mine = {f.name: f.default for f in dataclasses.fields(VideoSection)}
+    theirs = {f.name: f.default for f in dataclasses.fields(VideoOptions)}
+    assert set(theirs) - set(mine) == {"crf"}  # TOML has no null for "encoder default"
+    for name, default in mine.items():
+        assert theirs[name] == default, name
