@@ -182,42 +182,41 @@ def rotor_world_wrench(qpos, thrust, c, xfrc):
 
 @numba.njit(**_JIT)
 def memberships(x, centres, inv_sigma, mu):
-    """fuzzy.memberships for all drones: mu (N, r) from states x (N, 12), log-space softmax."""
+    """fuzzy.memberships for all drones: mu (N, r) from states x (N, 12), log-space softmax.
+    Works in place in ``mu`` (no allocation)."""
     n, r = x.shape[0], centres.shape[0]
-    logw = np.empty(r)
     for i in range(n):
+        w = mu[i]
         top = -1e300
         for m in range(r):
             e0 = (x[i, 0] - centres[m, 0]) * inv_sigma[0]
             e1 = (x[i, 2] - centres[m, 1]) * inv_sigma[1]
             e2 = _wrap(x[i, 4] - centres[m, 2]) * inv_sigma[2]
-            logw[m] = -0.5 * (e0 * e0 + e1 * e1 + e2 * e2)
-            if logw[m] > top:
-                top = logw[m]
+            w[m] = -0.5 * (e0 * e0 + e1 * e1 + e2 * e2)
+            if w[m] > top:
+                top = w[m]
         total = 0.0
         for m in range(r):
-            logw[m] = math.exp(logw[m] - top)
-            total += logw[m]
+            w[m] = math.exp(w[m] - top)
+            total += w[m]
         for m in range(r):
-            mu[i, m] = logw[m] / total
+            w[m] /= total
 
 
 @numba.njit(**_JIT)
 def pdc(x, ref, mu, K, u_op, c, u):
-    """control.PDCController.command for all drones: u (N, 4)."""
+    """control.PDCController.command for all drones: u (N, 4) (no allocation)."""
     n, r = x.shape[0], K.shape[0]
-    err = np.empty(12)
     attitude_trim = c[C_TRIM_ATTITUDE] != 0.0
     for i in range(n):
-        for j in range(12):
-            err[j] = x[i, j] - ref[i, j]
-        err[4] = _wrap(err[4])
+        yaw_err = _wrap(x[i, 4] - ref[i, 4])
         for a in range(4):
             acc = 0.0
             for m in range(r):
-                fb = 0.0
+                fb = K[m, a, 4] * yaw_err
                 for j in range(12):
-                    fb += K[m, a, j] * err[j]
+                    if j != 4:
+                        fb += K[m, a, j] * (x[i, j] - ref[i, j])
                 if attitude_trim:
                     acc -= mu[i, m] * fb
                 else:
