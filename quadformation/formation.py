@@ -28,8 +28,12 @@ MODES = ("potential", "offsets")
 
 
 def neighbour_distance(radius: float, n: int) -> float:
-    """d = 2 R sin(pi / n), m: neighbours of a regular n-gon of circumradius R."""
-    return 2.0 * radius * np.sin(np.pi / n)
+    """d = 2 R sin(pi / n), m: neighbours of a regular n-gon of circumradius R.
+
+    A single follower has no neighbour; it gets d = 2 R (what two followers would have),
+    which no pair ever uses.
+    """
+    return 2.0 * radius * np.sin(np.pi / max(n, 2))
 
 
 def polygon_offsets(radius: float, n: int, *, phase: float = 0.0) -> np.ndarray:

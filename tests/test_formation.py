@@ -154,3 +154,8 @@ def test_k_att_limit_predicts_the_flights(params):
                                                        "sim.duration=20"]), progress=False))
     assert ok.status == "completed" and ok.formation_radius_error_m < 0.05
     assert bad.status == "diverged"
+
+
+@pytest.mark.parametrize("n,d", [(1, 3.0), (2, 3.0), (3, 2.598), (4, 2.121)])
+def test_neighbour_distance_for_small_formations(n, d):
+    assert neighbour_distance(1.5, n) == pytest.approx(d, abs=5e-4)
