@@ -115,7 +115,7 @@ def stage_costs(sc, repeat: int) -> dict[str, float]:
         "state conversion": per_call_us(kernels.paper_state, (pl.qpos, pl.qvel, x), repeat),
         "formation": per_call_us(kernels.follower_refs, (x, ref, offsets, c), repeat),
         "memberships": per_call_us(kernels.memberships, (x, centres, inv_sigma, mu), repeat),
-        "PDC": per_call_us(kernels.pdc, (x, ref, mu, K, u_op, c, u), repeat),
+        "PDC": per_call_us(kernels.pdc, (x, ref, mu, K, u_op, c, u, 0.0), repeat),
         "mixer": per_call_us(kernels.mix, (u, minv, c, log.f[0], pl.ctrl, log.w[0],
                                            log.sat[0]), repeat),
         "force application": per_call_us(kernels.aero_world_torque,
@@ -126,7 +126,7 @@ def stage_costs(sc, repeat: int) -> dict[str, float]:
         wrench = np.zeros((n, 6))
         out["force application"] += sc.substeps * per_call_us(
             kernels.rotor_world_wrench, (pl.qpos, log.f[0], c, wrench), repeat)
-    args = (0, pl.qpos, pl.qvel, leader_refs, K, u_op, centres, inv_sigma, offsets, minv, c,
+    args = (0, pl.qpos, pl.qvel, leader_refs, np.zeros(2), K, u_op, centres, inv_sigma, offsets, minv, c,
             pl.ctrl, pl.aero_buffer, log.x, log.q, log.ref, log.u, log.f, log.w, log.sat,
             log.mu)
     out["whole control_step (fused, with logging)"] = per_call_us(kernels.control_step, args,

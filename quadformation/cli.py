@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -21,7 +22,8 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="fly a scenario; write logs, metrics, figures and video")
     run.add_argument("scenario", help="a scenario TOML file, or a bundled name (x, xy, xyz, sine)")
     run.add_argument("--out", metavar="DIR", help="output folder (default renders/<name>/)")
-    run.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
+    run.add_argument("--duration", type=float, metavar="S", help="simulated seconds (sets "
+                     "sim.duration, and shortens sim.final_window to fit)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a scenario key by its dotted path, "
                      "e.g. --set quadrotor.mass=0.5 (repeatable)")
@@ -47,8 +49,9 @@ def _summary(sc, metrics, written, video_path) -> str:
         f"  leader tracking RMSE      {m.leader_tracking_rmse_m * 100:8.2f} cm",
         f"  formation radius error    {m.formation_radius_error_m * 100:8.2f} cm   "
         f"(max |r_0i - R| over the last {m.final_window_s:g} s, R = {m.radius_m:g} m)",
-        f"  neighbour distance error  {m.neighbour_distance_error_m * 100:8.2f} cm   "
-        f"(d = {m.neighbour_distance_m:.3f} m)",
+        (f"  neighbour distance error  {m.neighbour_distance_error_m * 100:8.2f} cm   "
+         f"(d = {m.neighbour_distance_m:.3f} m)" if m.n_followers > 1 else
+         "  neighbour distance error       n/a   (one follower)"),
         f"  min separation            {m.min_separation_m:8.3f} m",
         f"  max tilt                  {m.max_tilt_deg:8.2f} deg",
         f"  rotor saturation          {m.rotor_saturation_fraction * 100:8.3f} % of commands",
@@ -69,29 +72,44 @@ def cmd_run(args) -> int:
     from quadformation.scenario import load_scenario
     from quadformation.sim import Loop, simulate
 
-    sc = load_scenario(args.scenario, args.overrides)
-    if args.duration is not None and not args.duration > 0:
-        raise QuadformationError(f"--duration must be > 0 s, got {args.duration}")
-    video = sc.output.video and not args.no_video
+    overrides = list(args.overrides)
+    if args.duration is not None:
+        # as overrides, so the resolved scenario.toml re-runs exactly this flight
+        if not (args.duration > 0 and math.isfinite(args.duration)):
+            raise QuadformationError(f"--duration must be a finite number > 0 s, got "
+                                     f"{args.duration}")
+        window = load_scenario(args.scenario, overrides).sim.final_window
+        overrides += [f"sim.duration={args.duration!r}",
+                      f"sim.final_window={min(window, args.duration)!r}"]
+    sc = load_scenario(args.scenario, overrides)
+    # --video PATH asks for a video even where the scenario turns it off
+    video = (sc.output.video or args.video is not None) and not args.no_video
+    out_dir = sc.output_dir(args.out)
+    video_path = Path(args.video) if args.video else out_dir / f"{sc.name}.mp4"
+    # Everything that can fail before the flight fails before it.
+    outputs.prepare_dir(out_dir)
     if video:
         from quadformation.render import check_gl
 
-        check_gl()  # fail before the flight, not after it, when EGL is missing
-    out_dir = sc.output_dir(args.out)
+        outputs.prepare_dir(video_path.parent, flag="--video")
+        check_gl()  # EGL missing: say so now, not after the flight
     progress = not args.no_progress
     loop = Loop.build(sc)
-    res = simulate(sc, duration=args.duration, progress=progress, loop=loop)
+    res = simulate(sc, progress=progress, loop=loop)
     metrics = compute_metrics(res)
     written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
                                 figures=sc.output.figures)
-    video_path = None
     if video and len(res.t) > 1:
-        video_path = Path(args.video) if args.video else out_dir / f"{sc.name}.mp4"
         try:
             outputs.write_video(res, loop.scene, video_path, progress=progress)
-        except QuadformationError as exc:
+        except (QuadformationError, OSError) as exc:
             written.errors["video"] = str(exc)
             video_path = None
+    elif video:
+        written.errors["video"] = "the run stopped before a second sample; nothing to render"
+        video_path = None
+    else:
+        video_path = None
     print(_summary(sc, metrics, written, video_path))
     if res.status == "diverged":
         print(f"error: the simulation diverged: {res.message}", file=sys.stderr)

@@ -24,6 +24,8 @@ from quadformation.frames import ANGLES, NU, NX, PHI, PSI, THETA, wrap_angle
 from quadformation.fuzzy import TSModel
 
 TRIMS = ("rules", "attitude")
+#: LQR weights are kept within [1 / WEIGHT_MAX, WEIGHT_MAX] (or 0 for Q).
+WEIGHT_MAX = 1e8
 
 
 def _w(default: float, unit: str, doc: str):
@@ -59,6 +61,10 @@ class LqrWeights:
                 raise ParameterError(
                     f"lqr.{f.name} = {v!r}: Q weights must be >= 0 and R weights > 0 "
                     f"({f.metadata['unit']}, {f.metadata['doc']})")
+            if v > WEIGHT_MAX or (0 < v < 1.0 / WEIGHT_MAX):
+                raise ParameterError(
+                    f"lqr.{f.name} = {v!r}: keep weights within [1e-8, 1e8] "
+                    f"({f.metadata['unit']}); the Riccati solver is ill-conditioned beyond")
 
     @property
     def Q(self) -> np.ndarray:
@@ -98,10 +104,40 @@ def design_lqr(model: TSModel, weights: LqrWeights = LqrWeights()) -> Gains:
     """K_i = R^-1 B_i^T P_i with P_i from the Riccati equation of (A_i, B_i) (python-control)."""
     Q, R = weights.Q, weights.R
     Ks, Ps, eigs = [], [], []
-    for A, B in zip(model.local.A, model.local.B):
-        K, P, E = ct.lqr(A, B, Q, R)
-        Ks.append(np.asarray(K)); Ps.append(np.asarray(P)); eigs.append(np.asarray(E))
+    for i, (A, B) in enumerate(zip(model.local.A, model.local.B)):
+        try:
+            K, P, E = ct.lqr(A, B, Q, R)
+        except Exception as exc:  # noqa: BLE001 - python-control raises several kinds
+            raise ParameterError(f"LQR design failed for rule {i} (operating point "
+                                 f"{np.rad2deg(model.rules.centres[i]).round(1).tolist()} deg): "
+                                 f"{exc}; check the [lqr] weights") from None
+        E = np.asarray(E)
+        if E.real.max() > -1e-6:
+            raise ParameterError(
+                f"the [lqr] weights leave rule {i} (operating point "
+                f"{np.rad2deg(model.rules.centres[i]).round(1).tolist()} deg) without a "
+                f"stable closed loop (max Re eig {E.real.max():.2e} 1/s): every position, "
+                "velocity and angle weight must be > 0 for LQR to regulate that state")
+        Ks.append(np.asarray(K)); Ps.append(np.asarray(P)); eigs.append(E)
     return Gains(K=np.array(Ks), P=np.array(Ps), closed_loop_eigs=np.array(eigs), Q=Q, R=R)
+
+
+def blended_hover_max_eig(model: TSModel, gains: Gains, yaw: float) -> float:
+    """Largest real part (1/s) of the PDC loop linearized at level hover with heading ``yaw``.
+
+    A and B are the Jacobians at (0, 0, yaw); the gain is the memberships' blend
+    sum mu_i(0, 0, yaw) K_i that the PDC applies there. Negative: the blended loop is
+    locally stable at that heading. The paper's rule base has yaw rules at 0 and +-60 deg
+    only; beyond about +-100 deg the +-60 deg rules' gains, which assume their own heading,
+    dominate and the blend goes unstable (docs/control.md).
+    """
+    from quadformation.linearize import jacobians, operating_state, trim_input
+
+    e = np.array([0.0, 0.0, yaw])
+    A, B = jacobians(operating_state(e), trim_input(e, model.params), model.params)
+    mu = model.weights(operating_state(e))
+    K = np.einsum("r,rij->ij", mu, gains.K)
+    return float(np.linalg.eigvals(A - B @ K).real.max())
 
 
 @dataclass(frozen=True)
@@ -139,15 +175,22 @@ class PDCController:
         self._u_op = model.local.u_op  # (r, 4)
         self._mg = model.params.hover_thrust
 
-    def command(self, x: np.ndarray, x_ref: np.ndarray) -> ControlOutput:
-        """PDC commands for states x (N, 12) tracking full-state references x_ref (N, 12)."""
+    def command(self, x: np.ndarray, x_ref: np.ndarray, *, thrust_ff: float = 0.0
+                ) -> ControlOutput:
+        """PDC commands for states x (N, 12) tracking full-state references x_ref (N, 12).
+
+        ``thrust_ff`` (N) is m times the reference's vertical acceleration: added to u1,
+        divided by cos phi cos theta, so a climbing reference is tracked without lag.
+        """
         mu = self.model.weights(x)
         err = x - x_ref
         err[:, PSI] = wrap_angle(err[:, PSI])
         fb = np.einsum("nr,rij,nj->ni", mu, self._K, err)
+        tilt = np.cos(x[:, PHI]) * np.cos(x[:, THETA])
         if self.trim == "rules":
             u = mu @ self._u_op - fb
         else:
             u = -fb
-            u[:, 0] += self._mg / (np.cos(x[:, PHI]) * np.cos(x[:, THETA]))
+            u[:, 0] += self._mg / tilt
+        u[:, 0] += thrust_ff / tilt
         return ControlOutput(u=u, mu=mu)

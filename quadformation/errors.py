@@ -19,3 +19,7 @@ class DivergenceError(QuadformationError, RuntimeError):
 
 class RenderError(QuadformationError, RuntimeError):
     """Off-screen rendering could not start or failed."""
+
+
+class OutputError(QuadformationError, OSError):
+    """An output folder or file cannot be written."""

@@ -204,8 +204,9 @@ def memberships(x, centres, inv_sigma, mu):
 
 
 @numba.njit(**_JIT)
-def pdc(x, ref, mu, K, u_op, c, u):
-    """control.PDCController.command for all drones: u (N, 4) (no allocation)."""
+def pdc(x, ref, mu, K, u_op, c, u, thrust_ff):
+    """control.PDCController.command for all drones: u (N, 4) (no allocation).
+    ``thrust_ff`` (N) is m times the reference's vertical acceleration."""
     n, r = x.shape[0], K.shape[0]
     attitude_trim = c[C_TRIM_ATTITUDE] != 0.0
     for i in range(n):
@@ -222,8 +223,10 @@ def pdc(x, ref, mu, K, u_op, c, u):
                 else:
                     acc += mu[i, m] * (u_op[m, a] - fb)
             u[i, a] = acc
+        tilt = math.cos(x[i, 0]) * math.cos(x[i, 2])
         if attitude_trim:
-            u[i, 0] += c[C_MASS] * c[C_G] / (math.cos(x[i, 0]) * math.cos(x[i, 2]))
+            u[i, 0] += c[C_MASS] * c[C_G] / tilt
+        u[i, 0] += thrust_ff / tilt
 
 
 @numba.njit(**_JIT)
@@ -261,7 +264,7 @@ def check_state(x, c):
 
 
 @numba.njit(**_JIT)
-def control_step(k, qpos, qvel, leader_refs, K, u_op, centres, inv_sigma, offsets,
+def control_step(k, qpos, qvel, leader_refs, thrust_ff, K, u_op, centres, inv_sigma, offsets,
                  input_to_thrust, c, ctrl, xfrc, x_log, q_log, ref_log, u_log, f_log, w_log,
                  sat_log, mu_log):
     """Control update ``k`` for all drones, logged in row k; outputs written in place.
@@ -271,6 +274,7 @@ def control_step(k, qpos, qvel, leader_refs, K, u_op, centres, inv_sigma, offset
     k : int, control update index (row of every log, and of ``leader_refs``).
     qpos (N, 7), qvel (N, 6) : MuJoCo free-joint state (views into MjData).
     leader_refs (T, 12) : the leader's reference at every control update.
+    thrust_ff (T,) N : m times the leader reference's vertical acceleration (0 when off).
     K (r, 4, 12), u_op (r, 4) : PDC gains and rule trims.
     centres (r, 3) rad, inv_sigma (3,) 1/rad : the rule base.
     offsets (n, 3) m : offsets-mode follower offsets.
@@ -301,7 +305,7 @@ def control_step(k, qpos, qvel, leader_refs, K, u_op, centres, inv_sigma, offset
         ref[0, j] = leader_refs[k, j]
     follower_refs(x, ref, offsets, c)
     memberships(x, centres, inv_sigma, mu_log[k])
-    pdc(x, ref, mu_log[k], K, u_op, c, u_log[k])
+    pdc(x, ref, mu_log[k], K, u_op, c, u_log[k], thrust_ff[k])
     mix(u_log[k], input_to_thrust, c, f_log[k], ctrl, w_log[k], sat_log[k])
     aero_world_torque(qpos, qvel, w_log[k], c, xfrc)
     return OK, -1

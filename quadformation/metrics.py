@@ -18,12 +18,12 @@ class Metrics:
     Attributes
     ----------
     status : "completed", "diverged" or "interrupted".
-    leader_final_error_m : |p_0(T) - goal| for waypoint paths; for a sinusoid, |p_0(T) -
-        r(T)|.
+    leader_final_error_m : |p_0(T) - goal| for waypoint paths that the run outlasted;
+        otherwise (a sinusoid, a run shorter than its path) |p_0(T) - r(T)|.
     leader_tracking_rmse_m : RMS over the run of |p_0 - r_0|.
     formation_radius_error_m : max over followers and over the final window of |r_0i - R|.
     neighbour_distance_error_m : max over followers and the final window of |distance to
-        the nearest other follower - d|.
+        the nearest other follower - d|; NaN (null in JSON) with a single follower.
     min_separation_m : smallest distance between any two drones over the whole run.
     max_tilt_deg : largest tilt (angle between body z and world z) of any drone.
     rotor_saturation_fraction : fraction of rotor commands (samples x drones x 4) that
@@ -86,16 +86,16 @@ def compute_metrics(res: SimResult) -> Metrics:
     w = res.t >= res.t[-1] - window - 1e-9
     path = sc.leader_path()
     goal = path.final_position
-    if goal is not None:
+    if goal is not None and res.t[-1] >= path.end_time:
         final_err = float(np.linalg.norm(pos[-1, 0] - goal))
-    else:
+    else:  # a sinusoid, or a run that ended before the path did
         final_err = float(np.linalg.norm(pos[-1, 0] - path.at(res.t[-1]).pos))
     track = np.linalg.norm(pos[:, 0] - res.ref[:, 0, POS], axis=-1)
     n = res.n_drones - 1
     if n > 0:
         radius_err = float(np.abs(leader_distances(pos)[w] - R).max())
         nn = nearest_follower_distances(pos)[w]
-        nn_err = float(np.abs(nn - d).max()) if n > 1 else 0.0
+        nn_err = float(np.abs(nn - d).max()) if n > 1 else float("nan")  # no neighbour
         min_sep = float(pairwise_distances(pos).min())
     else:
         radius_err = nn_err = 0.0

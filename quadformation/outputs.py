@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
+from quadformation.errors import OutputError
 from quadformation.frames import INPUT_NAMES, INPUT_UNITS, STATE_NAMES, STATE_UNITS
 from quadformation.metrics import Metrics
 from quadformation.sim import SimResult
@@ -94,12 +95,30 @@ def write_metrics(res: SimResult, metrics: Metrics, path: Path) -> Path:
     return path
 
 
+def prepare_dir(path: Path, *, flag: str = "--out") -> Path:
+    """Create an output folder (and its parents), or say clearly why it cannot be."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"output folder {path} exists and is not a folder; choose another "
+                          f"with {flag}") from None
+    except OSError as exc:
+        raise OutputError(f"cannot create output folder {path}: {exc.strerror or exc}; "
+                          f"choose another with {flag}") from None
+    return path
+
+
 def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = True,
               figures: bool = True) -> Written:
     """Write logs, scenario, metrics and figures. Each file is attempted even if another
     fails, so a problem with one (e.g. a figure) never loses the others."""
-    out_dir.mkdir(parents=True, exist_ok=True)
     w = Written()
+    try:
+        prepare_dir(out_dir)
+    except OutputError as exc:
+        w.errors["folder"] = str(exc)
+        return w
     jobs = [("npz", lambda: write_npz(res, out_dir / "trajectory.npz")),
             ("scenario", lambda: write_scenario(res, out_dir / "scenario.toml")),
             ("metrics", lambda: write_metrics(res, metrics, out_dir / "metrics.json"))]
@@ -135,5 +154,5 @@ def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):
                            shadows=v.shadows, trails=v.trails, links=v.links,
                            trail_stride=v.trail_stride, antialias_samples=v.antialias_samples,
                            preset=v.preset)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    prepare_dir(path.parent, flag="--video")
     return render_video(scene, res.t, res.qpos, path, options=options, progress=progress)

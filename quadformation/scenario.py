@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,13 +27,17 @@ from quadformation.render import CAMERAS, X264_PRESETS
 from quadformation.scene import INTEGRATORS
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+#: Largest log a run may preallocate (the time-major arrays of every drone).
+LOG_BUDGET_BYTES = 4 * 2**30
 SCENARIO_DIR = REPO_ROOT / "scenarios"
 PATHS = ("steps", "waypoints", "sine")
 
 
-def _f(default, unit: str, doc: str, *, kind: str = "float", choices=None, gt=None, ge=None):
+def _f(default, unit: str, doc: str, *, kind: str = "float", choices=None, gt=None, ge=None,
+       le=None):
     """A schema field: default, unit, description, type kind and bounds."""
-    meta = {"unit": unit, "doc": doc, "kind": kind, "choices": choices, "gt": gt, "ge": ge}
+    meta = {"unit": unit, "doc": doc, "kind": kind, "choices": choices, "gt": gt, "ge": ge,
+            "le": le}
     if isinstance(default, list):
         return field(default_factory=lambda d=default: list(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -40,10 +45,10 @@ def _f(default, unit: str, doc: str, *, kind: str = "float", choices=None, gt=No
 
 @dataclass(frozen=True)
 class SimSection:
-    duration: float = _f(40.0, "s", "simulated time", gt=0)
-    timestep: float = _f(0.001, "s", "physics step of MuJoCo", gt=0)
+    duration: float = _f(40.0, "s", "simulated time", gt=0, le=86400.0)
+    timestep: float = _f(0.001, "s", "physics step of MuJoCo", ge=1e-5, le=0.01)
     control_rate: float = _f(250.0, "Hz", "controller update rate; a whole number of physics "
-                             "steps per update", gt=0)
+                             "steps per update", ge=1.0, le=10000.0)
     integrator: str = _f("euler", "-", "MuJoCo integrator", kind="str",
                          choices=tuple(INTEGRATORS))
     aero_update: str = _f("control", "-", "recompute rotational friction and gyroscopic "
@@ -59,9 +64,9 @@ class SimSection:
     final_window: float = _f(5.0, "s", "window at the end of the run over which formation "
                              "metrics are taken", gt=0)
     max_tilt_deg: float = _f(80.0, "deg", "a drone tilted beyond this is taken to have "
-                             "crashed: the run stops as diverged", gt=0)
-    max_distance: float = _f(1000.0, "m", "a drone farther than this from the origin is "
-                             "taken to have diverged", gt=0)
+                             "crashed: the run stops as diverged", gt=0, le=89.0)
+    max_distance: float = _f(1000.0, "m", "a drone farther than this from the origin along "
+                             "any axis is taken to have diverged", gt=0)
 
 
 @dataclass(frozen=True)
@@ -77,13 +82,14 @@ class FuzzySection:
                         "3 x 3 x 3 = 27 points; custom: centres_deg", kind="str",
                         choices=("paper", "grid", "custom"))
     tilt_spacing_deg: float = _f(30.0, "deg", "roll/pitch operating points at 0 and +-this",
-                                 gt=0)
-    yaw_spacing_deg: float = _f(60.0, "deg", "yaw operating points at 0 and +-this", gt=0)
+                                 gt=0, le=60.0)
+    yaw_spacing_deg: float = _f(60.0, "deg", "yaw operating points at 0 and +-this", gt=0,
+                                le=180.0)
     sigma_tilt_deg: float = _f(math.nan, "deg", "Gaussian width for roll and pitch (default: "
                                "spacing / (2 sqrt(2 ln 2)), neighbours cross at 0.5)",
-                               kind="optfloat", gt=0)
+                               kind="optfloat", ge=0.1, le=360.0)
     sigma_yaw_deg: float = _f(math.nan, "deg", "Gaussian width for yaw (default as above)",
-                              kind="optfloat", gt=0)
+                              kind="optfloat", ge=0.1, le=360.0)
     centres_deg: list = _f([], "deg", "custom rule base: list of [phi, theta, psi]",
                            kind="matrix3")
 
@@ -140,7 +146,8 @@ class FormationSection:
     followers: list = _f([], "m", "initial follower positions [x, y, z] (default: polygon of "
                          "radius R around the leader start)", kind="matrix3")
     offsets: list = _f([], "m", "offsets mode: follower offsets from the leader (default: "
-                       "horizontal polygon of radius R)", kind="matrix3")
+                       "horizontal polygon of radius R, its vertices given to the followers "
+                       "in the order they start around the leader)", kind="matrix3")
 
 
 @dataclass(frozen=True)
@@ -154,9 +161,10 @@ class OutputSection:
 
 @dataclass(frozen=True)
 class VideoSection:
-    width: int = _f(1280, "px", "video width", kind="int", gt=0)
-    height: int = _f(720, "px", "video height", kind="int", gt=0)
-    fps: float = _f(30.0, "1/s", "frames per second (1 s simulated = 1 s of video)", gt=0)
+    width: int = _f(1280, "px", "video width (even)", kind="int", ge=16, le=7680)
+    height: int = _f(720, "px", "video height (even)", kind="int", ge=16, le=4320)
+    fps: float = _f(30.0, "1/s", "frames per second (1 s simulated = 1 s of video; at most "
+                    "the control rate, the rate of the log)", gt=0)
     camera: str = _f("tracking", "-", "tracking: follows the formation; overview: fixed",
                      kind="str", choices=CAMERAS)
     shadows: bool = _f(False, "-", "draw shadows (costly on CPU rendering)", kind="bool")
@@ -228,8 +236,17 @@ class Scenario:
 
     def formation_config(self) -> FormationConfig:
         f = self.formation
-        offsets = (np.asarray(f.offsets, dtype=float) if f.offsets else
-                   polygon_offsets(f.radius, self.n_followers, phase=-np.pi / 2))
+        if f.offsets:
+            offsets = np.asarray(f.offsets, dtype=float)
+        else:
+            # A polygon whose vertices go to the followers in the order they start around
+            # the leader, the first at its own bearing: nobody crosses the formation.
+            rel = self.follower_start - np.asarray(self.leader.start, dtype=float)
+            bearing = np.arctan2(rel[:, 1], rel[:, 0])
+            order = np.argsort(bearing, kind="stable")
+            offsets = np.empty((self.n_followers, 3))
+            offsets[order] = polygon_offsets(f.radius, self.n_followers,
+                                             phase=float(bearing[order[0]]))
         return FormationConfig(mode=f.mode, radius=f.radius, neighbour_distance=self.d,
                                k_att=f.k_att, k_rep=f.k_rep, k_damp=f.k_damp, offsets=offsets)
 
@@ -339,6 +356,8 @@ def _check_value(where: str, key: str, value: Any, meta: dict) -> Any:
             raise ScenarioError(f"{where} {key} = {value!r}: must be > {meta['gt']}{unit_txt}")
         if meta.get("ge") is not None and not value >= meta["ge"]:
             raise ScenarioError(f"{where} {key} = {value!r}: must be >= {meta['ge']}{unit_txt}")
+        if meta.get("le") is not None and not value <= meta["le"]:
+            raise ScenarioError(f"{where} {key} = {value!r}: must be <= {meta['le']}{unit_txt}")
     return value
 
 
@@ -388,6 +407,9 @@ def _apply_override(raw: dict, item: str) -> None:
     node[parts[-1]] = value
 
 
+_NAME = re.compile(r"[A-Za-z0-9_.-]{1,100}")
+
+
 def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: str = "scenario"
                        ) -> Scenario:
     """Validate a raw scenario mapping (as from TOML) into a :class:`Scenario`."""
@@ -396,9 +418,10 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
         raise ScenarioError(f"{source}: unknown key(s) or table(s) {', '.join(unknown)}; "
                             f"accepted: {', '.join(list(TOP_LEVEL) + list(SECTIONS))}")
     name = raw.get("name", default_name)
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
-        raise ScenarioError(f"{source}: name = {name!r}: expected a non-empty string without "
-                            "slashes")
+    if not isinstance(name, str) or not _NAME.fullmatch(name) or set(name) == {"."}:
+        raise ScenarioError(f"{source}: name = {name!r}: expected a plain name of letters, "
+                            "digits, '_', '-' and '.' (it names the output folder "
+                            "renders/<name>/)")
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ScenarioError(f"{source}: description must be a string")
@@ -422,6 +445,27 @@ def _cross_checks(sc: Scenario) -> None:
     if sc.sim.final_window > sc.sim.duration:
         raise ScenarioError(f"{src}: [sim] final_window = {sc.sim.final_window} s is longer "
                             f"than duration = {sc.sim.duration} s")
+    T = int(round(sc.sim.duration * sc.sim.control_rate)) + 1
+    n = 1 + sc.n_followers
+    r = 27 if sc.fuzzy.rule_base == "grid" else (len(sc.fuzzy.centres_deg) or 9)
+    log_bytes = T * n * (12 + 7 + 12 + 4 + 4 + 4 + r + 0.5) * 8
+    if log_bytes > LOG_BUDGET_BYTES:
+        raise ScenarioError(f"{src}: the log of {sc.sim.duration:g} s at {sc.sim.control_rate:g} Hz "
+                            f"for {n} drones would take {log_bytes / 2**30:.1f} GiB (limit "
+                            f"{LOG_BUDGET_BYTES / 2**30:.0f} GiB); shorten [sim] duration or lower "
+                            "control_rate")
+    v = sc.video
+    if v.width % 2 or v.height % 2:
+        raise ScenarioError(f"{src}: [video] width x height = {v.width} x {v.height}: H.264 "
+                            "(yuv420p) needs even sizes")
+    if v.fps > sc.sim.control_rate:
+        raise ScenarioError(f"{src}: [video] fps = {v.fps:g} is above the control rate "
+                            f"{sc.sim.control_rate:g} Hz at which the motion is logged")
+    for row in sc.fuzzy.centres_deg:
+        if abs(row[0]) >= 80 or abs(row[1]) >= 80:
+            raise ScenarioError(f"{src}: [fuzzy] centres_deg {row}: roll and pitch operating "
+                                "points must lie within +-80 deg (the trim thrust m g / (cos "
+                                "phi cos theta) grows without bound)")
     f = sc.formation
     if f.mode == "offsets" and f.offsets and len(f.offsets) != sc.n_followers:
         raise ScenarioError(f"{src}: [formation] offsets has {len(f.offsets)} rows but there "
@@ -438,12 +482,22 @@ def _cross_checks(sc: Scenario) -> None:
                             "at least 0.5 m (two arm spans) between initial positions")
     if (pos[:, 2] < 0.3).any():
         raise ScenarioError(f"{src}: every drone must start at z >= 0.3 m (above the floor)")
+    if (np.abs(pos) >= sc.sim.max_distance).any():
+        raise ScenarioError(f"{src}: a drone starts beyond [sim] max_distance = "
+                            f"{sc.sim.max_distance:g} m; raise it")
     try:
         sc.rule_base()
         sc.formation_config()
-        sc.leader_path()
+        path = sc.leader_path()
     except ParameterError as exc:
         raise ScenarioError(f"{src}: {exc}") from None
+    jump = float(np.linalg.norm(np.asarray(path.at(0.0).pos) - pos[0]))
+    if jump > 0.05:
+        raise ScenarioError(
+            f"{src}: [leader] the path starts at {np.round(path.at(0.0).pos, 3).tolist()} m, "
+            f"{jump:.2f} m from leader.start = {list(sc.leader.start)}; make them meet (for a "
+            "sine: centre + amplitude * sin(phase) = start, e.g. phase = -pi/2 and centre = "
+            "start + amplitude)")
 
 
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:

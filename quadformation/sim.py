@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from quadformation.control import PDCController, design_lqr
+from quadformation.control import PDCController, blended_hover_max_eig, design_lqr
+from quadformation.errors import ParameterError, ScenarioError
 from quadformation.dynamics import AeroSwitches
 from quadformation.formation import FollowerReferences
 from quadformation import kernels
@@ -79,6 +80,10 @@ class SimResult:
         return float(self.t[-1]) if len(self.t) else 0.0
 
 
+#: Pre-flight check: the PDC blend linearized at hover at the leader's heading must decay
+#: at least this fast, 1/s (a 10 s time constant); see control.blended_hover_max_eig.
+PREFLIGHT_MARGIN = 0.1
+
 #: With "auto" actuation, scenes of more drones than this use the wrench path: MuJoCo's
 #: site-actuator transmissions cost ~ actuators x DOF (docs/performance.md).
 AUTO_ROTOR_LIMIT = 16
@@ -103,6 +108,18 @@ class Loop:
 
     @classmethod
     def build(cls, sc: Scenario) -> "Loop":
+        """Build the loop; a parameter set that MuJoCo, the LQR design or the pre-flight
+        stability check rejects raises ScenarioError naming the scenario."""
+        try:
+            return cls._build(sc)
+        except ParameterError as exc:
+            raise ScenarioError(f"{sc.source}: {exc}") from None
+        except ValueError as exc:  # MuJoCo's compiler on extreme parameters
+            raise ScenarioError(f"{sc.source}: the scene could not be built from these "
+                                f"parameters ({exc}); check [quadrotor]") from None
+
+    @classmethod
+    def _build(cls, sc: Scenario) -> "Loop":
         p = sc.quadrotor
         scene = build_scene(p, sc.initial_positions,
                             initial_yaw=np.full(1 + sc.n_followers, np.deg2rad(sc.leader.yaw_deg)),
@@ -115,7 +132,18 @@ class Loop:
                             gyroscopic=sc.aero.gyroscopic)
         plant = MujocoPlant(scene, aero=aero, aero_update=sc.sim.aero_update)
         model = TSModel.build(sc.rule_base(), p)
-        controller = PDCController(model, design_lqr(model, sc.lqr), trim=sc.control.trim)
+        gains = design_lqr(model, sc.lqr)
+        yaw = np.deg2rad(sc.leader.yaw_deg)
+        eig = blended_hover_max_eig(model, gains, yaw)
+        if eig > -PREFLIGHT_MARGIN:
+            raise ParameterError(
+                f"[leader] yaw_deg = {sc.leader.yaw_deg:g}: at this heading the PDC blend of "
+                f"the {sc.fuzzy.rule_base!r} rule base is unstable or nearly so even in hover "
+                f"(max Re eig {eig:+.2f} 1/s; needs < -{PREFLIGHT_MARGIN:g}). The paper's rule base (yaw rules at 0 and +-60 deg) holds "
+                "headings within about +-95 deg; fly another heading, or use a rule base "
+                "whose yaw centres cover it (fuzzy.rule_base = 'custom', centres_deg every "
+                "60 deg around the circle)")
+        controller = PDCController(model, gains, trim=sc.control.trim)
         followers = FollowerReferences(sc.formation_config(), sc.n_followers)
         return cls(sc, scene, plant, controller, Mixer(p), followers)
 
@@ -152,7 +180,8 @@ _WHY = {kernels.NONFINITE: "has a non-finite state",
         kernels.RUNAWAY: "went beyond sim.max_distance"}
 
 
-def _fast_args(loop: Loop, log: _Log, leader_refs: np.ndarray) -> tuple:
+def _fast_args(loop: Loop, log: _Log, leader_refs: np.ndarray, thrust_ff: np.ndarray
+               ) -> tuple:
     """Arguments of kernels.control_step after k, for this loop and log."""
     sc = loop.scenario
     plant, ctrl = loop.plant, loop.controller
@@ -167,16 +196,16 @@ def _fast_args(loop: Loop, log: _Log, leader_refs: np.ndarray) -> tuple:
     inv_sigma = 1.0 / np.asarray(rules.sigmas, dtype=float)
     offsets = np.ascontiguousarray(loop.followers.config.offsets, dtype=float).reshape(-1, 3)
     minv = np.ascontiguousarray(loop.mixer.input_to_thrust)
-    return (plant.qpos, plant.qvel, leader_refs, K, u_op, centres, inv_sigma, offsets, minv, c,
-            plant.ctrl, plant.aero_buffer, log.x, log.q, log.ref, log.u, log.f, log.w, log.sat,
-            log.mu)
+    return (plant.qpos, plant.qvel, leader_refs, thrust_ff, K, u_op, centres, inv_sigma,
+            offsets, minv, c, plant.ctrl, plant.aero_buffer, log.x, log.q, log.ref, log.u,
+            log.f, log.w, log.sat, log.mu)
 
 
-def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int, nsub: int, bar
-              ) -> tuple[int, int, int]:
+def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, thrust_ff: np.ndarray,
+              n_steps: int, nsub: int, bar) -> tuple[int, int, int]:
     """The compiled loop: one kernel call and one mj_step call per control update."""
     plant = loop.plant
-    args = _fast_args(loop, log, leader_refs)
+    args = _fast_args(loop, log, leader_refs, thrust_ff)
     step, w_log = kernels.control_step, log.w
     for k in range(n_steps + 1):
         status, drone = step(k, *args)
@@ -190,8 +219,8 @@ def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int, nsub
     return n_steps + 1, kernels.OK, -1
 
 
-def _run_reference(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int, nsub: int,
-                   bar) -> tuple[int, int, int]:
+def _run_reference(loop: Loop, log: _Log, leader_refs: np.ndarray, thrust_ff: np.ndarray,
+                   n_steps: int, nsub: int, bar) -> tuple[int, int, int]:
     """The NumPy loop of the readable reference functions (sim.engine = "reference")."""
     sc = loop.scenario
     plant, ctrl, mixer, followers = loop.plant, loop.controller, loop.mixer, loop.followers
@@ -210,7 +239,7 @@ def _run_reference(loop: Loop, log: _Log, leader_refs: np.ndarray, n_steps: int,
             return k, kernels.RUNAWAY, int(np.argmax(np.abs(x[:, POS]).max(axis=1)))
         x_ref[0] = leader_refs[k]
         followers(x, out=x_ref[1:])
-        out = ctrl.command(x, x_ref)
+        out = ctrl.command(x, x_ref, thrust_ff=thrust_ff[k])
         mix = mixer.mix(out.u)
         plant.set_thrusts(mix.thrust)
         log.ref[k], log.u[k], log.f[k] = x_ref, out.u, mix.thrust
@@ -239,20 +268,25 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     n_steps = int(round(T_end / dt_c))
     n = 1 + sc.n_followers
     log = _Log.allocate(n_steps + 1, n, loop.controller.model.rules.size, dt_c)
+    path = sc.leader_path()
     leader_refs = leader_reference_table(
-        sc.leader_path(), log.t, yaw=np.deg2rad(sc.leader.yaw_deg),
+        path, log.t, yaw=np.deg2rad(sc.leader.yaw_deg),
         gravity=sc.quadrotor.gravity, feedforward=sc.leader.feedforward, dt=dt_c)
+    # vertical feedforward: m z_ddot_ref, for every drone (followers track the leader's
+    # velocity, so they share its vertical acceleration)
+    thrust_ff = (sc.quadrotor.mass * np.asarray(path.at(log.t).acc)[:, 2]
+                 if sc.leader.feedforward else np.zeros(len(log.t)))
     runner = _run_fast if sc.sim.engine == "fast" else _run_reference
     if sc.sim.engine == "fast":
         # Compile (or load numba's cache) outside the timed loop: row 0 is computed again.
-        kernels.control_step(0, *_fast_args(loop, log, leader_refs))
+        kernels.control_step(0, *_fast_args(loop, log, leader_refs, thrust_ff))
     status, message = "completed", ""
     bar = tqdm(total=n_steps, desc=f"{sc.name}: flying", unit="step", disable=not progress,
                leave=False, mininterval=0.5)
     wall0 = time.perf_counter()
     keep = n_steps + 1
     try:
-        keep, code, drone = runner(loop, log, leader_refs, n_steps, sc.substeps, bar)
+        keep, code, drone = runner(loop, log, leader_refs, thrust_ff, n_steps, sc.substeps, bar)
         if code != kernels.OK:
             status = "diverged"
             message = _divergence_message(loop.scene.names, drone, log.t[keep], _WHY[code], sc)

@@ -42,9 +42,9 @@ def test_run_writes_every_output(tmp_path):
     assert z["state"].shape == (1501, 4, 12)  # time-major (T, N, 12) at 250 Hz
     assert z["qpos"].shape == (1501, 4, 7)
     assert "formation radius error" in out.stdout
-    # the resolved scenario re-runs to the identical log
+    # the resolved scenario re-runs to the identical log, --duration included
     again = cli("run", str(r / "scenario.toml"), "--no-video", "--out", str(tmp_path / "r2"),
-                "--duration", "6", "--no-progress")
+                "--no-progress")
     assert again.returncode == 0, again.stderr
     np.testing.assert_array_equal(np.load(tmp_path / "r2" / "trajectory.npz")["state"], z["state"])
     csv_rows = (r / "trajectory.csv").read_text().count("\n")
@@ -56,12 +56,39 @@ def test_run_writes_every_output(tmp_path):
     (["run", "x", "--no-video", "--set", "quadrotor.mass=-2"], "quadrotor.mass"),
     (["run", "x", "--no-video", "--set", "formation.bogus=1"], "bogus"),
     (["run", "x", "--no-video", "--duration", "-1"], "--duration"),
+    (["run", "x", "--no-video", "--duration", "inf"], "--duration"),
+    (["run", "x", "--no-video", "--set", "sim.duration=1e12"], "sim] duration"),
+    (["run", "x", "--no-video", "--set", "sim.timestep=1e-300"], "timestep"),
+    (["run", "x", "--no-video", "--set", "sim.control_rate=1e-300"], "control_rate"),
+    (["run", "x", "--no-video", "--set", "lqr.thrust=1e-300"], "lqr.thrust"),
+    (["run", "x", "--no-video", "--set", "lqr.pos_xy=0"], "stable closed loop"),
+    (["run", "x", "--no-video", "--set", "quadrotor.arm_length=1e-300"], "[quadrotor]"),
+    (["run", "x", "--no-video", "--set", "fuzzy.sigma_tilt_deg=1e-300"], "sigma_tilt_deg"),
+    (["run", "x", "--no-video", "--set", "fuzzy.centres_deg=[[90, 0, 0]]",
+      "--set", "fuzzy.rule_base=custom"], "80 deg"),
+    (["run", "x", "--no-video", "--set", "name=.."], "plain name"),
+    (["run", "x", "--no-video", "--set", "leader.yaw_deg=180"], "yaw_deg"),
+    (["run", "sine", "--no-video", "--set", "leader.sine.phase=[0, 0, 0]"], "path starts"),
+    (["run", "x", "--set", "video.width=321"], "even"),
+    (["run", "x", "--set", "video.fps=1e6"], "control rate"),
+    (["run", "x", "--no-video", "--set", "sim.max_tilt_deg=nan"], "finite"),
 ])
 def test_bad_input_exits_nonzero_without_traceback(args, fragment):
     out = cli(*args)
     assert out.returncode == 2
     assert fragment in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_unwritable_output_is_refused_before_the_flight(tmp_path):
+    blocker = tmp_path / "afile"
+    blocker.write_text("not a folder")
+    for args in (["--out", str(blocker)], ["--out", str(blocker / "sub")],
+                 ["--out", str(tmp_path / "ok"), "--video", str(blocker / "v.mp4")]):
+        out = cli("run", "x", "--duration", "1", "--no-progress", *args)
+        assert out.returncode == 2, args
+        assert "afile" in out.stderr and "Traceback" not in out.stderr
+        assert "scenario x:" not in out.stdout  # refused before flying
 
 
 def test_malformed_file_names_the_file(tmp_path):

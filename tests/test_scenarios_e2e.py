@@ -70,6 +70,36 @@ def test_offsets_mode_flies_the_eq27_formation():
     final = res.positions[-1]
     np.testing.assert_allclose(final[1:] - final[0], off, atol=0.02)
     np.testing.assert_allclose(leader_distances(res.positions)[-1], 1.5, atol=0.02)
+    # the default polygon keeps the followers' order around the leader: nobody crosses
+    assert m.min_separation_m >= 1.0
+    assert m.max_tilt_deg < 15.0
+
+
+@pytest.mark.slow
+def test_vertical_reference_is_tracked_without_lag():
+    _, on = fly("x", ["leader.goal=[1, 0, 8]"])
+    _, off = fly("x", ["leader.goal=[1, 0, 8]", "leader.feedforward=false"])
+    assert on.leader_tracking_rmse_m < 0.002  # m z_ddot_ref in the thrust
+    assert off.leader_tracking_rmse_m > 0.02
+    assert on.leader_final_error_m < 0.01 and on.status == "completed"
+
+
+@pytest.mark.slow
+def test_headings_outside_the_paper_rule_base_are_refused_and_a_full_circle_flies():
+    from quadformation.errors import ScenarioError
+    from quadformation.sim import Loop
+
+    with pytest.raises(ScenarioError, match=r"yaw_deg = 180.*centres_deg"):
+        Loop.build(load_scenario("x", ["leader.yaw_deg=180"]))
+    # yaw rules every 60 deg around the circle, tilt rules at hover: 180 deg holds
+    centres = [[0, 0, y] for y in (-120, -60, 0, 60, 120, 180)]
+    centres += [[-30, 0, 0], [30, 0, 0], [0, -30, 0], [0, 30, 0]]
+    rows = ", ".join(str(c) for c in centres)
+    res, m = fly("x", ["leader.yaw_deg=180", "fuzzy.rule_base=custom",
+                       f"fuzzy.centres_deg=[{rows}]"])
+    assert m.status == "completed"
+    assert m.formation_radius_error_m <= 0.05 and m.leader_final_error_m <= 0.05
+    np.testing.assert_allclose(np.abs(res.state[-1, :, 4]), np.pi, atol=0.01)
 
 
 @pytest.mark.slow
