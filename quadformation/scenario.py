@@ -303,10 +303,6 @@ class Scenario:
         out["formation"]["followers"] = self.follower_start.tolist()
         out["formation"]["n_followers"] = self.n_followers
         out["formation"]["offsets"] = self.formation_config().offsets.tolist()
-        if not out["fuzzy"]["centres_deg"]:
-            out["fuzzy"]["centres_deg"] = np.rad2deg(rb.centres).tolist()
-            out["fuzzy"]["rule_base"] = "custom" if self.fuzzy.rule_base == "custom" else \
-                self.fuzzy.rule_base
         return out
 
 
@@ -474,6 +470,12 @@ def _cross_checks(sc: Scenario) -> None:
         raise ScenarioError(f"{src}: [leader] path = 'waypoints' needs a waypoints list")
     if sc.fuzzy.rule_base == "custom" and not sc.fuzzy.centres_deg:
         raise ScenarioError(f"{src}: [fuzzy] rule_base = 'custom' needs centres_deg")
+    if sc.fuzzy.rule_base != "custom" and sc.fuzzy.centres_deg:
+        raise ScenarioError(f"{src}: [fuzzy] centres_deg is used only with rule_base = "
+                            f"'custom' (rule_base is {sc.fuzzy.rule_base!r})")
+    if f.followers and f.n_followers not in (3, len(f.followers)):
+        raise ScenarioError(f"{src}: [formation] n_followers = {f.n_followers} but followers "
+                            f"lists {len(f.followers)} positions; give one or the other")
     pos = sc.initial_positions
     dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.eye(len(pos)) * 1e9
     if dist.min() < 0.5:

@@ -170,7 +170,7 @@ class _Log:
                    mu=np.zeros((T, n, r)))
 
 
-def _divergence_message(names, drone: int, t: float, why: str, sc: Scenario) -> str:
+def _divergence_message(names, drone: int, t: float, why: str) -> str:
     return (f"drone {drone} ({names[drone]}) {why} at t = {t:.3f} s; the log up to there is "
             "kept. Lower the formation gains, slow the leader, or check the parameters.")
 
@@ -289,7 +289,7 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
         keep, code, drone = runner(loop, log, leader_refs, thrust_ff, n_steps, sc.substeps, bar)
         if code != kernels.OK:
             status = "diverged"
-            message = _divergence_message(loop.scene.names, drone, log.t[keep], _WHY[code], sc)
+            message = _divergence_message(loop.scene.names, drone, log.t[keep], _WHY[code])
             keep = max(keep, 1)
     except KeyboardInterrupt:
         # the row being written may be partial: keep the ones before it

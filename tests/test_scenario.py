@@ -67,6 +67,8 @@ def write(tmp_path, text, name="case.toml"):
     ("[sim\nduration = 1\n", ["case.toml", "not valid TOML"]),
     ("[leader]\npath = \"waypoints\"\n", ["waypoints"]),
     ("[leader.sine]\nomegaa = [1, 1, 1]\n", ["[leader.sine]", "omegaa"]),
+    ("[fuzzy]\ncentres_deg = [[0, 0, 0]]\n", ["centres_deg", "custom"]),
+    ("[formation]\nn_followers = 5\nfollowers = [[0, 2, 2], [0, -2, 2]]\n", ["n_followers"]),
 ])
 def test_bad_input_is_a_clear_error(tmp_path, text, fragments):
     with pytest.raises(ScenarioError) as info:
@@ -116,6 +118,9 @@ def test_scenarios_readme_documents_every_key():
     for line in describe_schema().splitlines()[2:]:
         key = line.split("|")[1].strip()
         assert key in readme, f"{key} is not documented in scenarios/README.md"
+    # the whole table, defaults and units included, is the schema's
+    assert describe_schema() in readme, (
+        "scenarios/README.md is stale: python -m quadformation.scenario --write-readme")
 
 
 def test_every_bundled_file_parses_as_toml():
