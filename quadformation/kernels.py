@@ -32,21 +32,26 @@ OK, NONFINITE, TILTED, RUNAWAY = 0, 1, 2, 3
 _JIT = dict(cache=True, fastmath=False, nogil=True)
 
 
-def pack_constants(params, *, aero, trim: str, formation, max_tilt_deg: float,
-                   max_distance: float) -> np.ndarray:
-    """Constants of a run as one float64 vector (layout: the ``C_*`` indices above)."""
+def pack_constants(params, *, aero, trim: str = "attitude", formation=None,
+                   max_tilt_deg: float = 80.0, max_distance: float = 1000.0) -> np.ndarray:
+    """Constants of a run as one float64 vector (layout: the ``C_*`` indices above).
+
+    Without ``formation`` the formation entries stay 0 (enough for the force kernels).
+    """
     c = np.zeros(N_CONST)
     c[C_MASS], c[C_ARM] = params.mass, params.arm_length
     c[C_IX], c[C_IY], c[C_IZ] = params.inertia
-    c[C_B], c[C_DB], c[C_JR] = params.thrust_coeff, params.yaw_torque_per_thrust, params.rotor_inertia
+    c[C_B], c[C_DB] = params.thrust_coeff, params.yaw_torque_per_thrust
+    c[C_JR] = params.rotor_inertia
     c[C_KFAX], c[C_KFAY], c[C_KFAZ] = params.rot_friction
     c[C_G], c[C_FMAX] = params.gravity, params.max_rotor_thrust
     c[C_ROT_FRICTION] = float(aero.rot_friction)
     c[C_GYRO] = float(aero.gyroscopic)
     c[C_TRIM_ATTITUDE] = float(trim == "attitude")
-    c[C_FMODE] = 0.0 if formation.mode == "potential" else 1.0
-    c[C_RADIUS], c[C_D] = formation.radius, formation.neighbour_distance
-    c[C_KATT], c[C_KREP], c[C_KDAMP] = formation.k_att, formation.k_rep, formation.k_damp
+    if formation is not None:
+        c[C_FMODE] = 0.0 if formation.mode == "potential" else 1.0
+        c[C_RADIUS], c[C_D] = formation.radius, formation.neighbour_distance
+        c[C_KATT], c[C_KREP], c[C_KDAMP] = formation.k_att, formation.k_rep, formation.k_damp
     c[C_MAX_COS_TILT] = math.cos(math.radians(max_tilt_deg))
     c[C_MAX_DIST] = max_distance
     return c

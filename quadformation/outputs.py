@@ -53,7 +53,7 @@ def write_npz(res: SimResult, path: Path) -> Path:
     np.savez_compressed(
         path, t=res.t, state=res.state, qpos=res.qpos, ref=res.ref, u=res.u,
         thrust=res.thrust, rotor_speed=res.rotor_speed, saturated=res.saturated, mu=res.mu,
-        drone_names=np.array(["leader"] + [f"follower{i}" for i in range(1, res.n_drones)]),
+        drone_names=np.array(res.drone_names),
         state_names=np.array(STATE_NAMES), state_units=np.array(STATE_UNITS),
         input_names=np.array(INPUT_NAMES), input_units=np.array(INPUT_UNITS),
         status=np.array(res.status), message=np.array(res.message),

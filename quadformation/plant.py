@@ -74,15 +74,8 @@ class MujocoPlant:
         self._thrust = np.zeros((n, 4))
         self._rotor_speed = np.zeros((n, 4))
         self._any_aero = aero.rot_friction or aero.gyroscopic
-        # Constants of the compiled force kernels (formation/trim entries unused here).
-        self._c = np.zeros(kernels.N_CONST)
-        p = self.params
-        c = self._c
-        c[kernels.C_ARM], c[kernels.C_DB], c[kernels.C_JR] = (
-            p.arm_length, p.yaw_torque_per_thrust, p.rotor_inertia)
-        c[kernels.C_KFAX], c[kernels.C_KFAY], c[kernels.C_KFAZ] = p.rot_friction
-        c[kernels.C_ROT_FRICTION] = float(aero.rot_friction)
-        c[kernels.C_GYRO] = float(aero.gyroscopic)
+        #: Constants of the compiled force kernels
+        self._c = kernels.pack_constants(self.params, aero=aero)
         #: True when step() must act before every physics step (not only once per call)
         self.per_step_forces = self.actuation == "wrench" or (
             aero_update == "physics" and self._any_aero)

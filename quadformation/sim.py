@@ -50,6 +50,7 @@ class SimResult:
     status : "completed", "diverged" or "interrupted".
     message : why the run stopped early ("" when completed).
     wall_time_s : s of wall-clock time spent in the loop.
+    drone_names : (N,) names of the drones in the scene ("leader", "follower1", ...).
     """
 
     scenario: Scenario
@@ -65,6 +66,7 @@ class SimResult:
     status: str
     message: str
     wall_time_s: float
+    drone_names: tuple[str, ...] = ()
 
     @property
     def n_drones(self) -> int:
@@ -302,4 +304,5 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     return SimResult(scenario=sc, t=log.t[:keep], state=log.x[:keep], qpos=log.q[:keep],
                      ref=log.ref[:keep], u=log.u[:keep], thrust=log.f[:keep],
                      rotor_speed=log.w[:keep], saturated=log.sat[:keep], mu=log.mu[:keep],
-                     status=status, message=message, wall_time_s=wall)
+                     status=status, message=message, wall_time_s=wall,
+                     drone_names=loop.scene.names)
