@@ -9,6 +9,7 @@ everything computed up to that point.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -260,12 +261,18 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     Parameters
     ----------
     sc : Scenario.
-    duration : s, overrides ``sc.sim.duration``.
+    duration : s, overrides ``sc.sim.duration`` (and shortens ``final_window`` to fit); the
+        result's scenario records it.
     progress : show a progress bar on stderr.
     loop : a prebuilt :class:`Loop` (e.g. to reuse its scene for rendering).
     """
+    if duration is not None:
+        # recorded in the result's scenario, so its resolved form re-runs this flight
+        sim = dataclasses.replace(sc.sim, duration=float(duration),
+                                  final_window=min(sc.sim.final_window, float(duration)))
+        sc = dataclasses.replace(sc, sim=sim)
     loop = loop or Loop.build(sc)
-    T_end = sc.sim.duration if duration is None else float(duration)
+    T_end = sc.sim.duration
     dt_c = 1.0 / sc.sim.control_rate
     n_steps = int(round(T_end / dt_c))
     n = 1 + sc.n_followers
