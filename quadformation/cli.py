@@ -105,10 +105,9 @@ def cmd_run(args) -> int:
         except (QuadformationError, OSError) as exc:
             written.errors["video"] = str(exc)
             video_path = None
-    elif video:
-        written.errors["video"] = "the run stopped before a second sample; nothing to render"
-        video_path = None
     else:
+        if video:
+            written.errors["video"] = "the run stopped before a second sample; nothing to render"
         video_path = None
     print(_summary(sc, metrics, written, video_path))
     if res.status == "diverged":

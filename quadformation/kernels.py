@@ -152,18 +152,18 @@ def aero_world_torque(qpos, qvel, rotor_speed, c, xfrc):
                             - rotor_speed[i, 3])
             tx -= jo * q
             ty += jo * p
-        _rotate_into(qpos, i, tx, ty, tz, xfrc, 3)
+        xfrc[i, 3], xfrc[i, 4], xfrc[i, 5] = _rotate(qpos, i, tx, ty, tz)
 
 
 @numba.njit(**_JIT)
-def _rotate_into(qpos, i, vx, vy, vz, out, col):
-    """out[i, col:col+3] = R(q_i) (vx, vy, vz), R from the unit quaternion in qpos[i, 3:7]."""
+def _rotate(qpos, i, vx, vy, vz):
+    """R(q_i) (vx, vy, vz), with R from the (normalized) quaternion in qpos[i, 3:7]."""
     w, x, y, z = qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6]
     nrm = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
-    out[i, col] = (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz
-    out[i, col + 1] = 2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz
-    out[i, col + 2] = 2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz
+    return ((1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz,
+            2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz,
+            2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz)
 
 
 @numba.njit(**_JIT)
@@ -172,17 +172,14 @@ def rotor_world_wrench(qpos, thrust, c, xfrc):
     l, db = c[C_ARM], c[C_DB]
     for i in range(qpos.shape[0]):
         f1, f2, f3, f4 = thrust[i, 0], thrust[i, 1], thrust[i, 2], thrust[i, 3]
-        tx, ty, tz = l * (f4 - f2), l * (f3 - f1), db * (f1 - f2 + f3 - f4)
-        w, x, y, z = qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6]
-        nrm = math.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
-        fz = f1 + f2 + f3 + f4
-        xfrc[i, 0] += 2 * (x * z + w * y) * fz
-        xfrc[i, 1] += 2 * (y * z - w * x) * fz
-        xfrc[i, 2] += (1 - 2 * (x * x + y * y)) * fz
-        xfrc[i, 3] += (1 - 2 * (y * y + z * z)) * tx + 2 * (x * y - w * z) * ty + 2 * (x * z + w * y) * tz
-        xfrc[i, 4] += 2 * (x * y + w * z) * tx + (1 - 2 * (x * x + z * z)) * ty + 2 * (y * z - w * x) * tz
-        xfrc[i, 5] += 2 * (x * z - w * y) * tx + 2 * (y * z + w * x) * ty + (1 - 2 * (x * x + y * y)) * tz
+        fx, fy, fz = _rotate(qpos, i, 0.0, 0.0, f1 + f2 + f3 + f4)
+        tx, ty, tz = _rotate(qpos, i, l * (f4 - f2), l * (f3 - f1), db * (f1 - f2 + f3 - f4))
+        xfrc[i, 0] += fx
+        xfrc[i, 1] += fy
+        xfrc[i, 2] += fz
+        xfrc[i, 3] += tx
+        xfrc[i, 4] += ty
+        xfrc[i, 5] += tz
 
 
 @numba.njit(**_JIT)

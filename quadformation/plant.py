@@ -71,7 +71,6 @@ class MujocoPlant:
         if any(v is None for v in (self._qpos, self._qvel, self._ctrl, self._xfrc)):
             raise ParameterError("scene layout is not one block per drone; "
                                  "build it with quadformation.scene.build_scene")
-        self._thrust = np.zeros((n, 4))
         self._rotor_speed = np.zeros((n, 4))
         self._any_aero = aero.rot_friction or aero.gyroscopic
         #: Constants of the compiled force kernels
@@ -143,7 +142,6 @@ class MujocoPlant:
     def set_thrusts(self, thrust: np.ndarray) -> None:
         """Per-rotor thrusts (N, 4), N, within [0, b w_max^2] (the mixer saturates)."""
         self._ctrl[:] = thrust
-        self._thrust = self._ctrl
         np.sqrt(self._ctrl / self.params.thrust_coeff, out=self._rotor_speed)
 
     def use_rotor_speeds(self, rotor_speed: np.ndarray) -> None:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadformation.errors import ParameterError
+from quadformation.frames import DPHI, DTHETA, NX, PHI, POS, PSI, THETA, VEL
 
 
 @dataclass(frozen=True)
@@ -151,30 +152,32 @@ def attitude_for_acceleration(acc: np.ndarray, yaw, gravity: float):
     return phi, theta
 
 
-def leader_reference_table(path, t: np.ndarray, *, yaw: float, gravity: float,
-                           feedforward: bool, dt: float) -> np.ndarray:
-    """The leader's 12-state reference at every control time t (T,), computed once.
+def leader_reference_table(path, t: np.ndarray, *, yaw: float, gravity: float, mass: float,
+                           feedforward: bool, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The leader's 12-state reference and thrust feedforward at every control time t (T,),
+    computed once before the loop.
 
     Position and velocity come from the path; with ``feedforward`` the roll and pitch
     whose thrust makes the path's acceleration, and their rates (forward difference over
-    the control period ``dt``); yaw held at ``yaw``, rad.
+    the control period ``dt``), and the vertical thrust feedforward m z_ddot_ref; yaw held
+    at ``yaw``, rad.
 
     Returns
     -------
-    (T, 12) paper-state references (Eq. 5 order).
+    ref : (T, 12) paper-state references (Eq. 5 order).
+    thrust_ff : (T,) N, m z_ddot_ref (zeros without feedforward).
     """
-    from quadformation.frames import DPHI, DTHETA, NX, PHI, POS, PSI, THETA, VEL
-
     t = np.asarray(t, dtype=float)
     ref = np.zeros(t.shape + (NX,))
     now = path.at(t)
     ref[..., POS] = now.pos
     ref[..., VEL] = now.vel
     ref[..., PSI] = yaw
-    if feedforward:
-        phi, theta = attitude_for_acceleration(now.acc, yaw, gravity)
-        phi_n, theta_n = attitude_for_acceleration(path.at(t + dt).acc, yaw, gravity)
-        ref[..., PHI], ref[..., THETA] = phi, theta
-        ref[..., DPHI] = (phi_n - phi) / dt
-        ref[..., DTHETA] = (theta_n - theta) / dt
-    return ref
+    if not feedforward:
+        return ref, np.zeros(t.shape)
+    phi, theta = attitude_for_acceleration(now.acc, yaw, gravity)
+    phi_n, theta_n = attitude_for_acceleration(path.at(t + dt).acc, yaw, gravity)
+    ref[..., PHI], ref[..., THETA] = phi, theta
+    ref[..., DPHI] = (phi_n - phi) / dt
+    ref[..., DTHETA] = (theta_n - theta) / dt
+    return ref, mass * now.acc[..., 2]

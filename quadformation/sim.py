@@ -10,6 +10,7 @@ everything computed up to that point.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass
 
@@ -28,9 +29,6 @@ from quadformation.plant import MujocoPlant
 from quadformation.references import leader_reference_table
 from quadformation.scenario import Scenario
 from quadformation.scene import Scene, build_scene
-
-STATUSES = ("completed", "diverged", "interrupted")
-
 
 @dataclass(frozen=True)
 class SimResult:
@@ -142,10 +140,10 @@ class Loop:
             raise ParameterError(
                 f"[leader] yaw_deg = {sc.leader.yaw_deg:g}: at this heading the PDC blend of "
                 f"the {sc.fuzzy.rule_base!r} rule base is unstable or nearly so even in hover "
-                f"(max Re eig {eig:+.2f} 1/s; needs < -{PREFLIGHT_MARGIN:g}). The paper's rule base (yaw rules at 0 and +-60 deg) holds "
-                "headings within about +-95 deg; fly another heading, or use a rule base "
-                "whose yaw centres cover it (fuzzy.rule_base = 'custom', centres_deg every "
-                "60 deg around the circle)")
+                f"(max Re eig {eig:+.2f} 1/s; needs < -{PREFLIGHT_MARGIN:g}). The paper's rule "
+                "base (yaw rules at 0 and +-60 deg) holds headings within about +-95 deg; "
+                "fly another heading, or use a rule base whose yaw centres cover it "
+                "(fuzzy.rule_base = 'custom', centres_deg every 60 deg around the circle)")
         controller = PDCController(model, gains, trim=sc.control.trim)
         followers = FollowerReferences(sc.formation_config(), sc.n_followers)
         return cls(sc, scene, plant, controller, Mixer(p), followers)
@@ -204,11 +202,11 @@ def _fast_args(loop: Loop, log: _Log, leader_refs: np.ndarray, thrust_ff: np.nda
             log.f, log.w, log.sat, log.mu)
 
 
-def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, thrust_ff: np.ndarray,
-              n_steps: int, nsub: int, bar) -> tuple[int, int, int]:
-    """The compiled loop: one kernel call and one mj_step call per control update."""
+def _run_fast(loop: Loop, log: _Log, *, args: tuple, n_steps: int, nsub: int, bar
+              ) -> tuple[int, int, int]:
+    """The compiled loop: one kernel call and one mj_step call per control update.
+    ``args`` are :func:`_fast_args` of this loop and log."""
     plant = loop.plant
-    args = _fast_args(loop, log, leader_refs, thrust_ff)
     step, w_log = kernels.control_step, log.w
     for k in range(n_steps + 1):
         status, drone = step(k, *args)
@@ -222,7 +220,7 @@ def _run_fast(loop: Loop, log: _Log, leader_refs: np.ndarray, thrust_ff: np.ndar
     return n_steps + 1, kernels.OK, -1
 
 
-def _run_reference(loop: Loop, log: _Log, leader_refs: np.ndarray, thrust_ff: np.ndarray,
+def _run_reference(loop: Loop, log: _Log, *, leader_refs: np.ndarray, thrust_ff: np.ndarray,
                    n_steps: int, nsub: int, bar) -> tuple[int, int, int]:
     """The NumPy loop of the readable reference functions (sim.engine = "reference")."""
     sc = loop.scenario
@@ -277,25 +275,27 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     n_steps = int(round(T_end / dt_c))
     n = 1 + sc.n_followers
     log = _Log.allocate(n_steps + 1, n, loop.controller.model.rules.size, dt_c)
-    path = sc.leader_path()
-    leader_refs = leader_reference_table(
-        path, log.t, yaw=np.deg2rad(sc.leader.yaw_deg),
-        gravity=sc.quadrotor.gravity, feedforward=sc.leader.feedforward, dt=dt_c)
-    # vertical feedforward: m z_ddot_ref, for every drone (followers track the leader's
-    # velocity, so they share its vertical acceleration)
-    thrust_ff = (sc.quadrotor.mass * np.asarray(path.at(log.t).acc)[:, 2]
-                 if sc.leader.feedforward else np.zeros(len(log.t)))
-    runner = _run_fast if sc.sim.engine == "fast" else _run_reference
+    # thrust_ff goes to every drone: the followers track the leader's velocity, so they
+    # share its vertical acceleration
+    leader_refs, thrust_ff = leader_reference_table(
+        sc.leader_path(), log.t, yaw=np.deg2rad(sc.leader.yaw_deg),
+        gravity=sc.quadrotor.gravity, mass=sc.quadrotor.mass,
+        feedforward=sc.leader.feedforward, dt=dt_c)
     if sc.sim.engine == "fast":
+        args = _fast_args(loop, log, leader_refs, thrust_ff)
         # Compile (or load numba's cache) outside the timed loop: row 0 is computed again.
-        kernels.control_step(0, *_fast_args(loop, log, leader_refs, thrust_ff))
+        kernels.control_step(0, *args)
+        runner = functools.partial(_run_fast, args=args)
+    else:
+        runner = functools.partial(_run_reference, leader_refs=leader_refs,
+                                   thrust_ff=thrust_ff)
     status, message = "completed", ""
     bar = tqdm(total=n_steps, desc=f"{sc.name}: flying", unit="step", disable=not progress,
                leave=False, mininterval=0.5)
     wall0 = time.perf_counter()
     keep = n_steps + 1
     try:
-        keep, code, drone = runner(loop, log, leader_refs, thrust_ff, n_steps, sc.substeps, bar)
+        keep, code, drone = runner(loop, log, n_steps=n_steps, nsub=sc.substeps, bar=bar)
         if code != kernels.OK:
             status = "diverged"
             message = _divergence_message(loop.scene.names, drone, log.t[keep], _WHY[code])
