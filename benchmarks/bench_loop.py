@@ -127,7 +127,8 @@ def stage_costs(sc, repeat: int) -> dict[str, float]:
     if loop.scene.actuation == "wrench":
         wrench = np.zeros((n, 6))
         out["force application"] += sc.substeps * per_call_us(
-            forces.add_rotor_wrenches, (pl.qpos, log.thrust[0], pl.constants, wrench), repeat)
+            forces.joint_forces, (pl.qpos, log.thrust[0], pl.aero_buffer, pl.constants, wrench),
+            repeat)
     out["whole control_step (one kernel, with logging)"] = per_call_us(run.call, (0,), repeat)
     out["  of which: numba dispatch of 8 arrays"] = per_call_us(_empty, (x,) * 8, repeat)
     out["mj_step, one control period"] = per_call_us(

@@ -33,7 +33,7 @@ from quadformation import loop as loop_kernel
 from quadformation import mjc
 from quadformation.disturbances import plant_params
 from quadformation.errors import ParameterError
-from quadformation.forces import add_rotor_wrenches
+from quadformation.forces import joint_forces
 from quadformation.formation import FollowerReferences
 from quadformation.forces import plant_constants
 from quadformation.jit import kernel
@@ -107,7 +107,7 @@ def _world(sc: Scenario) -> _World:
 
 
 @kernel(cache=False)
-def _park(w, k, qpos, qvel, log, weight, ctrl, parked):
+def _park(w, k, qpos, qvel, log, weight, ctrl, qfrc, parked):
     """Hold world w still at its last good logged state with its weight balanced."""
     row = k - 1 if k > 0 else 0
     for i in range(qpos.shape[1]):
@@ -115,21 +115,25 @@ def _park(w, k, qpos, qvel, log, weight, ctrl, parked):
             qpos[w, i, j] = log.qpos[row, i, j]
         for j in range(6):
             qvel[w, i, j] = 0.0
+            qfrc[w, i, j] = 0.0
         for m in range(4):
             ctrl[w, i, m] = 0.0
-    parked[w] = weight
+        qfrc[w, i, 2] = weight
+    parked[w] = True
 
 
-@kernel(cache=False)
+@kernel(cache=False, nrt=True)  # reads the typed list of worlds
 def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, worlds, seen, ctrl,
-                    aero, xfrc, weights, active, parked, rows, status, drone):
+                    aero, qfrc, weights, active, parked, rows, status, drone):
     """Control updates k0 .. k1 - 1 of every active world, then the physics of all at once.
 
-    qpos (W, N, 7), qvel (W, N, 6), ctrl (W, N, 4), aero and xfrc (W, N, 6) are views of
-    the one MjData; worlds a typed list of :class:`WorldItem`, one per world;
-    k_last (W,) the last row of each world; weights (W,) N, m g of a drone of each world;
-    active (W,) bool; parked (W,) the balancing lift of a parked world's drones (0 while it
-    flies); rows, status, drone (W,) are written when a world stops. Returns the next k.
+    qpos (W, N, 7), qvel (W, N, 6) and qfrc (W, N, 6) are views of the one MjData (qfrc: the
+    drones' free-joint rows of ``qfrc_applied``); ctrl (W, N, 4) and aero (W, N, 6) the
+    worlds' thrust and held aerodynamic wrench; worlds a typed list of :class:`WorldItem`,
+    one per world; k_last (W,) the last row of each world; weights (W,) N, m g of a drone
+    of each world; active (W,) bool; parked (W,) bool, held still with its weight balanced
+    (:func:`_park`); rows, status, drone (W,) are written when a world stops. Returns the
+    next k.
     """
     W = qpos.shape[0]
     plants = [worlds[w].consts.plant for w in range(W)]  # read once per chunk
@@ -145,24 +149,19 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, world
             if s != loop_kernel.OK:
                 active[w] = False
                 rows[w], status[w], drone[w] = k, s, d
-                _park(w, k, qpos, qvel, it.log, weights[w], ctrl, parked)
+                _park(w, k, qpos, qvel, it.log, weights[w], ctrl, qfrc, parked)
             elif k == k_last[w]:
                 active[w] = False
                 rows[w], status[w], drone[w] = k + 1, loop_kernel.OK, -1
-                _park(w, k + 1, qpos, qvel, it.log, weights[w], ctrl, parked)
+                _park(w, k + 1, qpos, qvel, it.log, weights[w], ctrl, qfrc, parked)
             else:
                 flying += 1
         if flying == 0:
             return k + 1
         for _ in range(nsub):
             for w in range(W):
-                for i in range(qpos.shape[1]):
-                    for j in range(6):
-                        xfrc[w, i, j] = aero[w, i, j] if parked[w] == 0.0 else 0.0
-                    if parked[w] != 0.0:
-                        xfrc[w, i, 2] = parked[w]
-                if parked[w] == 0.0:
-                    add_rotor_wrenches(qpos[w], ctrl[w], plants[w], xfrc[w])
+                if not parked[w]:
+                    joint_forces(qpos[w], ctrl[w], aero[w], plants[w], qfrc[w])
             mjc.mj_step(model, data)
     return k1
 
@@ -205,8 +204,8 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False) -> list
     mujoco.mj_forward(model, data)
     qpos = data.qpos.reshape(W, n, 7)
     qvel = data.qvel.reshape(W, n, 6)
-    xfrc = data.xfrc_applied[scene.body_ids[0]:scene.body_ids[0] + W * n].reshape(W, n, 6)
-    if not (np.shares_memory(qpos, data.qpos) and np.shares_memory(xfrc, data.xfrc_applied)):
+    qfrc = data.qfrc_applied.reshape(W, n, 6)
+    if not (np.shares_memory(qpos, data.qpos) and np.shares_memory(qfrc, data.qfrc_applied)):
         raise ParameterError("batched scene layout is not one block per drone")
     ctrl = np.zeros((W, n, 4))
     aero = np.zeros((W, n, 6))
@@ -219,7 +218,7 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False) -> list
     k_last = np.array([len(w.t) - 1 for w in worlds])
     weights = np.array([w.flown.hover_thrust for w in worlds])
     active = np.ones(W, dtype=bool)
-    parked = np.zeros(W)
+    parked = np.zeros(W, dtype=bool)
     rows = np.zeros(W, dtype=np.int64)
     status = np.zeros(W, dtype=np.int64)
     drone = np.full(W, -1, dtype=np.int64)
@@ -231,7 +230,7 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False) -> list
     problem = ""
     while k < end and active.any():
         k = fly_batch_chunk(k, min(k + 250, end), k_last, m_ptr, d_ptr, nsub, qpos, qvel,
-                            law.update, items, seen, ctrl, aero, xfrc, weights, active, parked,
+                            law.update, items, seen, ctrl, aero, qfrc, weights, active, parked,
                             rows, status, drone)
         warned = mujoco_warnings(data)
         if warned:  # MuJoCo's state is shared: no world can be trusted from here

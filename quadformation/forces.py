@@ -9,8 +9,10 @@ plant call:
   torque J_r Omega_r (-q, p, 0) (body frame), the quadratic body drag
   -1/2 rho (C_d A)_a |v_rel| v_rel,a per body axis, and the linear friction's wind part
   +K_ft v_wind (the free-joint damping applies -K_ft v), as one world-frame wrench;
-* :func:`rotor_wrench_of` -- the rotors' total force and torque about the centre of mass
-  (``sim.actuation = "wrench"``; the site motors do the same for "rotors").
+* :func:`joint_force_of` -- the wrench path (``sim.actuation = "wrench"``; the site motors
+  do the same for "rotors"): the rotors' total force and torque about the centre of mass
+  plus the held aerodynamic wrench, as the free joint's generalized force (``qfrc_applied``:
+  world-frame force, body-frame torque), so MuJoCo needs no Jacobian to apply it.
 
 v_rel = v - v_wind is the air-relative velocity. ``dynamics.aero_body_torque`` and
 ``dynamics.rotor_body_wrench`` are the independent NumPy forms the tests hold these to.
@@ -100,20 +102,27 @@ def aero_wrench_of(qpos, qvel, rotor_speed, wind, c, out):
 
 
 @kernel
-def rotor_wrench_of(qpos, thrust, c, out):
-    """The rotors' world-frame force and torque about the centre of mass of one drone,
-    *added* to out (6,). thrust (4,) N per rotor."""
+def joint_force_of(qpos, thrust, aero, c, out):
+    """Generalized force out (6,) of one drone's free joint: the rotors' total force and
+    torque about the centre of mass, thrust (4,) N per rotor, plus the aerodynamic wrench
+    aero (6,) (world force, world torque: :func:`aero_wrench_of`).
+
+    MuJoCo's free joint takes a world-frame force on its first three DOFs and a body-frame
+    torque on the last three; with the centre of mass at the joint (``body_ipos = 0``,
+    checked where the scene is built) this is exactly the wrench ``xfrc_applied`` would apply,
+    without MuJoCo's per-body Jacobian (``mj_applyFT``; a third of its step for free bodies).
+    """
     f1, f2, f3, f4 = thrust[0], thrust[1], thrust[2], thrust[3]
     w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]
     fx, fy, fz = rotate(w, x, y, z, 0.0, 0.0, f1 + f2 + f3 + f4)
+    ax, ay, az = rotate(w, -x, -y, -z, aero[3], aero[4], aero[5])  # world to body
     l, db = c.arm, c.yaw_torque_per_thrust
-    tx, ty, tz = rotate(w, x, y, z, l * (f4 - f2), l * (f3 - f1), db * (f1 - f2 + f3 - f4))
-    out[0] += fx
-    out[1] += fy
-    out[2] += fz
-    out[3] += tx
-    out[4] += ty
-    out[5] += tz
+    out[0] = aero[0] + fx
+    out[1] = aero[1] + fy
+    out[2] = aero[2] + fz
+    out[3] = ax + l * (f4 - f2)
+    out[4] = ay + l * (f3 - f1)
+    out[5] = az + db * (f1 - f2 + f3 - f4)
 
 
 @kernel
@@ -124,10 +133,11 @@ def aero_wrenches(qpos, qvel, rotor_speed, wind, c, out):
 
 
 @kernel
-def add_rotor_wrenches(qpos, thrust, c, out):
-    """:func:`rotor_wrench_of` for every drone, added to out (N, 6)."""
+def joint_forces(qpos, thrust, aero, c, out):
+    """:func:`joint_force_of` for every drone: out (N, 6), the drones' rows of
+    ``qfrc_applied``."""
     for i in range(qpos.shape[0]):
-        rotor_wrench_of(qpos[i], thrust[i], c, out[i])
+        joint_force_of(qpos[i], thrust[i], aero[i], c, out[i])
 
 
 def plant_constants(params, *, aero, controller_thrust_coeff=None) -> PlantConstants:

@@ -32,8 +32,11 @@ from quadformation.layout import (ANGLES, DPHI, DPSI, DTHETA, DX, DY, DZ,  # noq
 
 @kernel
 def wrap(a):
-    """Angle a (rad) wrapped to (-pi, pi]."""
-    return math.pi - ((math.pi - a) % (2.0 * math.pi))
+    """Angle a (rad) wrapped to (-pi, pi]: pi - ((pi - a) mod 2 pi)."""
+    d = math.pi - a
+    if 0.0 <= d < 2.0 * math.pi:  # the remainder is d itself: the same bits, no fmod
+        return math.pi - d
+    return math.pi - (d % (2.0 * math.pi))
 
 
 @kernel

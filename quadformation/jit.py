@@ -23,12 +23,19 @@ from numba.core.registry import CPUDispatcher
 #: Compile options of every kernel: cached on disk, IEEE arithmetic (no fastmath, so the
 #: compiled and the un-compiled code give the same numbers; a division by zero gives inf or
 #: NaN, as NumPy's float64 does in the un-compiled code, instead of raising mid-flight; the
-#: state checks then stop the run), no GIL held.
-JIT_OPTIONS = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
+#: state checks then stop the run), no GIL held; and no reference counting (numba's
+#: ``_nrt`` off): a kernel allocates nothing, it only reads and writes arrays its caller
+#: owns, so counting references to them and to every view of them would be pure cost (an
+#: atomic increment and decrement per view: measured, half of a 4-drone control update).
+JIT_OPTIONS = dict(cache=True, fastmath=False, nogil=True, error_model="numpy", _nrt=False)
 
 
-def kernel(func=None, *, cache: bool = True):
+def kernel(func=None, *, cache: bool = True, nrt: bool = False):
     """Compile ``func`` with numba (:data:`JIT_OPTIONS`); ``kernel(f).py_func`` is ``f``.
+
+    ``@kernel(nrt=True)`` for the few kernels that must own memory (a typed list, an
+    allocated array): numba's reference counting is on for them alone. A kernel without it
+    must not return a view of an array, since nothing would keep the array alive.
 
     ``@kernel(cache=False)`` for a kernel that takes another kernel as an argument (the
     control law) or calls MuJoCo's C library: numba cannot reuse such code across
@@ -36,8 +43,8 @@ def kernel(func=None, *, cache: bool = True):
     new cache file on every run. Such kernels compile once per process.
     """
     if func is None:
-        return lambda f: kernel(f, cache=cache)
-    return numba.njit(**{**JIT_OPTIONS, "cache": cache})(func)
+        return lambda f: kernel(f, cache=cache, nrt=nrt)
+    return numba.njit(**{**JIT_OPTIONS, "cache": cache, "_nrt": nrt})(func)
 
 
 def is_kernel(obj) -> bool:

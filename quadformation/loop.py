@@ -29,8 +29,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quadformation.forces import (PlantConstants, add_rotor_wrenches, aero_wrench_of,
-                                  aero_wrenches, motor_speed_of)
+from quadformation.forces import (PlantConstants, aero_wrench_of, aero_wrenches, joint_forces,
+                                  motor_speed_of)
 from quadformation.formation import FormationParams, follower_ref_of
 from quadformation.frames import paper_state_of
 from quadformation.jit import kernel
@@ -176,31 +176,29 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
 
 @kernel(cache=False)
 def physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, speed, wind,
-                  plant, aero, ctrl, xfrc):
+                  plant, aero, ctrl, qfrc):
     """``nsub`` MuJoCo steps with the thrusts in ``ctrl`` (N, 4) held.
 
     Without per-step forces MuJoCo steps alone (the site motors read ``ctrl``; the held
     aerodynamic wrench sits in ``xfrc_applied``). With them, before every step:
     ``physics_aero`` recomputes the aerodynamic wrench into ``aero`` (N, 6) at the current
-    state, rotor ``speed`` (N, 4) and ``wind`` (N, 3); ``wrench`` writes ``aero`` plus the
-    rotors' wrench at the current attitude into ``xfrc`` (N, 6), the drones' rows of
-    ``xfrc_applied``. model, data: C addresses (:func:`quadformation.mjc.addresses`).
+    state, rotor ``speed`` (N, 4) and ``wind`` (N, 3); ``wrench`` writes the rotors' wrench
+    at the current attitude plus ``aero`` into ``qfrc`` (N, 6), the drones' rows of
+    ``qfrc_applied`` (:func:`quadformation.forces.joint_force_of`). model, data: C
+    addresses (:func:`quadformation.mjc.addresses`).
     """
     for _ in range(nsub):
         if per_step:
             if physics_aero:
                 aero_wrenches(qpos, qvel, speed, wind, plant, aero)
             if wrench:
-                for i in range(xfrc.shape[0]):
-                    for j in range(6):
-                        xfrc[i, j] = aero[i, j]
-                add_rotor_wrenches(qpos, ctrl, plant, xfrc)
+                joint_forces(qpos, ctrl, aero, plant, qfrc)
         mj_step(model, data)
 
 
 @kernel(cache=False)
 def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
-              update, law_params, law_state, c, tab, log, seen, ctrl, aero, xfrc):
+              update, law_params, law_state, c, tab, log, seen, ctrl, aero, qfrc):
     """Control updates k0 .. k1 - 1, each but row ``k_last`` followed by its physics steps.
 
     Returns
@@ -217,5 +215,5 @@ def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench,
             return k + 1, OK, -1
         w_row = 0 if tab.wind.shape[0] == 1 else k
         physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
-                      log.speed[k], tab.wind[w_row], c.plant, aero, ctrl, xfrc)
+                      log.speed[k], tab.wind[w_row], c.plant, aero, ctrl, qfrc)
     return k1, OK, -1

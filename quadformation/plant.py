@@ -4,9 +4,10 @@ How each term of the paper's model reaches MuJoCo
 -------------------------------------------------
 * Rotor thrust and yaw reaction torque: with ``actuation="rotors"`` (the paper's scenes)
   the four ``<motor>`` actuators per drone (``data.ctrl`` = per-rotor thrust, N); with
-  ``"wrench"`` (large formations) the same total force and torque about the centre of mass,
-  rotated to the world frame and written to ``data.xfrc_applied`` before every physics step
-  (equal to the rotor path to rounding: ``tests/test_law.py``).
+  ``"wrench"`` (large formations, batched worlds) the same total force and torque about the
+  centre of mass, with the aerodynamic wrench below, written as the free joint's generalized
+  force (world force, body torque) to ``data.qfrc_applied`` before every physics step (equal
+  to the rotor path to rounding: ``tests/test_law.py``).
 * Translational friction -K_ft v: free-joint damping on the world-frame linear velocity
   (set by :func:`quadformation.scene.build_scene`), integrated by MuJoCo at every step.
 * Rotational friction -K_fa w|w| and the rotor gyroscopic torque J_r Omega_r (-q, p, 0):
@@ -15,7 +16,8 @@ How each term of the paper's model reaches MuJoCo
   held over one control period (``mj_step(model, data, nstep)``), a zero-order hold of
   terms that are ~1e-4 of the rotor torques at the default rates (docs/model.md).
 * The quadratic body drag against the air-relative velocity and the linear friction's wind
-  part (``[wind]``, ``aero.body_drag``): world forces in ``data.xfrc_applied``, held alike.
+  part (``[wind]``, ``aero.body_drag``): world forces in ``data.xfrc_applied``, held alike
+  (the wrench path adds both to its ``qfrc_applied`` rows instead).
 
 The forces are the kernels of :mod:`quadformation.forces`; the physics steps are
 :func:`quadformation.loop.physics_steps`, the same code the closed loop runs.
@@ -77,7 +79,8 @@ class MujocoPlant:
         self._ctrl = (_block_view(self.data.ctrl, scene.actuator_ids[:, 0], 4)
                       if self.actuation == "rotors" else np.zeros((n, 4)))
         self._xfrc = _block_view(self.data.xfrc_applied.reshape(-1), 6 * scene.body_ids, 6)
-        if any(v is None for v in (self._qpos, self._qvel, self._ctrl, self._xfrc)):
+        self._qfrc = _block_view(self.data.qfrc_applied, scene.qvel_adr, 6)
+        if any(v is None for v in (self._qpos, self._qvel, self._ctrl, self._xfrc, self._qfrc)):
             raise ParameterError("scene layout is not one block per drone; "
                                  "build it with quadformation.scene.build_scene")
         self._rotor_speed = np.zeros((n, 4))
@@ -116,6 +119,12 @@ class MujocoPlant:
     def xfrc(self) -> np.ndarray:
         """(N, 6) view of each drone's ``xfrc_applied`` (world force N, torque N m)."""
         return self._xfrc
+
+    @property
+    def qfrc(self) -> np.ndarray:
+        """(N, 6) view of each drone's free-joint ``qfrc_applied`` (world force N, body
+        torque N m): where the wrench path writes."""
+        return self._qfrc
 
     @property
     def constants(self) -> PlantConstants:
@@ -187,7 +196,7 @@ class MujocoPlant:
         physics_steps(model, data, int(nstep), self.per_step_forces,
                       self.aero_update == "physics", self.actuation == "wrench", self._qpos,
                       self._qvel, self._rotor_speed, self.wind, self._c, self._aero_held,
-                      self._ctrl, self._xfrc)
+                      self._ctrl, self._qfrc)
 
 
 def record_open_loop(plant: MujocoPlant, thrust: np.ndarray, seconds: float, *,

@@ -78,7 +78,7 @@ class SimSection:
                      "readable, debuggable)",
                      kind="str", choices=("fast", "reference"))
     actuation: str = _f("auto", "-", "rotors: four thrust motors per drone (the paper's "
-                        "scenes); wrench: the same total wrench through xfrc_applied (scales "
+                        "scenes); wrench: the same total wrench through qfrc_applied (scales "
                         "to large formations); auto: rotors up to 16 drones", kind="str",
                         choices=("auto", "rotors", "wrench"))
     contacts: str = _f("on", "-", "on: MuJoCo detects contacts (floor, drone against drone); "

@@ -51,7 +51,7 @@ class Scene:
     actuator_ids : (N, 4) int, actuator of rotor 1..4 of each drone ((N, 0) for "wrench").
     params : QuadrotorParams the scene was built from.
     actuation : "rotors" (four thrust motors per drone) or "wrench" (no actuators: the
-        plant applies the same rotor wrench through ``xfrc_applied``; see plant.py).
+        plant applies the same rotor wrench through ``qfrc_applied``; see plant.py).
     """
 
     model: mujoco.MjModel
@@ -139,8 +139,9 @@ def build_scene(
     actuation : "rotors" (the paper's scenes: four site ``<motor>`` per drone) or "wrench"
         (no actuators; for large formations, whose site-actuator transmissions dominate
         MuJoCo's step: docs/performance.md).
-    contacts : False disables contact detection and forces (``mjDSBL_CONTACT``): a flight in
-        which no contact occurs is unchanged, and drones (or whole worlds) may overlap.
+    contacts : False disables contact detection and forces (``mjDSBL_CONTACT``, and the then
+        empty constraint stage): a flight in which no contact occurs is unchanged, and drones
+        (or whole worlds) may overlap.
     visual : False leaves out the drones' geoms and sites (with contacts off and the wrench
         path nothing physical reads them: mass and inertia are explicit), which MuJoCo would
         otherwise place at every step; for batched worlds that are never rendered.
@@ -170,7 +171,11 @@ def build_scene(
     spec.option.integrator = INTEGRATORS[integrator]
     spec.option.gravity = np.array([0.0, 0.0, -params.gravity])
     if not contacts:
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        # No contacts and nothing else to constrain (free joints, no equality, limit or
+        # friction loss): MuJoCo's constraint stage is skipped whole, the same arithmetic.
+        spec.option.disableflags |= (mujoco.mjtDisableBit.mjDSBL_CONTACT
+                                     | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+                                     | mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
     spec.visual.global_.offwidth = int(render_size[0])
     spec.visual.global_.offheight = int(render_size[1])
     spec.visual.map.zfar = 200.0
@@ -214,6 +219,10 @@ def build_scene(
 
     model = spec.compile()
     body_ids = np.array([model.body(f"{nm}/quadrotor").id for nm in names])
+    if actuation == "wrench" and np.any(model.body_ipos[body_ids] != 0.0):
+        raise ParameterError("the wrench path writes each drone's wrench as its free joint's "
+                             "generalized force, which needs the centre of mass at the body "
+                             "origin (body_ipos = 0); models/quadrotor.xml was changed")
     jnt_ids = np.array([model.joint(f"{nm}/root").id for nm in names])
     act_ids = (np.array([[model.actuator(f"{nm}/rotor{k}").id for k in range(1, 5)]
                          for nm in names]) if actuation == "rotors" else

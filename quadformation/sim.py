@@ -82,7 +82,7 @@ class Loop:
         if resolve_actuation(sc) == "wrench" and sc.sim.integrator == "rk4":
             raise ParameterError(
                 f"[sim] actuation = {sc.sim.actuation!r} (the wrench path) with integrator = "
-                "'rk4': the rotor force goes through xfrc_applied in the world frame and is "
+                "'rk4': the rotor force goes through qfrc_applied in the world frame and is "
                 "held over the whole physics step, so RK4's stages do not see it turn with the "
                 "body and the path is first order (0.81 mm and 8 urad from an exact rigid body "
                 "over 1 s). Use integrator = 'euler' or 'implicitfast', or actuation = "
@@ -190,7 +190,7 @@ class _Run:
                         pl.per_step_forces, pl.aero_update == "physics",
                         pl.actuation == "wrench", pl.qpos, pl.qvel, self.update,
                         self.law.params, self.law_state, self.consts, self.tables, self.log,
-                        self.seen, pl.ctrl, pl.aero_buffer, pl.xfrc)
+                        self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
 
     def call(self, k: int) -> tuple[int, int]:
         """Control update k alone, no physics step (row k of the log)."""
@@ -361,6 +361,26 @@ def _check_log_room(sc: Scenario, log_dir: Path | None) -> None:
             "choose another output folder (--out) or shorten [sim] duration")
 
 
+#: The last few leader tables, by what they are computed from: a sweep's samples mostly share
+#: the leader's path, and the table costs more than a batched world's gains (bounded; each
+#: caller gets its own copy).
+_LEADER_TABLES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _leader_table(sc: Scenario, t: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`leader_reference_table` of the scenario, computed once per distinct input."""
+    key = (repr(sc.leader), len(t), dt, sc.quadrotor.gravity)
+    hit = _LEADER_TABLES.get(key)
+    if hit is None:  # per unit mass: m (1 z_ddot) is m z_ddot to the bit
+        hit = leader_reference_table(
+            sc.leader_path(), t, yaw=np.deg2rad(sc.leader.yaw_deg),
+            gravity=sc.quadrotor.gravity, mass=1.0, feedforward=sc.leader.feedforward, dt=dt)
+        if len(_LEADER_TABLES) >= 8:
+            _LEADER_TABLES.pop(next(iter(_LEADER_TABLES)))
+        _LEADER_TABLES[key] = hit
+    return hit[0].copy(), sc.quadrotor.mass * hit[1]
+
+
 def flight_inputs(sc: Scenario, *, mixer, formation, plant
                   ) -> tuple[np.ndarray, loop_kernel.Tables, loop_kernel.LoopConstants]:
     """What a flight reads at every update, computed ahead of it: the control times t (T,),
@@ -372,10 +392,7 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant
     t = np.arange(int(round(sc.sim.duration / dt)) + 1) * dt
     # thrust_ff goes to every drone: the followers track the leader's velocity, so they
     # share its vertical acceleration
-    leader_refs, thrust_ff = leader_reference_table(
-        sc.leader_path(), t, yaw=np.deg2rad(sc.leader.yaw_deg),
-        gravity=sc.quadrotor.gravity, mass=sc.quadrotor.mass,
-        feedforward=sc.leader.feedforward, dt=dt)
+    leader_refs, thrust_ff = _leader_table(sc, t, dt)
     n, T = 1 + sc.n_followers, len(t)
     rng = disturbances.feature_generators(sc.seed)
     sensors_on, links_on = sc.sensors.active, sc.links.active

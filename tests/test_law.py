@@ -141,8 +141,9 @@ def test_force_kernels(q, v, speed, wind):
     forces.aero_wrench_of(q, v, speed, wind, PLANT, a)
     uncompiled(forces.aero_wrench_of)(q, v, speed, wind, PLANT, b)
     same(a, b)
-    forces.rotor_wrench_of(q, speed, PLANT, a)
-    uncompiled(forces.rotor_wrench_of)(q, speed, PLANT, b)
+    aero = a.copy()
+    forces.joint_force_of(q, speed, aero, PLANT, a)
+    uncompiled(forces.joint_force_of)(q, speed, aero, PLANT, b)
     same(a, b)
 
 
@@ -175,10 +176,42 @@ def test_force_kernels_equal_the_independent_numpy_forms(rng):
     np.testing.assert_allclose(out[:, 3:], expected, atol=1e-15)
     np.testing.assert_array_equal(out[:, :3], 0.0)  # still air: no force
     wrench = np.zeros((n, 6))
-    forces.add_rotor_wrenches(qpos, thrust, c, wrench)
+    forces.joint_forces(qpos, thrust, out, c, wrench)
     f_body, tau_body = rotor_body_wrench(thrust, PARAMS)
+    # the free joint's generalized force: world force, body torque (rotors plus aero)
     np.testing.assert_allclose(wrench[:, :3], np.einsum("nij,nj->ni", R, f_body), atol=1e-13)
-    np.testing.assert_allclose(wrench[:, 3:], np.einsum("nij,nj->ni", R, tau_body), atol=1e-13)
+    np.testing.assert_allclose(wrench[:, 3:], tau_body + aero_body_torque(qvel[:, 3:], speed,
+                                                                          PARAMS), atol=1e-13)
+
+
+def test_joint_force_is_mujocos_own_generalized_force_of_the_wrench(rng):
+    """What the wrench path writes to qfrc_applied equals MuJoCo's own J^T of the same world
+    wrench at the centre of mass (mj_applyFT, what xfrc_applied would do), on a drone of the
+    scene at a random attitude."""
+    import mujoco
+
+    from quadformation.scene import build_scene
+
+    n = 3
+    scene = build_scene(PARAMS, rng.uniform(-2, 2, size=(n, 3)), actuation="wrench")
+    model, data = scene.model, mujoco.MjData(scene.model)
+    qpos = data.qpos.reshape(n, 7)
+    qpos[:, 3:] = euler_to_quat(rng.uniform(-0.8, 0.8, size=(n, 3)))
+    mujoco.mj_forward(model, data)
+    c = forces.plant_constants(PARAMS, aero=AeroSwitches(body_drag=True))
+    thrust = rng.uniform(0.5, 2.5, size=(n, 4))
+    aero = rng.normal(size=(n, 6))
+    ours = np.zeros((n, 6))
+    forces.joint_forces(qpos, thrust, aero, c, ours)
+    R = quat_to_rotmat(qpos[:, 3:])
+    f_body, tau_body = rotor_body_wrench(thrust, PARAMS)
+    for i, body in enumerate(scene.body_ids):
+        qfrc = np.zeros(model.nv)
+        mujoco.mj_applyFT(model, data, aero[i, :3] + R[i] @ f_body[i],
+                          aero[i, 3:] + R[i] @ tau_body[i], data.xipos[body], body, qfrc)
+        a = scene.qvel_adr[i]
+        np.testing.assert_allclose(ours[i], qfrc[a:a + 6], rtol=0, atol=1e-12)
+        assert not np.any(np.delete(qfrc, np.s_[a:a + 6]))  # the other drones feel nothing
 
 
 def test_body_drag_closed_form():
