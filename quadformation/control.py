@@ -176,18 +176,30 @@ def pdc_update(p, state, x, ref, thrust_ff, u, mu):
     membership_of(x[0], x[2], x[4], p.centres, p.inv_sigma, mu)
     K, r = p.K, p.K.shape[0]
     yaw_err = wrap(x[4] - ref[4])
-    for a in range(4):
-        acc = 0.0
-        for m in range(r):
-            fb = K[m, a, 4] * yaw_err
-            for j in range(12):
-                if j != 4:
-                    fb += K[m, a, j] * (x[j] - ref[j])
-            if p.attitude_trim:
-                acc -= mu[m] * fb
-            else:
-                acc += mu[m] * (p.u_op[m, a] - fb)
-        u[a] = acc
+    u0 = u1 = u2 = u3 = 0.0
+    for m in range(r):
+        # rule m's feedback K_m (x - ref) for the four commands at once: four independent
+        # sums (each in the order of the state), so the processor overlaps them
+        f0, f1, f2, f3 = (K[m, 0, 4] * yaw_err, K[m, 1, 4] * yaw_err, K[m, 2, 4] * yaw_err,
+                          K[m, 3, 4] * yaw_err)
+        for j in range(12):
+            if j != 4:
+                e = x[j] - ref[j]
+                f0 += K[m, 0, j] * e
+                f1 += K[m, 1, j] * e
+                f2 += K[m, 2, j] * e
+                f3 += K[m, 3, j] * e
+        if p.attitude_trim:
+            u0 -= mu[m] * f0
+            u1 -= mu[m] * f1
+            u2 -= mu[m] * f2
+            u3 -= mu[m] * f3
+        else:
+            u0 += mu[m] * (p.u_op[m, 0] - f0)
+            u1 += mu[m] * (p.u_op[m, 1] - f1)
+            u2 += mu[m] * (p.u_op[m, 2] - f2)
+            u3 += mu[m] * (p.u_op[m, 3] - f3)
+    u[0], u[1], u[2], u[3] = u0, u1, u2, u3
     tilt = math.cos(x[0]) * math.cos(x[2])
     if p.attitude_trim:
         u[0] += p.hover_thrust / tilt
