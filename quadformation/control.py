@@ -23,9 +23,9 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
-import control as ct
 import numpy as np
 
+from quadformation import riccati
 from quadformation.errors import ParameterError
 from quadformation.frames import wrap
 from quadformation.fuzzy import RuleBase, TSModel, membership_of
@@ -110,12 +110,19 @@ class Gains:
 
 
 def design_lqr(model: TSModel, weights: LqrWeights = LqrWeights()) -> Gains:
-    """K_i = R^-1 B_i^T P_i with P_i from the Riccati equation of (A_i, B_i) (python-control)."""
+    """K_i = R^-1 B_i^T P_i with P_i from the Riccati equation of (A_i, B_i).
+
+    Each rule's design is :func:`quadformation.riccati.lqr`: Laub's Schur method, checked,
+    falling back to python-control's solver where the check fails; memoized within the
+    process by the exact A_i, B_i, Q, R, so samples that share the controller's model
+    share its gains. The returned arrays are the caller's own.
+    """
     Q, R = weights.Q, weights.R
     Ks, Ps, eigs = [], [], []
     for i, (A, B) in enumerate(zip(model.local.A, model.local.B)):
         try:
-            K, P, E = ct.lqr(A, B, Q, R)
+            sol = riccati.lqr(A, B, Q, R)
+            K, P, E = sol.K, sol.P, sol.closed_loop_eigs
         except Exception as exc:  # noqa: BLE001 - python-control raises several kinds
             raise ParameterError(f"LQR design failed for rule {i} (operating point "
                                  f"{np.rad2deg(model.rules.centres[i]).round(1).tolist()} deg): "

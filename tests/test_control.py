@@ -1,11 +1,15 @@
 """LQR per rule (Eq. 22-24) and the PDC law (Eq. 18, read as in control.py) against
-closed forms and an independent Riccati solver."""
+closed forms and an independent Riccati solver; the fast Riccati path (riccati.py) against
+python-control's."""
 
+import control as ct
 import numpy as np
 import pytest
 import scipy.linalg
+from hypothesis import given, note, settings, strategies as st
 
 from quadformation import frames as F
+from quadformation import riccati
 from quadformation.control import LqrWeights, PDCController, design_lqr
 from quadformation.errors import ParameterError
 from quadformation.fuzzy import RuleBase, TSModel
@@ -58,6 +62,146 @@ def test_lqr_weights_reject_bad_values():
         LqrWeights(thrust=0.0)
     with pytest.raises(ParameterError, match="angle"):
         LqrWeights(angle=-1.0)
+
+
+def relative(a, b):
+    return np.linalg.norm(np.asarray(a) - b) / np.linalg.norm(b)
+
+
+# --- the fast Riccati path (riccati.py) ----------------------------------------------
+
+@pytest.mark.parametrize("rules", ["paper", "grid"])
+def test_schur_design_equals_python_control_on_every_rule(rules):
+    """Laub's method passes its check on every rule and gives python-control's K and P
+    (measured: within 3e-14 relative on the paper's rule base)."""
+    model = TSModel.build(RuleBase.make(rules), PARAMS)
+    w = LqrWeights()
+    for A, B in zip(model.local.A, model.local.B):
+        P, K, E, check = riccati.care_schur(A, B, w.Q, w.R)
+        assert check.passed(12), check
+        K0, P0, E0 = ct.lqr(A, B, w.Q, w.R)
+        assert relative(K, K0) <= 1e-9 and relative(P, P0) <= 1e-9
+        np.testing.assert_allclose(K, K0, rtol=1e-9, atol=1e-9 * np.abs(K0).max())
+        np.testing.assert_allclose(np.sort_complex(E), np.sort_complex(E0), atol=1e-9)
+        assert riccati.lqr(A, B, w.Q, w.R).method == "schur"
+
+
+def random_system(seed, n, m, scale_exp):
+    """A random (almost surely stabilizable) system with positive definite diagonal weights."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, n)) / np.sqrt(n) * 10.0**scale_exp
+    B = rng.normal(size=(n, m))
+    Q = np.diag(10.0 ** rng.uniform(-1, 1, n))
+    R = np.diag(10.0 ** rng.uniform(-1, 1, m))
+    return A, B, Q, R
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 12), m=st.integers(1, 4),
+       scale_exp=st.floats(-0.5, 0.5))
+def test_lqr_equals_python_control_on_random_systems(seed, n, m, scale_exp):
+    """Where the fast path passes its check its K and P are python-control's to 1e-9;
+    where it does not, :func:`riccati.lqr` returns python-control's own answer."""
+    A, B, Q, R = random_system(seed, n, m, scale_exp)
+    K0, P0, E0 = ct.lqr(A, B, Q, R)
+    P, K, E, check = riccati.care_schur(A, B, Q, R)
+    note(repr(check))
+    if check.passed(n):
+        assert relative(K, K0) <= 1e-9 and relative(P, P0) <= 1e-9
+        np.testing.assert_allclose(P, P.T, rtol=0, atol=0)
+        assert np.linalg.eigvalsh(P).min() > 0
+    sol = riccati.lqr(A, B, Q, R)
+    assert sol.method == ("schur" if check.passed(n) else "python-control")
+    assert relative(sol.K, K0) <= 1e-9 and relative(sol.P, P0) <= 1e-9
+
+
+def test_fast_path_is_the_common_case_on_random_systems():
+    """The check is not so strict that the fallback does the work: on 200 fixed draws
+    with two or more inputs the fast path is taken almost always (measured: 187)."""
+    rng = np.random.default_rng(7)
+    passed = 0
+    for k in range(200):
+        n, m = int(rng.integers(2, 13)), int(rng.integers(2, 5))
+        A, B, Q, R = random_system(k, n, m, 0.0)
+        passed += riccati.care_schur(A, B, Q, R)[3].passed(n)
+    assert passed >= 170
+
+
+def test_fallback_is_taken_where_the_schur_solution_fails_its_check():
+    """Cheap control of a double integrator (r = 1e-10): forming B R^-1 B^T costs Laub's
+    method ~6 digits (residual 4e-7 of ||Q||, P off by 4.5e-7); scipy's extended pencil
+    never inverts R.
+    With Q = I the closed form is b = sqrt(r), c = sqrt(r (1 + 2 b)), a = c / sqrt(r) for
+    P = [[a, b], [b, c]]: the returned design is nearer to it than Laub's."""
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    Q, R = np.eye(2), np.array([[1e-10]])
+    P_fast, _, _, check = riccati.care_schur(A, B, Q, R)
+    assert check.stable_count == 2 and not check.passed(2)
+    assert check.residual > riccati.RESIDUAL_TOL
+    sol = riccati.lqr(A, B, Q, R)
+    assert sol.method == "python-control"
+    K0, P0, _ = ct.lqr(A, B, Q, R)
+    np.testing.assert_array_equal(sol.K, K0)
+    np.testing.assert_array_equal(sol.P, P0)
+    r = 1e-10
+    b = np.sqrt(r)
+    c = np.sqrt(r * (1 + 2 * b))
+    exact = np.array([[c / b, b], [b, c]])
+    assert relative(sol.P, exact) < 1e-9
+    assert relative(sol.P, exact) < relative(P_fast, exact)
+
+
+def test_fallback_keeps_python_controls_errors():
+    """A singular R fails the fast path before any check; the error is python-control's,
+    and design_lqr words it as before."""
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    with pytest.raises(Exception) as fast:
+        riccati.lqr(A, B, np.eye(2), np.zeros((1, 1)))
+    with pytest.raises(Exception) as slow:
+        ct.lqr(A, B, np.eye(2), np.zeros((1, 1)))
+    assert type(fast.value) is type(slow.value) and str(fast.value) == str(slow.value)
+
+
+def test_unstabilizable_rule_keeps_its_error_message():
+    """Zero position weights leave the rules without a stable loop: the same ParameterError."""
+    model = TSModel.build(RuleBase.make("paper"), PARAMS)
+    with pytest.raises(ParameterError, match="without a stable closed loop"):
+        design_lqr(model, LqrWeights(pos_xy=0.0))
+
+
+def test_designs_are_memoized_and_cannot_be_corrupted():
+    model = TSModel.build(RuleBase.make("paper"), PARAMS)
+    w = LqrWeights(angle=4.25)  # weights no other test uses: the first design is a miss
+    riccati.clear_cache()
+    first = design_lqr(model, w)
+    K, P, E = first.K.copy(), first.P.copy(), first.closed_loop_eigs.copy()
+    first.K[:] = 0.0  # the caller's arrays are its own
+    first.P[:] = 0.0
+    again = design_lqr(model, w)
+    np.testing.assert_array_equal(again.K, K)
+    np.testing.assert_array_equal(again.P, P)
+    np.testing.assert_array_equal(again.closed_loop_eigs, E)
+    A, B = model.local.A[0], model.local.B[0]
+    sol = riccati.lqr(A, B, w.Q, w.R)
+    assert riccati.lqr(A.copy(), B.copy(), w.Q, w.R) is sol  # same bytes: a hit
+    for a in (sol.K, sol.P, sol.closed_loop_eigs):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 1.0
+    A2 = A.copy()
+    A2[0, 0] = np.nextafter(A2[0, 0], 1.0)  # one ulp: another design
+    assert riccati.lqr(A2, B, w.Q, w.R) is not sol
+
+
+def test_design_cache_is_bounded_least_recently_used():
+    cache = riccati._DesignCache(3)
+    for k in range(5):
+        cache.put((k,), k)
+        cache.get((0,))  # kept in use
+    assert len(cache) == 3
+    assert cache.get((0,)) == 0 and cache.get((4,)) == 4 and cache.get((3,)) == 3
+    assert cache.get((1,)) is None and cache.get((2,)) is None
 
 
 # --- the PDC law ---------------------------------------------------------------------
