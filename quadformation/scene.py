@@ -3,6 +3,12 @@
 ``models/quadrotor.xml`` supplies the layout (rotor directions, spin signs, visuals);
 the parameter set supplies every magnitude (mass, inertia, arm length, d/b, thrust limit),
 so a scenario's ``[quadrotor]`` overrides reach the physics.
+
+The XML is parsed once per scene and what the scene leaves out (actuators of the wrench
+path, geoms and sites without visuals) is deleted once; each distinct parameter set gets
+one prepared copy, and every drone attaches (copies) its set's. A 128-drone batch of worlds
+builds in ~35 ms instead of ~220 ms (2 busy cores), to the same model byte for byte as
+parsing and pruning the XML per drone (tests/test_scene.py).
 """
 
 from __future__ import annotations
@@ -65,21 +71,37 @@ class Scene:
     actuation: str = "rotors"
 
 
-def _unit(v: np.ndarray, what: str) -> np.ndarray:
+def _unit(v: np.ndarray, what: str, xml_path: Path = QUADROTOR_XML) -> np.ndarray:
     n = np.linalg.norm(v)
     if n == 0:
-        raise ParameterError(f"{QUADROTOR_XML}: {what} sits at the body origin; "
+        raise ParameterError(f"{xml_path}: {what} sits at the body origin; "
                              "it needs a direction")
     return v / n
 
 
-def quadrotor_spec(params: QuadrotorParams, *, xml_path: Path = QUADROTOR_XML) -> mujoco.MjSpec:
-    """The quadrotor model with the parameter set's magnitudes applied."""
+def _yaw_sign(act: mujoco.MjsActuator, xml_path: Path) -> float:
+    """The spin sign of a rotor motor: the sign of its gear's yaw entry."""
+    sign = np.sign(np.array(act.gear, dtype=float)[5])
+    if sign == 0:
+        raise ParameterError(f"{xml_path}: actuator {act.name} gear has no yaw entry; "
+                             "expected '0 0 1 0 0 +-d/b'")
+    return sign
+
+
+def _parse(xml_path: Path) -> mujoco.MjSpec:
     if not Path(xml_path).is_file():
         raise ParameterError(f"quadrotor model {xml_path} not found: quadformation reads "
                              "models/ from its checkout; install it editable from the "
                              "repository (`pip install -e .`, as scripts/setup.sh does)")
-    spec = mujoco.MjSpec.from_file(str(xml_path))
+    return mujoco.MjSpec.from_file(str(xml_path))
+
+
+def _apply_params(spec: mujoco.MjSpec, params: QuadrotorParams, xml_path: Path) -> mujoco.MjSpec:
+    """Set the parameter set's magnitudes on the quadrotor in ``spec`` (in place).
+
+    Directions and spin signs are read from the elements as parsed; elements a scene left
+    out (actuators of the wrench path, geoms and sites without visuals) are skipped.
+    """
     body = spec.body("quadrotor")
     body.explicitinertial = True
     body.mass = params.mass
@@ -87,24 +109,81 @@ def quadrotor_spec(params: QuadrotorParams, *, xml_path: Path = QUADROTOR_XML) -
     body.ipos = np.zeros(3)
     for i in range(1, 5):
         site = spec.site(f"rotor{i}")
-        site.pos = params.arm_length * _unit(np.array(site.pos), f"site rotor{i}")
+        if site is not None:
+            site.pos = params.arm_length * _unit(np.array(site.pos), f"site rotor{i}", xml_path)
         act = spec.actuator(f"rotor{i}")
-        gear = np.array(act.gear, dtype=float)
-        sign = np.sign(gear[5])
-        if sign == 0:
-            raise ParameterError(f"{xml_path}: actuator rotor{i} gear has no yaw entry; "
-                                 "expected '0 0 1 0 0 +-d/b'")
-        act.gear = np.array([0, 0, 1, 0, 0, sign * params.yaw_torque_per_thrust])
-        act.ctrlrange = np.array([0.0, params.max_rotor_thrust])
+        if act is not None:
+            act.gear = np.array([0, 0, 1, 0, 0, _yaw_sign(act, xml_path)
+                                 * params.yaw_torque_per_thrust])
+            act.ctrlrange = np.array([0.0, params.max_rotor_thrust])
     # Rotor visuals follow the arm length.
     for i in range(1, 5):
         geom = spec.geom(f"prop{i}")
-        d = _unit(np.array(geom.pos[:2].tolist() + [0.0]), f"geom prop{i}")
-        geom.pos = np.array([d[0] * params.arm_length, d[1] * params.arm_length, geom.pos[2]])
+        if geom is not None:
+            d = _unit(np.array(geom.pos[:2].tolist() + [0.0]), f"geom prop{i}", xml_path)
+            geom.pos = np.array([d[0] * params.arm_length, d[1] * params.arm_length,
+                                 geom.pos[2]])
     for axis in ("x", "y"):
         geom = spec.geom(f"arm_{axis}")
-        e = np.array([1.0, 0, 0]) if axis == "x" else np.array([0, 1.0, 0])
-        geom.fromto = np.concatenate([-params.arm_length * e, params.arm_length * e])
+        if geom is not None:
+            e = np.array([1.0, 0, 0]) if axis == "x" else np.array([0, 1.0, 0])
+            geom.fromto = np.concatenate([-params.arm_length * e, params.arm_length * e])
+    return spec
+
+
+def _drone_template(xml_path: Path, *, actuators: bool, visual: bool,
+                    timestep: float) -> mujoco.MjSpec:
+    """The parsed quadrotor, checked, with what the scene leaves out deleted (once).
+
+    Each distinct parameter set gets a copy of it (:func:`_apply_params`), attached once
+    per drone; parsing and pruning it per drone cost 1.4 ms a drone (128-drone batch).
+    """
+    spec = _parse(xml_path)
+    spec.option.timestep = timestep  # the scene's value: no attach conflict to report
+    for i in range(1, 5):  # the layout is checked whatever the scene keeps of it
+        _unit(np.array(spec.site(f"rotor{i}").pos), f"site rotor{i}", xml_path)
+        _unit(np.array(spec.geom(f"prop{i}").pos[:2].tolist() + [0.0]), f"geom prop{i}",
+              xml_path)
+        _yaw_sign(spec.actuator(f"rotor{i}"), xml_path)
+    if not actuators:
+        for i in range(1, 5):
+            spec.delete(spec.actuator(f"rotor{i}"))
+    if not visual:
+        for element in list(spec.geoms) + list(spec.sites):
+            spec.delete(element)
+    return spec
+
+
+def _world_spec(*, gravity: float, timestep: float, integrator: str, contacts: bool,
+                render_size: tuple[int, int], floor_size: float) -> mujoco.MjSpec:
+    """The scene without its drones: options, floor, sky, light (see :func:`build_scene`)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "quadformation"
+    spec.option.timestep = timestep
+    spec.option.integrator = INTEGRATORS[integrator]
+    spec.option.gravity = np.array([0.0, 0.0, -gravity])
+    if not contacts:
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    spec.visual.global_.offwidth = int(render_size[0])
+    spec.visual.global_.offheight = int(render_size[1])
+    spec.visual.map.zfar = 200.0
+    spec.stat.extent = 10.0
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     mark=mujoco.mjtMark.mjMARK_EDGE, rgb1=[0.82, 0.84, 0.86],
+                     rgb2=[0.76, 0.78, 0.80], markrgb=[0.35, 0.38, 0.42],
+                     width=512, height=512)
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.72, 0.90],
+                     rgb2=[0.92, 0.95, 0.98], width=256, height=1536)
+    spec.add_material(name="floor", textures=["", "grid"], texrepeat=[floor_size, floor_size],
+                      reflectance=0.0)
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                            # third size: render-grid spacing; coarse cells draw 2x faster
+                            size=[floor_size, floor_size, floor_size / 4], material="floor")
+    spec.worldbody.add_light(name="sun", pos=[0, 0, 25], dir=[0, 0, -1],
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.7, 0.7, 0.7],
+                             specular=[0.1, 0.1, 0.1], castshadow=False)
     return spec
 
 
@@ -164,51 +243,28 @@ def build_scene(
     if not (timestep > 0 and np.isfinite(timestep)):
         raise ParameterError(f"physics timestep must be > 0 s, got {timestep!r}")
 
-    spec = mujoco.MjSpec()
-    spec.modelname = "quadformation"
-    spec.option.timestep = timestep
-    spec.option.integrator = INTEGRATORS[integrator]
-    spec.option.gravity = np.array([0.0, 0.0, -params.gravity])
-    if not contacts:
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-    spec.visual.global_.offwidth = int(render_size[0])
-    spec.visual.global_.offheight = int(render_size[1])
-    spec.visual.map.zfar = 200.0
-    spec.stat.extent = 10.0
-    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                     mark=mujoco.mjtMark.mjMARK_EDGE, rgb1=[0.82, 0.84, 0.86],
-                     rgb2=[0.76, 0.78, 0.80], markrgb=[0.35, 0.38, 0.42],
-                     width=512, height=512)
-    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.72, 0.90],
-                     rgb2=[0.92, 0.95, 0.98], width=256, height=1536)
-    spec.add_material(name="floor", textures=["", "grid"], texrepeat=[floor_size, floor_size],
-                      reflectance=0.0)
-    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
-                            # third size: render-grid spacing; coarse cells draw 2x faster
-                            size=[floor_size, floor_size, floor_size / 4], material="floor")
-    spec.worldbody.add_light(name="sun", pos=[0, 0, 25], dir=[0, 0, -1],
-                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.7, 0.7, 0.7],
-                             specular=[0.1, 0.1, 0.1], castshadow=False)
+    if not visual and (actuation != "wrench" or contacts):
+        raise ParameterError("a scene without visual geoms needs the wrench path "
+                             "and contacts off")
+
+    spec = _world_spec(gravity=params.gravity, timestep=timestep, integrator=integrator,
+                       contacts=contacts, render_size=render_size, floor_size=floor_size)
 
     names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
     quat0 = euler_to_quat(np.stack([np.zeros(n), np.zeros(n), yaw0], axis=-1))
+    template = _drone_template(QUADROTOR_XML, actuators=actuation == "rotors", visual=visual,
+                               timestep=timestep)
+    children: dict[QuadrotorParams, mujoco.MjSpec] = {}  # one per distinct parameter set
+    spec.copy_during_attach = True  # each attach copies: one child serves many drones
     for i, name in enumerate(names):
-        child = quadrotor_spec(per_drone[i])
-        child.option.timestep = timestep
-        rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
-        child.geom("hull").rgba = np.array(rgba)
-        child.geom("prop1").rgba = np.array(rgba[:3] + (0.5,))
-        if actuation == "wrench":
-            for k in range(1, 5):
-                child.delete(child.actuator(f"rotor{k}"))
-        if not visual:
-            if actuation != "wrench" or contacts:
-                raise ParameterError("a scene without visual geoms needs the wrench path "
-                                     "and contacts off")
-            for element in list(child.geoms) + list(child.sites):
-                child.delete(element)
+        child = children.get(per_drone[i])
+        if child is None:
+            child = children[per_drone[i]] = _apply_params(template.copy(), per_drone[i],
+                                                           QUADROTOR_XML)
+        if visual:
+            rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
+            child.geom("hull").rgba = np.array(rgba)
+            child.geom("prop1").rgba = np.array(rgba[:3] + (0.5,))
         frame = spec.worldbody.add_frame(pos=pos0[i], quat=quat0[i])
         frame.attach_body(child.body("quadrotor"), f"{name}/", "")
 

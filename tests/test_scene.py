@@ -72,3 +72,88 @@ def test_rotor_radius_of_the_contact_flag_is_the_models():
     m = mujoco.MjModel.from_xml_path(str(model_path("quadrotor")))
     for k in range(1, 5):
         assert m.geom(f"prop{k}").size[0] == ROTOR_RADIUS
+
+
+# --- the fast builder against the one-drone-at-a-time build ---------------------------
+
+def slow_scene_model(per_drone, pos0, yaw0, *, actuation, visual, contacts, timestep=0.001,
+                     integrator="euler", render_size=(1280, 720), floor_size=60.0):
+    """The scene as built before the template builder: models/quadrotor.xml parsed per
+    drone, the magnitudes written out here, colours set and elements deleted per drone."""
+    from quadformation.frames import euler_to_quat
+    from quadformation.layout import DRONE_COLOURS
+    from quadformation.scene import _world_spec
+
+    spec = _world_spec(gravity=per_drone[0].gravity, timestep=timestep, integrator=integrator,
+                       contacts=contacts, render_size=render_size, floor_size=floor_size)
+    n = len(per_drone)
+    names = ["leader"] + [f"follower{i}" for i in range(1, n)]
+    quat0 = euler_to_quat(np.stack([np.zeros(n), np.zeros(n), yaw0], axis=-1))
+    for i, (name, p) in enumerate(zip(names, per_drone)):
+        child = mujoco.MjSpec.from_file(str(QUADROTOR_XML))
+        body = child.body("quadrotor")
+        body.explicitinertial = True
+        body.mass, body.inertia, body.ipos = p.mass, np.array(p.inertia), np.zeros(3)
+        for k in range(1, 5):
+            site = child.site(f"rotor{k}")
+            site.pos = p.arm_length * np.array(site.pos) / np.linalg.norm(site.pos)
+            act = child.actuator(f"rotor{k}")
+            act.gear = np.array([0, 0, 1, 0, 0, np.sign(act.gear[5]) * p.yaw_torque_per_thrust])
+            act.ctrlrange = np.array([0.0, p.max_rotor_thrust])
+            geom = child.geom(f"prop{k}")
+            d = np.array([geom.pos[0], geom.pos[1], 0.0])
+            d /= np.linalg.norm(d)
+            geom.pos = np.array([d[0] * p.arm_length, d[1] * p.arm_length, geom.pos[2]])
+        for axis, e in (("x", np.array([1.0, 0, 0])), ("y", np.array([0, 1.0, 0]))):
+            # -l * e as written before: its -0.0 entries reach geom_quat's sign bits
+            child.geom(f"arm_{axis}").fromto = np.concatenate([-p.arm_length * e,
+                                                               p.arm_length * e])
+        child.option.timestep = timestep
+        rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
+        child.geom("hull").rgba = np.array(rgba)
+        child.geom("prop1").rgba = np.array(rgba[:3] + (0.5,))
+        if actuation == "wrench":
+            for k in range(1, 5):
+                child.delete(child.actuator(f"rotor{k}"))
+        if not visual:
+            for element in list(child.geoms) + list(child.sites):
+                child.delete(element)
+        frame = spec.worldbody.add_frame(pos=pos0[i], quat=quat0[i])
+        frame.attach_body(child.body("quadrotor"), f"{name}/", "")
+    model = spec.compile()
+    for name, p in zip(names, per_drone):
+        a = model.jnt_dofadr[model.joint(f"{name}/root").id]
+        model.dof_damping[a:a + 3] = p.trans_friction
+    return model
+
+
+def model_bytes(m):
+    buf = np.zeros(mujoco.mj_sizeModel(m), np.uint8)
+    mujoco.mj_saveModel(m, None, buf)
+    return buf
+
+
+MIXED = [QuadrotorParams(), QuadrotorParams(mass=0.7, Ix=5e-3, Iz=9e-3),
+         QuadrotorParams(arm_length=0.3, drag_coeff=2e-6, max_rotor_speed=500.0,
+                         Kftx=0.01)]
+
+
+@pytest.mark.parametrize("actuation, visual, contacts", [
+    ("rotors", True, True), ("wrench", True, True), ("wrench", True, False),
+    ("wrench", False, False)])
+def test_scene_equals_the_one_drone_at_a_time_build(actuation, visual, contacts):
+    """Three 4-drone worlds, each drone of a world its own parameter set (two worlds share
+    sets, one set repeats within a world): the compiled model is the same binary model, to
+    the byte (every body, mass, inertia, damping, position, quat, option, name)."""
+    per_drone = [MIXED[(w + k) % 3] for w in range(3) for k in (0, 1, 2, 0)]
+    rng = np.random.default_rng(3)
+    pos0 = rng.uniform(-5, 5, (12, 3))
+    yaw0 = rng.uniform(-np.pi, np.pi, 12)
+    fast = build_scene(per_drone, pos0, initial_yaw=yaw0, actuation=actuation,
+                       visual=visual, contacts=contacts).model
+    slow = slow_scene_model(per_drone, pos0, yaw0, actuation=actuation, visual=visual,
+                            contacts=contacts)
+    assert fast.nbody == 13 and fast.nu == (48 if actuation == "rotors" else 0)
+    assert fast.ngeom == (1 + 12 * 7 if visual else 1)
+    np.testing.assert_array_equal(fast.body_mass[1:], [p.mass for p in per_drone])
+    np.testing.assert_array_equal(model_bytes(fast), model_bytes(slow))
