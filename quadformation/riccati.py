@@ -17,6 +17,7 @@ designs by their exact inputs within the process (:data:`CACHE_SIZE` entries).
 
 from __future__ import annotations
 
+import os
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -157,6 +158,8 @@ class _DesignCache:
 
 #: Process-local memo of :func:`lqr` (read-only solutions, so sharing them is safe).
 _CACHE = _DesignCache(CACHE_SIZE)
+# A worker forked while another thread held the lock would wait on it forever.
+os.register_at_fork(after_in_child=lambda: setattr(_CACHE, "_lock", threading.Lock()))
 
 
 def clear_cache() -> None:
