@@ -37,10 +37,11 @@ CACHE_SIZE = 512
 
 @dataclass(frozen=True)
 class CareCheck:
-    """How well a Riccati solution P of (A, B, Q, R) holds up (dimensionless ratios).
+    """How well a Riccati solution P of an n-state problem (A, B, Q, R) holds up.
 
     Attributes
     ----------
+    n : states.
     stable_count : eigenvalues of H the ordered Schur form put in the open left half plane
         (n when the Hamiltonian has no imaginary-axis eigenvalues).
     residual : ||A^T P + P A - P B R^-1 B^T P + Q||_F / ||Q||_F (inf for Q = 0).
@@ -49,15 +50,17 @@ class CareCheck:
     max_real_eig : 1/s, largest real part of the eigenvalues of A - B K.
     """
 
+    n: int
     stable_count: int
     residual: float
     asymmetry: float
     positive_definite: bool
     max_real_eig: float
 
-    def passed(self, n: int) -> bool:
-        """True when P is the accurate stabilizing solution of an n-state problem."""
-        return (self.stable_count == n and self.residual <= RESIDUAL_TOL
+    @property
+    def passed(self) -> bool:
+        """True when P is the accurate stabilizing solution."""
+        return (self.stable_count == self.n and self.residual <= RESIDUAL_TOL
                 and self.asymmetry <= ASYMMETRY_TOL and self.positive_definite
                 and self.max_real_eig < 0.0)
 
@@ -93,7 +96,13 @@ def care_schur(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
     -------
     P : (n, n) the symmetrized solution.  K : (m, n) R^-1 B^T P.
     closed_loop_eigs : (n,) complex eigenvalues of A - B K.
-    check : CareCheck; use the solution only where ``check.passed(n)``.
+    check : CareCheck; use the solution only where ``check.passed``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError : R or U11 is singular (U11: the stable subspace is not
+        a graph over the states, e.g. an unstabilizable pair).
+    ValueError : non-finite entries.
     """
     n = A.shape[0]
     G = B @ np.linalg.solve(R, B.T)
@@ -101,28 +110,23 @@ def care_schur(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
     H[:n, :n], H[:n, n:], H[n:, :n], H[n:, n:] = A, -G, -Q, -A.T
     _, U, sdim = scipy.linalg.schur(H, output="real", sort="lhp")
     U11, U21 = U[:n, :n], U[n:, :n]
-    try:
-        X = np.linalg.solve(U11.T, U21.T).T
-    except np.linalg.LinAlgError:
-        X = np.full((n, n), np.nan)
-    norm_x = np.linalg.norm(X)
-    asymmetry = float(np.linalg.norm(X - X.T) / norm_x) if norm_x > 0 else np.inf
+    X = np.linalg.solve(U11.T, U21.T).T  # U21 U11^-1
+    if not np.isfinite(X).all():
+        raise np.linalg.LinAlgError("U11 is numerically singular")
     P = 0.5 * (X + X.T)
     K = np.linalg.solve(R, B.T @ P)
-    norm_q = np.linalg.norm(Q)
     AtP = A.T @ P
-    res = AtP + AtP.T - P @ G @ P + Q
-    residual = float(np.linalg.norm(res) / norm_q) if norm_q > 0 else np.inf
-    finite = bool(np.isfinite(P).all())
+    norm_q = np.linalg.norm(Q)
+    residual = np.linalg.norm(AtP + AtP.T - P @ G @ P + Q) / norm_q if norm_q > 0 else np.inf
     try:
-        positive = finite and bool(np.linalg.cholesky(P).size)
+        np.linalg.cholesky(P)
+        positive = True
     except np.linalg.LinAlgError:
         positive = False
-    eigs = np.linalg.eigvals(A - B @ K) if finite else np.full(n, np.nan + 0j)
-    max_re = float(eigs.real.max()) if finite else np.inf
-    check = CareCheck(stable_count=int(sdim), residual=residual if finite else np.inf,
-                      asymmetry=asymmetry if finite else np.inf,
-                      positive_definite=positive, max_real_eig=max_re)
+    eigs = np.linalg.eigvals(A - B @ K)
+    check = CareCheck(n=n, stable_count=int(sdim), residual=float(residual),
+                      asymmetry=float(np.linalg.norm(X - X.T) / np.linalg.norm(X)),
+                      positive_definite=positive, max_real_eig=float(eigs.real.max()))
     return P, K, eigs, check
 
 
@@ -195,8 +199,8 @@ def lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> LqrSoluti
         return sol
     try:
         P, K, E, check = care_schur(A, B, Q, R)
-        fast = check.passed(A.shape[0])
-    except (ValueError, np.linalg.LinAlgError):  # non-finite input, singular R: ct's message
+        fast = check.passed
+    except (ValueError, np.linalg.LinAlgError):  # e.g. non-finite A, singular R: ct's error
         fast = False
     method = "schur"
     if not fast:

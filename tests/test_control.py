@@ -78,7 +78,7 @@ def test_schur_design_equals_python_control_on_every_rule(rules):
     w = LqrWeights()
     for A, B in zip(model.local.A, model.local.B):
         P, K, E, check = riccati.care_schur(A, B, w.Q, w.R)
-        assert check.passed(12), check
+        assert check.passed, check
         K0, P0, E0 = ct.lqr(A, B, w.Q, w.R)
         assert relative(K, K0) <= 1e-9 and relative(P, P0) <= 1e-9
         np.testing.assert_allclose(K, K0, rtol=1e-9, atol=1e-9 * np.abs(K0).max())
@@ -96,6 +96,15 @@ def random_system(seed, n, m, scale_exp):
     return A, B, Q, R
 
 
+def fast_design(A, B, Q, R):
+    """care_schur's result where it passes its check, else None (failed check, or raised)."""
+    try:
+        result = riccati.care_schur(A, B, Q, R)
+    except np.linalg.LinAlgError:
+        return None
+    return result if result[3].passed else None
+
+
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 12), m=st.integers(1, 4),
        scale_exp=st.floats(-0.5, 0.5))
@@ -104,14 +113,15 @@ def test_lqr_equals_python_control_on_random_systems(seed, n, m, scale_exp):
     where it does not, :func:`riccati.lqr` returns python-control's own answer."""
     A, B, Q, R = random_system(seed, n, m, scale_exp)
     K0, P0, E0 = ct.lqr(A, B, Q, R)
-    P, K, E, check = riccati.care_schur(A, B, Q, R)
-    note(repr(check))
-    if check.passed(n):
+    fast = fast_design(A, B, Q, R)
+    if fast is not None:
+        P, K, E, check = fast
+        note(repr(check))
         assert relative(K, K0) <= 1e-9 and relative(P, P0) <= 1e-9
         np.testing.assert_allclose(P, P.T, rtol=0, atol=0)
         assert np.linalg.eigvalsh(P).min() > 0
     sol = riccati.lqr(A, B, Q, R)
-    assert sol.method == ("schur" if check.passed(n) else "python-control")
+    assert sol.method == ("schur" if fast is not None else "python-control")
     assert relative(sol.K, K0) <= 1e-9 and relative(sol.P, P0) <= 1e-9
 
 
@@ -123,7 +133,7 @@ def test_fast_path_is_the_common_case_on_random_systems():
     for k in range(200):
         n, m = int(rng.integers(2, 13)), int(rng.integers(2, 5))
         A, B, Q, R = random_system(k, n, m, 0.0)
-        passed += riccati.care_schur(A, B, Q, R)[3].passed(n)
+        passed += fast_design(A, B, Q, R) is not None
     assert passed >= 170
 
 
@@ -137,7 +147,7 @@ def test_fallback_is_taken_where_the_schur_solution_fails_its_check():
     B = np.array([[0.0], [1.0]])
     Q, R = np.eye(2), np.array([[1e-10]])
     P_fast, _, _, check = riccati.care_schur(A, B, Q, R)
-    assert check.stable_count == 2 and not check.passed(2)
+    assert check.stable_count == 2 and not check.passed
     assert check.residual > riccati.RESIDUAL_TOL
     sol = riccati.lqr(A, B, Q, R)
     assert sol.method == "python-control"
