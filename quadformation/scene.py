@@ -7,8 +7,8 @@ so a scenario's ``[quadrotor]`` overrides reach the physics.
 The XML is parsed once per scene and what the scene leaves out (actuators of the wrench
 path, geoms and sites without visuals) is deleted once; each distinct parameter set gets
 one prepared copy, and every drone attaches (copies) its set's. A 128-drone batch of worlds
-builds in ~35 ms instead of ~220 ms (2 busy cores), to the same model byte for byte as
-parsing and pruning the XML per drone (tests/test_scene.py).
+builds in ~30 ms instead of ~200 ms (benchmarks/bench_setup.py), to the same model byte for
+byte as parsing and pruning the XML per drone (tests/test_scene.py).
 """
 
 from __future__ import annotations
