@@ -27,7 +27,8 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
-from numba import typed
+from numba import types
+from numba.extending import overload
 
 from quadformation import loop as loop_kernel
 from quadformation import mjc
@@ -43,8 +44,9 @@ from quadformation.params import QuadrotorParams
 from quadformation.results import SimResult
 from quadformation.scenario import Scenario
 from quadformation.scene import build_scene
-from quadformation.sim import (allocate_log, build_controller, flight_inputs, mujoco_warnings,
-                               outcome, result_of)
+from quadformation.logstore import LAYOUT
+from quadformation.sim import (build_controller, flight_inputs, mujoco_warnings, outcome,
+                               result_of)
 
 #: Keys every sample of a batch must share, and the value each batched flight uses.
 BATCH_SETTINGS = {"sim.actuation": "wrench", "sim.contacts": "off"}
@@ -59,14 +61,56 @@ def structure_key(sc: Scenario) -> tuple:
             sc.quadrotor.gravity)
 
 
-class WorldItem(NamedTuple):
-    """What the batch kernel reads of one world per update."""
+def _is_record(value) -> bool:
+    return isinstance(value, tuple) and hasattr(value, "_fields")
 
-    params: NamedTuple  #: the law's constants
-    state: np.ndarray  #: (N, state_size) the law's per-drone states
-    consts: loop_kernel.LoopConstants
-    tables: loop_kernel.Tables
-    log: loop_kernel.LogArrays
+
+def stack_records(records: list):
+    """One record (NamedTuple) of the records' class whose every field holds all records'
+    values along a new first axis: arrays stacked (each zero-padded to the largest shape
+    along every axis: shorter flights' tables, features off in some worlds), scalars as
+    (W,) arrays, nested records stacked alike. :func:`world_of` takes record w back out.
+
+    Padding is never read: a table row past a world's last update, or the table of a
+    feature that is off in that world, is not looked at (a wind table padded from one row
+    to T reads zeros, as the one row of still air did).
+    """
+    first = records[0]
+    fields = []
+    for name in first._fields:
+        values = [getattr(r, name) for r in records]
+        if _is_record(values[0]):
+            fields.append(stack_records(values))
+        elif isinstance(values[0], np.ndarray):
+            if len({v.dtype for v in values}) != 1 or len({v.ndim for v in values}) != 1:
+                raise ParameterError(f"batched worlds differ in the kind of {name!r}")
+            shape = tuple(max(v.shape[a] for v in values) for a in range(values[0].ndim))
+            out = np.zeros((len(values),) + shape, dtype=values[0].dtype)
+            for i, v in enumerate(values):
+                out[(i,) + tuple(slice(0, m) for m in v.shape)] = v
+            fields.append(out)
+        else:
+            fields.append(np.array(values))
+    return type(first)(*fields)
+
+
+def world_of(stacked, w):
+    """World w's record out of a :func:`stack_records` record: its own class, every array
+    field a view of row w (no copy), every scalar field a scalar again."""
+    return type(stacked)(*(world_of(v, w) if _is_record(v) else v[w] for v in stacked))
+
+
+@overload(world_of, jit_options={"_nrt": False})
+def _world_of_compiled(stacked, w):
+    """:func:`world_of` in compiled code: the record rebuilt from its fields' rows (views
+    and scalars, nothing counted or copied), generated per record type."""
+    if not isinstance(stacked, types.BaseNamedTuple):
+        return None
+    parts = [f"world_of(stacked[{i}], w)" if isinstance(ty, types.BaseNamedTuple)
+             else f"stacked[{i}][w]" for i, ty in enumerate(stacked.types)]
+    namespace = {"cls": stacked.instance_class, "world_of": world_of}
+    exec(f"def impl(stacked, w):\n    return cls({', '.join(parts)})\n", namespace)
+    return namespace["impl"]
 
 
 def batchable(sc: Scenario) -> bool:
@@ -100,10 +144,24 @@ def _world(sc: Scenario) -> _World:
     t, tables, consts = flight_inputs(
         sc, mixer=Mixer(p).constants, formation=followers.constants,
         plant=plant_constants(flown, aero=sc.aero, controller_thrust_coeff=p.thrust_coeff))
-    log = allocate_log(len(t), n, law.log_size, measured=consts.sensors_on)
     names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
     return _World(sc=sc, law=law, law_state=law.new_state(n), consts=consts, tables=tables,
-                  log=log, t=t, names=names, flown=flown)
+                  log=None, t=t, names=names, flown=flown)
+
+
+def _stacked_log(worlds: list[_World], n: int, law_log_size: int) -> loop_kernel.LogArrays:
+    """Every world's log as one (W, T_max, N, ...) array per field; the measured states
+    only where some world measures with noise (else the true-state array stands in, as a
+    single flight's log does)."""
+    W, T = len(worlds), max(len(w.t) for w in worlds)
+    measured = any(w.consts.sensors_on for w in worlds)
+    out = {}
+    for name, (width, dtype) in LAYOUT.items():
+        if name == "xm" and not measured:
+            out[name] = out["x"]
+            continue
+        out[name] = np.zeros((W, T, n, law_log_size if width is None else width), dtype=dtype)
+    return loop_kernel.LogArrays(**out)
 
 
 @kernel(cache=False)
@@ -122,38 +180,40 @@ def _park(w, k, qpos, qvel, log, weight, ctrl, qfrc, parked):
     parked[w] = True
 
 
-@kernel(cache=False, nrt=True)  # reads the typed list of worlds
-def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, worlds, seen, ctrl,
-                    aero, qfrc, weights, active, parked, rows, status, drone):
+@kernel(cache=False)
+def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, params, state,
+                    consts, tables, log, seen, ctrl, aero, qfrc, weights, active, parked, rows,
+                    status, drone):
     """Control updates k0 .. k1 - 1 of every active world, then the physics of all at once.
 
     qpos (W, N, 7), qvel (W, N, 6) and qfrc (W, N, 6) are views of the one MjData (qfrc: the
     drones' free-joint rows of ``qfrc_applied``); ctrl (W, N, 4) and aero (W, N, 6) the
-    worlds' thrust and held aerodynamic wrench; worlds a typed list of :class:`WorldItem`,
-    one per world; k_last (W,) the last row of each world; weights (W,) N, m g of a drone
-    of each world; active (W,) bool; parked (W,) bool, held still with its weight balanced
-    (:func:`_park`); rows, status, drone (W,) are written when a world stops. Returns the
-    next k.
+    worlds' thrust and held aerodynamic wrench; params, consts, tables, log the worlds' law
+    constants, loop constants, tables and logs stacked (:func:`stack_records`; world w's
+    own are :func:`world_of`), state (W, N, state_size) the laws' states; k_last (W,) the
+    last row of each world; weights (W,) N, m g of a drone of each world; active (W,) bool;
+    parked (W,) bool, held still with its weight balanced (:func:`_park`); rows, status,
+    drone (W,) are written when a world stops. Returns the next k.
     """
     W = qpos.shape[0]
-    plants = [worlds[w].consts.plant for w in range(W)]  # read once per chunk
     for k in range(k0, k1):
         flying = 0
         for w in range(W):
             if not active[w]:
                 continue
-            it = worlds[w]
-            s, d = loop_kernel.control_step(k, qpos[w], qvel[w], update, it.params, it.state,
-                                            it.consts, it.tables, it.log, seen, ctrl[w],
+            wlog = world_of(log, w)
+            s, d = loop_kernel.control_step(k, qpos[w], qvel[w], update, world_of(params, w),
+                                            state[w], world_of(consts, w),
+                                            world_of(tables, w), wlog, seen, ctrl[w],
                                             aero[w])
             if s != loop_kernel.OK:
                 active[w] = False
                 rows[w], status[w], drone[w] = k, s, d
-                _park(w, k, qpos, qvel, it.log, weights[w], ctrl, qfrc, parked)
+                _park(w, k, qpos, qvel, wlog, weights[w], ctrl, qfrc, parked)
             elif k == k_last[w]:
                 active[w] = False
                 rows[w], status[w], drone[w] = k + 1, loop_kernel.OK, -1
-                _park(w, k + 1, qpos, qvel, it.log, weights[w], ctrl, qfrc, parked)
+                _park(w, k + 1, qpos, qvel, wlog, weights[w], ctrl, qfrc, parked)
             else:
                 flying += 1
         if flying == 0:
@@ -161,7 +221,8 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, world
         for _ in range(nsub):
             for w in range(W):
                 if not parked[w]:
-                    joint_forces(qpos[w], ctrl[w], aero[w], plants[w], qfrc[w])
+                    joint_forces(qpos[w], ctrl[w], aero[w], world_of(consts.plant, w),
+                                 qfrc[w])
             mjc.mj_step(model, data)
     return k1
 
@@ -210,11 +271,15 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False) -> list
     ctrl = np.zeros((W, n, 4))
     aero = np.zeros((W, n, 6))
     law = worlds[0].law
-    # One typed list of worlds (numba compiles it once whatever K; a tuple would compile a
-    # kernel per K, and slowly), one item read per world and update.
-    items = typed.List()
-    for w in worlds:
-        items.append(WorldItem(w.law.params, w.law_state, w.consts, w.tables, w.log))
+    # The worlds' records stacked field by field (one compiled kernel whatever K; world w's
+    # own record is rebuilt from views in the kernel, with nothing to count or copy)
+    log = _stacked_log(worlds, n, law.log_size)
+    for wi, w in enumerate(worlds):
+        w.log = world_of(log, wi)
+    params = stack_records([w.law.params for w in worlds])
+    consts = stack_records([w.consts for w in worlds])
+    tables = stack_records([w.tables for w in worlds])
+    law_state = np.stack([w.law_state for w in worlds])
     k_last = np.array([len(w.t) - 1 for w in worlds])
     weights = np.array([w.flown.hover_thrust for w in worlds])
     active = np.ones(W, dtype=bool)
@@ -230,8 +295,8 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False) -> list
     problem = ""
     while k < end and active.any():
         k = fly_batch_chunk(k, min(k + 250, end), k_last, m_ptr, d_ptr, nsub, qpos, qvel,
-                            law.update, items, seen, ctrl, aero, qfrc, weights, active, parked,
-                            rows, status, drone)
+                            law.update, params, law_state, consts, tables, log, seen, ctrl,
+                            aero, qfrc, weights, active, parked, rows, status, drone)
         warned = mujoco_warnings(data)
         if warned:  # MuJoCo's state is shared: no world can be trusted from here
             problem = "MuJoCo warned: " + ", ".join(warned)

@@ -130,7 +130,10 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
         status = state_status(x[i], c.max_cos_tilt, c.max_distance)
         if status != OK:
             return status, i
-    xm = log.xm[k]
+    # what the drones measure: the true states plus noise, or the true states themselves
+    # (a log without noise may have no measured-state array of its own: batched worlds)
+    measured = log.xm if c.sensors_on else log.x
+    xm = measured[k]
     if c.sensors_on:
         for i in range(n):
             for j in range(12):
@@ -143,7 +146,7 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
             for s in range(n):
                 row = tab.links[k, i, s]
                 for j in range(12):
-                    seen[s, j] = log.xm[row, s, j]
+                    seen[s, j] = measured[row, s, j]
             follower_ref_of(i, seen, c.formation, ref[i])
         else:
             follower_ref_of(i, xm, c.formation, ref[i])

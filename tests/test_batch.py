@@ -122,3 +122,47 @@ batch = {batch}
     assert tables[0].column("status").to_pylist() == ["completed"] * 3 + ["diverged",
                                                                           "completed"]
     assert tables[0].equals(tables[1])
+
+
+def test_stacked_records_give_each_world_its_own_record_back():
+    """stack_records / world_of: every world's fields come back with their values and kinds
+    (arrays as views of the stack, padding only past each world's own extent), also in
+    compiled code, where the record is rebuilt from views."""
+    from typing import NamedTuple
+
+    from quadformation.batch import stack_records, world_of
+    from quadformation.jit import kernel
+
+    class Inner(NamedTuple):
+        gain: float
+        on: bool
+        table: np.ndarray
+
+    class Outer(NamedTuple):
+        inner: Inner
+        rows: np.ndarray
+        count: int
+
+    rng = np.random.default_rng(4)
+    records = [Outer(Inner(float(i) + 0.5, i % 2 == 0, rng.normal(size=(3 + i, 2))),
+                     np.arange(i, dtype=np.int32), 7 * i) for i in range(3)]
+    stacked = stack_records(records)
+    assert stacked.inner.table.shape == (3, 5, 2) and stacked.rows.dtype == np.int32
+
+    @kernel(cache=False)
+    def pick(stacked, w):
+        r = world_of(stacked, w)
+        return r.inner.gain, r.inner.on, r.inner.table[-1, 1], r.rows.shape[0], r.count
+
+    for w, rec in enumerate(records):
+        got = world_of(stacked, w)
+        assert type(got) is Outer and type(got.inner) is Inner
+        assert got.inner.gain == rec.inner.gain and bool(got.inner.on) == rec.inner.on
+        assert got.count == rec.count
+        n = len(rec.inner.table)
+        np.testing.assert_array_equal(got.inner.table[:n], rec.inner.table)
+        np.testing.assert_array_equal(got.inner.table[n:], 0.0)  # the padding
+        assert np.shares_memory(got.inner.table, stacked.inner.table)
+        gain, on, last, n_rows, count = pick(stacked, w)
+        assert (gain, on, count) == (rec.inner.gain, rec.inner.on, rec.count)
+        assert last == stacked.inner.table[w, -1, 1] and n_rows == 2  # padded to the longest
