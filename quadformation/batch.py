@@ -149,10 +149,33 @@ def _world(sc: Scenario) -> _World:
                   log=None, t=t, names=names, flown=flown)
 
 
-def _stacked_log(worlds: list[_World], n: int, law_log_size: int) -> loop_kernel.LogArrays:
-    """Every world's log as one (W, T_max, N, ...) array per field; the measured states
-    only where some world measures with noise (else the true-state array stands in, as a
-    single flight's log does)."""
+class LogBuffers:
+    """Memory for batched logs, kept between batches of one process.
+
+    A batch's log is large (about 22 MB per 35 s 4-drone world) and fresh memory costs its
+    first touch: the kernel zeroes every page, measured at a sixth of a batch's time. A
+    sweep worker flies batch after batch and needs each log only until the sample's row is
+    made, so it passes the same buffers each time (:func:`simulate_batch` with ``consume``);
+    they grow to the largest batch and are never zeroed (every row a result reads is
+    written by its flight).
+    """
+
+    def __init__(self) -> None:
+        self._flat: dict[str, np.ndarray] = {}
+
+    def array(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+        size = int(np.prod(shape))
+        flat = self._flat.get(name)
+        if flat is None or flat.size < size or flat.dtype != np.dtype(dtype):
+            flat = self._flat[name] = np.empty(size, dtype=dtype)
+        return flat[:size].reshape(shape)
+
+
+def _stacked_log(worlds: list[_World], n: int, law_log_size: int,
+                 buffers: LogBuffers | None = None) -> loop_kernel.LogArrays:
+    """Every world's log as one (W, T_max, N, ...) array per field (fresh zeros, or taken
+    from ``buffers``); the measured states only where some world measures with noise (else
+    the true-state array stands in, as a single flight's log does)."""
     W, T = len(worlds), max(len(w.t) for w in worlds)
     measured = any(w.consts.sensors_on for w in worlds)
     out = {}
@@ -160,7 +183,9 @@ def _stacked_log(worlds: list[_World], n: int, law_log_size: int) -> loop_kernel
         if name == "xm" and not measured:
             out[name] = out["x"]
             continue
-        out[name] = np.zeros((W, T, n, law_log_size if width is None else width), dtype=dtype)
+        shape = (W, T, n, law_log_size if width is None else width)
+        out[name] = (np.zeros(shape, dtype=dtype) if buffers is None
+                     else buffers.array(name, shape, dtype))
     return loop_kernel.LogArrays(**out)
 
 
@@ -227,13 +252,28 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, param
     return k1
 
 
-def simulate_batch(scenarios: list[Scenario], *, progress: bool = False) -> list[SimResult]:
+def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
+                   buffers: LogBuffers | None = None, consume=None) -> list:
     """Fly scenarios of one :func:`structure_key` as worlds of one MuJoCo model.
 
     Every scenario must be :func:`batchable` (wrench actuation, contacts off, control-rate
     aerodynamics, compiled engine); each result equals the scenario's own
     :func:`quadformation.sim.simulate` bit for bit.
+
+    Parameters
+    ----------
+    buffers : the logs' memory, reused from an earlier batch (:class:`LogBuffers`); then
+        ``consume`` is required, since the results' arrays live in the buffers.
+    consume : ``consume(i, result)`` called with each sample's result in turn; its return
+        values are returned instead of the results (e.g. a sweep's rows).
+
+    Returns
+    -------
+    list : one :class:`SimResult` per scenario, in order, or what ``consume`` returned.
     """
+    if buffers is not None and consume is None:
+        raise ValueError("simulate_batch: buffers are reused by the next batch, so the "
+                         "results must be consumed here (consume=...)")
     if not scenarios:
         return []
     keys = {structure_key(sc) for sc in scenarios}
@@ -273,7 +313,7 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False) -> list
     law = worlds[0].law
     # The worlds' records stacked field by field (one compiled kernel whatever K; world w's
     # own record is rebuilt from views in the kernel, with nothing to count or copy)
-    log = _stacked_log(worlds, n, law.log_size)
+    log = _stacked_log(worlds, n, law.log_size, buffers)
     for wi, w in enumerate(worlds):
         w.log = world_of(log, wi)
     params = stack_records([w.law.params for w in worlds])
@@ -308,6 +348,7 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False) -> list
         if active[wi]:  # stopped by a MuJoCo warning
             keep, code, who = k, -1, -1
         keep, state, message = outcome(w.names, w.t, keep, code, who, problem)
-        results.append(result_of(w.sc, w.t, w, keep=keep, status=state, message=message,
-                                 wall=wall / W, names=w.names))
+        res = result_of(w.sc, w.t, w, keep=keep, status=state, message=message,
+                        wall=wall / W, names=w.names)
+        results.append(res if consume is None else consume(wi, res))
     return results

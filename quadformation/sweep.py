@@ -509,19 +509,41 @@ def run_samples(tasks: Sequence[Task]) -> list[dict]:
             rows[i] = run_sample(tasks[i])
             continue
         t1 = time.perf_counter()
+        made: dict[int, dict] = {}
+
+        def consume(j: int, res, members=members) -> None:
+            i = members[j][0]
+            try:
+                made[i] = _row(tasks[i], res, time.perf_counter())
+            except Exception as exc:  # noqa: BLE001
+                made[i] = _error_row(tasks[i], exc, t1)
+
         try:
-            results = simulate_batch([sc for _, sc in members])
+            simulate_batch([sc for _, sc in members], buffers=_worker_buffers(),
+                           consume=consume)
         except Exception:  # noqa: BLE001 - e.g. one sample's gains fail: fly them alone
             for i, _ in members:
                 rows[i] = run_sample(tasks[i])
             continue
         share = (time.perf_counter() - t1) / len(members)
-        for (i, _), res in zip(members, results):
-            try:
-                rows[i] = _row(tasks[i], res, time.perf_counter() - share)
-            except Exception as exc:  # noqa: BLE001
-                rows[i] = _error_row(tasks[i], exc, t1)
+        for i, row in made.items():  # a sample's wall time: its share of the batch
+            row["sample_wall_time_s"] = share
+        rows.update(made)
     return [rows[i] for i in range(len(tasks))]
+
+
+_BUFFERS = None
+
+
+def _worker_buffers():
+    """This worker process's log memory for batches (:class:`quadformation.batch.LogBuffers`),
+    made on first use and reused by every batch it flies."""
+    global _BUFFERS
+    if _BUFFERS is None:
+        from quadformation.batch import LogBuffers
+
+        _BUFFERS = LogBuffers()
+    return _BUFFERS
 
 
 def warm_up(base: str, overrides: Sequence[str] = ()) -> None:

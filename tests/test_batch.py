@@ -58,6 +58,31 @@ def test_a_batch_equals_its_single_world_runs_bit_for_bit():
     assert len(batch[4].t) == 376 and len(batch[0].t) == 751
 
 
+@pytest.mark.slow
+def test_reused_log_buffers_give_the_same_answers():
+    """A second batch flown in the buffers of a first one (left dirty, never zeroed, and of
+    another length) still equals its single runs; the results must be consumed."""
+    from quadformation.batch import LogBuffers
+
+    buffers = LogBuffers()
+    first = [load_scenario("x", BATCHED + ["sim.duration=2", "sim.final_window=1"] + extra)
+             for extra in SAMPLES[:3] + [["formation.k_att=1.5"]]]
+    simulate_batch(first, buffers=buffers, consume=lambda i, r: None)
+    second = [load_scenario("x", BATCHED + SHORT + extra)
+              for extra in (SAMPLES[2], SAMPLES[3], SAMPLES[1])]
+    got = simulate_batch(second, buffers=buffers,
+                         consume=lambda i, r: (r.status, {k: v.copy()
+                                                          for k, v in r.arrays().items()}))
+    assert [g[0] for g in got] == ["completed", "diverged", "completed"]
+    for sc, (status, arrays) in zip(second, got):
+        alone = simulate(sc, progress=False)
+        assert alone.status == status and alone.arrays().keys() == arrays.keys()
+        for key, arr in alone.arrays().items():
+            np.testing.assert_array_equal(arrays[key], arr, err_msg=f"{sc.name} {key}")
+    with pytest.raises(ValueError, match="consume"):
+        simulate_batch(second, buffers=buffers)
+
+
 def test_samples_of_another_structure_or_setting_are_refused():
     with pytest.raises(ParameterError, match="one structure"):
         simulate_batch([load_scenario("x", BATCHED + SHORT),
