@@ -1,7 +1,9 @@
 """Sweep throughput: the same x-case sweep on 1 and 2 local workers and on a 2-worker Dask
-LocalCluster, and as batched worlds (many samples per MuJoCo model), side by side in one run.
+LocalCluster, and as batched worlds (many samples per MuJoCo model), side by side in one run
+with crazyflow's batched fused rollout of 100 4-drone worlds.
 
     python benchmarks/bench_sweep.py [--flights 200] [--duration 35] [--skip-dask] [--batch K]
+        [--skip-pool] [--crazyflow-python PATH] [--skip-crazyflow]
 
 Each flight is the paper's x case (35 s, no video) with its mass drawn from a narrow uniform
 range, so every flight differs and costs the same. Worker start-up (imports, numba cache,
@@ -11,15 +13,28 @@ real-time factor (simulated s per wall s), parallel efficiency against 1 worker 
 and the overhead per flight outside the closed loop (scenario load, scene build, LQR gains,
 metrics, in the worker; and scheduling plus row writing in the parent) as a fraction of the
 loop's own time. No test asserts on these numbers (timed tests only flake).
+
+``--skip-pool`` leaves out the one-world-per-flight rows (the slow part) and keeps the batched
+row and crazyflow, for a quick re-measurement.
+
+crazyflow (JAX; ``pip install 'quadformation[bench]'``) runs in a subprocess,
+benchmarks/crazyflow_rollout.py, under ``--crazyflow-python`` (default: this interpreter if
+crazyflow is importable there): 100 worlds of 4 drones for the same simulated seconds per world
+as each flight here, once at crazyflow's default physics rate and once at this scenario's own
+(1 kHz), compile time reported apart and not timed. Its rows give aggregate RTF (world-seconds
+per wall second), RTF per core (world-seconds per CPU second the process used) and per-world
+RTF; the last line is the ratio of the batched quadformation aggregate to crazyflow's.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -28,8 +43,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadformation import sweep  # noqa: E402
+from quadformation.scenario import load_scenario  # noqa: E402
 
-TARGETS = {"efficiency_2": 0.85, "overhead": 0.25, "dask_vs_pool": 1.15, "batched_rtf": 600.0}
+TARGETS = {"efficiency_2": 0.85, "overhead": 0.25, "dask_vs_pool": 1.15, "batched_rtf": 600.0,
+           "batched_vs_crazyflow": 1.0}
+CRAZYFLOW_SCRIPT = Path(__file__).resolve().parent / "crazyflow_rollout.py"
+CRAZYFLOW_MISSING = "crazyflow not installed (pip install 'quadformation[bench]')"
 
 
 def make_spec(flights: int, duration: float, *, batch="auto", contacts="on"
@@ -77,66 +96,163 @@ def measure(spec, out: Path, make_handle, label: str) -> dict:
             "total_overhead": (wall * n - sum(loop)) / sum(loop)}
 
 
+def has_crazyflow(python: str) -> bool:
+    """Whether ``python`` runs and finds crazyflow (looked up, not imported: that takes s)."""
+    code = "import importlib.util, sys; sys.exit(importlib.util.find_spec('crazyflow') is None)"
+    try:
+        return subprocess.run([python, "-c", code], capture_output=True,
+                              timeout=120).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+def measure_crazyflow(python: str, *, seconds: float, freq: int | None, worlds: int,
+                      drones: int, control: str, devices: int) -> dict:
+    """Run benchmarks/crazyflow_rollout.py under ``python``: its JSON line, or ``{"error"}``.
+
+    ``freq`` None leaves crazyflow at its own default physics rate.
+    """
+    cmd = [python, str(CRAZYFLOW_SCRIPT), "--worlds", str(worlds), "--drones", str(drones),
+           "--seconds", f"{seconds:g}", "--control", control, "--devices", str(devices)]
+    if freq is not None:
+        cmd += ["--freq", str(freq)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    # crazyflow prints import notices on stdout; the result is the last JSON line
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"error": f"crazyflow_rollout.py exited with {proc.returncode}: {tail}"}
+    return json.loads(lines[-1])
+
+
+def run_crazyflow(args, physics_hz: int) -> list[dict]:
+    """crazyflow at its default physics rate and at ours (once if they agree); [] if absent."""
+    python = args.crazyflow_python or sys.executable
+    if not has_crazyflow(python):
+        where = "" if args.crazyflow_python is None else f" for {python}"
+        print(f"# {CRAZYFLOW_MISSING}{where}: crazyflow rows skipped")
+        return []
+    common = {"seconds": args.duration, "worlds": args.crazyflow_worlds,
+              "drones": args.crazyflow_drones, "control": args.crazyflow_control,
+              "devices": args.crazyflow_devices}
+    runs = [measure_crazyflow(python, freq=None, **common)]
+    if "error" not in runs[0] and runs[0]["physics_hz"] != physics_hz:
+        runs.append(measure_crazyflow(python, freq=physics_hz, **common))
+    for r in runs:
+        if "error" in r:
+            print(f"# crazyflow failed: {r['error']}")
+    return [r for r in runs if "error" not in r]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=200, help="flights per sweep (default 200)")
     ap.add_argument("--duration", type=float, default=35.0, help="s per flight (default 35)")
     ap.add_argument("--skip-dask", action="store_true", help="local pool only")
+    ap.add_argument("--skip-pool", action="store_true",
+                    help="skip the one-world-per-flight rows: only batched worlds and crazyflow")
     ap.add_argument("--batch", default="auto", type=lambda v: v if v == "auto" else int(v),
                     help="samples per MuJoCo model in the batched row (default auto)")
+    ap.add_argument("--crazyflow-python", metavar="PATH", default=None,
+                    help="interpreter with crazyflow installed for the crazyflow rows (default: "
+                         "this one, if crazyflow is importable here)")
+    ap.add_argument("--skip-crazyflow", action="store_true", help="no crazyflow rows")
+    ap.add_argument("--crazyflow-worlds", type=int, default=100,
+                    help="crazyflow worlds (default 100)")
+    ap.add_argument("--crazyflow-drones", type=int, default=4,
+                    help="drones per crazyflow world (default 4, as the x case)")
+    ap.add_argument("--crazyflow-control", choices=("attitude", "state"), default="attitude",
+                    help="crazyflow's control interface (default attitude, its own default)")
+    ap.add_argument("--crazyflow-devices", type=int, default=1,
+                    help="host devices crazyflow shards its worlds over (default 1)")
     args = ap.parse_args()
     single = make_spec(args.flights, args.duration, batch=1)
     no_contacts = make_spec(args.flights, args.duration, batch=1, contacts="off")
     batched = make_spec(args.flights, args.duration, batch=args.batch)
+    base_sim = load_scenario(single.base).sim
+    physics_hz = round(1.0 / base_sim.timestep)
 
     def pool(spec, n):
         return lambda: sweep.local_executor(n, base=spec.base,
                                             overrides=sweep.fixed_overrides(spec))
 
-    runs = [("local pool, one world per flight", single, 1, pool(single, 1)),
-            ("local pool, one world per flight", single, 2, pool(single, 2))]
-    if not args.skip_dask:
-        runs.append(("Dask LocalCluster, one world per flight", single, 2,
-                     lambda: sweep.dask_executor(local_workers=2, base=single.base,
-                                                 overrides=sweep.fixed_overrides(single))))
-    runs += [("local pool, one world per flight, contacts off", no_contacts, 2,
-              pool(no_contacts, 2)),
-             (f"local pool, batched worlds (batch {args.batch}, contacts off)", batched, 2,
-              pool(batched, 2))]
+    # (key, label, spec, workers, handle factory)
+    runs = []
+    if not args.skip_pool:
+        runs += [("pool1", "local pool, one world per flight", single, 1, pool(single, 1)),
+                 ("pool2", "local pool, one world per flight", single, 2, pool(single, 2))]
+        if not args.skip_dask:
+            runs.append(("dask", "Dask LocalCluster, one world per flight", single, 2,
+                         lambda: sweep.dask_executor(local_workers=2, base=single.base,
+                                                     overrides=sweep.fixed_overrides(single))))
+        runs.append(("pool2_off", "local pool, one world per flight, contacts off", no_contacts,
+                     2, pool(no_contacts, 2)))
+    runs.append(("batched", f"local pool, batched worlds (batch {args.batch}, contacts off)",
+                 batched, 2, pool(batched, 2)))
     print(f"# bench_sweep {datetime.date.today()}  {platform.machine()}  "
           f"{os.cpu_count()} cores  python {platform.python_version()}  "
           f"load average {os.getloadavg()[0]:.2f}")
     print(f"# {args.flights} flights of the x case, {args.duration:g} s each, no video")
-    results = []
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (label, spec, n, make) in enumerate(runs):
-            results.append(measure(spec, Path(tmp) / f"run{i}", make, f"{label}, {n} workers"))
+        for i, (key, label, spec, n, make) in enumerate(runs):
+            results[key] = measure(spec, Path(tmp) / f"run{i}", make, f"{label}, {n} workers")
+    crazy = [] if args.skip_crazyflow else run_crazyflow(args, physics_hz)
     print("| executor | start-up | wall | flights/s | flights per core-s | aggregate RTF | "
           "RTF per core | parallel eff. | loop per flight | overhead in worker | "
           "overhead incl. parent |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    t1 = results[0]["wall_s"]
-    for r in results:
-        eff = t1 / (r["workers"] * r["wall_s"])
+    t1 = results["pool1"]["wall_s"] if "pool1" in results else None
+    for r in results.values():
+        eff = "-" if t1 is None else f"{t1 / (r['workers'] * r['wall_s']):.2f}"
         print(f"| {r['label']} | {r['startup_s']:.1f} s | {r['wall_s']:.1f} s | "
               f"{r['flights_per_s']:.2f} | {r['flights_per_core_s']:.2f} | {r['rtf']:.0f}x | "
-              f"{r['rtf'] / r['workers']:.0f}x | {eff:.2f} | {r['loop_s']:.3f} s | {100 * r['worker_overhead']:.1f} % | "
-              f"{100 * r['total_overhead']:.1f} % |")
-    pool2 = results[1]
-    eff2 = t1 / (2 * pool2["wall_s"])
-    print(f"\nparallel efficiency at 2 workers: {eff2:.2f} (target >= "
-          f"{TARGETS['efficiency_2']})")
-    print(f"overhead outside the loop, 2 workers: {100 * pool2['worker_overhead']:.1f} % in the "
-          f"worker, {100 * pool2['total_overhead']:.1f} % with the parent's share (target <= "
-          f"{100 * TARGETS['overhead']:.0f} %)")
-    if not args.skip_dask:
-        ratio = results[2]["wall_s"] / pool2["wall_s"]
+              f"{r['rtf'] / r['workers']:.0f}x | {eff} | {r['loop_s']:.3f} s | "
+              f"{100 * r['worker_overhead']:.1f} % | {100 * r['total_overhead']:.1f} % |")
+    b = results["batched"]
+    if crazy:
+        print("\n| simulator | physics | worlds x drones | wall | aggregate RTF | RTF per core | "
+              "per-world RTF | compile (not timed) |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+        print(f"| quadformation, batched worlds, {b['workers']} workers | {physics_hz} Hz MuJoCo, "
+              f"{base_sim.integrator} "
+              f"| {b['flights']} x 4 | {b['wall_s']:.2f} s | {b['rtf']:.0f}x | "
+              f"{b['rtf'] / b['workers']:.0f}x | - | - |")
+        for c in crazy:
+            default = ", its default" if c["physics_hz_is_default"] else ""
+            print(f"| crazyflow {c['crazyflow']} (JAX {c['jax']}, {c['devices_used']} CPU "
+                  f"device{'s' if c['devices_used'] > 1 else ''}), {c['control']} hover | "
+                  f"{c['physics_hz']} Hz {c['dynamics']}, {c['integrator']}{default} | "
+                  f"{c['worlds']} x {c['drones']} | {c['wall_s']:.2f} s | "
+                  f"{c['aggregate_rtf']:.0f}x | {c['rtf_per_cpu_s']:.0f}x | "
+                  f"{c['per_world_rtf']:.1f}x | {c['compile_s']:.1f} s |")
+        print("(RTF per core: quadformation per worker process; crazyflow per CPU second its "
+              "process used, "
+              + ", ".join(f"{c['cores_busy']:.2f} cores busy at {c['physics_hz']} Hz"
+                          for c in crazy) + ")")
+    pool2 = results.get("pool2")
+    if pool2 is not None:
+        eff2 = t1 / (2 * pool2["wall_s"])
+        print(f"\nparallel efficiency at 2 workers: {eff2:.2f} (target >= "
+              f"{TARGETS['efficiency_2']})")
+        print(f"overhead outside the loop, 2 workers: {100 * pool2['worker_overhead']:.1f} % in "
+              f"the worker, {100 * pool2['total_overhead']:.1f} % with the parent's share "
+              f"(target <= {100 * TARGETS['overhead']:.0f} %)")
+    if "dask" in results:
+        ratio = results["dask"]["wall_s"] / pool2["wall_s"]
         print(f"Dask LocalCluster / local pool wall time, 2 workers: {ratio:.2f} (target <= "
               f"{TARGETS['dask_vs_pool']})")
+    vs_pool = ("" if pool2 is None
+               else f"; {b['rtf'] / pool2['rtf']:.2f}x the one-world-per-flight pool")
     print(f"batched worlds, aggregate real time on {os.cpu_count()} cores: "
-          f"{results[-1]['rtf']:.0f}x (target >= {TARGETS['batched_rtf']:.0f}x; "
-          f"{results[-1]['rtf'] / pool2['rtf']:.2f}x the one-world-per-flight pool)")
-    failed = sum(r["failed"] for r in results)
+          f"{b['rtf']:.0f}x, {b['rtf'] / b['workers']:.0f}x per core (target >= "
+          f"{TARGETS['batched_rtf']:.0f}x{vs_pool})")
+    for c in crazy:
+        print(f"batched quadformation / crazyflow aggregate real time at {c['physics_hz']} Hz"
+              f"{' (its default)' if c['physics_hz_is_default'] else ''}: "
+              f"{b['rtf'] / c['aggregate_rtf']:.2f} (target >= "
+              f"{TARGETS['batched_vs_crazyflow']:.2f})")
+    failed = sum(r["failed"] for r in results.values())
     if failed:
         print(f"warning: {failed} flights did not complete")
     return 0
