@@ -3,7 +3,7 @@ LocalCluster, and as batched worlds (many samples per MuJoCo model), side by sid
 with crazyflow's batched fused rollout of 100 4-drone worlds.
 
     python benchmarks/bench_sweep.py [--flights 200] [--duration 35] [--skip-dask] [--batch K]
-        [--skip-pool] [--crazyflow-python PATH] [--skip-crazyflow]
+        [--skip-pool] [--crazyflow-python PATH] [--crazyflow-devices 1,2] [--skip-crazyflow]
 
 Each flight is the paper's x case (35 s, no video) with its mass drawn from a narrow uniform
 range, so every flight differs and costs the same. Worker start-up (imports, numba cache,
@@ -21,9 +21,11 @@ crazyflow (JAX; ``pip install 'quadformation[bench]'``) runs in a subprocess,
 benchmarks/crazyflow_rollout.py, under ``--crazyflow-python`` (default: this interpreter if
 crazyflow is importable there): 100 worlds of 4 drones for the same simulated seconds per world
 as each flight here, once at crazyflow's default physics rate and once at this scenario's own
-(1 kHz), compile time reported apart and not timed. Its rows give aggregate RTF (world-seconds
-per wall second), RTF per core (world-seconds per CPU second the process used) and per-world
-RTF; the last line is the ratio of the batched quadformation aggregate to crazyflow's.
+(1 kHz), each on one XLA CPU device and sharded over every core (``--crazyflow-devices``;
+crazyflow's own ``Sim(mesh=)``), compile time reported apart and not timed. Its rows give
+aggregate RTF (world-seconds per wall second), RTF per core (world-seconds per CPU second the
+process used) and per-world RTF; the last lines are the ratios of the batched quadformation
+aggregate to crazyflow's.
 """
 
 from __future__ import annotations
@@ -126,22 +128,38 @@ def measure_crazyflow(python: str, *, seconds: float, freq: int | None, worlds: 
 
 
 def run_crazyflow(args, physics_hz: int) -> list[dict]:
-    """crazyflow at its default physics rate and at ours (once if they agree); [] if absent."""
+    """crazyflow at its default physics rate and at ours (once if they agree), on each device
+    count of ``--crazyflow-devices``; [] if crazyflow is not installed."""
     python = args.crazyflow_python or sys.executable
     if not has_crazyflow(python):
         where = "" if args.crazyflow_python is None else f" for {python}"
         print(f"# {CRAZYFLOW_MISSING}{where}: crazyflow rows skipped")
         return []
-    common = {"seconds": args.duration, "worlds": args.crazyflow_worlds,
-              "drones": args.crazyflow_drones, "control": args.crazyflow_control,
-              "devices": args.crazyflow_devices}
-    runs = [measure_crazyflow(python, freq=None, **common)]
-    if "error" not in runs[0] and runs[0]["physics_hz"] != physics_hz:
-        runs.append(measure_crazyflow(python, freq=physics_hz, **common))
+    runs = []
+    for devices in args.crazyflow_devices:
+        common = {"seconds": args.duration, "worlds": args.crazyflow_worlds,
+                  "drones": args.crazyflow_drones, "control": args.crazyflow_control,
+                  "devices": devices}
+        first = measure_crazyflow(python, freq=None, **common)
+        runs.append(first)
+        if "error" not in first and first["physics_hz"] != physics_hz:
+            runs.append(measure_crazyflow(python, freq=physics_hz, **common))
     for r in runs:
         if "error" in r:
             print(f"# crazyflow failed: {r['error']}")
     return [r for r in runs if "error" not in r]
+
+
+def device_counts(text: str) -> list[int]:
+    """``"1,2"`` -> [1, 2]: the --crazyflow-devices list (whole numbers >= 1, no repeats)."""
+    try:
+        counts = [int(v) for v in text.split(",")]
+    except ValueError:
+        counts = []
+    if not counts or min(counts) < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected whole numbers >= 1 separated by commas (e.g. 1,2), got {text!r}")
+    return list(dict.fromkeys(counts))
 
 
 def main() -> int:
@@ -163,8 +181,11 @@ def main() -> int:
                     help="drones per crazyflow world (default 4, as the x case)")
     ap.add_argument("--crazyflow-control", choices=("attitude", "state"), default="attitude",
                     help="crazyflow's control interface (default attitude, its own default)")
-    ap.add_argument("--crazyflow-devices", type=int, default=1,
-                    help="host devices crazyflow shards its worlds over (default 1)")
+    ap.add_argument("--crazyflow-devices", type=device_counts,
+                    default=device_counts(f"1,{os.cpu_count() or 1}"),
+                    help="host devices crazyflow shards its worlds over, one pair of rows per "
+                         "count (default 1 and every core: one XLA device already runs two "
+                         "threads, sharded it is about twice as fast on 2 cores)")
     args = ap.parse_args()
     single = make_spec(args.flights, args.duration, batch=1)
     no_contacts = make_spec(args.flights, args.duration, batch=1, contacts="off")
@@ -212,12 +233,12 @@ def main() -> int:
     b = results["batched"]
     if crazy:
         print("\n| simulator | physics | worlds x drones | wall | aggregate RTF | RTF per core | "
-              "per-world RTF | compile (not timed) |")
-        print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+              "cores busy | per-world RTF | compile (not timed) |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         print(f"| quadformation, batched worlds, {b['workers']} workers | {physics_hz} Hz MuJoCo, "
-              f"{base_sim.integrator} "
-              f"| {b['flights']} x 4 | {b['wall_s']:.2f} s | {b['rtf']:.0f}x | "
-              f"{b['rtf'] / b['workers']:.0f}x | - | - |")
+              f"{base_sim.integrator} | {b['flights']} x 4 | {b['wall_s']:.2f} s | "
+              f"{b['rtf']:.0f}x | {b['rtf'] / b['workers']:.0f}x | {b['workers']} processes | - "
+              f"| - |")
         for c in crazy:
             default = ", its default" if c["physics_hz_is_default"] else ""
             print(f"| crazyflow {c['crazyflow']} (JAX {c['jax']}, {c['devices_used']} CPU "
@@ -225,11 +246,9 @@ def main() -> int:
                   f"{c['physics_hz']} Hz {c['dynamics']}, {c['integrator']}{default} | "
                   f"{c['worlds']} x {c['drones']} | {c['wall_s']:.2f} s | "
                   f"{c['aggregate_rtf']:.0f}x | {c['rtf_per_cpu_s']:.0f}x | "
-                  f"{c['per_world_rtf']:.1f}x | {c['compile_s']:.1f} s |")
-        print("(RTF per core: quadformation per worker process; crazyflow per CPU second its "
-              "process used, "
-              + ", ".join(f"{c['cores_busy']:.2f} cores busy at {c['physics_hz']} Hz"
-                          for c in crazy) + ")")
+                  f"{c['cores_busy']:.2f} | {c['per_world_rtf']:.1f}x | {c['compile_s']:.1f} s |")
+        print("(RTF per core: quadformation's per worker process; crazyflow's per CPU second "
+              "its process used, cores busy = CPU s / wall s)")
     pool2 = results.get("pool2")
     if pool2 is not None:
         eff2 = t1 / (2 * pool2["wall_s"])
@@ -249,7 +268,8 @@ def main() -> int:
           f"{TARGETS['batched_rtf']:.0f}x{vs_pool})")
     for c in crazy:
         print(f"batched quadformation / crazyflow aggregate real time at {c['physics_hz']} Hz"
-              f"{' (its default)' if c['physics_hz_is_default'] else ''}: "
+              f"{' (its default)' if c['physics_hz_is_default'] else ''}, "
+              f"{c['devices_used']} device{'s' if c['devices_used'] > 1 else ''}: "
               f"{b['rtf'] / c['aggregate_rtf']:.2f} (target >= "
               f"{TARGETS['batched_vs_crazyflow']:.2f})")
     failed = sum(r["failed"] for r in results.values())
