@@ -178,7 +178,7 @@ def main() -> int:
     ap.add_argument("--crazyflow-worlds", type=int, default=100,
                     help="crazyflow worlds (default 100)")
     ap.add_argument("--crazyflow-drones", type=int, default=4,
-                    help="drones per crazyflow world (default 4, as the x case)")
+                    help="drones per crazyflow world (default 4, as in the x case)")
     ap.add_argument("--crazyflow-control", choices=("attitude", "state"), default="attitude",
                     help="crazyflow's control interface (default attitude, its own default)")
     ap.add_argument("--crazyflow-devices", type=device_counts,
@@ -190,7 +190,8 @@ def main() -> int:
     single = make_spec(args.flights, args.duration, batch=1)
     no_contacts = make_spec(args.flights, args.duration, batch=1, contacts="off")
     batched = make_spec(args.flights, args.duration, batch=args.batch)
-    base_sim = load_scenario(single.base).sim
+    base = load_scenario(single.base)
+    base_sim, base_drones = base.sim, 1 + base.n_followers
     physics_hz = round(1.0 / base_sim.timestep)
 
     def pool(spec, n):
@@ -236,7 +237,7 @@ def main() -> int:
               "cores busy | per-world RTF | compile (not timed) |")
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         print(f"| quadformation, batched worlds, {b['workers']} workers | {physics_hz} Hz MuJoCo, "
-              f"{base_sim.integrator} | {b['flights']} x 4 | {b['wall_s']:.2f} s | "
+              f"{base_sim.integrator} | {b['flights']} x {base_drones} | {b['wall_s']:.2f} s | "
               f"{b['rtf']:.0f}x | {b['rtf'] / b['workers']:.0f}x | {b['workers']} processes | - "
               f"| - |")
         for c in crazy:
