@@ -1,8 +1,17 @@
-"""Formation and tracking metrics of a run (the numbers in metrics.json)."""
+"""Formation and tracking metrics of a run (the numbers in metrics.json).
+
+Everything is vectorized over a run's samples: distances one drone against the drones after
+it, all samples at once; the rigid fit's rotations in closed form for the planar and
+straight shapes a formation holds (batched SVDs for a 3-D shape); the matching of followers
+to vertices by one certificate for every sample (each follower's nearest vertex, when they
+are all different) and an exact search over all permutations for the rest of a small
+formation (scipy's Hungarian solver per sample for a large one).
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +25,20 @@ from quadformation.results import SimResult
 #: Rounds of re-matching followers to vertices in :func:`rigid_fit` (it stops earlier
 #: once the matching no longer changes).
 FIT_ROUNDS = 8
+#: Largest formation whose matching searches all n! permutations at once for the samples
+#: the nearest-vertex certificate leaves open (720 at n = 6); larger ones call scipy's
+#: linear_sum_assignment per such sample.
+PERMUTATION_SEARCH_MAX = 6
+#: Entries of a cost (samples x followers x vertices, or x permutations) held at once.
+BLOCK_ENTRIES = 1 << 18
+#: A singular value of the target shape at or below this fraction of its largest counts
+#: as zero (a flat or straight shape: a few rounding errors, far below any real offset).
+SHAPE_RANK_TOL = 1e-13
+#: A sample whose followers are (almost) collinear with the leader, |h1 x h2| below this
+#: fraction of |h1|^2 + |h2|^2, gets its rotation from an SVD, not from the closed form.
+DEGENERATE_TOL = 1e-9
+#: rad: margin of the candidate test in :func:`max_tilt_deg`, far above rounding.
+TILT_MARGIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -90,35 +113,143 @@ def bounding_radius(arm_length: float) -> float:
     return arm_length + ROTOR_RADIUS
 
 
+# --- distances -------------------------------------------------------------------------
+def _coordinates(pos: np.ndarray) -> np.ndarray:
+    """(3, N, T) m: positions (T, N, 3) with each drone's coordinate a contiguous row."""
+    return np.ascontiguousarray(np.transpose(pos, (2, 1, 0)))
+
+
+def _squared_distances_from(c: np.ndarray, i: int) -> np.ndarray:
+    """(N - 1 - i, T) m^2 from drone i to each later drone; c: (3, N, T).
+
+    Summed x, y, z in that order, as ``np.linalg.norm`` does, so that the square roots are
+    its norms bit for bit.
+    """
+    d = c[:, i + 1:] - c[:, i:i + 1]
+    d *= d
+    return (d[0] + d[1]) + d[2]
+
+
+def _nearest_squared(c: np.ndarray) -> np.ndarray:
+    """(N, T) m^2 from each drone to its nearest other drone (inf if N = 1); c: (3, N, T)."""
+    N, T = c.shape[1:]
+    nearest = np.full((N, T), np.inf)
+    for i in range(N - 1):  # each pair once: drone i against the drones after it
+        d2 = _squared_distances_from(c, i)
+        np.minimum(nearest[i], d2.min(axis=0), out=nearest[i])
+        np.minimum(nearest[i + 1:], d2, out=nearest[i + 1:])
+    return nearest
+
+
 def pairwise_distances(pos: np.ndarray) -> np.ndarray:
     """(T, N, N) m distances, +inf on the diagonal. pos: (T, N, 3)."""
-    diff = pos[:, :, None, :] - pos[:, None, :, :]
-    dist = np.linalg.norm(diff, axis=-1)
-    idx = np.arange(pos.shape[1])
-    dist[:, idx, idx] = np.inf
+    c = _coordinates(pos)
+    N, T = c.shape[1:]
+    dist = np.full((T, N, N), np.inf)
+    for i in range(N - 1):
+        dist[:, i, i + 1:] = dist[:, i + 1:, i] = np.sqrt(_squared_distances_from(c, i)).T
     return dist
 
 
 def leader_distances(pos: np.ndarray) -> np.ndarray:
     """(T, n) m: each follower's distance to the leader."""
-    return np.linalg.norm(pos[:, 1:] - pos[:, :1], axis=-1)
+    return np.sqrt(_squared_distances_from(_coordinates(pos), 0)).T
 
 
 def nearest_follower_distances(pos: np.ndarray) -> np.ndarray:
     """(T, n) m: each follower's distance to its nearest other follower (inf if n = 1)."""
-    return pairwise_distances(pos[:, 1:]).min(axis=-1)
+    return np.sqrt(_nearest_squared(_coordinates(pos[:, 1:]))).T
 
 
-def _angular_order(points: np.ndarray) -> np.ndarray:
-    """(..., n) indices ordering points (..., n, 3) by angle in their best plane through 0."""
-    vh = np.linalg.svd(points)[2]                      # (..., 3, 3), rows: principal axes
-    a = np.einsum("...nk,...k->...n", points, vh[..., 0, :])
-    b = np.einsum("...nk,...k->...n", points, vh[..., 1, :])
-    return np.argsort(np.arctan2(b, a), axis=-1, kind="stable")
+# --- the rigid fit ---------------------------------------------------------------------
+# Vectors are component-first here, (3, ...) arrays: each component is one contiguous
+# array over the samples, so the closed forms below are a few whole-array operations.
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.sqrt(_dot(v, v))
+
+
+def _perpendicular(v: np.ndarray) -> np.ndarray:
+    """(3, ...) unit vectors perpendicular to the nonzero v (3, ...)."""
+    axis = np.zeros_like(v)  # the axis v leans least on
+    np.put_along_axis(axis, np.argmin(np.abs(v), axis=0)[None], 1.0, axis=0)
+    return _unit(_cross(v, axis))
+
+
+def _least_axis(S: np.ndarray) -> np.ndarray:
+    """(3, ...) unit eigenvector of the smallest eigenvalue of symmetric PSD S (3, 3, ...).
+
+    The eigenvalue in closed form (the trigonometric solution of the characteristic cubic),
+    the eigenvector as the longest cross product of two rows of S - lambda I. Where that is
+    not unique (S of rank <= 1: points on a line through 0, or at 0), a unit vector
+    perpendicular to S's longest row (to x when S = 0).
+    """
+    q = (S[0, 0] + S[1, 1] + S[2, 2]) / 3.0
+    b00, b11, b22, s01, s02, s12 = S[0, 0] - q, S[1, 1] - q, S[2, 2] - q, S[0, 1], S[0, 2], S[1, 2]
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
+                / 6.0)
+    det = (b00 * (b11 * b22 - s12 * s12) - s01 * (s01 * b22 - s12 * s02)
+           + s02 * (s01 * s12 - b11 * s02))
+    r = np.clip(det / (2.0 * np.where(p > 0, p, 1.0) ** 3), -1.0, 1.0)
+    lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)
+    A = S - lam * np.eye(3).reshape((3, 3) + (1,) * (S.ndim - 2))
+    rows = np.array([_cross(A[1], A[2]), _cross(A[2], A[0]), _cross(A[0], A[1])])
+    length2 = _dot(rows.swapaxes(0, 1), rows.swapaxes(0, 1))          # (3 candidates, ...)
+    best = np.argmax(length2, axis=0)
+    axis = np.take_along_axis(rows, best[None, None], axis=0)[0]
+    flat = np.take_along_axis(length2, best[None], axis=0)[0] <= (1e-12 * 9.0 * q * q) ** 2
+    if flat.any():  # |rows| ~ tr(S)^2: no unique normal
+        longest = np.take_along_axis(S, np.argmax(_dot(S, S), axis=0)[None, None], axis=1)[:, 0]
+        longest = longest[:, flat]
+        longest[0, ~longest.any(axis=0)] = 1.0
+        axis[:, flat] = _perpendicular(longest)
+    return _unit(axis)
+
+
+def _plane_coordinates(points: np.ndarray, normal_like: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coordinates x, y (n, ...) of points (3, n, ...) in their best plane through 0, and
+    its unit normal e3 (3, ...).
+
+    e3 is the least principal axis, turned to the side of ``normal_like`` (3,) when given,
+    else to z >= 0; x runs along the plane's major axis e1, turned so that the points'
+    third moment along it is >= 0; y along e3 x e1. Both turns depend on the points alone,
+    so a shape and a rotated copy of it get the same coordinates.
+    """
+    e3 = _least_axis(np.einsum("in...,jn...->ij...", points, points))
+    side = e3[2] if normal_like is None else _dot(e3, normal_like)
+    e3 = np.where(side < 0, -e3, e3)
+    u = _perpendicular(e3)
+    a, b = _dot(points, u[:, None]), _dot(points, _cross(e3, u)[:, None])  # (n, ...)
+    alpha = 0.5 * np.arctan2(2.0 * (a * b).sum(axis=0), (a * a - b * b).sum(axis=0))
+    cos, sin = np.cos(alpha), np.sin(alpha)
+    x, y = a * cos + b * sin, b * cos - a * sin
+    turn = np.where((x**3).sum(axis=0) < 0, -1.0, 1.0)
+    return turn * x, turn * y, e3
+
+
+def _angular_order(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(n, ...) indices ordering points at plane coordinates x, y (n, ...) by angle from
+    the x axis, cut at -y: away from the points of a straight shape (at +-x)."""
+    angle = np.arctan2(y, x)
+    return np.argsort(np.where(angle < -np.pi / 2, angle + 2 * np.pi, angle), axis=0,
+                      kind="stable")
 
 
 def _kabsch(P: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) proper rotations Q minimizing sum_i |P_i - Q V_i|^2; P, V: (T, n, 3)."""
+    """(T, 3, 3) proper rotations Q minimizing sum_i |P_i - Q V_i|^2; P, V: (T, n, 3).
+
+    By SVD: the general case (a 3-D target shape) and samples the closed forms of
+    :func:`_rotations` cannot take.
+    """
     H = np.einsum("tni,tnj->tij", V, P)                # sum_i V_i P_i^T
     U, _, Wt = np.linalg.svd(H)
     d = np.where(np.linalg.det(np.einsum("tji,tkj->tik", Wt, U)) < 0, -1.0, 1.0)
@@ -129,14 +260,123 @@ def _kabsch(P: np.ndarray, V: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class _Shape:
+    """A target shape (n, 3): its principal frame and the orders of its vertices."""
+
+    basis: np.ndarray   # (3, 3) columns: the shape's axes (target = coords @ basis.T)
+    coords: np.ndarray  # (n, 3) m
+    rank: int           # 1: on a line through the leader, 2: in a plane, 3: neither
+    ring: np.ndarray    # (n,) the vertices in angular order around the shape
+    order: np.ndarray   # (n,) the order the fit starts from: along the line (rank 1), else ring
+    normal: np.ndarray  # (3,) the normal of the shape's best plane (:func:`_plane_coordinates`)
+
+    @classmethod
+    def of(cls, target: np.ndarray) -> "_Shape":
+        size = float(np.abs(target).max(initial=0.0))
+        unit = target / size if 0.0 < size < np.inf else target  # no overflow in the moments
+        _, sv, vh = np.linalg.svd(unit)
+        rank = max(1, int((sv > SHAPE_RANK_TOL * sv[0]).sum()))
+        x, y, normal = _plane_coordinates(unit.T)
+        ring = _angular_order(x, y)
+        order = np.argsort(x, kind="stable") if rank == 1 else ring
+        basis = np.eye(3) if rank == 2 and not target[:, 2].any() else vh.T  # a level shape:
+        return cls(basis=basis, coords=target @ basis, rank=rank, ring=ring, order=order,
+                   normal=normal)                                   # its own coordinates
+
+    def start(self, P: np.ndarray) -> np.ndarray:
+        """(n, T) the matching the fit starts from: the k-th of the followers P (3, n, T)
+        in the same order (their best plane turned to the side of the shape's) to the
+        k-th vertex."""
+        x, y, _ = _plane_coordinates(P, self.normal)
+        order = np.argsort(x, axis=0, kind="stable") if self.rank == 1 else _angular_order(x, y)
+        vertex = np.empty(P.shape[1:], dtype=int)
+        vertex[order, np.arange(P.shape[2])] = self.order[:, None]
+        return vertex
+
+
+def _rotations(P: np.ndarray, shape: _Shape, vertex: np.ndarray) -> np.ndarray:
+    """(3, 3, T) the proper rotations Q minimizing sum_i |P_i - Q v_vertex(i)|^2.
+
+    For a flat shape (coordinates (x, y, 0) in its frame) only Q's first two columns
+    q1, q2 act: they maximize q1.h1 + q2.h2 (h1 = sum_i x_i P_i, h2 = sum_i y_i P_i), the
+    polar factor of [h1 h2], in closed form [h1 h2] A^(-1/2) with A = [[a, b], [b, d]] its
+    Gram matrix: A^(-1/2) = [[d + s, -b], [-b, a + s]] / (s t), s = sqrt(det A) =
+    |h1 x h2|, t = sqrt(a + d + 2 s). For a straight shape q1 = h1 / |h1| and q2 is any
+    perpendicular. q3 = q1 x q2. P: (3, n, T); vertex: (n, T).
+    """
+    c = shape.coords[vertex]                                 # (n, T, 3) matched vertices
+    h1 = (P * c[..., 0]).sum(axis=1)
+    if shape.rank == 3:
+        Q = _kabsch(P.transpose(2, 1, 0), (c @ shape.basis.T).swapaxes(0, 1))
+        return Q.transpose(1, 2, 0)
+    if shape.rank == 2:
+        h2 = (P * c[..., 1]).sum(axis=1)
+        a, b, d = _dot(h1, h1), _dot(h1, h2), _dot(h2, h2)
+        s = np.sqrt(_dot(*(2 * [_cross(h1, h2)])))
+        bad = s <= DEGENERATE_TOL * (a + d)
+        s = np.where(bad, 1.0, s)
+        st = s * np.sqrt(a + d + 2.0 * s)
+        q1, q2 = ((d + s) * h1 - b * h2) / st, ((a + s) * h2 - b * h1) / st
+    else:
+        bad = ~h1.any(axis=0)
+        q1 = _unit(np.where(bad, 1.0, h1))
+        q2 = _perpendicular(q1)
+    Q = np.einsum("kjt,lj->klt", np.array([q1, q2, _cross(q1, q2)]).swapaxes(0, 1),
+                  shape.basis)                               # Q b_j = q_j
+    if bad.any():
+        Q[:, :, bad] = _kabsch(P[:, :, bad].transpose(2, 1, 0),
+                               (c[:, bad] @ shape.basis.T).swapaxes(0, 1)).transpose(1, 2, 0)
+    return Q
+
+
+def _assign(cost: np.ndarray) -> np.ndarray:
+    """(n, T) the vertex of each follower in a matching of least total cost (n, n, T).
+
+    Where each follower's nearest vertex is a different one, that matching is optimal (every
+    term at its minimum). The other samples: an exact search over all permutations for
+    n <= PERMUTATION_SEARCH_MAX, else scipy's linear_sum_assignment.
+    """
+    n, _, T = cost.shape
+    vertex = cost.argmin(axis=1)
+    taken = np.zeros((n, T), dtype=bool)
+    taken[vertex, np.arange(T)] = True
+    rest = np.flatnonzero(~taken.all(axis=0))
+    if rest.size and n <= PERMUTATION_SEARCH_MAX:
+        perms = np.array(list(itertools.permutations(range(n))))  # (n!, n)
+        step = max(1, BLOCK_ENTRIES // perms.size)
+        for k in range(0, rest.size, step):
+            rows = rest[k:k + step]
+            totals = cost[np.arange(n)[:, None], perms[:, :, None], rows].sum(axis=1)
+            vertex[:, rows] = perms[totals.argmin(axis=0)].T
+    else:
+        for t in rest:
+            vertex[:, t] = linear_sum_assignment(cost[:, :, t])[1]
+    return vertex
+
+
+def _rematch(P: np.ndarray, Q: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(n, T) the best matching of followers P (3, n, T) to the vertices placed by Q."""
+    n, T = P.shape[1:]
+    vertex = np.empty((n, T), dtype=int)
+    step = max(1, BLOCK_ENTRIES // (n * n))
+    for k in range(0, T, step):  # blocks of samples bound the (3, n, n, rows) difference
+        placed = np.einsum("ijt,vj->ivt", Q[:, :, k:k + step], target)  # (3, vertices, rows)
+        d = P[:, :, None, k:k + step] - placed[:, None]
+        d *= d
+        vertex[:, k:k + step] = _assign((d[0] + d[1]) + d[2])
+    return vertex
+
+
+@dataclass(frozen=True)
 class RigidFit:
     """Best rigid fit of followers onto a target shape, per sample.
 
     Attributes
     ----------
     residual : (T,) m, sqrt(mean_i |p_i - Q v_match(i)|^2) at the best Q and matching.
-    rotation : (T, 3, 3) Q.
-    vertex : (T, n) index of the target vertex each follower is matched to.
+    rotation : (T, 3, 3) Q (about a straight shape's line, any of the equally good ones).
+    vertex : (T, n) index of the target vertex each follower is matched to (for a
+        symmetric shape, one of the matchings its symmetries make equally good).
     """
 
     residual: np.ndarray
@@ -148,62 +388,75 @@ def rigid_fit(rel: np.ndarray, target: np.ndarray, *, rounds: int = FIT_ROUNDS) 
     """Fit a target shape onto followers by a rotation about the leader and a matching.
 
     Minimizes, at each sample, sum_i |p_i - Q v_pi(i)|^2 over proper rotations Q (Kabsch)
-    and one-to-one matchings pi (Hungarian), alternating from the matching of the two
-    angular orders (each in its best plane), until the matching no longer changes. There is
-    no translation (the shape is centred on the leader) and no scaling.
+    and one-to-one matchings pi (linear assignment), alternating until the matching no
+    longer changes, from the matching of the followers' and the vertices' orders around
+    their best planes (:func:`_angular_order`; along the line for a straight shape).
+    There is no translation (the shape is centred on the leader) and no scaling.
 
     Parameters
     ----------
     rel : (T, n, 3) m, followers' positions relative to the leader.
     target : (n, 3) m, the shape's vertices relative to the leader.
     """
-    rel = np.asarray(rel, dtype=float)
-    target = np.asarray(target, dtype=float)
-    T, n = rel.shape[:2]
-    ok = np.isfinite(rel).all(axis=(1, 2))
+    P = np.ascontiguousarray(np.asarray(rel, dtype=float).transpose(2, 1, 0))
+    residual, Q, vertex = _fit(P, _Shape.of(np.asarray(target, dtype=float)), rounds=rounds)
+    return RigidFit(residual=residual, rotation=Q.transpose(2, 0, 1), vertex=vertex.T)
+
+
+def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`rigid_fit` of followers P (3, n, T): residual (T,), Q (3, 3, T), vertex (n, T)."""
+    n, T = P.shape[1:]
+    ok = np.isfinite(P).all(axis=(0, 1))
     if not ok.all():  # samples of a diverged flight: no fit (NaN), the others as usual
-        residual, rotation = np.full(T, np.nan), np.full((T, 3, 3), np.nan)
-        vertex = np.tile(np.arange(n), (T, 1))
+        residual, Q = np.full(T, np.nan), np.full((3, 3, T), np.nan)
+        vertex = np.tile(np.arange(n)[:, None], (1, T))
         if ok.any():
-            part = rigid_fit(rel[ok], target, rounds=rounds)
-            residual[ok], rotation[ok], vertex[ok] = part.residual, part.rotation, part.vertex
-        return RigidFit(residual=residual, rotation=rotation, vertex=vertex)
+            residual[ok], Q[:, :, ok], vertex[:, ok] = _fit(P[:, :, ok], shape, rounds=rounds)
+        return residual, Q, vertex
     # the fit is scale-free: work at unit scale so squared distances cannot overflow
-    scale = max(float(np.abs(rel).max(initial=0.0)), float(np.abs(target).max(initial=0.0)))
+    scale = max(float(np.abs(P).max(initial=0.0)), float(np.abs(shape.coords).max(initial=0.0)))
     scale = scale if 0.0 < scale < np.inf else 1.0
-    rel, target = rel / scale, target / scale
-    vertex = np.empty((T, n), dtype=int)
-    t_order = _angular_order(target)
-    p_order = _angular_order(rel)
-    vertex[np.arange(T)[:, None], p_order] = t_order[None, :]
+    P, shape = P / scale, dataclasses.replace(shape, coords=shape.coords / scale)
+    target = shape.coords @ shape.basis.T
+    vertex = shape.start(P)
+    Q = np.empty((3, 3, T))
+    active = np.arange(T)  # samples whose matching changed in the last round
     for _ in range(rounds):
-        Q = _kabsch(rel, target[vertex])
+        Q[:, :, active] = _rotations(P[:, :, active], shape, vertex[:, active])
         if n <= 1:
             break
-        placed = np.einsum("tij,vj->tvi", Q, target)             # (T, n vertices, 3)
-        cost = ((rel[:, :, None, :] - placed[:, None, :, :]) ** 2).sum(-1)
-        new = np.array([linear_sum_assignment(c)[1] for c in cost])
-        if (new == vertex).all():
+        new = _rematch(P[:, :, active], Q[:, :, active], target)
+        changed = (new != vertex[:, active]).any(axis=0)
+        active = active[changed]
+        if not active.size:
             break
-        vertex = new
+        vertex[:, active] = new[:, changed]
     else:
-        Q = _kabsch(rel, target[vertex])
-    fitted = np.einsum("tij,tnj->tni", Q, target[vertex])
-    residual = scale * np.sqrt(((rel - fitted) ** 2).sum(-1).mean(-1))
-    return RigidFit(residual=residual, rotation=Q, vertex=vertex)
+        Q[:, :, active] = _rotations(P[:, :, active], shape, vertex[:, active])
+    d = P - np.einsum("ijt,ntj->int", Q, target[vertex])
+    d *= d
+    return scale * np.sqrt(((d[0] + d[1]) + d[2]).mean(axis=0)), Q, vertex
 
 
 def neighbour_spread(rel: np.ndarray, fit: RigidFit, target: np.ndarray) -> np.ndarray:
     """(T,) m: longest minus shortest distance between followers matched to adjacent
     vertices (adjacent in the target's angular order). rel: (T, n, 3); n >= 3."""
-    order = _angular_order(np.asarray(target, dtype=float))     # vertices around the shape
-    T, n = rel.shape[:2]
-    follower_at = np.empty_like(fit.vertex)                     # vertex -> follower
-    follower_at[np.arange(T)[:, None], fit.vertex] = np.arange(n)[None, :]
-    ring = follower_at[:, order]                                 # followers around the shape
-    a = rel[np.arange(T)[:, None], ring]
-    edges = np.linalg.norm(a - np.roll(a, -1, axis=1), axis=-1)  # (T, n)
-    return edges.max(axis=1) - edges.min(axis=1)
+    P = np.ascontiguousarray(np.asarray(rel, dtype=float).transpose(2, 1, 0))
+    return _spread(P, fit.vertex.T, _Shape.of(np.asarray(target, dtype=float)).ring)
+
+
+def _spread(P: np.ndarray, vertex: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """:func:`neighbour_spread` of followers P (3, n, T) matched to vertices (n, T) that
+    lie around the shape in the order ring (n,)."""
+    n, T = vertex.shape
+    follower_at = np.empty_like(vertex)                          # vertex -> follower
+    follower_at[vertex, np.arange(T)] = np.arange(n)[:, None]
+    a = P[:, follower_at[ring], np.arange(T)]                    # (3, n, T) around the shape
+    d = a - np.roll(a, -1, axis=1)
+    d *= d
+    edges = np.sqrt((d[0] + d[1]) + d[2])                        # (n, T)
+    return edges.max(axis=0) - edges.min(axis=0)
 
 
 def target_shape(res: SimResult) -> np.ndarray:
@@ -221,6 +474,20 @@ def tilt_deg(state: np.ndarray) -> np.ndarray:
     return np.rad2deg(np.arccos(c))
 
 
+def max_tilt_deg(state: np.ndarray) -> float:
+    """deg: ``tilt_deg(state).max()``, the cosines taken only where the maximum can be.
+
+    While every |phi|, |theta| <= m < pi/2, cos(phi) cos(theta) lies between
+    cos(|phi| + |theta|) and cos(max(|phi|, |theta|)), so the least of them (the largest
+    tilt) is at most cos(m), and only samples with |phi| + |theta| >= m can hold it.
+    """
+    a, b = np.abs(state[..., PHI]), np.abs(state[..., THETA])
+    m = np.maximum(a, b).max()
+    if m < np.pi / 2:  # False for NaN: then every sample
+        state = state[a + b >= m - TILT_MARGIN]
+    return float(tilt_deg(state).max())
+
+
 def compute_metrics(res: SimResult) -> Metrics:
     """The metrics of a run (see :class:`Metrics`). A diverged run's huge or non-finite
     values give inf or NaN metrics, without floating-point warnings."""
@@ -230,42 +497,43 @@ def compute_metrics(res: SimResult) -> Metrics:
 
 def _compute_metrics(res: SimResult) -> Metrics:
     sc = res.scenario
-    pos = res.positions
+    c = _coordinates(res.state[:, :, POS])                     # (3, N, T) m
     R, d = sc.formation.radius, sc.d
     window = min(sc.sim.final_window, res.sim_time_s)
     w = res.t >= res.t[-1] - window - 1e-9
     path = sc.leader_path()
     goal = path.final_position
     if goal is not None and res.t[-1] >= path.end_time:
-        final_err = float(np.linalg.norm(pos[-1, 0] - goal))
+        final_err = float(np.linalg.norm(c[:, 0, -1] - goal))
     else:  # a sinusoid, or a run that ended before the path did
-        final_err = float(np.linalg.norm(pos[-1, 0] - path.at(res.t[-1]).pos))
-    track = np.linalg.norm(pos[:, 0] - res.ref[:, 0, POS], axis=-1)
+        final_err = float(np.linalg.norm(c[:, 0, -1] - path.at(res.t[-1]).pos))
+    track = np.linalg.norm(c[:, 0].T - res.ref[:, 0, POS], axis=-1)
     n = res.n_drones - 1
     nan = float("nan")
     spread = nan
     if n > 0:
-        r_err = leader_distances(pos) - R                      # (T, n), whole flight
+        to_leader2, nearest2 = _squared_distances_from(c, 0), _nearest_squared(c[:, 1:])
+        r_err = np.ascontiguousarray(np.sqrt(to_leader2).T) - R  # (T, n), whole flight
         radius_err = float(np.abs(r_err[w]).max())
-        nn_all = nearest_follower_distances(pos) - d
+        nn_all = np.ascontiguousarray(np.sqrt(nearest2).T) - d
         nn_err = float(np.abs(nn_all[w]).max()) if n > 1 else nan  # no neighbour
         nn_worst = float(np.abs(nn_all).max()) if n > 1 else nan
         nn_rms = float(np.sqrt(np.mean(nn_all**2))) if n > 1 else nan
-        min_sep = float(pairwise_distances(pos).min())
-        rel = pos[w, 1:] - pos[w, :1]
-        target = target_shape(res)
-        fit = rigid_fit(rel, target)
-        shape_rms = float(np.sqrt(np.mean(fit.residual**2)))
-        shape_max = float(fit.residual.max())
+        min_sep = float(np.sqrt(np.minimum(to_leader2.min(), nearest2.min())))
+        rel = c[:, 1:, w] - c[:, :1, w]                        # (3, n, window)
+        shape = _Shape.of(target_shape(res))
+        residual, _, vertex = _fit(rel, shape)
+        shape_rms = float(np.sqrt(np.mean(residual**2)))
+        shape_max = float(residual.max())
         if n > 2:
-            spread = float(neighbour_spread(rel, fit, target).max())
+            spread = float(_spread(rel, vertex, shape.ring).max())
         r_worst, r_rms = float(np.abs(r_err).max()), float(np.sqrt(np.mean(r_err**2)))
     else:
         radius_err = nn_err = 0.0
         shape_rms = shape_max = r_worst = r_rms = nn_worst = nn_rms = 0.0
         min_sep = float("inf")
     wall = res.wall_time_s
-    min_z = float(pos[:, :, 2].min())
+    min_z = float(c[2].min())
     reach = bounding_radius(plant_params(sc.quadrotor, sc.plant).arm_length)
     return Metrics(
         status=res.status,
@@ -283,8 +551,8 @@ def _compute_metrics(res: SimResult) -> Metrics:
         min_separation_m=min_sep,
         min_altitude_m=min_z,
         contact_possible=bool(min_z < reach or min_sep < 2 * reach),
-        max_tilt_deg=float(tilt_deg(res.state).max()),
-        rotor_saturation_fraction=float(res.saturated.mean()),
+        max_tilt_deg=max_tilt_deg(res.state),
+        rotor_saturation_fraction=np.count_nonzero(res.saturated) / res.saturated.size,
         final_window_s=float(window),
         sim_time_s=res.sim_time_s,
         wall_time_s=float(wall),
