@@ -119,15 +119,20 @@ def _coordinates(pos: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.transpose(pos, (2, 1, 0)))
 
 
+def _squared_norm(d: np.ndarray) -> np.ndarray:
+    """(...) |d|^2 of vectors d (3, ...), summed x, y, z in that order as np.linalg.norm
+    does, so that square roots are its norms bit for bit (d is overwritten)."""
+    d *= d
+    return (d[0] + d[1]) + d[2]
+
+
 def _squared_distances_from(c: np.ndarray, i: int) -> np.ndarray:
     """(N - 1 - i, T) m^2 from drone i to each later drone; c: (3, N, T).
 
     Summed x, y, z in that order, as ``np.linalg.norm`` does, so that the square roots are
     its norms bit for bit.
     """
-    d = c[:, i + 1:] - c[:, i:i + 1]
-    d *= d
-    return (d[0] + d[1]) + d[2]
+    return _squared_norm(c[:, i + 1:] - c[:, i:i + 1])
 
 
 def _nearest_squared(c: np.ndarray) -> np.ndarray:
@@ -177,40 +182,46 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.sqrt(_dot(v, v))
 
 
-def _perpendicular(v: np.ndarray) -> np.ndarray:
-    """(3, ...) unit vectors perpendicular to the nonzero v (3, ...)."""
-    axis = np.zeros_like(v)  # the axis v leans least on
-    np.put_along_axis(axis, np.argmin(np.abs(v), axis=0)[None], 1.0, axis=0)
-    return _unit(_cross(v, axis))
+def _completion(e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors u, v (3, ...) with (u, v, e) right-handed orthonormal, for unit e.
+
+    Branch-free (Duff et al., "Building an orthonormal basis, revisited", JCGT 2017).
+    """
+    sign = np.where(e[2] < 0, -1.0, 1.0)
+    a = -1.0 / (sign + e[2])
+    b = e[0] * e[1] * a
+    u = np.array([1.0 + sign * e[0] * e[0] * a, sign * b, -sign * e[0]])
+    return u, np.array([b, sign + e[1] * e[1] * a, -e[1]])
 
 
-def _least_axis(S: np.ndarray) -> np.ndarray:
-    """(3, ...) unit eigenvector of the smallest eigenvalue of symmetric PSD S (3, 3, ...).
+def _least_axis(s00, s11, s22, s01, s02, s12) -> np.ndarray:
+    """(3, ...) unit eigenvector of the smallest eigenvalue of the symmetric PSD matrix with
+    entries s00, ... (each (...)).
 
     The eigenvalue in closed form (the trigonometric solution of the characteristic cubic),
     the eigenvector as the longest cross product of two rows of S - lambda I. Where that is
     not unique (S of rank <= 1: points on a line through 0, or at 0), a unit vector
     perpendicular to S's longest row (to x when S = 0).
     """
-    q = (S[0, 0] + S[1, 1] + S[2, 2]) / 3.0
-    b00, b11, b22, s01, s02, s12 = S[0, 0] - q, S[1, 1] - q, S[2, 2] - q, S[0, 1], S[0, 2], S[1, 2]
+    q = (s00 + s11 + s22) / 3.0
+    b00, b11, b22 = s00 - q, s11 - q, s22 - q
     p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
                 / 6.0)
     det = (b00 * (b11 * b22 - s12 * s12) - s01 * (s01 * b22 - s12 * s02)
            + s02 * (s01 * s12 - b11 * s02))
     r = np.clip(det / (2.0 * np.where(p > 0, p, 1.0) ** 3), -1.0, 1.0)
     lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)
-    A = S - lam * np.eye(3).reshape((3, 3) + (1,) * (S.ndim - 2))
-    rows = np.array([_cross(A[1], A[2]), _cross(A[2], A[0]), _cross(A[0], A[1])])
-    length2 = _dot(rows.swapaxes(0, 1), rows.swapaxes(0, 1))          # (3 candidates, ...)
-    best = np.argmax(length2, axis=0)
-    axis = np.take_along_axis(rows, best[None, None], axis=0)[0]
-    flat = np.take_along_axis(length2, best[None], axis=0)[0] <= (1e-12 * 9.0 * q * q) ** 2
-    if flat.any():  # |rows| ~ tr(S)^2: no unique normal
-        longest = np.take_along_axis(S, np.argmax(_dot(S, S), axis=0)[None, None], axis=1)[:, 0]
-        longest = longest[:, flat]
+    a0, a1 = np.array([s00 - lam, s01, s02]), np.array([s01, s11 - lam, s12])
+    a2 = np.array([s02, s12, s22 - lam])                         # rows of S - lambda I
+    c0, c1, c2 = _cross(a1, a2), _cross(a2, a0), _cross(a0, a1)
+    l0, l1, l2 = _dot(c0, c0), _dot(c1, c1), _dot(c2, c2)
+    axis = np.where((l0 >= l1) & (l0 >= l2), c0, np.where(l1 >= l2, c1, c2))
+    flat = np.maximum(np.maximum(l0, l1), l2) <= (1e-12 * 9.0 * q * q) ** 2
+    if flat.any():  # |rows x rows| ~ tr(S)^2: no unique normal
+        rows = np.array([[s00, s01, s02], [s01, s11, s12], [s02, s12, s22]])[..., flat]
+        longest = rows[np.argmax((rows * rows).sum(axis=1), axis=0), :, np.arange(rows.shape[-1])].T
         longest[0, ~longest.any(axis=0)] = 1.0
-        axis[:, flat] = _perpendicular(longest)
+        axis[:, flat] = _completion(_unit(longest))[0]
     return _unit(axis)
 
 
@@ -224,11 +235,13 @@ def _plane_coordinates(points: np.ndarray, normal_like: np.ndarray | None = None
     third moment along it is >= 0; y along e3 x e1. Both turns depend on the points alone,
     so a shape and a rotated copy of it get the same coordinates.
     """
-    e3 = _least_axis(np.einsum("in...,jn...->ij...", points, points))
+    px, py, pz = points
+    e3 = _least_axis((px * px).sum(0), (py * py).sum(0), (pz * pz).sum(0),
+                     (px * py).sum(0), (px * pz).sum(0), (py * pz).sum(0))
     side = e3[2] if normal_like is None else _dot(e3, normal_like)
     e3 = np.where(side < 0, -e3, e3)
-    u = _perpendicular(e3)
-    a, b = _dot(points, u[:, None]), _dot(points, _cross(e3, u)[:, None])  # (n, ...)
+    u, v = _completion(e3)
+    a, b = _dot(points, u[:, None]), _dot(points, v[:, None])  # (n, ...) in the plane
     alpha = 0.5 * np.arctan2(2.0 * (a * b).sum(axis=0), (a * a - b * b).sum(axis=0))
     cos, sin = np.cos(alpha), np.sin(alpha)
     x, y = a * cos + b * sin, b * cos - a * sin
@@ -261,11 +274,13 @@ def _kabsch(P: np.ndarray, V: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Shape:
-    """A target shape (n, 3): its principal frame and the orders of its vertices."""
+    """A target shape: its vertices, principal frame and the orders of its vertices."""
 
+    target: np.ndarray  # (n, 3) m, the vertices relative to the leader
     basis: np.ndarray   # (3, 3) columns: the shape's axes (target = coords @ basis.T)
-    coords: np.ndarray  # (n, 3) m
+    coords: np.ndarray  # (n, 3) m, the vertices in that frame
     rank: int           # 1: on a line through the leader, 2: in a plane, 3: neither
+    level: bool         # in the plane z = 0: the frame is the world's (basis = I)
     ring: np.ndarray    # (n,) the vertices in angular order around the shape
     order: np.ndarray   # (n,) the order the fit starts from: along the line (rank 1), else ring
     normal: np.ndarray  # (3,) the normal of the shape's best plane (:func:`_plane_coordinates`)
@@ -273,15 +288,26 @@ class _Shape:
     @classmethod
     def of(cls, target: np.ndarray) -> "_Shape":
         size = float(np.abs(target).max(initial=0.0))
-        unit = target / size if 0.0 < size < np.inf else target  # no overflow in the moments
+        unit = target / size if 0.0 < size < np.inf else target  # no overflow below
         _, sv, vh = np.linalg.svd(unit)
         rank = max(1, int((sv > SHAPE_RANK_TOL * sv[0]).sum()))
-        x, y, normal = _plane_coordinates(unit.T)
+        # the axes of _plane_coordinates, by SVD (one shape, not a batch of samples)
+        normal = -vh[2] if vh[2, 2] < 0 else vh[2]
+        x, y = unit @ vh[0], unit @ _cross(normal, vh[0])
+        if (x**3).sum() < 0:
+            x, y = -x, -y
         ring = _angular_order(x, y)
-        order = np.argsort(x, kind="stable") if rank == 1 else ring
-        basis = np.eye(3) if rank == 2 and not target[:, 2].any() else vh.T  # a level shape:
-        return cls(basis=basis, coords=target @ basis, rank=rank, ring=ring, order=order,
-                   normal=normal)                                   # its own coordinates
+        level = rank == 2 and not target[:, 2].any()
+        basis = np.eye(3) if level else vh.T
+        return cls(target=target, basis=basis, coords=target if level else target @ basis,
+                   rank=rank, level=level, ring=ring,
+                   order=np.argsort(x, kind="stable") if rank == 1 else ring, normal=normal)
+
+    def scaled(self, k: float) -> "_Shape":
+        """The shape scaled by k (its frame and orders unchanged)."""
+        target = self.target * k
+        return dataclasses.replace(self, target=target,
+                                   coords=target if self.level else self.coords * k)
 
     def start(self, P: np.ndarray) -> np.ndarray:
         """(n, T) the matching the fit starts from: the k-th of the followers P (3, n, T)
@@ -304,13 +330,11 @@ def _rotations(P: np.ndarray, shape: _Shape, vertex: np.ndarray) -> np.ndarray:
     |h1 x h2|, t = sqrt(a + d + 2 s). For a straight shape q1 = h1 / |h1| and q2 is any
     perpendicular. q3 = q1 x q2. P: (3, n, T); vertex: (n, T).
     """
-    c = shape.coords[vertex]                                 # (n, T, 3) matched vertices
-    h1 = (P * c[..., 0]).sum(axis=1)
     if shape.rank == 3:
-        Q = _kabsch(P.transpose(2, 1, 0), (c @ shape.basis.T).swapaxes(0, 1))
-        return Q.transpose(1, 2, 0)
+        return _kabsch(P.transpose(2, 1, 0), shape.target[vertex.T]).transpose(1, 2, 0)
+    h1 = (P * shape.coords[:, 0][vertex]).sum(axis=1)       # (3, T)
     if shape.rank == 2:
-        h2 = (P * c[..., 1]).sum(axis=1)
+        h2 = (P * shape.coords[:, 1][vertex]).sum(axis=1)
         a, b, d = _dot(h1, h1), _dot(h1, h2), _dot(h2, h2)
         s = np.sqrt(_dot(*(2 * [_cross(h1, h2)])))
         bad = s <= DEGENERATE_TOL * (a + d)
@@ -320,13 +344,20 @@ def _rotations(P: np.ndarray, shape: _Shape, vertex: np.ndarray) -> np.ndarray:
     else:
         bad = ~h1.any(axis=0)
         q1 = _unit(np.where(bad, 1.0, h1))
-        q2 = _perpendicular(q1)
-    Q = np.einsum("kjt,lj->klt", np.array([q1, q2, _cross(q1, q2)]).swapaxes(0, 1),
-                  shape.basis)                               # Q b_j = q_j
+        q2 = _completion(q1)[0]
+    Q = np.empty((3, 3, P.shape[2]))
+    Q[:, 0], Q[:, 1], Q[:, 2] = q1, q2, _cross(q1, q2)
+    if not shape.level:  # Q b_j = q_j
+        Q = np.einsum("kjt,lj->klt", Q, shape.basis)
     if bad.any():
         Q[:, :, bad] = _kabsch(P[:, :, bad].transpose(2, 1, 0),
-                               (c[:, bad] @ shape.basis.T).swapaxes(0, 1)).transpose(1, 2, 0)
+                               shape.target[vertex[:, bad].T]).transpose(1, 2, 0)
     return Q
+
+
+def _apply(Q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(3, ...) Q v for rotations Q (3, 3, T) and vectors v (3, ..., T)."""
+    return np.array([Q[i, 0] * v[0] + Q[i, 1] * v[1] + Q[i, 2] * v[2] for i in range(3)])
 
 
 def _assign(cost: np.ndarray) -> np.ndarray:
@@ -360,10 +391,8 @@ def _rematch(P: np.ndarray, Q: np.ndarray, target: np.ndarray) -> np.ndarray:
     vertex = np.empty((n, T), dtype=int)
     step = max(1, BLOCK_ENTRIES // (n * n))
     for k in range(0, T, step):  # blocks of samples bound the (3, n, n, rows) difference
-        placed = np.einsum("ijt,vj->ivt", Q[:, :, k:k + step], target)  # (3, vertices, rows)
-        d = P[:, :, None, k:k + step] - placed[:, None]
-        d *= d
-        vertex[:, k:k + step] = _assign((d[0] + d[1]) + d[2])
+        placed = _apply(Q[:, :, k:k + step], target.T[:, :, None])  # (3, vertices, rows)
+        vertex[:, k:k + step] = _assign(_squared_norm(P[:, :, None, k:k + step] - placed[:, None]))
     return vertex
 
 
@@ -412,31 +441,32 @@ def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS
         residual, Q = np.full(T, np.nan), np.full((3, 3, T), np.nan)
         vertex = np.tile(np.arange(n)[:, None], (1, T))
         if ok.any():
-            residual[ok], Q[:, :, ok], vertex[:, ok] = _fit(P[:, :, ok], shape, rounds=rounds)
+            residual[ok], Q[:, :, ok], vertex[:, ok] = _fit(np.compress(ok, P, axis=-1), shape,
+                                                            rounds=rounds)
         return residual, Q, vertex
     # the fit is scale-free: work at unit scale so squared distances cannot overflow
-    scale = max(float(np.abs(P).max(initial=0.0)), float(np.abs(shape.coords).max(initial=0.0)))
+    scale = max(float(np.abs(P).max(initial=0.0)), float(np.abs(shape.target).max(initial=0.0)))
     scale = scale if 0.0 < scale < np.inf else 1.0
-    P, shape = P / scale, dataclasses.replace(shape, coords=shape.coords / scale)
-    target = shape.coords @ shape.basis.T
+    P, shape = P / scale, shape.scaled(1.0 / scale)
     vertex = shape.start(P)
     Q = np.empty((3, 3, T))
     active = np.arange(T)  # samples whose matching changed in the last round
     for _ in range(rounds):
-        Q[:, :, active] = _rotations(P[:, :, active], shape, vertex[:, active])
+        sub = np.take(P, active, axis=-1)  # (np.take keeps the samples contiguous)
+        Q[:, :, active] = _rotations(sub, shape, np.take(vertex, active, axis=-1))
         if n <= 1:
             break
-        new = _rematch(P[:, :, active], Q[:, :, active], target)
-        changed = (new != vertex[:, active]).any(axis=0)
+        new = _rematch(sub, np.take(Q, active, axis=-1), shape.target)
+        changed = (new != np.take(vertex, active, axis=-1)).any(axis=0)
         active = active[changed]
         if not active.size:
             break
         vertex[:, active] = new[:, changed]
     else:
-        Q[:, :, active] = _rotations(P[:, :, active], shape, vertex[:, active])
-    d = P - np.einsum("ijt,ntj->int", Q, target[vertex])
-    d *= d
-    return scale * np.sqrt(((d[0] + d[1]) + d[2]).mean(axis=0)), Q, vertex
+        Q[:, :, active] = _rotations(np.take(P, active, axis=-1), shape,
+                                     np.take(vertex, active, axis=-1))
+    residual = scale * np.sqrt(_squared_norm(P - _apply(Q, shape.target.T[:, vertex])).mean(axis=0))
+    return residual, Q, vertex
 
 
 def neighbour_spread(rel: np.ndarray, fit: RigidFit, target: np.ndarray) -> np.ndarray:
@@ -453,9 +483,7 @@ def _spread(P: np.ndarray, vertex: np.ndarray, ring: np.ndarray) -> np.ndarray:
     follower_at = np.empty_like(vertex)                          # vertex -> follower
     follower_at[vertex, np.arange(T)] = np.arange(n)[:, None]
     a = P[:, follower_at[ring], np.arange(T)]                    # (3, n, T) around the shape
-    d = a - np.roll(a, -1, axis=1)
-    d *= d
-    edges = np.sqrt((d[0] + d[1]) + d[2])                        # (n, T)
+    edges = np.sqrt(_squared_norm(a - np.roll(a, -1, axis=1)))   # (n, T)
     return edges.max(axis=0) - edges.min(axis=0)
 
 
@@ -470,22 +498,27 @@ def target_shape(res: SimResult) -> np.ndarray:
 
 def tilt_deg(state: np.ndarray) -> np.ndarray:
     """Tilt (..., ) deg of paper states (..., 12): acos(cos phi cos theta)."""
-    c = np.clip(np.cos(state[..., PHI]) * np.cos(state[..., THETA]), -1.0, 1.0)
-    return np.rad2deg(np.arccos(c))
+    return _tilt_deg(state[..., PHI], state[..., THETA])
 
 
-def max_tilt_deg(state: np.ndarray) -> float:
-    """deg: ``tilt_deg(state).max()``, the cosines taken only where the maximum can be.
+def _tilt_deg(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    return np.rad2deg(np.arccos(np.clip(np.cos(phi) * np.cos(theta), -1.0, 1.0)))
+
+
+def max_tilt_deg(phi: np.ndarray, theta: np.ndarray) -> float:
+    """deg: the largest tilt of roll and pitch angles phi, theta (...) rad, the cosines
+    taken only where it can be.
 
     While every |phi|, |theta| <= m < pi/2, cos(phi) cos(theta) lies between
     cos(|phi| + |theta|) and cos(max(|phi|, |theta|)), so the least of them (the largest
     tilt) is at most cos(m), and only samples with |phi| + |theta| >= m can hold it.
     """
-    a, b = np.abs(state[..., PHI]), np.abs(state[..., THETA])
+    a, b = np.abs(phi), np.abs(theta)
     m = np.maximum(a, b).max()
     if m < np.pi / 2:  # False for NaN: then every sample
-        state = state[a + b >= m - TILT_MARGIN]
-    return float(tilt_deg(state).max())
+        near = a + b >= m - TILT_MARGIN
+        phi, theta = phi[near], theta[near]
+    return float(_tilt_deg(phi, theta).max())
 
 
 def compute_metrics(res: SimResult) -> Metrics:
@@ -497,7 +530,10 @@ def compute_metrics(res: SimResult) -> Metrics:
 
 def _compute_metrics(res: SimResult) -> Metrics:
     sc = res.scenario
-    c = _coordinates(res.state[:, :, POS])                     # (3, N, T) m
+    columns = np.empty((5, res.n_drones, len(res.t)))
+    for row, k in zip(columns, (PHI, THETA, *POS)):
+        row[:] = res.state[:, :, k].T
+    phi, theta, c = columns[0], columns[1], columns[2:]        # (N, T) rad; (3, N, T) m
     R, d = sc.formation.radius, sc.d
     window = min(sc.sim.final_window, res.sim_time_s)
     w = res.t >= res.t[-1] - window - 1e-9
@@ -507,20 +543,21 @@ def _compute_metrics(res: SimResult) -> Metrics:
         final_err = float(np.linalg.norm(c[:, 0, -1] - goal))
     else:  # a sinusoid, or a run that ended before the path did
         final_err = float(np.linalg.norm(c[:, 0, -1] - path.at(res.t[-1]).pos))
-    track = np.linalg.norm(c[:, 0].T - res.ref[:, 0, POS], axis=-1)
+    track = np.sqrt(_squared_norm(c[:, 0] - res.ref[:, 0, POS].T))
     n = res.n_drones - 1
     nan = float("nan")
     spread = nan
     if n > 0:
         to_leader2, nearest2 = _squared_distances_from(c, 0), _nearest_squared(c[:, 1:])
-        r_err = np.ascontiguousarray(np.sqrt(to_leader2).T) - R  # (T, n), whole flight
-        radius_err = float(np.abs(r_err[w]).max())
-        nn_all = np.ascontiguousarray(np.sqrt(nearest2).T) - d
-        nn_err = float(np.abs(nn_all[w]).max()) if n > 1 else nan  # no neighbour
+        r_err = np.sqrt(to_leader2) - R                        # (n, T), whole flight
+        radius_err = float(np.abs(r_err[:, w]).max())
+        nn_all = np.sqrt(nearest2) - d
+        nn_err = float(np.abs(nn_all[:, w]).max()) if n > 1 else nan  # no neighbour
         nn_worst = float(np.abs(nn_all).max()) if n > 1 else nan
         nn_rms = float(np.sqrt(np.mean(nn_all**2))) if n > 1 else nan
         min_sep = float(np.sqrt(np.minimum(to_leader2.min(), nearest2.min())))
-        rel = c[:, 1:, w] - c[:, :1, w]                        # (3, n, window)
+        final = np.compress(w, c, axis=-1)                     # (3, N, window)
+        rel = final[:, 1:] - final[:, :1]
         shape = _Shape.of(target_shape(res))
         residual, _, vertex = _fit(rel, shape)
         shape_rms = float(np.sqrt(np.mean(residual**2)))
@@ -551,7 +588,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
         min_separation_m=min_sep,
         min_altitude_m=min_z,
         contact_possible=bool(min_z < reach or min_sep < 2 * reach),
-        max_tilt_deg=max_tilt_deg(res.state),
+        max_tilt_deg=max_tilt_deg(phi, theta),
         rotor_saturation_fraction=np.count_nonzero(res.saturated) / res.saturated.size,
         final_window_s=float(window),
         sim_time_s=res.sim_time_s,
