@@ -37,6 +37,11 @@ SHAPE_RANK_TOL = 1e-13
 #: A sample whose followers are (almost) collinear with the leader, |h1 x h2| below this
 #: fraction of |h1|^2 + |h2|^2, gets its rotation from an SVD, not from the closed form.
 DEGENERATE_TOL = 1e-9
+#: The normal of a cloud's best plane (:func:`_least_axis`) is not unique where the cross
+#: products of S - lambda I are below this fraction of tr(S)^2: points on a line (second
+#: principal moment below this fraction of the first), at 0, or spread alike in every
+#: direction (moments equal to about 1e-3).
+STRAIGHT_TOL = 1e-6
 #: rad: margin of the candidate test in :func:`max_tilt_deg`, far above rounding.
 TILT_MARGIN = 1e-6
 
@@ -200,8 +205,8 @@ def _least_axis(s00, s11, s22, s01, s02, s12) -> np.ndarray:
 
     The eigenvalue in closed form (the trigonometric solution of the characteristic cubic),
     the eigenvector as the longest cross product of two rows of S - lambda I. Where that is
-    not unique (S of rank <= 1: points on a line through 0, or at 0), a unit vector
-    perpendicular to S's longest row (to x when S = 0).
+    not unique (STRAIGHT_TOL), a unit vector perpendicular to S's longest row (to x when
+    S = 0).
     """
     q = (s00 + s11 + s22) / 3.0
     b00, b11, b22 = s00 - q, s11 - q, s22 - q
@@ -216,8 +221,8 @@ def _least_axis(s00, s11, s22, s01, s02, s12) -> np.ndarray:
     c0, c1, c2 = _cross(a1, a2), _cross(a2, a0), _cross(a0, a1)
     l0, l1, l2 = _dot(c0, c0), _dot(c1, c1), _dot(c2, c2)
     axis = np.where((l0 >= l1) & (l0 >= l2), c0, np.where(l1 >= l2, c1, c2))
-    flat = np.maximum(np.maximum(l0, l1), l2) <= (1e-12 * 9.0 * q * q) ** 2
-    if flat.any():  # |rows x rows| ~ tr(S)^2: no unique normal
+    flat = np.maximum(np.maximum(l0, l1), l2) <= (STRAIGHT_TOL * 9.0 * q * q) ** 2
+    if flat.any():  # |rows x rows| ~ tr(S)^2 lambda_2 / lambda_1: no unique normal
         rows = np.array([[s00, s01, s02], [s01, s11, s12], [s02, s12, s22]])[..., flat]
         longest = rows[np.argmax((rows * rows).sum(axis=1), axis=0), :, np.arange(rows.shape[-1])].T
         longest[0, ~longest.any(axis=0)] = 1.0
@@ -298,7 +303,7 @@ class _Shape:
             x, y = -x, -y
         ring = _angular_order(x, y)
         level = rank == 2 and not target[:, 2].any()
-        basis = np.eye(3) if level else vh.T
+        basis = np.eye(3) if level else np.array([vh[0], vh[1], _cross(vh[0], vh[1])]).T
         return cls(target=target, basis=basis, coords=target if level else target @ basis,
                    rank=rank, level=level, ring=ring,
                    order=np.argsort(x, kind="stable") if rank == 1 else ring, normal=normal)

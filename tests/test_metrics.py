@@ -2,13 +2,19 @@
 
 import itertools
 import math
+import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+from scipy.optimize import linear_sum_assignment
 from scipy.spatial.transform import Rotation
 
+from quadformation import metrics
 from quadformation.formation import polygon_offsets
-from quadformation.frames import NX, POS
+from quadformation.frames import NX, PHI, POS, THETA
 from quadformation.metrics import compute_metrics, neighbour_spread, rigid_fit
 from quadformation.scenario import scenario_from_dict
 from quadformation.sim import SimResult
@@ -18,10 +24,10 @@ LEADER = np.array([1.0, 0.0, 2.0])
 
 
 def result(positions: np.ndarray, *, n: int, dt: float = 0.1, window: float = 1.0,
-           mode: str = "potential") -> SimResult:
+           mode: str = "potential", radius: float = R) -> SimResult:
     """A SimResult whose drones sit at ``positions`` (T, 1 + n, 3); everything else zero."""
     T = len(positions)
-    sc = scenario_from_dict({"formation": {"n_followers": n, "mode": mode},
+    sc = scenario_from_dict({"formation": {"n_followers": n, "mode": mode, "radius": radius},
                              "sim": {"duration": (T - 1) * dt, "final_window": window}},
                             source="<test>")
     state = np.zeros((T, 1 + n, NX))
@@ -149,3 +155,187 @@ def test_huge_and_non_finite_positions_give_no_error():
     fit = rigid_fit(rel, V)
     assert fit.residual[0] == pytest.approx(0.0, abs=1e-12) and np.isnan(fit.residual[1])
     assert fit.residual[2] == pytest.approx(0.1 * R, rel=1e-9)
+
+
+# --- the vectorized pieces against independent references -------------------------------
+def best_matchings(cost: np.ndarray) -> tuple[float, list[tuple[int, ...]]]:
+    """The least total cost of a matching of rows to columns of cost (n, n) and every
+    matching within 1e-9 of it, by trying all n! of them."""
+    n = len(cost)
+    totals = {p: float(cost[np.arange(n), list(p)].sum()) for p in itertools.permutations(range(n))}
+    best = min(totals.values())
+    return best, [p for p, v in totals.items() if v <= best + 1e-9 * (1 + abs(best))]
+
+
+costs = st.integers(1, 6).flatmap(lambda n: st.integers(1, 4).flatmap(
+    lambda T: hnp.arrays(np.float64, (n, n, T), elements=st.floats(0.0, 100.0, width=16))))
+
+
+@settings(max_examples=300, deadline=None)
+@given(cost=costs)
+def test_the_vectorized_assignment_is_scipys_optimum(cost):
+    # small floats (width 16) make ties common: then any optimal matching will do
+    vertex = metrics._assign(cost.copy())
+    n, _, T = cost.shape
+    for t in range(T):
+        c = cost[:, :, t]
+        rows, cols = linear_sum_assignment(c)
+        best, optimal = best_matchings(c)
+        assert sorted(vertex[:, t]) == list(range(n))  # a matching
+        assert c[np.arange(n), vertex[:, t]].sum() == pytest.approx(c[rows, cols].sum(),
+                                                                    rel=1e-12, abs=1e-12)
+        if len(optimal) == 1:  # a unique optimum: the same matching as scipy's
+            np.testing.assert_array_equal(vertex[:, t], cols)
+
+
+@pytest.mark.parametrize("n", [3, 5, 6, 7, 9])
+def test_every_path_of_the_assignment_matches_scipy(n):
+    # near-uniform costs: the nearest-vertex certificate fails in most samples, so they go to
+    # the permutation search (n <= 6) or to scipy (n > 6); a few noisy ones pass it
+    rng = np.random.default_rng(n)
+    cost = 1.0 + 0.01 * rng.random((n, n, 200))
+    cost[:, :, :20] = rng.random((n, n, 20)) + 10.0 * np.eye(n)[:, :, None] * -1 + 10
+    vertex = metrics._assign(cost.copy())
+    for t in range(cost.shape[2]):
+        np.testing.assert_array_equal(vertex[:, t], linear_sum_assignment(cost[:, :, t])[1])
+
+
+def align(P: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """(3, 3) scipy's rotation R minimizing sum_i |P_i - R V_i|^2; P, V: (n, 3)."""
+    with warnings.catch_warnings():  # straight shapes: the rotation about the line is free
+        warnings.simplefilter("ignore", UserWarning)
+        return Rotation.align_vectors(P, V)[0].as_matrix()
+
+
+def shapes(rng):
+    """Flat (level, tilted), straight and 3-D target shapes, as the fit sees them."""
+    tilt = Rotation.from_euler("xy", [30, -50], degrees=True)
+    return {"level polygon": polygon_offsets(R, 5),
+            "level random": np.c_[rng.normal(size=(4, 2)), np.zeros(4)],
+            "tilted random": tilt.apply(np.c_[rng.normal(size=(6, 2)), np.zeros(6)]),
+            "straight": np.outer(rng.normal(size=4), [0.3, -0.8, 0.5]),
+            "single": np.array([[0.0, R, 0.0]]),
+            "3-D": rng.normal(size=(5, 3))}
+
+
+@pytest.mark.parametrize("kind", ["level polygon", "level random", "tilted random",
+                                  "straight", "single", "3-D"])
+def test_the_batched_rotations_equal_scipys_align_vectors_per_sample(kind):
+    rng = np.random.default_rng(7)
+    V = shapes(rng)[kind]
+    n, T = len(V), 300
+    vertex = np.array([rng.permutation(n) for _ in range(T)])      # (T, n)
+    P = (np.einsum("tij,tnj->tni", Rotation.random(T, random_state=3).as_matrix(), V[vertex])
+         + 0.3 * rng.normal(size=(T, n, 3)))
+    P[:5] = P[:5, :1] * np.arange(1, n + 1)[None, :, None]         # collinear with the leader
+    shape = metrics._Shape.of(V)
+    Q = metrics._rotations(np.ascontiguousarray(P.transpose(2, 1, 0)), shape, vertex.T)
+    for t in range(T):
+        ref, W = align(P[t], V[vertex[t]]), V[vertex[t]].T
+        # the least sum of squares always; the rotation where it is unique (not about a
+        # straight shape's line, not with followers collinear with the leader)
+        assert ((P[t].T - Q[:, :, t] @ W) ** 2).sum() == pytest.approx(
+            ((P[t].T - ref @ W) ** 2).sum(), rel=1e-11, abs=1e-11)
+        if kind in ("level polygon", "level random", "tilted random", "3-D") and t >= 5:
+            np.testing.assert_allclose(Q[:, :, t], ref, atol=1e-11, err_msg=f"sample {t}")
+        np.testing.assert_allclose(Q[:, :, t] @ Q[:, :, t].T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(Q[:, :, t]) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_a_rotated_flat_shape_is_fitted_by_its_rotation_exactly():
+    # closed form: followers at Q_true v_i, no noise, so the best rotation is Q_true
+    rng = np.random.default_rng(11)
+    V = np.c_[rng.normal(size=(4, 2)), np.zeros(4)]
+    truth = Rotation.random(50, random_state=5).as_matrix()
+    P = np.einsum("tij,nj->tni", truth, V)
+    Q = metrics._rotations(np.ascontiguousarray(P.transpose(2, 1, 0)), metrics._Shape.of(V),
+                           np.tile(np.arange(4)[:, None], (1, 50)))
+    np.testing.assert_allclose(Q.transpose(2, 0, 1), truth, atol=1e-13)
+
+
+def test_the_closed_form_least_axis_is_the_smallest_eigenvector():
+    rng = np.random.default_rng(5)
+    points = rng.normal(size=(500, 4, 3)) * [1.0, 0.7, 0.05]       # flat-ish clouds
+    points[:100] *= [1.0, 1.0, 20.0]                                # and round ones
+    S = np.einsum("tni,tnj->tij", points, points)
+    axis = metrics._least_axis(S[:, 0, 0], S[:, 1, 1], S[:, 2, 2], S[:, 0, 1], S[:, 0, 2],
+                               S[:, 1, 2]).T
+    vals, vecs = np.linalg.eigh(S)
+    gap = (vals[:, 1] - vals[:, 0]) / vals[:, 2]
+    ok = gap > 1e-3  # a unique least axis
+    assert ok.sum() > 400
+    np.testing.assert_allclose(np.abs(np.einsum("ti,ti->t", axis, vecs[:, :, 0]))[ok], 1.0,
+                               atol=1e-9)
+
+
+def test_a_straight_or_empty_cloud_gets_a_perpendicular_axis():
+    line = np.outer(np.arange(1.0, 5.0), [0.3, -0.8, 0.5])[None]   # (1, 4, 3)
+    line = np.concatenate([line, line + [[[0.0, 0.0, 1e-4]]]])      # and a nearly straight one
+    for points in (line, np.zeros((1, 3, 3))):
+        S = np.einsum("tni,tnj->tij", points, points)
+        axis = metrics._least_axis(S[:, 0, 0], S[:, 1, 1], S[:, 2, 2], S[:, 0, 1],
+                                   S[:, 0, 2], S[:, 1, 2])
+        np.testing.assert_allclose(np.linalg.norm(axis, axis=0), 1.0, rtol=1e-15)
+        if points.any():  # across the line (up to the 1e-4 m of the nearly straight one)
+            assert np.all(np.abs(np.array([0.3, -0.8, 0.5]) @ axis) <= [1e-12, 1e-4])
+
+
+def test_the_max_tilt_equals_the_largest_tilt_of_every_sample():
+    rng = np.random.default_rng(2)
+    for scale in (1e-7, 0.1, 1.0, 4.0):  # tiny, level, steep (|angle| > pi/2) flights
+        state = np.zeros((400, 4, NX))
+        state[..., PHI], state[..., THETA] = rng.normal(size=(2, 400, 4)) * scale
+        assert metrics.max_tilt_deg(state[..., PHI], state[..., THETA]) == \
+            metrics.tilt_deg(state).max()
+    state[7, 2, THETA] = np.nan
+    assert math.isnan(metrics.max_tilt_deg(state[..., PHI], state[..., THETA]))
+
+
+def test_distances_equal_numpys_norms_bit_for_bit():
+    pos = np.random.default_rng(3).normal(size=(50, 6, 3)) * 5.0
+    diff = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+    diff[:, np.arange(6), np.arange(6)] = np.inf
+    np.testing.assert_array_equal(metrics.pairwise_distances(pos), diff)
+    np.testing.assert_array_equal(metrics.leader_distances(pos),
+                                  np.linalg.norm(pos[:, 1:] - pos[:, :1], axis=-1))
+    np.testing.assert_array_equal(metrics.nearest_follower_distances(pos),
+                                  diff[:, 1:, 1:].min(axis=-1))
+
+
+@pytest.mark.parametrize("kind", ["level random", "tilted random", "straight", "3-D"])
+def test_near_its_shape_the_fit_finds_the_best_of_all_matchings(kind):
+    # followers holding a non-regular shape to a few cm, turned a little: the fit's start
+    # must lead to the global optimum (checked against all n! matchings with scipy)
+    rng = np.random.default_rng(13)
+    V = shapes(rng)[kind] * 2.0
+    T, n = 40, len(V)
+    turn = Rotation.from_rotvec(rng.normal(size=(T, 3)) * 0.2).as_matrix()
+    order = np.array([rng.permutation(n) for _ in range(T)])
+    rel = np.einsum("tij,tnj->tni", turn, V[order]) + 0.03 * rng.normal(size=(T, n, 3))
+    fit = rigid_fit(rel, V)
+    for t in range(T):
+        best = min(np.linalg.norm(rel[t] - V[list(p)] @ align(rel[t], V[list(p)]).T)
+                   for p in itertools.permutations(range(n))) / math.sqrt(n)
+        assert fit.residual[t] == pytest.approx(best, rel=1e-9)
+
+
+def test_a_regular_polygon_fits_alike_whatever_the_followers_order():
+    rng = np.random.default_rng(17)
+    V = polygon_offsets(R, 5)
+    rel = (np.einsum("tij,nj->tni", Rotation.random(100, random_state=1).as_matrix(), V)
+           + 0.2 * rng.normal(size=(100, 5, 3)))
+    a = rigid_fit(rel, V)
+    b = rigid_fit(rel[:, rng.permutation(5)], V)
+    np.testing.assert_allclose(b.residual, a.residual, rtol=1e-12)
+
+
+def test_a_hundred_followers_on_their_polygon():
+    n = 100
+    V = polygon_offsets(R * 10, n)
+    turn = Rotation.from_euler("z", np.linspace(0, 90, 21)[:, None], degrees=True).as_matrix()
+    rel = np.einsum("tij,nj->tni", turn, V)[:, np.random.default_rng(0).permutation(n)]
+    m = compute_metrics(result(np.concatenate([np.repeat(LEADER[None, None], 21, 0),
+                                               LEADER + rel], axis=1), n=n, radius=R * 10))
+    assert m.shape_residual_max_m == pytest.approx(0.0, abs=1e-9)
+    assert m.neighbour_spread_m == pytest.approx(0.0, abs=1e-9)
+    assert m.min_separation_m == pytest.approx(2 * R * 10 * math.sin(math.pi / n), rel=1e-12)
