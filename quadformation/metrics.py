@@ -1,11 +1,12 @@
 """Formation and tracking metrics of a run (the numbers in metrics.json).
 
 Everything is vectorized over a run's samples: distances one drone against the drones after
-it, all samples at once; the rigid fit's rotations in closed form for the planar and
-straight shapes a formation holds (batched SVDs for a 3-D shape); the matching of followers
-to vertices by one certificate for every sample (each follower's nearest vertex, when they
-are all different) and an exact search over all permutations for the rest of a small
-formation (scipy's Hungarian solver per sample for a large one).
+it, all samples at once; the rigid fit's rotations in closed form for the flat and straight
+shapes a formation holds (batched SVDs for a 3-D shape); the matching of followers to
+vertices by one certificate for every sample (each follower's nearest vertex, when they are
+all different) and an exact search over all permutations for the rest of a small formation
+(scipy's Hungarian solver per sample for a large one). Arrays inside are component-first,
+(3, n, T): each coordinate of each drone one contiguous row over the samples.
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ FIT_ROUNDS = 8
 #: the nearest-vertex certificate leaves open (720 at n = 6); larger ones call scipy's
 #: linear_sum_assignment per such sample.
 PERMUTATION_SEARCH_MAX = 6
+#: Samples whose fit leaves a residual above this fraction of the shape's RMS radius get
+#: the best of all matchings too (n <= PERMUTATION_SEARCH_MAX): local minima of the
+#: alternation lie far from the shape; near it the alternation finds the best fit.
+POOR_FIT = 0.1
 #: Entries of a cost (samples x followers x vertices, or x permutations) held at once.
 BLOCK_ENTRIES = 1 << 18
 #: A singular value of the target shape at or below this fraction of its largest counts
@@ -37,11 +42,6 @@ SHAPE_RANK_TOL = 1e-13
 #: A sample whose followers are (almost) collinear with the leader, |h1 x h2| below this
 #: fraction of |h1|^2 + |h2|^2, gets its rotation from an SVD, not from the closed form.
 DEGENERATE_TOL = 1e-9
-#: The normal of a cloud's best plane (:func:`_least_axis`) is not unique where the cross
-#: products of S - lambda I are below this fraction of tr(S)^2: points on a line (second
-#: principal moment below this fraction of the first), at 0, or spread alike in every
-#: direction (moments equal to about 1e-3).
-STRAIGHT_TOL = 1e-6
 #: rad: margin of the candidate test in :func:`max_tilt_deg`, far above rounding.
 TILT_MARGIN = 1e-6
 
@@ -199,67 +199,27 @@ def _completion(e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, np.array([b, sign + e[1] * e[1] * a, -e[1]])
 
 
-def _least_axis(s00, s11, s22, s01, s02, s12) -> np.ndarray:
-    """(3, ...) unit eigenvector of the smallest eigenvalue of the symmetric PSD matrix with
-    entries s00, ... (each (...)).
+def _plane_order(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(n, ...) indices ordering points at coordinates x, y (n, ...) of a plane by angle
+    about its origin.
 
-    The eigenvalue in closed form (the trigonometric solution of the characteristic cubic),
-    the eigenvector as the longest cross product of two rows of S - lambda I. Where that is
-    not unique (STRAIGHT_TOL), a unit vector perpendicular to S's longest row (to x when
-    S = 0).
+    Angles from the points' major axis, turned so that their third moment along it is
+    >= 0, and cut on the minor axis' negative side (away from a straight shape's points):
+    a shape and a copy of it turned in the plane get the same order.
     """
-    q = (s00 + s11 + s22) / 3.0
-    b00, b11, b22 = s00 - q, s11 - q, s22 - q
-    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
-                / 6.0)
-    det = (b00 * (b11 * b22 - s12 * s12) - s01 * (s01 * b22 - s12 * s02)
-           + s02 * (s01 * s12 - b11 * s02))
-    r = np.clip(det / (2.0 * np.where(p > 0, p, 1.0) ** 3), -1.0, 1.0)
-    lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)
-    a0, a1 = np.array([s00 - lam, s01, s02]), np.array([s01, s11 - lam, s12])
-    a2 = np.array([s02, s12, s22 - lam])                         # rows of S - lambda I
-    c0, c1, c2 = _cross(a1, a2), _cross(a2, a0), _cross(a0, a1)
-    l0, l1, l2 = _dot(c0, c0), _dot(c1, c1), _dot(c2, c2)
-    axis = np.where((l0 >= l1) & (l0 >= l2), c0, np.where(l1 >= l2, c1, c2))
-    flat = np.maximum(np.maximum(l0, l1), l2) <= (STRAIGHT_TOL * 9.0 * q * q) ** 2
-    if flat.any():  # |rows x rows| ~ tr(S)^2 lambda_2 / lambda_1: no unique normal
-        rows = np.array([[s00, s01, s02], [s01, s11, s12], [s02, s12, s22]])[..., flat]
-        longest = rows[np.argmax((rows * rows).sum(axis=1), axis=0), :, np.arange(rows.shape[-1])].T
-        longest[0, ~longest.any(axis=0)] = 1.0
-        axis[:, flat] = _completion(_unit(longest))[0]
-    return _unit(axis)
-
-
-def _plane_coordinates(points: np.ndarray, normal_like: np.ndarray | None = None
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Coordinates x, y (n, ...) of points (3, n, ...) in their best plane through 0, and
-    its unit normal e3 (3, ...).
-
-    e3 is the least principal axis, turned to the side of ``normal_like`` (3,) when given,
-    else to z >= 0; x runs along the plane's major axis e1, turned so that the points'
-    third moment along it is >= 0; y along e3 x e1. Both turns depend on the points alone,
-    so a shape and a rotated copy of it get the same coordinates.
-    """
-    px, py, pz = points
-    e3 = _least_axis((px * px).sum(0), (py * py).sum(0), (pz * pz).sum(0),
-                     (px * py).sum(0), (px * pz).sum(0), (py * pz).sum(0))
-    side = e3[2] if normal_like is None else _dot(e3, normal_like)
-    e3 = np.where(side < 0, -e3, e3)
-    u, v = _completion(e3)
-    a, b = _dot(points, u[:, None]), _dot(points, v[:, None])  # (n, ...) in the plane
-    alpha = 0.5 * np.arctan2(2.0 * (a * b).sum(axis=0), (a * a - b * b).sum(axis=0))
+    alpha = 0.5 * np.arctan2(2.0 * (x * y).sum(axis=0), (x * x - y * y).sum(axis=0))
     cos, sin = np.cos(alpha), np.sin(alpha)
-    x, y = a * cos + b * sin, b * cos - a * sin
-    turn = np.where((x**3).sum(axis=0) < 0, -1.0, 1.0)
-    return turn * x, turn * y, e3
-
-
-def _angular_order(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """(n, ...) indices ordering points at plane coordinates x, y (n, ...) by angle from
-    the x axis, cut at -y: away from the points of a straight shape (at +-x)."""
-    angle = np.arctan2(y, x)
+    u, v = x * cos + y * sin, y * cos - x * sin
+    turn = np.where((u**3).sum(axis=0) < 0, -1.0, 1.0)
+    angle = np.arctan2(turn * v, turn * u)
     return np.argsort(np.where(angle < -np.pi / 2, angle + 2 * np.pi, angle), axis=0,
                       kind="stable")
+
+
+def _line_order(x: np.ndarray) -> np.ndarray:
+    """(n, ...) indices ordering points at coordinates x (n, ...) along a line, turned so
+    that their third moment is >= 0."""
+    return np.argsort(np.where((x**3).sum(axis=0) < 0, -x, x), axis=0, kind="stable")
 
 
 def _kabsch(P: np.ndarray, V: np.ndarray) -> np.ndarray:
@@ -282,13 +242,12 @@ class _Shape:
     """A target shape: its vertices, principal frame and the orders of its vertices."""
 
     target: np.ndarray  # (n, 3) m, the vertices relative to the leader
-    basis: np.ndarray   # (3, 3) columns: the shape's axes (target = coords @ basis.T)
-    coords: np.ndarray  # (n, 3) m, the vertices in that frame
+    basis: np.ndarray   # (3, 3) columns: the principal axes, major first, right-handed
+    coords: np.ndarray  # (n, 3) m, the vertices in that frame (target = coords @ basis.T)
     rank: int           # 1: on a line through the leader, 2: in a plane, 3: neither
     level: bool         # in the plane z = 0: the frame is the world's (basis = I)
-    ring: np.ndarray    # (n,) the vertices in angular order around the shape
+    ring: np.ndarray    # (n,) the vertices in angular order in the shape's plane
     order: np.ndarray   # (n,) the order the fit starts from: along the line (rank 1), else ring
-    normal: np.ndarray  # (3,) the normal of the shape's best plane (:func:`_plane_coordinates`)
 
     @classmethod
     def of(cls, target: np.ndarray) -> "_Shape":
@@ -296,17 +255,13 @@ class _Shape:
         unit = target / size if 0.0 < size < np.inf else target  # no overflow below
         _, sv, vh = np.linalg.svd(unit)
         rank = max(1, int((sv > SHAPE_RANK_TOL * sv[0]).sum()))
-        # the axes of _plane_coordinates, by SVD (one shape, not a batch of samples)
-        normal = -vh[2] if vh[2, 2] < 0 else vh[2]
-        x, y = unit @ vh[0], unit @ _cross(normal, vh[0])
-        if (x**3).sum() < 0:
-            x, y = -x, -y
-        ring = _angular_order(x, y)
         level = rank == 2 and not target[:, 2].any()
         basis = np.eye(3) if level else np.array([vh[0], vh[1], _cross(vh[0], vh[1])]).T
+        u = unit @ basis
+        ring = _plane_order(u[:, 0], u[:, 1])
         return cls(target=target, basis=basis, coords=target if level else target @ basis,
                    rank=rank, level=level, ring=ring,
-                   order=np.argsort(x, kind="stable") if rank == 1 else ring, normal=normal)
+                   order=_line_order(u[:, 0]) if rank == 1 else ring)
 
     def scaled(self, k: float) -> "_Shape":
         """The shape scaled by k (its frame and orders unchanged)."""
@@ -315,11 +270,14 @@ class _Shape:
                                    coords=target if self.level else self.coords * k)
 
     def start(self, P: np.ndarray) -> np.ndarray:
-        """(n, T) the matching the fit starts from: the k-th of the followers P (3, n, T)
-        in the same order (their best plane turned to the side of the shape's) to the
-        k-th vertex."""
-        x, y, _ = _plane_coordinates(P, self.normal)
-        order = np.argsort(x, axis=0, kind="stable") if self.rank == 1 else _angular_order(x, y)
+        """(n, T) the matching the fit starts from: followers P (3, n, T) and vertices
+        taken in the same order in the shape's plane (its two major axes; along the line
+        for a straight shape), the k-th follower to the k-th vertex."""
+        if self.level:
+            x, y = P[0], P[1]
+        else:
+            x, y = _dot(P, self.basis[:, 0, None]), _dot(P, self.basis[:, 1, None])
+        order = _line_order(x) if self.rank == 1 else _plane_order(x, y)
         vertex = np.empty(P.shape[1:], dtype=int)
         vertex[order, np.arange(P.shape[2])] = self.order[:, None]
         return vertex
@@ -424,7 +382,10 @@ def rigid_fit(rel: np.ndarray, target: np.ndarray, *, rounds: int = FIT_ROUNDS) 
     Minimizes, at each sample, sum_i |p_i - Q v_pi(i)|^2 over proper rotations Q (Kabsch)
     and one-to-one matchings pi (linear assignment), alternating until the matching no
     longer changes, from the matching of the followers' and the vertices' orders around
-    their best planes (:func:`_angular_order`; along the line for a straight shape).
+    the leader in the shape's plane (:func:`_plane_order`; along the line for a straight
+    shape). Near the shape that finds the best fit; where it ends far from it (residual
+    above POOR_FIT of the shape's RMS radius: a local minimum may hold it), the best of
+    all n! matchings, each with its best rotation, for n <= PERMUTATION_SEARCH_MAX.
     There is no translation (the shape is centred on the leader) and no scaling.
 
     Parameters
@@ -470,7 +431,34 @@ def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS
     else:
         Q[:, :, active] = _rotations(np.take(P, active, axis=-1), shape,
                                      np.take(vertex, active, axis=-1))
-    residual = scale * np.sqrt(_squared_norm(P - _apply(Q, shape.target.T[:, vertex])).mean(axis=0))
+    residual = np.sqrt(_squared_norm(P - _apply(Q, shape.target.T[:, vertex])).mean(axis=0))
+    # far from the shape the alternation can stop in a local minimum: there, for a small
+    # formation, the best of all n! matchings (each with its best rotation)
+    far = np.flatnonzero(residual > POOR_FIT * np.sqrt((shape.target**2).sum(axis=1).mean()))
+    if 1 < n <= PERMUTATION_SEARCH_MAX and far.size:
+        best = _best_of_all_matchings(np.take(P, far, axis=-1), shape)
+        better = best[0] < residual[far]
+        far = far[better]
+        residual[far], Q[:, :, far], vertex[:, far] = (part[..., better] for part in best)
+    return scale * residual, Q, vertex
+
+
+def _best_of_all_matchings(P: np.ndarray, shape: _Shape
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(residual (T,), Q (3, 3, T), vertex (n, T)) of the best of all n! matchings of
+    followers P (3, n, T) to the shape's vertices, each with its best rotation."""
+    n, T = P.shape[1:]
+    perms = np.array(list(itertools.permutations(range(n))))  # (n!, n)
+    residual, Q, vertex = np.full(T, np.inf), np.empty((3, 3, T)), np.empty((n, T), dtype=int)
+    step = max(1, BLOCK_ENTRIES // (n * len(perms)))
+    for k in range(0, T, step):  # samples x matchings at once, in blocks
+        rows = np.arange(k, min(k + step, T))
+        each = np.repeat(np.take(P, rows, axis=-1), len(perms), axis=-1)  # sample-major
+        tried = np.tile(perms.T, len(rows))                                # (n, rows x n!)
+        R = _rotations(each, shape, tried)
+        res = _squared_norm(each - _apply(R, shape.target.T[:, tried])).mean(axis=0)
+        pick = res.reshape(len(rows), len(perms)).argmin(axis=1) + np.arange(len(rows)) * len(perms)
+        residual[rows], Q[:, :, rows], vertex[:, rows] = np.sqrt(res[pick]), R[:, :, pick], tried[:, pick]
     return residual, Q, vertex
 
 

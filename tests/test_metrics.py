@@ -253,31 +253,34 @@ def test_a_rotated_flat_shape_is_fitted_by_its_rotation_exactly():
     np.testing.assert_allclose(Q.transpose(2, 0, 1), truth, atol=1e-13)
 
 
-def test_the_closed_form_least_axis_is_the_smallest_eigenvector():
-    rng = np.random.default_rng(5)
-    points = rng.normal(size=(500, 4, 3)) * [1.0, 0.7, 0.05]       # flat-ish clouds
-    points[:100] *= [1.0, 1.0, 20.0]                                # and round ones
-    S = np.einsum("tni,tnj->tij", points, points)
-    axis = metrics._least_axis(S[:, 0, 0], S[:, 1, 1], S[:, 2, 2], S[:, 0, 1], S[:, 0, 2],
-                               S[:, 1, 2]).T
-    vals, vecs = np.linalg.eigh(S)
-    gap = (vals[:, 1] - vals[:, 0]) / vals[:, 2]
-    ok = gap > 1e-3  # a unique least axis
-    assert ok.sum() > 400
-    np.testing.assert_allclose(np.abs(np.einsum("ti,ti->t", axis, vecs[:, :, 0]))[ok], 1.0,
-                               atol=1e-9)
+@pytest.mark.parametrize("kind", ["level random", "tilted random", "straight"])
+def test_the_start_matches_a_turned_copy_of_the_shape_vertex_for_vertex(kind):
+    # a non-regular shape turned about its normal (any angle) or, straight, reversed, with
+    # its followers in any order: the start already is the right matching
+    rng = np.random.default_rng(19)
+    V = shapes(rng)[kind]
+    shape = metrics._Shape.of(V)
+    normal = shape.basis[:, 2] if kind != "straight" else shape.basis[:, 1]
+    T, n = 60, len(V)
+    turn = Rotation.from_rotvec(np.outer(rng.uniform(-np.pi, np.pi, T), normal)).as_matrix()
+    order = np.array([rng.permutation(n) for _ in range(T)])
+    rel = np.einsum("tij,tnj->tni", turn, V[order])
+    vertex = shape.start(np.ascontiguousarray(rel.transpose(2, 1, 0)))
+    np.testing.assert_array_equal(vertex, order.T)
 
 
-def test_a_straight_or_empty_cloud_gets_a_perpendicular_axis():
-    line = np.outer(np.arange(1.0, 5.0), [0.3, -0.8, 0.5])[None]   # (1, 4, 3)
-    line = np.concatenate([line, line + [[[0.0, 0.0, 1e-4]]]])      # and a nearly straight one
-    for points in (line, np.zeros((1, 3, 3))):
-        S = np.einsum("tni,tnj->tij", points, points)
-        axis = metrics._least_axis(S[:, 0, 0], S[:, 1, 1], S[:, 2, 2], S[:, 0, 1],
-                                   S[:, 0, 2], S[:, 1, 2])
-        np.testing.assert_allclose(np.linalg.norm(axis, axis=0), 1.0, rtol=1e-15)
-        if points.any():  # across the line (up to the 1e-4 m of the nearly straight one)
-            assert np.all(np.abs(np.array([0.3, -0.8, 0.5]) @ axis) <= [1e-12, 1e-4])
+def test_far_from_its_shape_the_fit_is_the_best_of_all_matchings():
+    # followers anywhere: the alternation alone stops in local minima (the fit before the
+    # exact search did in 55-78 % of these samples); the exact search must find the best fit
+    rng = np.random.default_rng(23)
+    for n in (3, 4, 5):
+        V = np.c_[rng.normal(size=(n, 2)), np.zeros(n)]
+        rel = rng.normal(size=(40, n, 3))
+        fit = rigid_fit(rel, V)
+        for t in range(len(rel)):
+            best = min(np.linalg.norm(rel[t] - V[list(p)] @ align(rel[t], V[list(p)]).T)
+                       for p in itertools.permutations(range(n))) / math.sqrt(n)
+            assert fit.residual[t] == pytest.approx(best, rel=1e-9)
 
 
 def test_the_max_tilt_equals_the_largest_tilt_of_every_sample():
