@@ -128,7 +128,8 @@ def _squared_norm(d: np.ndarray) -> np.ndarray:
     """(...) |d|^2 of vectors d (3, ...), summed x, y, z in that order as np.linalg.norm
     does, so that square roots are its norms bit for bit (d is overwritten)."""
     d *= d
-    return (d[0] + d[1]) + d[2]
+    np.add(d[0], d[1], out=d[0])
+    return np.add(d[0], d[2], out=d[0])
 
 
 def _squared_distances_from(c: np.ndarray, i: int) -> np.ndarray:
@@ -507,9 +508,10 @@ def max_tilt_deg(phi: np.ndarray, theta: np.ndarray) -> float:
     tilt) is at most cos(m), and only samples with |phi| + |theta| >= m can hold it.
     """
     a, b = np.abs(phi), np.abs(theta)
-    m = np.maximum(a, b).max()
+    m = np.maximum(a.max(), b.max())
     if m < np.pi / 2:  # False for NaN: then every sample
-        near = a + b >= m - TILT_MARGIN
+        a += b
+        near = a >= m - TILT_MARGIN
         phi, theta = phi[near], theta[near]
     return float(_tilt_deg(phi, theta).max())
 
@@ -519,6 +521,11 @@ def compute_metrics(res: SimResult) -> Metrics:
     values give inf or NaN metrics, without floating-point warnings."""
     with np.errstate(over="ignore", invalid="ignore"):
         return _compute_metrics(res)
+
+
+def _abs_max(a: np.ndarray) -> float:
+    """max |a| (NaN if a holds one), without an array of |a|."""
+    return float(np.maximum(a.max(), -a.min()))
 
 
 def _compute_metrics(res: SimResult) -> Metrics:
@@ -536,19 +543,23 @@ def _compute_metrics(res: SimResult) -> Metrics:
         final_err = float(np.linalg.norm(c[:, 0, -1] - goal))
     else:  # a sinusoid, or a run that ended before the path did
         final_err = float(np.linalg.norm(c[:, 0, -1] - path.at(res.t[-1]).pos))
-    track = np.sqrt(_squared_norm(c[:, 0] - res.ref[:, 0, POS].T))
+    track = _squared_norm(c[:, 0] - res.ref[:, 0, POS].T)
+    track = np.square(np.sqrt(track, out=track), out=track)     # |p_0 - r_0|^2 of the norms
     n = res.n_drones - 1
     nan = float("nan")
     spread = nan
     if n > 0:
         to_leader2, nearest2 = _squared_distances_from(c, 0), _nearest_squared(c[:, 1:])
-        r_err = np.sqrt(to_leader2) - R                        # (n, T), whole flight
-        radius_err = float(np.abs(r_err[:, w]).max())
-        nn_all = np.sqrt(nearest2) - d
-        nn_err = float(np.abs(nn_all[:, w]).max()) if n > 1 else nan  # no neighbour
-        nn_worst = float(np.abs(nn_all).max()) if n > 1 else nan
-        nn_rms = float(np.sqrt(np.mean(nn_all**2))) if n > 1 else nan
         min_sep = float(np.sqrt(np.minimum(to_leader2.min(), nearest2.min())))
+        r_err = np.sqrt(to_leader2, out=to_leader2)            # (n, T), whole flight
+        r_err -= R
+        radius_err, r_worst = _abs_max(r_err[:, w]), _abs_max(r_err)
+        r_rms = float(np.sqrt(np.mean(np.square(r_err, out=r_err))))
+        nn_all = np.sqrt(nearest2, out=nearest2)
+        nn_all -= d
+        nn_err = _abs_max(nn_all[:, w]) if n > 1 else nan     # no neighbour
+        nn_worst = _abs_max(nn_all) if n > 1 else nan
+        nn_rms = float(np.sqrt(np.mean(np.square(nn_all, out=nn_all)))) if n > 1 else nan
         final = np.compress(w, c, axis=-1)                     # (3, N, window)
         rel = final[:, 1:] - final[:, :1]
         shape = _Shape.of(target_shape(res))
@@ -557,7 +568,6 @@ def _compute_metrics(res: SimResult) -> Metrics:
         shape_max = float(residual.max())
         if n > 2:
             spread = float(_spread(rel, vertex, shape.ring).max())
-        r_worst, r_rms = float(np.abs(r_err).max()), float(np.sqrt(np.mean(r_err**2)))
     else:
         radius_err = nn_err = 0.0
         shape_rms = shape_max = r_worst = r_rms = nn_worst = nn_rms = 0.0
@@ -568,7 +578,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
     return Metrics(
         status=res.status,
         leader_final_error_m=final_err,
-        leader_tracking_rmse_m=float(np.sqrt(np.mean(track**2))),
+        leader_tracking_rmse_m=float(np.sqrt(np.mean(track))),
         formation_radius_error_m=radius_err,
         neighbour_distance_error_m=nn_err,
         shape_residual_rms_m=shape_rms,
