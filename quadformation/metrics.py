@@ -356,7 +356,8 @@ def _rematch(P: np.ndarray, Q: np.ndarray, target: np.ndarray) -> np.ndarray:
     step = max(1, BLOCK_ENTRIES // (n * n))
     for k in range(0, T, step):  # blocks of samples bound the (3, n, n, rows) difference
         placed = _apply(Q[:, :, k:k + step], target.T[:, :, None])  # (3, vertices, rows)
-        vertex[:, k:k + step] = _assign(_squared_norm(P[:, :, None, k:k + step] - placed[:, None]))
+        cost = _squared_norm(P[:, :, None, k:k + step] - placed[:, None])  # (n, n, rows)
+        vertex[:, k:k + step] = _assign(cost)
     return vertex
 
 
@@ -458,8 +459,10 @@ def _best_of_all_matchings(P: np.ndarray, shape: _Shape
         tried = np.tile(perms.T, len(rows))                                # (n, rows x n!)
         R = _rotations(each, shape, tried)
         res = _squared_norm(each - _apply(R, shape.target.T[:, tried])).mean(axis=0)
-        pick = res.reshape(len(rows), len(perms)).argmin(axis=1) + np.arange(len(rows)) * len(perms)
-        residual[rows], Q[:, :, rows], vertex[:, rows] = np.sqrt(res[pick]), R[:, :, pick], tried[:, pick]
+        pick = (res.reshape(len(rows), len(perms)).argmin(axis=1)
+                + np.arange(len(rows)) * len(perms))
+        residual[rows], Q[:, :, rows] = np.sqrt(res[pick]), R[:, :, pick]
+        vertex[:, rows] = tried[:, pick]
     return residual, Q, vertex
 
 

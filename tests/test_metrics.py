@@ -162,7 +162,8 @@ def best_matchings(cost: np.ndarray) -> tuple[float, list[tuple[int, ...]]]:
     """The least total cost of a matching of rows to columns of cost (n, n) and every
     matching within 1e-9 of it, by trying all n! of them."""
     n = len(cost)
-    totals = {p: float(cost[np.arange(n), list(p)].sum()) for p in itertools.permutations(range(n))}
+    totals = {p: float(cost[np.arange(n), list(p)].sum())
+              for p in itertools.permutations(range(n))}
     best = min(totals.values())
     return best, [p for p, v in totals.items() if v <= best + 1e-9 * (1 + abs(best))]
 
@@ -190,11 +191,14 @@ def test_the_vectorized_assignment_is_scipys_optimum(cost):
 
 @pytest.mark.parametrize("n", [3, 5, 6, 7, 9])
 def test_every_path_of_the_assignment_matches_scipy(n):
-    # near-uniform costs: the nearest-vertex certificate fails in most samples, so they go to
-    # the permutation search (n <= 6) or to scipy (n > 6); a few noisy ones pass it
+    # near-uniform costs: the nearest vertices collide in most samples, which go to the
+    # permutation search (n <= 6) or to scipy (n > 6); in the first 20 each follower's own
+    # vertex is the nearest, which certifies that matching
     rng = np.random.default_rng(n)
     cost = 1.0 + 0.01 * rng.random((n, n, 200))
-    cost[:, :, :20] = rng.random((n, n, 20)) + 10.0 * np.eye(n)[:, :, None] * -1 + 10
+    cost[:, :, :20] = rng.random((n, n, 20)) + 10.0 * (1.0 - np.eye(n))[:, :, None]
+    nearest = cost.argmin(axis=1)
+    assert (np.sort(nearest, axis=0) != np.arange(n)[:, None]).any(axis=0).sum() >= 130
     vertex = metrics._assign(cost.copy())
     for t in range(cost.shape[2]):
         np.testing.assert_array_equal(vertex[:, t], linear_sum_assignment(cost[:, :, t])[1])
