@@ -27,13 +27,18 @@ from quadformation.results import SimResult
 #: once the matching no longer changes).
 FIT_ROUNDS = 8
 #: Largest formation whose matching searches all n! permutations at once for the samples
-#: the nearest-vertex certificate leaves open (720 at n = 6); larger ones call scipy's
-#: linear_sum_assignment per such sample.
-PERMUTATION_SEARCH_MAX = 6
+#: the nearest-vertex certificate leaves open; larger ones call scipy's
+#: linear_sum_assignment per such sample. Measured per sample: 0.3 / 0.9 / 3.7 / 27 us for
+#: n = 3 / 4 / 5 / 6 against scipy's 3-4 us.
+PERMUTATION_SEARCH_MAX = 4
 #: Samples whose fit leaves a residual above this fraction of the shape's RMS radius get
-#: the best of all matchings too (n <= PERMUTATION_SEARCH_MAX): local minima of the
-#: alternation lie far from the shape; near it the alternation finds the best fit.
+#: the best of all matchings too (n <= BEST_OF_ALL_MAX): local minima of the alternation
+#: lie far from the shape; near it the alternation finds the best fit.
 POOR_FIT = 0.1
+#: Largest formation whose poorly fitted samples get the best of all n! matchings, each
+#: with its best rotation: 24 at n = 4 (1251 scattered samples in 19 ms); 720 at n = 6
+#: would take 0.57 s.
+BEST_OF_ALL_MAX = 4
 #: Entries of a cost (samples x followers x vertices, or x permutations) held at once.
 BLOCK_ENTRIES = 1 << 18
 #: A singular value of the target shape at or below this fraction of its largest counts
@@ -386,8 +391,9 @@ def rigid_fit(rel: np.ndarray, target: np.ndarray, *, rounds: int = FIT_ROUNDS) 
     longer changes, from the matching of the followers' and the vertices' orders around
     the leader in the shape's plane (:func:`_plane_order`; along the line for a straight
     shape). Near the shape that finds the best fit; where it ends far from it (residual
-    above POOR_FIT of the shape's RMS radius: a local minimum may hold it), the best of
-    all n! matchings, each with its best rotation, for n <= PERMUTATION_SEARCH_MAX.
+    above POOR_FIT of the shape's RMS radius: a local minimum may hold it), the better of
+    that and the alternation from the shape as it stands (Q = I), then, for
+    n <= BEST_OF_ALL_MAX, the best of all n! matchings, each with its best rotation.
     There is no translation (the shape is centred on the leader) and no scaling.
 
     Parameters
@@ -416,7 +422,27 @@ def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS
     scale = max(float(np.abs(P).max(initial=0.0)), float(np.abs(shape.target).max(initial=0.0)))
     scale = scale if 0.0 < scale < np.inf else 1.0
     P, shape = P / scale, shape.scaled(1.0 / scale)
-    vertex = shape.start(P)
+    residual, Q, vertex = _alternate(P, shape, shape.start(P), rounds=rounds)
+    # far from the shape the alternation can stop in a local minimum: there, start again
+    # from the vertices nearest to the followers as the shape stands (no rotation: offsets
+    # hold their orientation), and for a small formation take the best of all n! matchings
+    radius = np.sqrt((shape.target**2).sum(axis=1).mean())
+    for attempt in (_again_unturned, _best_of_all_matchings):
+        far = np.flatnonzero(residual > POOR_FIT * radius)
+        if n <= 1 or not far.size or (attempt is _best_of_all_matchings and n > BEST_OF_ALL_MAX):
+            continue
+        other = attempt(np.take(P, far, axis=-1), shape, rounds=rounds)
+        better = other[0] < residual[far]
+        far = far[better]
+        residual[far], Q[:, :, far], vertex[:, far] = (part[..., better] for part in other)
+    return scale * residual, Q, vertex
+
+
+def _alternate(P: np.ndarray, shape: _Shape, vertex: np.ndarray, *, rounds: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(residual (T,), Q (3, 3, T), vertex (n, T)): best rotations and matchings in turn,
+    from the matching vertex (n, T) of followers P (3, n, T), until it no longer changes."""
+    n, T = P.shape[1:]
     Q = np.empty((3, 3, T))
     active = np.arange(T)  # samples whose matching changed in the last round
     for _ in range(rounds):
@@ -434,21 +460,21 @@ def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS
         Q[:, :, active] = _rotations(np.take(P, active, axis=-1), shape,
                                      np.take(vertex, active, axis=-1))
     residual = np.sqrt(_squared_norm(P - _apply(Q, shape.target.T[:, vertex])).mean(axis=0))
-    # far from the shape the alternation can stop in a local minimum: there, for a small
-    # formation, the best of all n! matchings (each with its best rotation)
-    far = np.flatnonzero(residual > POOR_FIT * np.sqrt((shape.target**2).sum(axis=1).mean()))
-    if 1 < n <= PERMUTATION_SEARCH_MAX and far.size:
-        best = _best_of_all_matchings(np.take(P, far, axis=-1), shape)
-        better = best[0] < residual[far]
-        far = far[better]
-        residual[far], Q[:, :, far], vertex[:, far] = (part[..., better] for part in best)
-    return scale * residual, Q, vertex
+    return residual, Q, vertex
 
 
-def _best_of_all_matchings(P: np.ndarray, shape: _Shape
+def _again_unturned(P: np.ndarray, shape: _Shape, *, rounds: int
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_alternate` from the best matching to the shape as it stands (Q = I)."""
+    unturned = np.broadcast_to(np.eye(3)[:, :, None], (3, 3, P.shape[2]))
+    return _alternate(P, shape, _rematch(P, unturned, shape.target), rounds=rounds)
+
+
+def _best_of_all_matchings(P: np.ndarray, shape: _Shape, *, rounds: int = 0
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(residual (T,), Q (3, 3, T), vertex (n, T)) of the best of all n! matchings of
-    followers P (3, n, T) to the shape's vertices, each with its best rotation."""
+    followers P (3, n, T) to the shape's vertices, each with its best rotation (rounds:
+    unused, the signature of :func:`_again_unturned`)."""
     n, T = P.shape[1:]
     perms = np.array(list(itertools.permutations(range(n))))  # (n!, n)
     residual, Q, vertex = np.full(T, np.inf), np.empty((3, 3, T)), np.empty((n, T), dtype=int)

@@ -189,10 +189,10 @@ def test_the_vectorized_assignment_is_scipys_optimum(cost):
             np.testing.assert_array_equal(vertex[:, t], cols)
 
 
-@pytest.mark.parametrize("n", [3, 5, 6, 7, 9])
+@pytest.mark.parametrize("n", [3, 4, 5, 7, 9])
 def test_every_path_of_the_assignment_matches_scipy(n):
     # near-uniform costs: the nearest vertices collide in most samples, which go to the
-    # permutation search (n <= 6) or to scipy (n > 6); in the first 20 each follower's own
+    # permutation search (n <= 4) or to scipy (n > 4); in the first 20 each follower's own
     # vertex is the nearest, which certifies that matching
     rng = np.random.default_rng(n)
     cost = 1.0 + 0.01 * rng.random((n, n, 200))
@@ -275,9 +275,9 @@ def test_the_start_matches_a_turned_copy_of_the_shape_vertex_for_vertex(kind):
 
 def test_far_from_its_shape_the_fit_is_the_best_of_all_matchings():
     # followers anywhere: the alternation alone stops in local minima (the fit before the
-    # exact search did in 55-78 % of these samples); the exact search must find the best fit
+    # exact search did in 55-78 % of such samples); the exact search must find the best fit
     rng = np.random.default_rng(23)
-    for n in (3, 4, 5):
+    for n in range(2, metrics.BEST_OF_ALL_MAX + 1):
         V = np.c_[rng.normal(size=(n, 2)), np.zeros(n)]
         rel = rng.normal(size=(40, n, 3))
         fit = rigid_fit(rel, V)
