@@ -565,7 +565,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
     phi, theta, c = columns[0], columns[1], columns[2:]        # (N, T) rad; (3, N, T) m
     R, d = sc.formation.radius, sc.d
     window = min(sc.sim.final_window, res.sim_time_s)
-    w = res.t >= res.t[-1] - window - 1e-9
+    w = slice(int(np.searchsorted(res.t, res.t[-1] - window - 1e-9)), None)  # t ascending
     path = sc.leader_path()
     goal = path.final_position
     if goal is not None and res.t[-1] >= path.end_time:
@@ -589,8 +589,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
         nn_err = _abs_max(nn_all[:, w]) if n > 1 else nan     # no neighbour
         nn_worst = _abs_max(nn_all) if n > 1 else nan
         nn_rms = float(np.sqrt(np.mean(np.square(nn_all, out=nn_all)))) if n > 1 else nan
-        final = np.compress(w, c, axis=-1)                     # (3, N, window)
-        rel = final[:, 1:] - final[:, :1]
+        rel = c[:, 1:, w] - c[:, :1, w]                        # (3, n, window)
         shape = _Shape.of(target_shape(res))
         residual, _, vertex = _fit(rel, shape)
         shape_rms = float(np.sqrt(np.mean(residual**2)))
