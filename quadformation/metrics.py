@@ -1,8 +1,18 @@
-"""Formation and tracking metrics of a run (the numbers in metrics.json)."""
+"""Formation and tracking metrics of a run (the numbers in metrics.json).
+
+Everything is vectorized over a run's samples: distances one drone against the drones after
+it, all samples at once; the rigid fit's rotations in closed form for the flat and straight
+shapes a formation holds (batched SVDs for a 3-D shape); the matching of followers to
+vertices by one certificate for every sample (each follower's nearest vertex, when they are
+all different) and an exact search over all permutations for the rest of a small formation
+(scipy's Hungarian solver per sample for a large one). Arrays inside are component-first,
+(3, n, T): each coordinate of each drone one contiguous row over the samples.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +26,29 @@ from quadformation.results import SimResult
 #: Rounds of re-matching followers to vertices in :func:`rigid_fit` (it stops earlier
 #: once the matching no longer changes).
 FIT_ROUNDS = 8
+#: Largest formation whose matching searches all n! permutations at once for the samples
+#: the nearest-vertex certificate leaves open; larger ones call scipy's
+#: linear_sum_assignment per such sample. Measured per sample: 0.3 / 0.9 / 3.7 / 27 us for
+#: n = 3 / 4 / 5 / 6 against scipy's 3-4 us.
+PERMUTATION_SEARCH_MAX = 4
+#: Samples whose fit leaves a residual above this fraction of the shape's RMS radius get
+#: the best of all matchings too (n <= BEST_OF_ALL_MAX): local minima of the alternation
+#: lie far from the shape; near it the alternation finds the best fit.
+POOR_FIT = 0.1
+#: Largest formation whose poorly fitted samples get the best of all n! matchings, each
+#: with its best rotation: 24 at n = 4 (1251 scattered samples in 19 ms); 720 at n = 6
+#: would take 0.57 s.
+BEST_OF_ALL_MAX = 4
+#: Entries of a cost (samples x followers x vertices, or x permutations) held at once.
+BLOCK_ENTRIES = 1 << 18
+#: A singular value of the target shape at or below this fraction of its largest counts
+#: as zero (a flat or straight shape: a few rounding errors, far below any real offset).
+SHAPE_RANK_TOL = 1e-13
+#: A sample whose followers are (almost) collinear with the leader, |h1 x h2| below this
+#: fraction of |h1|^2 + |h2|^2, gets its rotation from an SVD, not from the closed form.
+DEGENERATE_TOL = 1e-9
+#: rad: margin of the candidate test in :func:`max_tilt_deg`, far above rounding.
+TILT_MARGIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -90,35 +123,117 @@ def bounding_radius(arm_length: float) -> float:
     return arm_length + ROTOR_RADIUS
 
 
+# --- distances -------------------------------------------------------------------------
+def _coordinates(pos: np.ndarray) -> np.ndarray:
+    """(3, N, T) m: positions (T, N, 3) with each drone's coordinate a contiguous row."""
+    return np.ascontiguousarray(np.transpose(pos, (2, 1, 0)))
+
+
+def _squared_norm(d: np.ndarray) -> np.ndarray:
+    """(...) |d|^2 of vectors d (3, ...), summed x, y, z in that order as np.linalg.norm
+    does, so that square roots are its norms bit for bit (d is overwritten)."""
+    d *= d
+    np.add(d[0], d[1], out=d[0])
+    return np.add(d[0], d[2], out=d[0])
+
+
+def _squared_distances_from(c: np.ndarray, i: int) -> np.ndarray:
+    """(N - 1 - i, T) m^2 from drone i to each later drone; c: (3, N, T).
+
+    Summed x, y, z in that order, as ``np.linalg.norm`` does, so that the square roots are
+    its norms bit for bit.
+    """
+    return _squared_norm(c[:, i + 1:] - c[:, i:i + 1])
+
+
+def _nearest_squared(c: np.ndarray) -> np.ndarray:
+    """(N, T) m^2 from each drone to its nearest other drone (inf if N = 1); c: (3, N, T)."""
+    N, T = c.shape[1:]
+    nearest = np.full((N, T), np.inf)
+    for i in range(N - 1):  # each pair once: drone i against the drones after it
+        d2 = _squared_distances_from(c, i)
+        np.minimum(nearest[i], d2.min(axis=0), out=nearest[i])
+        np.minimum(nearest[i + 1:], d2, out=nearest[i + 1:])
+    return nearest
+
+
 def pairwise_distances(pos: np.ndarray) -> np.ndarray:
     """(T, N, N) m distances, +inf on the diagonal. pos: (T, N, 3)."""
-    diff = pos[:, :, None, :] - pos[:, None, :, :]
-    dist = np.linalg.norm(diff, axis=-1)
-    idx = np.arange(pos.shape[1])
-    dist[:, idx, idx] = np.inf
+    c = _coordinates(pos)
+    N, T = c.shape[1:]
+    dist = np.full((T, N, N), np.inf)
+    for i in range(N - 1):
+        dist[:, i, i + 1:] = dist[:, i + 1:, i] = np.sqrt(_squared_distances_from(c, i)).T
     return dist
 
 
 def leader_distances(pos: np.ndarray) -> np.ndarray:
     """(T, n) m: each follower's distance to the leader."""
-    return np.linalg.norm(pos[:, 1:] - pos[:, :1], axis=-1)
+    return np.sqrt(_squared_distances_from(_coordinates(pos), 0)).T
 
 
 def nearest_follower_distances(pos: np.ndarray) -> np.ndarray:
     """(T, n) m: each follower's distance to its nearest other follower (inf if n = 1)."""
-    return pairwise_distances(pos[:, 1:]).min(axis=-1)
+    return np.sqrt(_nearest_squared(_coordinates(pos[:, 1:]))).T
 
 
-def _angular_order(points: np.ndarray) -> np.ndarray:
-    """(..., n) indices ordering points (..., n, 3) by angle in their best plane through 0."""
-    vh = np.linalg.svd(points)[2]                      # (..., 3, 3), rows: principal axes
-    a = np.einsum("...nk,...k->...n", points, vh[..., 0, :])
-    b = np.einsum("...nk,...k->...n", points, vh[..., 1, :])
-    return np.argsort(np.arctan2(b, a), axis=-1, kind="stable")
+# --- the rigid fit ---------------------------------------------------------------------
+# Vectors are component-first here, (3, ...) arrays: each component is one contiguous
+# array over the samples, so the closed forms below are a few whole-array operations.
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.sqrt(_dot(v, v))
+
+
+def _completion(e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors u, v (3, ...) with (u, v, e) right-handed orthonormal, for unit e.
+
+    Branch-free (Duff et al., "Building an orthonormal basis, revisited", JCGT 2017).
+    """
+    sign = np.where(e[2] < 0, -1.0, 1.0)
+    a = -1.0 / (sign + e[2])
+    b = e[0] * e[1] * a
+    u = np.array([1.0 + sign * e[0] * e[0] * a, sign * b, -sign * e[0]])
+    return u, np.array([b, sign + e[1] * e[1] * a, -e[1]])
+
+
+def _plane_order(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(n, ...) indices ordering points at coordinates x, y (n, ...) of a plane by angle
+    about its origin.
+
+    Angles from the points' major axis, turned so that their third moment along it is
+    >= 0, and cut on the minor axis' negative side (away from a straight shape's points):
+    a shape and a copy of it turned in the plane get the same order.
+    """
+    alpha = 0.5 * np.arctan2(2.0 * (x * y).sum(axis=0), (x * x - y * y).sum(axis=0))
+    cos, sin = np.cos(alpha), np.sin(alpha)
+    u, v = x * cos + y * sin, y * cos - x * sin
+    turn = np.where((u**3).sum(axis=0) < 0, -1.0, 1.0)
+    angle = np.arctan2(turn * v, turn * u)
+    return np.argsort(np.where(angle < -np.pi / 2, angle + 2 * np.pi, angle), axis=0,
+                      kind="stable")
+
+
+def _line_order(x: np.ndarray) -> np.ndarray:
+    """(n, ...) indices ordering points at coordinates x (n, ...) along a line, turned so
+    that their third moment is >= 0."""
+    return np.argsort(np.where((x**3).sum(axis=0) < 0, -x, x), axis=0, kind="stable")
 
 
 def _kabsch(P: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) proper rotations Q minimizing sum_i |P_i - Q V_i|^2; P, V: (T, n, 3)."""
+    """(T, 3, 3) proper rotations Q minimizing sum_i |P_i - Q V_i|^2; P, V: (T, n, 3).
+
+    By SVD: the general case (a 3-D target shape) and samples the closed forms of
+    :func:`_rotations` cannot take.
+    """
     H = np.einsum("tni,tnj->tij", V, P)                # sum_i V_i P_i^T
     U, _, Wt = np.linalg.svd(H)
     d = np.where(np.linalg.det(np.einsum("tji,tkj->tik", Wt, U)) < 0, -1.0, 1.0)
@@ -129,14 +244,138 @@ def _kabsch(P: np.ndarray, V: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class _Shape:
+    """A target shape: its vertices, principal frame and the orders of its vertices."""
+
+    target: np.ndarray  # (n, 3) m, the vertices relative to the leader
+    basis: np.ndarray   # (3, 3) columns: the principal axes, major first, right-handed
+    coords: np.ndarray  # (n, 3) m, the vertices in that frame (target = coords @ basis.T)
+    rank: int           # 1: on a line through the leader, 2: in a plane, 3: neither
+    level: bool         # in the plane z = 0: the frame is the world's (basis = I)
+    ring: np.ndarray    # (n,) the vertices in angular order in the shape's plane
+    order: np.ndarray   # (n,) the order the fit starts from: along the line (rank 1), else ring
+
+    @classmethod
+    def of(cls, target: np.ndarray) -> "_Shape":
+        size = float(np.abs(target).max(initial=0.0))
+        unit = target / size if 0.0 < size < np.inf else target  # no overflow below
+        _, sv, vh = np.linalg.svd(unit)
+        rank = max(1, int((sv > SHAPE_RANK_TOL * sv[0]).sum()))
+        level = rank == 2 and not target[:, 2].any()
+        basis = np.eye(3) if level else np.array([vh[0], vh[1], _cross(vh[0], vh[1])]).T
+        u = unit @ basis
+        ring = _plane_order(u[:, 0], u[:, 1])
+        return cls(target=target, basis=basis, coords=target if level else target @ basis,
+                   rank=rank, level=level, ring=ring,
+                   order=_line_order(u[:, 0]) if rank == 1 else ring)
+
+    def scaled(self, k: float) -> "_Shape":
+        """The shape scaled by k (its frame and orders unchanged)."""
+        target = self.target * k
+        return dataclasses.replace(self, target=target,
+                                   coords=target if self.level else self.coords * k)
+
+    def start(self, P: np.ndarray) -> np.ndarray:
+        """(n, T) the matching the fit starts from: followers P (3, n, T) and vertices
+        taken in the same order in the shape's plane (its two major axes; along the line
+        for a straight shape), the k-th follower to the k-th vertex."""
+        if self.level:
+            x, y = P[0], P[1]
+        else:
+            x, y = _dot(P, self.basis[:, 0, None]), _dot(P, self.basis[:, 1, None])
+        order = _line_order(x) if self.rank == 1 else _plane_order(x, y)
+        vertex = np.empty(P.shape[1:], dtype=int)
+        vertex[order, np.arange(P.shape[2])] = self.order[:, None]
+        return vertex
+
+
+def _rotations(P: np.ndarray, shape: _Shape, vertex: np.ndarray) -> np.ndarray:
+    """(3, 3, T) the proper rotations Q minimizing sum_i |P_i - Q v_vertex(i)|^2.
+
+    For a flat shape (coordinates (x, y, 0) in its frame) only Q's first two columns
+    q1, q2 act: they maximize q1.h1 + q2.h2 (h1 = sum_i x_i P_i, h2 = sum_i y_i P_i), the
+    polar factor of [h1 h2], in closed form [h1 h2] A^(-1/2) with A = [[a, b], [b, d]] its
+    Gram matrix: A^(-1/2) = [[d + s, -b], [-b, a + s]] / (s t), s = sqrt(det A) =
+    |h1 x h2|, t = sqrt(a + d + 2 s). For a straight shape q1 = h1 / |h1| and q2 is any
+    perpendicular. q3 = q1 x q2. P: (3, n, T); vertex: (n, T).
+    """
+    if shape.rank == 3:
+        return _kabsch(P.transpose(2, 1, 0), shape.target[vertex.T]).transpose(1, 2, 0)
+    h1 = (P * shape.coords[:, 0][vertex]).sum(axis=1)       # (3, T)
+    if shape.rank == 2:
+        h2 = (P * shape.coords[:, 1][vertex]).sum(axis=1)
+        a, b, d = _dot(h1, h1), _dot(h1, h2), _dot(h2, h2)
+        s = np.sqrt(_dot(*(2 * [_cross(h1, h2)])))
+        bad = s <= DEGENERATE_TOL * (a + d)
+        s = np.where(bad, 1.0, s)
+        st = s * np.sqrt(a + d + 2.0 * s)
+        q1, q2 = ((d + s) * h1 - b * h2) / st, ((a + s) * h2 - b * h1) / st
+    else:
+        bad = ~h1.any(axis=0)
+        q1 = _unit(np.where(bad, 1.0, h1))
+        q2 = _completion(q1)[0]
+    Q = np.empty((3, 3, P.shape[2]))
+    Q[:, 0], Q[:, 1], Q[:, 2] = q1, q2, _cross(q1, q2)
+    if not shape.level:  # Q b_j = q_j
+        Q = np.einsum("kjt,lj->klt", Q, shape.basis)
+    if bad.any():
+        Q[:, :, bad] = _kabsch(P[:, :, bad].transpose(2, 1, 0),
+                               shape.target[vertex[:, bad].T]).transpose(1, 2, 0)
+    return Q
+
+
+def _apply(Q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(3, ...) Q v for rotations Q (3, 3, T) and vectors v (3, ..., T)."""
+    return np.array([Q[i, 0] * v[0] + Q[i, 1] * v[1] + Q[i, 2] * v[2] for i in range(3)])
+
+
+def _assign(cost: np.ndarray) -> np.ndarray:
+    """(n, T) the vertex of each follower in a matching of least total cost (n, n, T).
+
+    Where each follower's nearest vertex is a different one, that matching is optimal (every
+    term at its minimum). The other samples: an exact search over all permutations for
+    n <= PERMUTATION_SEARCH_MAX, else scipy's linear_sum_assignment.
+    """
+    n, _, T = cost.shape
+    vertex = cost.argmin(axis=1)
+    taken = np.zeros((n, T), dtype=bool)
+    taken[vertex, np.arange(T)] = True
+    rest = np.flatnonzero(~taken.all(axis=0))
+    if rest.size and n <= PERMUTATION_SEARCH_MAX:
+        perms = np.array(list(itertools.permutations(range(n))))  # (n!, n)
+        step = max(1, BLOCK_ENTRIES // perms.size)
+        for k in range(0, rest.size, step):
+            rows = rest[k:k + step]
+            totals = cost[np.arange(n)[:, None], perms[:, :, None], rows].sum(axis=1)
+            vertex[:, rows] = perms[totals.argmin(axis=0)].T
+    else:
+        for t in rest:
+            vertex[:, t] = linear_sum_assignment(cost[:, :, t])[1]
+    return vertex
+
+
+def _rematch(P: np.ndarray, Q: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(n, T) the best matching of followers P (3, n, T) to the vertices placed by Q."""
+    n, T = P.shape[1:]
+    vertex = np.empty((n, T), dtype=int)
+    step = max(1, BLOCK_ENTRIES // (n * n))
+    for k in range(0, T, step):  # blocks of samples bound the (3, n, n, rows) difference
+        placed = _apply(Q[:, :, k:k + step], target.T[:, :, None])  # (3, vertices, rows)
+        cost = _squared_norm(P[:, :, None, k:k + step] - placed[:, None])  # (n, n, rows)
+        vertex[:, k:k + step] = _assign(cost)
+    return vertex
+
+
+@dataclass(frozen=True)
 class RigidFit:
     """Best rigid fit of followers onto a target shape, per sample.
 
     Attributes
     ----------
     residual : (T,) m, sqrt(mean_i |p_i - Q v_match(i)|^2) at the best Q and matching.
-    rotation : (T, 3, 3) Q.
-    vertex : (T, n) index of the target vertex each follower is matched to.
+    rotation : (T, 3, 3) Q (about a straight shape's line, any of the equally good ones).
+    vertex : (T, n) index of the target vertex each follower is matched to (for a
+        symmetric shape, one of the matchings its symmetries make equally good).
     """
 
     residual: np.ndarray
@@ -148,62 +387,127 @@ def rigid_fit(rel: np.ndarray, target: np.ndarray, *, rounds: int = FIT_ROUNDS) 
     """Fit a target shape onto followers by a rotation about the leader and a matching.
 
     Minimizes, at each sample, sum_i |p_i - Q v_pi(i)|^2 over proper rotations Q (Kabsch)
-    and one-to-one matchings pi (Hungarian), alternating from the matching of the two
-    angular orders (each in its best plane), until the matching no longer changes. There is
-    no translation (the shape is centred on the leader) and no scaling.
+    and one-to-one matchings pi (linear assignment), alternating until the matching no
+    longer changes, from the matching of the followers' and the vertices' orders around
+    the leader in the shape's plane (:func:`_plane_order`; along the line for a straight
+    shape). Near the shape that finds the best fit; where it ends far from it (residual
+    above POOR_FIT of the shape's RMS radius: a local minimum may hold it), the better of
+    that and the alternation from the shape as it stands (Q = I), then, for
+    n <= BEST_OF_ALL_MAX, the best of all n! matchings, each with its best rotation.
+    There is no translation (the shape is centred on the leader) and no scaling.
 
     Parameters
     ----------
     rel : (T, n, 3) m, followers' positions relative to the leader.
     target : (n, 3) m, the shape's vertices relative to the leader.
     """
-    rel = np.asarray(rel, dtype=float)
-    target = np.asarray(target, dtype=float)
-    T, n = rel.shape[:2]
-    ok = np.isfinite(rel).all(axis=(1, 2))
+    P = np.ascontiguousarray(np.asarray(rel, dtype=float).transpose(2, 1, 0))
+    residual, Q, vertex = _fit(P, _Shape.of(np.asarray(target, dtype=float)), rounds=rounds)
+    return RigidFit(residual=residual, rotation=Q.transpose(2, 0, 1), vertex=vertex.T)
+
+
+def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`rigid_fit` of followers P (3, n, T): residual (T,), Q (3, 3, T), vertex (n, T)."""
+    n, T = P.shape[1:]
+    ok = np.isfinite(P).all(axis=(0, 1))
     if not ok.all():  # samples of a diverged flight: no fit (NaN), the others as usual
-        residual, rotation = np.full(T, np.nan), np.full((T, 3, 3), np.nan)
-        vertex = np.tile(np.arange(n), (T, 1))
+        residual, Q = np.full(T, np.nan), np.full((3, 3, T), np.nan)
+        vertex = np.tile(np.arange(n)[:, None], (1, T))
         if ok.any():
-            part = rigid_fit(rel[ok], target, rounds=rounds)
-            residual[ok], rotation[ok], vertex[ok] = part.residual, part.rotation, part.vertex
-        return RigidFit(residual=residual, rotation=rotation, vertex=vertex)
+            residual[ok], Q[:, :, ok], vertex[:, ok] = _fit(np.compress(ok, P, axis=-1), shape,
+                                                            rounds=rounds)
+        return residual, Q, vertex
     # the fit is scale-free: work at unit scale so squared distances cannot overflow
-    scale = max(float(np.abs(rel).max(initial=0.0)), float(np.abs(target).max(initial=0.0)))
+    scale = max(float(np.abs(P).max(initial=0.0)), float(np.abs(shape.target).max(initial=0.0)))
     scale = scale if 0.0 < scale < np.inf else 1.0
-    rel, target = rel / scale, target / scale
-    vertex = np.empty((T, n), dtype=int)
-    t_order = _angular_order(target)
-    p_order = _angular_order(rel)
-    vertex[np.arange(T)[:, None], p_order] = t_order[None, :]
+    P, shape = P / scale, shape.scaled(1.0 / scale)
+    residual, Q, vertex = _alternate(P, shape, shape.start(P), rounds=rounds)
+    # far from the shape the alternation can stop in a local minimum: there, start again
+    # from the vertices nearest to the followers as the shape stands (no rotation: offsets
+    # hold their orientation), and for a small formation take the best of all n! matchings
+    radius = np.sqrt((shape.target**2).sum(axis=1).mean())
+    for attempt in (_again_unturned, _best_of_all_matchings):
+        far = np.flatnonzero(residual > POOR_FIT * radius)
+        if n <= 1 or not far.size or (attempt is _best_of_all_matchings and n > BEST_OF_ALL_MAX):
+            continue
+        other = attempt(np.take(P, far, axis=-1), shape, rounds=rounds)
+        better = other[0] < residual[far]
+        far = far[better]
+        residual[far], Q[:, :, far], vertex[:, far] = (part[..., better] for part in other)
+    return scale * residual, Q, vertex
+
+
+def _alternate(P: np.ndarray, shape: _Shape, vertex: np.ndarray, *, rounds: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(residual (T,), Q (3, 3, T), vertex (n, T)): best rotations and matchings in turn,
+    from the matching vertex (n, T) of followers P (3, n, T), until it no longer changes."""
+    n, T = P.shape[1:]
+    Q = np.empty((3, 3, T))
+    active = np.arange(T)  # samples whose matching changed in the last round
     for _ in range(rounds):
-        Q = _kabsch(rel, target[vertex])
+        sub = np.take(P, active, axis=-1)  # (np.take keeps the samples contiguous)
+        Q[:, :, active] = _rotations(sub, shape, np.take(vertex, active, axis=-1))
         if n <= 1:
             break
-        placed = np.einsum("tij,vj->tvi", Q, target)             # (T, n vertices, 3)
-        cost = ((rel[:, :, None, :] - placed[:, None, :, :]) ** 2).sum(-1)
-        new = np.array([linear_sum_assignment(c)[1] for c in cost])
-        if (new == vertex).all():
+        new = _rematch(sub, np.take(Q, active, axis=-1), shape.target)
+        changed = (new != np.take(vertex, active, axis=-1)).any(axis=0)
+        active = active[changed]
+        if not active.size:
             break
-        vertex = new
+        vertex[:, active] = new[:, changed]
     else:
-        Q = _kabsch(rel, target[vertex])
-    fitted = np.einsum("tij,tnj->tni", Q, target[vertex])
-    residual = scale * np.sqrt(((rel - fitted) ** 2).sum(-1).mean(-1))
-    return RigidFit(residual=residual, rotation=Q, vertex=vertex)
+        Q[:, :, active] = _rotations(np.take(P, active, axis=-1), shape,
+                                     np.take(vertex, active, axis=-1))
+    residual = np.sqrt(_squared_norm(P - _apply(Q, shape.target.T[:, vertex])).mean(axis=0))
+    return residual, Q, vertex
+
+
+def _again_unturned(P: np.ndarray, shape: _Shape, *, rounds: int
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_alternate` from the best matching to the shape as it stands (Q = I)."""
+    unturned = np.broadcast_to(np.eye(3)[:, :, None], (3, 3, P.shape[2]))
+    return _alternate(P, shape, _rematch(P, unturned, shape.target), rounds=rounds)
+
+
+def _best_of_all_matchings(P: np.ndarray, shape: _Shape, *, rounds: int = 0
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(residual (T,), Q (3, 3, T), vertex (n, T)) of the best of all n! matchings of
+    followers P (3, n, T) to the shape's vertices, each with its best rotation (rounds:
+    unused, the signature of :func:`_again_unturned`)."""
+    n, T = P.shape[1:]
+    perms = np.array(list(itertools.permutations(range(n))))  # (n!, n)
+    residual, Q, vertex = np.full(T, np.inf), np.empty((3, 3, T)), np.empty((n, T), dtype=int)
+    step = max(1, BLOCK_ENTRIES // (n * len(perms)))
+    for k in range(0, T, step):  # samples x matchings at once, in blocks
+        rows = np.arange(k, min(k + step, T))
+        each = np.repeat(np.take(P, rows, axis=-1), len(perms), axis=-1)  # sample-major
+        tried = np.tile(perms.T, len(rows))                                # (n, rows x n!)
+        R = _rotations(each, shape, tried)
+        res = _squared_norm(each - _apply(R, shape.target.T[:, tried])).mean(axis=0)
+        pick = (res.reshape(len(rows), len(perms)).argmin(axis=1)
+                + np.arange(len(rows)) * len(perms))
+        residual[rows], Q[:, :, rows] = np.sqrt(res[pick]), R[:, :, pick]
+        vertex[:, rows] = tried[:, pick]
+    return residual, Q, vertex
 
 
 def neighbour_spread(rel: np.ndarray, fit: RigidFit, target: np.ndarray) -> np.ndarray:
     """(T,) m: longest minus shortest distance between followers matched to adjacent
     vertices (adjacent in the target's angular order). rel: (T, n, 3); n >= 3."""
-    order = _angular_order(np.asarray(target, dtype=float))     # vertices around the shape
-    T, n = rel.shape[:2]
-    follower_at = np.empty_like(fit.vertex)                     # vertex -> follower
-    follower_at[np.arange(T)[:, None], fit.vertex] = np.arange(n)[None, :]
-    ring = follower_at[:, order]                                 # followers around the shape
-    a = rel[np.arange(T)[:, None], ring]
-    edges = np.linalg.norm(a - np.roll(a, -1, axis=1), axis=-1)  # (T, n)
-    return edges.max(axis=1) - edges.min(axis=1)
+    P = np.ascontiguousarray(np.asarray(rel, dtype=float).transpose(2, 1, 0))
+    return _spread(P, fit.vertex.T, _Shape.of(np.asarray(target, dtype=float)).ring)
+
+
+def _spread(P: np.ndarray, vertex: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """:func:`neighbour_spread` of followers P (3, n, T) matched to vertices (n, T) that
+    lie around the shape in the order ring (n,)."""
+    n, T = vertex.shape
+    follower_at = np.empty_like(vertex)                          # vertex -> follower
+    follower_at[vertex, np.arange(T)] = np.arange(n)[:, None]
+    a = P[:, follower_at[ring], np.arange(T)]                    # (3, n, T) around the shape
+    edges = np.sqrt(_squared_norm(a - np.roll(a, -1, axis=1)))   # (n, T)
+    return edges.max(axis=0) - edges.min(axis=0)
 
 
 def target_shape(res: SimResult) -> np.ndarray:
@@ -217,8 +521,28 @@ def target_shape(res: SimResult) -> np.ndarray:
 
 def tilt_deg(state: np.ndarray) -> np.ndarray:
     """Tilt (..., ) deg of paper states (..., 12): acos(cos phi cos theta)."""
-    c = np.clip(np.cos(state[..., PHI]) * np.cos(state[..., THETA]), -1.0, 1.0)
-    return np.rad2deg(np.arccos(c))
+    return _tilt_deg(state[..., PHI], state[..., THETA])
+
+
+def _tilt_deg(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    return np.rad2deg(np.arccos(np.clip(np.cos(phi) * np.cos(theta), -1.0, 1.0)))
+
+
+def max_tilt_deg(phi: np.ndarray, theta: np.ndarray) -> float:
+    """deg: the largest tilt of roll and pitch angles phi, theta (...) rad, the cosines
+    taken only where it can be.
+
+    While every |phi|, |theta| <= m < pi/2, cos(phi) cos(theta) lies between
+    cos(|phi| + |theta|) and cos(max(|phi|, |theta|)), so the least of them (the largest
+    tilt) is at most cos(m), and only samples with |phi| + |theta| >= m can hold it.
+    """
+    a, b = np.abs(phi), np.abs(theta)
+    m = np.maximum(a.max(), b.max())
+    if m < np.pi / 2:  # False for NaN: then every sample
+        a += b
+        near = a >= m - TILT_MARGIN
+        phi, theta = phi[near], theta[near]
+    return float(_tilt_deg(phi, theta).max())
 
 
 def compute_metrics(res: SimResult) -> Metrics:
@@ -228,49 +552,61 @@ def compute_metrics(res: SimResult) -> Metrics:
         return _compute_metrics(res)
 
 
+def _abs_max(a: np.ndarray) -> float:
+    """max |a| (NaN if a holds one), without an array of |a|."""
+    return float(np.maximum(a.max(), -a.min()))
+
+
 def _compute_metrics(res: SimResult) -> Metrics:
     sc = res.scenario
-    pos = res.positions
+    columns = np.empty((5, res.n_drones, len(res.t)))
+    for row, k in zip(columns, (PHI, THETA, *POS)):
+        row[:] = res.state[:, :, k].T
+    phi, theta, c = columns[0], columns[1], columns[2:]        # (N, T) rad; (3, N, T) m
     R, d = sc.formation.radius, sc.d
     window = min(sc.sim.final_window, res.sim_time_s)
-    w = res.t >= res.t[-1] - window - 1e-9
+    w = slice(int(np.searchsorted(res.t, res.t[-1] - window - 1e-9)), None)  # t ascending
     path = sc.leader_path()
     goal = path.final_position
     if goal is not None and res.t[-1] >= path.end_time:
-        final_err = float(np.linalg.norm(pos[-1, 0] - goal))
+        final_err = float(np.linalg.norm(c[:, 0, -1] - goal))
     else:  # a sinusoid, or a run that ended before the path did
-        final_err = float(np.linalg.norm(pos[-1, 0] - path.at(res.t[-1]).pos))
-    track = np.linalg.norm(pos[:, 0] - res.ref[:, 0, POS], axis=-1)
+        final_err = float(np.linalg.norm(c[:, 0, -1] - path.at(res.t[-1]).pos))
+    track = _squared_norm(c[:, 0] - res.ref[:, 0, POS].T)
+    track = np.square(np.sqrt(track, out=track), out=track)     # |p_0 - r_0|^2 of the norms
     n = res.n_drones - 1
     nan = float("nan")
     spread = nan
     if n > 0:
-        r_err = leader_distances(pos) - R                      # (T, n), whole flight
-        radius_err = float(np.abs(r_err[w]).max())
-        nn_all = nearest_follower_distances(pos) - d
-        nn_err = float(np.abs(nn_all[w]).max()) if n > 1 else nan  # no neighbour
-        nn_worst = float(np.abs(nn_all).max()) if n > 1 else nan
-        nn_rms = float(np.sqrt(np.mean(nn_all**2))) if n > 1 else nan
-        min_sep = float(pairwise_distances(pos).min())
-        rel = pos[w, 1:] - pos[w, :1]
-        target = target_shape(res)
-        fit = rigid_fit(rel, target)
-        shape_rms = float(np.sqrt(np.mean(fit.residual**2)))
-        shape_max = float(fit.residual.max())
+        to_leader2, nearest2 = _squared_distances_from(c, 0), _nearest_squared(c[:, 1:])
+        min_sep = float(np.sqrt(np.minimum(to_leader2.min(), nearest2.min())))
+        r_err = np.sqrt(to_leader2, out=to_leader2)            # (n, T), whole flight
+        r_err -= R
+        radius_err, r_worst = _abs_max(r_err[:, w]), _abs_max(r_err)
+        r_rms = float(np.sqrt(np.mean(np.square(r_err, out=r_err))))
+        nn_all = np.sqrt(nearest2, out=nearest2)
+        nn_all -= d
+        nn_err = _abs_max(nn_all[:, w]) if n > 1 else nan     # no neighbour
+        nn_worst = _abs_max(nn_all) if n > 1 else nan
+        nn_rms = float(np.sqrt(np.mean(np.square(nn_all, out=nn_all)))) if n > 1 else nan
+        rel = c[:, 1:, w] - c[:, :1, w]                        # (3, n, window)
+        shape = _Shape.of(target_shape(res))
+        residual, _, vertex = _fit(rel, shape)
+        shape_rms = float(np.sqrt(np.mean(residual**2)))
+        shape_max = float(residual.max())
         if n > 2:
-            spread = float(neighbour_spread(rel, fit, target).max())
-        r_worst, r_rms = float(np.abs(r_err).max()), float(np.sqrt(np.mean(r_err**2)))
+            spread = float(_spread(rel, vertex, shape.ring).max())
     else:
         radius_err = nn_err = 0.0
         shape_rms = shape_max = r_worst = r_rms = nn_worst = nn_rms = 0.0
         min_sep = float("inf")
     wall = res.wall_time_s
-    min_z = float(pos[:, :, 2].min())
+    min_z = float(c[2].min())
     reach = bounding_radius(plant_params(sc.quadrotor, sc.plant).arm_length)
     return Metrics(
         status=res.status,
         leader_final_error_m=final_err,
-        leader_tracking_rmse_m=float(np.sqrt(np.mean(track**2))),
+        leader_tracking_rmse_m=float(np.sqrt(np.mean(track))),
         formation_radius_error_m=radius_err,
         neighbour_distance_error_m=nn_err,
         shape_residual_rms_m=shape_rms,
@@ -283,8 +619,8 @@ def _compute_metrics(res: SimResult) -> Metrics:
         min_separation_m=min_sep,
         min_altitude_m=min_z,
         contact_possible=bool(min_z < reach or min_sep < 2 * reach),
-        max_tilt_deg=float(tilt_deg(res.state).max()),
-        rotor_saturation_fraction=float(res.saturated.mean()),
+        max_tilt_deg=max_tilt_deg(phi, theta),
+        rotor_saturation_fraction=np.count_nonzero(res.saturated) / res.saturated.size,
         final_window_s=float(window),
         sim_time_s=res.sim_time_s,
         wall_time_s=float(wall),
