@@ -8,8 +8,10 @@ step, control rate, integrator and control law become K disjoint worlds of one m
 * contact detection is off (``sim.contacts = "off"``): the worlds overlap in space without
   touching, and each drone's rigid-body step is the same arithmetic as in a model of its
   own world alone, so every sample's log equals its single-world run **bit for bit** (the
-  single run with ``sim.actuation = "wrench"`` and ``sim.contacts = "off"``, which a batched
-  sweep records in each row's overrides; ``tests/test_batch.py``);
+  single run with :data:`BATCH_SETTINGS`, which a batched sweep records in each row's
+  overrides; ``tests/test_batch.py``);
+* the linear friction is taken explicitly by MuJoCo's Euler step (``sim.damping =
+  "explicit"``: no factorization of M + h D per step; the x case moves by 0.4 um);
 * rotor forces go through the wrench path (site actuators cost actuators x DOF);
 * each world has its own gains, rule base, references, formation, disturbance tables and
   log, and the same per-update law (:func:`quadformation.loop.control_step`);
@@ -49,7 +51,7 @@ from quadformation.sim import (build_controller, flight_inputs, mujoco_warnings,
                                result_of)
 
 #: Keys every sample of a batch must share, and the value each batched flight uses.
-BATCH_SETTINGS = {"sim.actuation": "wrench", "sim.contacts": "off"}
+BATCH_SETTINGS = {"sim.actuation": "wrench", "sim.contacts": "off", "sim.damping": "explicit"}
 
 
 def structure_key(sc: Scenario) -> tuple:
@@ -57,6 +59,7 @@ def structure_key(sc: Scenario) -> tuple:
     from quadformation.scenario import law_log_size
 
     return (1 + sc.n_followers, sc.sim.timestep, sc.sim.control_rate, sc.sim.integrator,
+            sc.sim.damping,
             sc.sim.aero_update, sc.sim.engine, sc.control.law, law_log_size(sc),
             sc.quadrotor.gravity)
 
@@ -292,7 +295,8 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     positions = np.vstack([w.sc.initial_positions for w in worlds])
     yaw = np.concatenate([np.full(n, np.deg2rad(w.sc.leader.yaw_deg)) for w in worlds])
     scene = build_scene(per_drone, positions, initial_yaw=yaw, timestep=sc0.sim.timestep,
-                        integrator=sc0.sim.integrator, trans_friction=True,
+                        integrator=sc0.sim.integrator, damping=sc0.sim.damping,
+                        trans_friction=True,
                         render_size=(64, 64), actuation="wrench", contacts=False,
                         visual=False)
     if not all(w.sc.aero.trans_friction for w in worlds):  # per-drone damping, as alone

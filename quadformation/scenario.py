@@ -70,6 +70,12 @@ class SimSection:
                              "steps per update", ge=1.0, le=10000.0)
     integrator: str = _f("euler", "-", "MuJoCo integrator", kind="str",
                          choices=tuple(INTEGRATORS))
+    damping: str = _f("implicit", "-", "how MuJoCo's Euler step takes the linear friction "
+                      "(free-joint damping): implicit (its default: one factorization of M + h D "
+                      "per step) or explicit (a force from the step's velocity, like every "
+                      "other force; 15 % cheaper steps, moves the x case by 0.4 um); batched "
+                      "sweeps fly with explicit; euler only", kind="str",
+                      choices=("implicit", "explicit"))
     aero_update: str = _f("control", "-", "recompute rotational friction and gyroscopic "
                           "torques every control update or every physics step", kind="str",
                           choices=("control", "physics"))
@@ -637,6 +643,11 @@ def _cross_checks(sc: Scenario, origin: _Origin | None = None) -> None:
              f"[sim] control_rate = {sc.sim.control_rate} Hz must be the physics rate "
              f"1/timestep = {1 / sc.sim.timestep:g} Hz divided by a whole number (e.g. 250 Hz "
              "with timestep 0.001 s)")
+    if sc.sim.damping == "explicit" and sc.sim.integrator != "euler":
+        fail(("sim.damping", "sim.integrator"),
+             f"[sim] damping = 'explicit' is a choice of the Euler step only; integrator = "
+             f"{sc.sim.integrator!r} takes damping its own way (use damping = 'implicit', or "
+             "integrator = 'euler')")
     if sc.sim.final_window > sc.sim.duration:
         fail(("sim.final_window", "sim.duration"),
              f"[sim] final_window = {sc.sim.final_window} s is longer than duration = "

@@ -155,6 +155,7 @@ def _drone_template(xml_path: Path, *, actuators: bool, visual: bool,
 
 
 def _world_spec(*, gravity: float, timestep: float, integrator: str, contacts: bool,
+                damping: str = "implicit",
                 render_size: tuple[int, int], floor_size: float) -> mujoco.MjSpec:
     """The scene without its drones: options, floor, sky, light (see :func:`build_scene`)."""
     spec = mujoco.MjSpec()
@@ -162,6 +163,8 @@ def _world_spec(*, gravity: float, timestep: float, integrator: str, contacts: b
     spec.option.timestep = timestep
     spec.option.integrator = INTEGRATORS[integrator]
     spec.option.gravity = np.array([0.0, 0.0, -gravity])
+    if damping == "explicit":  # the Euler step's damping as a force (mjDSBL_EULERDAMP)
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     if not contacts:
         # No contacts and nothing else to constrain (free joints, no equality, limit or
         # friction loss): MuJoCo's constraint stage is skipped whole, the same arithmetic.
@@ -204,6 +207,7 @@ def build_scene(
     actuation: str = "rotors",
     contacts: bool = True,
     visual: bool = True,
+    damping: str = "implicit",
 ) -> Scene:
     """Compile a scene of ``len(initial_positions)`` drones; the first is the leader.
 
@@ -228,6 +232,10 @@ def build_scene(
     visual : False leaves out the drones' geoms and sites (with contacts off and the wrench
         path nothing physical reads them: mass and inertia are explicit), which MuJoCo would
         otherwise place at every step; for batched worlds that are never rendered.
+    damping : "implicit" (MuJoCo's Euler default: the free-joint damping, the linear
+        friction, integrated implicitly through a factorization of M + h D each step) or
+        "explicit" (``mjDSBL_EULERDAMP``: the damping force from the step's velocity, like
+        every other force; a cheaper step). Euler only.
     """
     pos0 = np.asarray(initial_positions, dtype=float)
     if pos0.ndim != 2 or pos0.shape[1] != 3 or len(pos0) < 1:
@@ -243,6 +251,10 @@ def build_scene(
     if integrator not in INTEGRATORS:
         raise ParameterError(f"unknown integrator {integrator!r}; accepted: "
                              f"{', '.join(INTEGRATORS)}")
+    if damping not in ("implicit", "explicit") or (damping == "explicit"
+                                                   and integrator != "euler"):
+        raise ParameterError(f"damping {damping!r} with integrator {integrator!r}: accepted "
+                             "'implicit', or 'explicit' with the Euler integrator")
     if actuation not in ACTUATIONS:
         raise ParameterError(f"unknown actuation {actuation!r}; accepted: {', '.join(ACTUATIONS)}")
     if not (timestep > 0 and np.isfinite(timestep)):
@@ -253,7 +265,7 @@ def build_scene(
                              "and contacts off")
 
     spec = _world_spec(gravity=params.gravity, timestep=timestep, integrator=integrator,
-                       contacts=contacts, render_size=render_size, floor_size=floor_size)
+                       contacts=contacts, damping=damping, render_size=render_size, floor_size=floor_size)
 
     names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
     quat0 = euler_to_quat(np.stack([np.zeros(n), np.zeros(n), yaw0], axis=-1))

@@ -92,6 +92,7 @@ class Loop:
         scene = build_scene(flown, sc.initial_positions,
                             initial_yaw=np.full(1 + sc.n_followers, np.deg2rad(sc.leader.yaw_deg)),
                             timestep=sc.sim.timestep, integrator=sc.sim.integrator,
+                            damping=sc.sim.damping,
                             trans_friction=sc.aero.trans_friction,
                             render_size=(sc.video.width, sc.video.height),
                             actuation=resolve_actuation(sc), contacts=sc.sim.contacts == "on")

@@ -126,7 +126,8 @@ batch = {batch}
 "formation.k_att" = [0.5, 1.0, 2.0, 40.0, 1.5]
 """
     tables = []
-    for batch, extra in ((3, ""), (1, '"sim.actuation" = "wrench"\n"sim.contacts" = "off"')):
+    by_hand = "\n".join(f'"{k}" = "{v}"' for k, v in BATCH_SETTINGS.items())
+    for batch, extra in ((3, ""), (1, by_hand)):
         path = tmp_path / f"b{batch}.toml"
         path.write_text(text.format(batch=batch, extra=extra), encoding="utf-8")
         spec = sweep.load_sweep(path)

@@ -157,3 +157,30 @@ def test_scene_equals_the_one_drone_at_a_time_build(actuation, visual, contacts)
     assert fast.ngeom == (1 + 12 * 7 if visual else 1)
     np.testing.assert_array_equal(fast.body_mass[1:], [p.mass for p in per_drone])
     np.testing.assert_array_equal(model_bytes(fast), model_bytes(slow))
+
+
+@pytest.mark.parametrize("damping", ["implicit", "explicit"])
+def test_damping_is_integrated_as_chosen(damping):
+    """A drone coasting sideways with its rotors off: the linear friction b alone slows its
+    horizontal velocity, by 1 / (1 + h b / m) per Euler step when MuJoCo takes the damping
+    implicitly and by (1 - h b / m) when explicitly (sim.damping)."""
+    p = QuadrotorParams()
+    scene = build_scene(p, np.array([[0.0, 0.0, 50.0]]), actuation="wrench", contacts=False,
+                        damping=damping)
+    data = mujoco.MjData(scene.model)
+    data.qvel[0] = 2.0
+    n, h = 400, scene.model.opt.timestep
+    mujoco.mj_step(scene.model, data, nstep=n)
+    a = h * p.trans_friction[0] / p.mass
+    expected = 2.0 / (1 + a) ** n if damping == "implicit" else 2.0 * (1 - a) ** n
+    other = 2.0 * (1 - a) ** n if damping == "implicit" else 2.0 / (1 + a) ** n
+    assert data.qvel[0] == pytest.approx(expected, rel=1e-12)
+    assert data.qvel[0] != pytest.approx(other, rel=1e-10)  # the two differ by 5e-10 here
+
+
+def test_explicit_damping_needs_the_euler_step():
+    from quadformation.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="damping"):
+        build_scene(QuadrotorParams(), np.array([[0.0, 0.0, 1.0]]), integrator="rk4",
+                    damping="explicit")
