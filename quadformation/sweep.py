@@ -602,8 +602,10 @@ def local_executor(workers: int | None, *, base: str, overrides: Sequence[str]) 
     ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
                                 initializer=_pool_worker_start,
                                 initargs=(base, tuple(overrides)))
+    # closing does not wait for the workers' exit (0.5 s of interpreter teardown): every
+    # result is in by then, and they leave while the parent writes the tables
     return ExecutorHandle(ex, f"local process pool, {n} workers", n,
-                          lambda: ex.shutdown(wait=True, cancel_futures=True))
+                          lambda: ex.shutdown(wait=False, cancel_futures=True))
 
 
 def dask_executor(*, address: str | None = None, local_workers: int | None = None,

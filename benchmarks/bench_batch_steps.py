@@ -1,0 +1,154 @@
+"""Where a batched world's time goes: MuJoCo, the control update, the rest, per step.
+
+    python benchmarks/bench_batch_steps.py [--worlds 25] [--duration 35] [--repeat 3]
+
+One process, one core, ``--worlds`` x-case samples (each its own mass, as in
+``bench_sweep.py``) flown as worlds of one MuJoCo model with the batch settings, and side by
+side in the same run:
+
+(a) bare ``mj_step`` of the same batched scene (the drones' weights balanced, small random
+    velocities), with the linear friction taken implicitly and explicitly (``sim.damping``);
+(b) the whole control update of one 4-drone world (``loop.control_step``: states, checks,
+    references, memberships, PDC, mixer, motors, aerodynamic wrench, logging) run alone in a
+    compiled loop over a flight's rows;
+(c) the batched flight itself (``batch.simulate_batch``, in reused buffers as a sweep
+    worker flies it): its loop, and its set-up (gains designed afresh, tables, scene) and
+    the metrics, per sample (the scenario files' loading is not included).
+
+Prints microseconds per physics step of one world and milliseconds per 35 s sample. No test
+asserts on these numbers (timed tests only flake).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from quadformation import batch, loop, riccati  # noqa: E402
+from quadformation.jit import kernel  # noqa: E402
+from quadformation.layout import NX  # noqa: E402
+from quadformation.metrics import compute_metrics  # noqa: E402
+from quadformation.scenario import load_scenario  # noqa: E402
+from quadformation.scene import build_scene  # noqa: E402
+
+
+@kernel(cache=False)
+def _control_only(rows, qpos, qvel, update, params, state, c, tab, log, seen, ctrl, aero):
+    bad = 0
+    for k in range(rows):
+        s, _ = loop.control_step(k, qpos, qvel, update, params, state, c, tab, log, seen,
+                                 ctrl, aero)
+        bad += s != loop.OK
+    return bad
+
+
+def best(f, repeat: int) -> float:
+    f()
+    out = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        f()
+        out.append(time.perf_counter() - t)
+    return min(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--worlds", type=int, default=25)
+    ap.add_argument("--duration", type=float, default=35.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    threadpool_limits(1)
+    W = args.worlds
+    settings = [f"{k}={v}" for k, v in batch.BATCH_SETTINGS.items()]
+    rng = np.random.default_rng(5)
+    scs = [load_scenario("x", settings + [f"sim.duration={args.duration}",
+                                          f"quadrotor.mass={m}"])
+           for m in rng.uniform(0.48, 0.49, W)]
+    n = 1 + scs[0].n_followers
+    steps = int(round(args.duration / scs[0].sim.timestep))
+    updates = int(round(args.duration * scs[0].sim.control_rate))
+
+    # (a) bare mj_step of the batched scene
+    per_drone = [batch.plant_params(sc.quadrotor, sc.plant) for sc in scs for _ in range(n)]
+    positions = np.vstack([sc.initial_positions for sc in scs])
+    bare = {}
+    for damping in ("implicit", "explicit"):
+        scene = build_scene(per_drone, positions, actuation="wrench", contacts=False,
+                            visual=False, render_size=(64, 64), damping=damping)
+        m, d = scene.model, mujoco.MjData(scene.model)
+        d.qfrc_applied.reshape(-1, 6)[:, 2] = [p.hover_thrust for p in per_drone]
+        d.qvel[:] = np.random.default_rng(0).normal(scale=0.05, size=m.nv)
+        nstep = min(steps, 5000)
+        bare[damping] = best(lambda: mujoco.mj_step(m, d, nstep=nstep), args.repeat) / nstep / W
+
+    # (b) one world's control update alone
+    w = batch._world(scs[0])
+    log = batch._stacked_log([w], n, w.law.log_size)
+    wlog = batch.world_of(log, 0)
+    qpos = np.zeros((n, 7))
+    qpos[:, :3], qpos[:, 3] = scs[0].initial_positions, 1.0
+    qvel = np.full((n, 6), 0.01)
+    rows = len(w.t) - 1
+    control = best(lambda: _control_only(rows, qpos, qvel, w.law.update, w.law.params,
+                                         w.law_state, w.consts, w.tables, wlog,
+                                         np.zeros((n, NX)), np.zeros((n, 4)),
+                                         np.zeros((n, 6))), args.repeat) / rows
+
+    # (c) the batched flight, in reused buffers as a sweep worker flies it
+    buffers = batch.LogBuffers()
+    batch.simulate_batch(scs[:2], buffers=buffers, consume=lambda i, r: None)  # compile
+    walls, metrics = [], []
+
+    def consume(i, res):
+        t = time.perf_counter()
+        compute_metrics(res)
+        metrics.append(time.perf_counter() - t)
+        walls.append(res.wall_time_s)
+
+    totals = []
+    for _ in range(args.repeat):
+        walls.clear()
+        metrics.clear()
+        riccati.clear_cache()  # every sample designs its gains, as in a sweep of masses
+        t = time.perf_counter()
+        batch.simulate_batch(scs, buffers=buffers, consume=consume)
+        totals.append((time.perf_counter() - t, sum(walls), sum(metrics)))
+    total, loop_s, metric_s = min(totals)
+    setup = (total - loop_s - metric_s) / W
+
+    us = 1e6
+    print(f"# bench_batch_steps: {W} worlds of {n} drones, x case, {args.duration:g} s "
+          f"({steps} physics steps, {updates} control updates), one core")
+    print("| part | per physics step of one world | per sample |")
+    print("| --- | --- | --- |")
+    rows_out = [
+        ("MuJoCo mj_step, implicit damping (bare)", bare["implicit"]),
+        ("MuJoCo mj_step, explicit damping (bare, the batch setting)", bare["explicit"]),
+        ("control update of 4 drones (alone, per step: / substeps)",
+         control * updates / steps),
+        ("batched loop, all of it (MuJoCo, control, forces, worlds)", loop_s / W / steps),
+    ]
+    for label, per_step in rows_out:
+        print(f"| {label} | {per_step * us:.2f} us | {per_step * steps * 1e3:.1f} ms |")
+    print(f"| set-up outside the loop (gains, tables, scene; per sample) | | "
+          f"{setup * 1e3:.1f} ms |")
+    print(f"| metrics (per sample) | | {metric_s / W * 1e3:.1f} ms |")
+    print(f"\nper 4-drone control update: {control * us:.2f} us; MuJoCo per drone-step: "
+          f"{bare['implicit'] * us / n:.3f} us implicit, {bare['explicit'] * us / n:.3f} us "
+          "explicit")
+    per_sample = total / W
+    print(f"one core: {per_sample * 1e3:.1f} ms per {args.duration:g} s sample = "
+          f"{args.duration / per_sample:.0f}x real time")
+
+
+if __name__ == "__main__":
+    main()
