@@ -92,6 +92,7 @@ def test_samples_of_another_structure_or_setting_are_refused():
     assert structure_key(load_scenario("x")) == structure_key(load_scenario("xyz"))
 
 
+@pytest.mark.slow  # compiles the batch kernel (5 s)
 def test_contacts_off_leaves_a_contact_free_flight_unchanged_and_flags_a_near_floor_one():
     on = simulate(load_scenario("x", SHORT), progress=False)
     off = simulate(load_scenario("x", SHORT + ["sim.contacts=off"]), progress=False)

@@ -309,7 +309,9 @@ def test_distances_equal_numpys_norms_bit_for_bit():
                                   diff[:, 1:, 1:].min(axis=-1))
 
 
-@pytest.mark.parametrize("kind", ["level random", "tilted random", "straight", "3-D"])
+@pytest.mark.parametrize("kind", ["level random",
+                                  pytest.param("tilted random", marks=pytest.mark.slow),
+                                  "straight", "3-D"])
 def test_near_its_shape_the_fit_finds_the_best_of_all_matchings(kind):
     # followers holding a non-regular shape to a few cm, turned a little: the fit's start
     # must lead to the global optimum (checked against all n! matchings with scipy)

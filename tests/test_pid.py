@@ -58,6 +58,7 @@ vec10 = hnp.arrays(float, 10, elements=st.floats(-5.0, 5.0)) | hnp.arrays(float,
                                                                            elements=entries)
 
 
+@pytest.mark.slow  # 200 hypothesis examples of the PID kernel (4 s); the full suite runs them
 @settings(max_examples=200, deadline=None)
 @given(x=vec12, ref=vec12, state=vec10, ff=st.floats(-20.0, 20.0) | special,
        which=st.sampled_from([0, 1]))

@@ -42,6 +42,7 @@ def fake_result(*, z_ripple: float = 0.003, seconds: float = 4.0):
                      wall_time_s=1.0)
 
 
+@pytest.mark.slow  # a fresh interpreter (5 s)
 def test_plots_keep_the_users_backend(tmp_path):
     """Importing quadformation.plots and drawing every figure leaves the backend as the
     user chose it (in a fresh interpreter, with a non-default backend chosen first)."""

@@ -100,6 +100,7 @@ def test_report_carries_the_pdc_lmi_result(tmp_path):
     assert lmi["feasible"] is False and lmi["n_rules"] == 7 and lmi["decay_rate"] < 0
 
 
+@pytest.mark.slow  # a fresh interpreter (5 s)
 def test_figure_leaves_the_users_backend_alone(tmp_path):
     """A notebook user's backend survives: the report never calls matplotlib.use, and its
     figure is a bare Figure that pyplot does not know (a fresh interpreter, since other
