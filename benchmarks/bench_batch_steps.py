@@ -35,9 +35,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from quadformation import batch, loop, riccati  # noqa: E402
 from quadformation.jit import kernel  # noqa: E402
 from quadformation.layout import NX  # noqa: E402
+from quadformation.logstore import LogBuffers  # noqa: E402
 from quadformation.metrics import compute_metrics  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
 from quadformation.scene import build_scene  # noqa: E402
+from quadformation.sim import allocate_log  # noqa: E402
 
 
 @kernel(cache=False)
@@ -71,6 +73,7 @@ def main() -> None:
     settings = [f"{k}={v}" for k, v in batch.BATCH_SETTINGS.items()]
     rng = np.random.default_rng(5)
     scs = [load_scenario("x", settings + [f"sim.duration={args.duration}",
+                                          f"sim.final_window={min(5.0, args.duration)}",
                                           f"quadrotor.mass={m}"])
            for m in rng.uniform(0.48, 0.49, W)]
     n = 1 + scs[0].n_followers
@@ -92,8 +95,7 @@ def main() -> None:
 
     # (b) one world's control update alone
     w = batch._world(scs[0])
-    log = batch._stacked_log([w], n, w.law.log_size)
-    wlog = batch.world_of(log, 0)
+    wlog = allocate_log(len(w.t), n, w.law.log_size, measured=w.consts.sensors_on)
     qpos = np.zeros((n, 7))
     qpos[:, :3], qpos[:, 3] = scs[0].initial_positions, 1.0
     qvel = np.full((n, 6), 0.01)
@@ -104,7 +106,7 @@ def main() -> None:
                                          np.zeros((n, 6))), args.repeat) / rows
 
     # (c) the batched flight, in reused buffers as a sweep worker flies it
-    buffers = batch.LogBuffers()
+    buffers = LogBuffers()
     batch.simulate_batch(scs[:2], buffers=buffers, consume=lambda i, r: None)  # compile
     walls, metrics = [], []
 

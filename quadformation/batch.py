@@ -46,9 +46,9 @@ from quadformation.params import QuadrotorParams
 from quadformation.results import SimResult
 from quadformation.scenario import Scenario
 from quadformation.scene import build_scene
-from quadformation.logstore import LAYOUT
-from quadformation.sim import (build_controller, flight_inputs, mujoco_warnings, outcome,
-                               result_of)
+from quadformation.logstore import LogBuffers
+from quadformation.sim import (allocate_log, build_controller, flight_inputs, mujoco_warnings,
+                               outcome, result_of)
 
 #: Keys every sample of a batch must share, and the value each batched flight uses.
 BATCH_SETTINGS = {"sim.actuation": "wrench", "sim.contacts": "off", "sim.damping": "explicit"}
@@ -150,46 +150,6 @@ def _world(sc: Scenario) -> _World:
     names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
     return _World(sc=sc, law=law, law_state=law.new_state(n), consts=consts, tables=tables,
                   log=None, t=t, names=names, flown=flown)
-
-
-class LogBuffers:
-    """Memory for batched logs, kept between batches of one process.
-
-    A batch's log is large (about 22 MB per 35 s 4-drone world) and fresh memory costs its
-    first touch: the kernel zeroes every page, measured at a sixth of a batch's time. A
-    sweep worker flies batch after batch and needs each log only until the sample's row is
-    made, so it passes the same buffers each time (:func:`simulate_batch` with ``consume``);
-    they grow to the largest batch and are never zeroed (every row a result reads is
-    written by its flight).
-    """
-
-    def __init__(self) -> None:
-        self._flat: dict[str, np.ndarray] = {}
-
-    def array(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
-        size = int(np.prod(shape))
-        flat = self._flat.get(name)
-        if flat is None or flat.size < size or flat.dtype != np.dtype(dtype):
-            flat = self._flat[name] = np.empty(size, dtype=dtype)
-        return flat[:size].reshape(shape)
-
-
-def _stacked_log(worlds: list[_World], n: int, law_log_size: int,
-                 buffers: LogBuffers | None = None) -> loop_kernel.LogArrays:
-    """Every world's log as one (W, T_max, N, ...) array per field (fresh zeros, or taken
-    from ``buffers``); the measured states only where some world measures with noise (else
-    the true-state array stands in, as a single flight's log does)."""
-    W, T = len(worlds), max(len(w.t) for w in worlds)
-    measured = any(w.consts.sensors_on for w in worlds)
-    out = {}
-    for name, (width, dtype) in LAYOUT.items():
-        if name == "xm" and not measured:
-            out[name] = out["x"]
-            continue
-        shape = (W, T, n, law_log_size if width is None else width)
-        out[name] = (np.zeros(shape, dtype=dtype) if buffers is None
-                     else buffers.array(name, shape, dtype))
-    return loop_kernel.LogArrays(**out)
 
 
 @kernel(cache=False)
@@ -317,7 +277,11 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     law = worlds[0].law
     # The worlds' records stacked field by field (one compiled kernel whatever K; world w's
     # own record is rebuilt from views in the kernel, with nothing to count or copy)
-    log = _stacked_log(worlds, n, law.log_size, buffers)
+    # the measured states only where some world measures with noise (else the true-state
+    # array stands in, as in a single flight's log)
+    log = allocate_log(max(len(w.t) for w in worlds), n, law.log_size,
+                       measured=any(w.consts.sensors_on for w in worlds), worlds=W,
+                       buffers=buffers)
     for wi, w in enumerate(worlds):
         w.log = world_of(log, wi)
     params = stack_records([w.law.params for w in worlds])

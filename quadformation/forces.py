@@ -110,7 +110,8 @@ def joint_force_of(qpos, thrust, aero, c, out):
     MuJoCo's free joint takes a world-frame force on its first three DOFs and a body-frame
     torque on the last three; with the centre of mass at the joint (``body_ipos = 0``,
     checked where the scene is built) this is exactly the wrench ``xfrc_applied`` would apply,
-    without MuJoCo's per-body Jacobian (``mj_applyFT``; a third of its step for free bodies).
+    without MuJoCo's per-body Jacobian (``mj_applyFT``; about a quarter of its step for free
+    bodies).
     """
     f1, f2, f3, f4 = thrust[0], thrust[1], thrust[2], thrust[3]
     w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]

@@ -38,21 +38,52 @@ def _array(directory: Path | None, name: str, shape: tuple, dtype) -> np.ndarray
     return mm.view(np.ndarray)  # a plain array on the mapped pages (numba takes it as is)
 
 
+class LogBuffers:
+    """Log memory kept between the flights of one process (batched worlds).
+
+    A batch's log is large (about 22 MB per 35 s 4-drone world) and fresh memory costs its
+    first touch: the kernel zeroes every page, measured at a sixth of a batch's time. A
+    sweep worker flies batch after batch and needs each log only until the sample's row is
+    made, so it passes the same buffers each time
+    (:func:`quadformation.batch.simulate_batch` with ``consume``); they grow to the largest
+    batch and are never zeroed (every row a result reads is written by its flight).
+    """
+
+    def __init__(self) -> None:
+        self._flat: dict[str, np.ndarray] = {}
+
+    def array(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+        size = int(np.prod(shape))
+        flat = self._flat.get(name)
+        if flat is None or flat.size < size or flat.dtype != np.dtype(dtype):
+            flat = self._flat[name] = np.empty(size, dtype=dtype)
+        return flat[:size].reshape(shape)
+
+
 def allocate(T: int, n: int, law_log_size: int, *, measured: bool,
-             directory: Path | None = None) -> dict[str, np.ndarray]:
+             directory: Path | None = None, worlds: int | None = None,
+             buffers: LogBuffers | None = None) -> dict[str, np.ndarray]:
     """Arrays of a T-row log of n drones by :data:`LAYOUT` name. Without ``measured`` the
-    measured-state array *is* the true-state array (no copy)."""
+    measured-state array *is* the true-state array (no copy).
+
+    ``worlds``: one log per world along a leading axis (W, T, n, ...), in memory, fresh
+    zeros or taken from ``buffers`` (batched worlds).
+    """
     if directory is not None:
+        if worlds is not None or buffers is not None:
+            raise ValueError("a streamed log is one flight's, in its own files")
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         (directory / PROGRESS).unlink(missing_ok=True)
+    lead = () if worlds is None else (worlds,)
     out = {}
     for name, (width, dtype) in LAYOUT.items():
         if name == "xm" and not measured:
             out[name] = out["x"]
             continue
-        out[name] = _array(directory, name, (T, n, law_log_size if width is None else width),
-                           dtype)
+        shape = lead + (T, n, law_log_size if width is None else width)
+        out[name] = (buffers.array(name, shape, dtype) if buffers is not None
+                     else _array(directory, name, shape, dtype))
     return out
 
 

@@ -116,11 +116,6 @@ class MujocoPlant:
         return self._ctrl
 
     @property
-    def xfrc(self) -> np.ndarray:
-        """(N, 6) view of each drone's ``xfrc_applied`` (world force N, torque N m)."""
-        return self._xfrc
-
-    @property
     def qfrc(self) -> np.ndarray:
         """(N, 6) view of each drone's free-joint ``qfrc_applied`` (world force N, body
         torque N m): where the wrench path writes."""

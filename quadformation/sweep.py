@@ -536,11 +536,11 @@ _BUFFERS = None
 
 
 def _worker_buffers():
-    """This worker process's log memory for batches (:class:`quadformation.batch.LogBuffers`),
+    """This worker process's log memory for batches (:class:`quadformation.logstore.LogBuffers`),
     made on first use and reused by every batch it flies."""
     global _BUFFERS
     if _BUFFERS is None:
-        from quadformation.batch import LogBuffers
+        from quadformation.logstore import LogBuffers
 
         _BUFFERS = LogBuffers()
     return _BUFFERS

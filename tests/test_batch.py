@@ -62,7 +62,7 @@ def test_a_batch_equals_its_single_world_runs_bit_for_bit():
 def test_reused_log_buffers_give_the_same_answers():
     """A second batch flown in the buffers of a first one (left dirty, never zeroed, and of
     another length) still equals its single runs; the results must be consumed."""
-    from quadformation.batch import LogBuffers
+    from quadformation.logstore import LogBuffers
 
     buffers = LogBuffers()
     first = [load_scenario("x", BATCHED + ["sim.duration=2", "sim.final_window=1"] + extra)
