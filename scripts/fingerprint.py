@@ -1,0 +1,78 @@
+"""Fingerprints of the paper's cases, gusty and the bundled sweeps, to hold a restructuring
+to the same bits: ``python scripts/fingerprint.py [--all] > fingerprints.json``.
+
+A scenario's fingerprint is the SHA-256 of every array its flight logs (``SimResult``) and
+its status; a sweep sample's is the SHA-256 of its row's metrics and status (wall times
+left out), flown as a sweep flies it (batched worlds where batchable). Without ``--all``
+every sweep contributes its first and last samples and every 25th (tests/test_identity.py
+flies those); with it, every sample.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+
+from pathlib import Path
+
+import numpy as np
+
+SWEEP_DIR = Path(__file__).resolve().parents[1] / "sweeps"
+
+SCENARIOS = ("x", "xy", "xyz", "sine", "gusty")
+SWEEPS = ("aggressiveness", "gains", "robustness", "scatter")
+
+
+def array_digest(res) -> str:
+    from quadformation.results import ARRAYS
+
+    h = hashlib.sha256()
+    for name in ARRAYS:
+        a = getattr(res, name)
+        h.update(name.encode())
+        if a is not None:
+            a = np.ascontiguousarray(a)
+            h.update(str(a.dtype).encode() + str(a.shape).encode())
+            h.update(a.tobytes())
+    h.update(res.status.encode())
+    return h.hexdigest()
+
+
+def row_digest(row: dict) -> str:
+    kept = {k: v for k, v in row.items() if k != "sample_wall_time_s"}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True, default=repr).encode()).hexdigest()
+
+
+def sweep_ids(n: int, every: int = 25) -> list[int]:
+    return sorted({0, n - 1, *range(0, n, every)})
+
+
+def scenario_fingerprints(names=SCENARIOS) -> dict:
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    return {name: array_digest(simulate(load_scenario(name), progress=False))
+            for name in names}
+
+
+def sweep_fingerprints(names=SWEEPS, *, everything: bool = False) -> dict:
+    from quadformation.sweep import Task, generate_samples, load_sweep, run_samples
+
+    out = {}
+    for name in names:
+        spec = load_sweep(SWEEP_DIR / f"{name}.toml")
+        samples = generate_samples(spec)
+        ids = range(len(samples)) if everything else sweep_ids(len(samples))
+        tasks = [Task(base=spec.base, sample=samples[i]) for i in ids]
+        rows = []
+        for k in range(0, len(tasks), 25):  # batches of the sweep's own size
+            rows += run_samples(tasks[k:k + 25])
+        out[name] = {str(r["sample_id"]): row_digest(r) for r in rows}
+    return out
+
+
+if __name__ == "__main__":
+    everything = "--all" in sys.argv
+    print(json.dumps({"scenarios": scenario_fingerprints(),
+                      "sweeps": sweep_fingerprints(everything=everything)}, indent=1))
