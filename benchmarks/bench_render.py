@@ -38,7 +38,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadformation import render  # noqa: E402
-from quadformation.params import QuadrotorParams  # noqa: E402
+from quadformation.config.vehicle import QuadrotorParams  # noqa: E402
 from quadformation.plant import MujocoPlant, record_open_loop  # noqa: E402
 from quadformation.render import VideoOptions, iter_frames, render_video  # noqa: E402
 from quadformation.scene import build_scene  # noqa: E402

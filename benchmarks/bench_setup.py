@@ -26,9 +26,9 @@ from threadpoolctl import threadpool_limits
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadformation import riccati  # noqa: E402
-from quadformation.control import LqrWeights, design_lqr  # noqa: E402
+from quadformation.laws.pdc.law import LqrWeights, design_lqr  # noqa: E402
 from quadformation.fuzzy import RuleBase, TSModel  # noqa: E402
-from quadformation.params import QuadrotorParams  # noqa: E402
+from quadformation.config.vehicle import QuadrotorParams  # noqa: E402
 from quadformation.scene import build_scene  # noqa: E402
 
 PAPER_START = np.array([[1, 0, 2], [0.5, -1.4, 2], [0.1, 1.2, 2], [2.5, 0.2, 2]], float)

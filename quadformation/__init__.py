@@ -32,11 +32,14 @@ _API = {
     "Scenario": "quadformation.scenario",
     "simulate": "quadformation.sim",
     "SimResult": "quadformation.results",
-    "Controller": "quadformation.law",
-    "CompiledLaw": "quadformation.law",
+    "Controller": "quadformation.laws.base",
+    "CompiledLaw": "quadformation.laws.base",
+    "HostLaw": "quadformation.laws.host",
+    "Law": "quadformation.config.registry",
+    "register_law": "quadformation.config.registry",
     "compute_metrics": "quadformation.metrics",
     "Metrics": "quadformation.metrics",
-    "QuadrotorParams": "quadformation.params",
+    "QuadrotorParams": "quadformation.config.vehicle",
 }
 
 __all__ = sorted(_API) + ["__version__"]

@@ -42,7 +42,7 @@ from quadformation.forces import plant_constants
 from quadformation.jit import kernel
 from quadformation.layout import NX
 from quadformation.mixer import Mixer
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.results import SimResult
 from quadformation.scenario import Scenario
 from quadformation.scene import build_scene

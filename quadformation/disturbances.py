@@ -1,8 +1,7 @@
 """Disturbance models: wind, sensor errors, model mismatch, motor lag and link delays.
 
-Each model is a scenario section (a frozen dataclass whose fields carry ``unit``, ``doc``,
-``kind`` and bounds in their metadata, the format ``quadformation/scenario.py`` reads) and,
-where it is random or time-varying, a pure function that computes its table ahead of the
+Each model is a scenario section (declared in :mod:`quadformation.config.disturbances`)
+and, where it is random or time-varying, a pure function that computes its table ahead of the
 closed loop: arrays in, arrays out, no state kept here. Every random draw comes from the
 generator that :func:`feature_generators` derives for that feature from the scenario seed,
 so switching one feature on never changes another feature's draws.
@@ -26,8 +25,11 @@ import scipy.signal
 
 from quadformation.errors import ParameterError
 from quadformation.layout import ANGLES, NX, POS, RATES, VEL
-from quadformation.params import QuadrotorParams
-from quadformation.schema import key as _f
+from quadformation.config.disturbances import (FIELDS, SECTIONS, SENSOR_GROUPS,  # noqa: F401
+                                               TURBULENCE, TURBULENCE_W20_KT, LinksSection,
+                                               MotorsSection, PlantSection, SensorsSection,
+                                               WindSection)
+from quadformation.config.vehicle import QuadrotorParams
 
 #: Feature names in the fixed order their generators are spawned from the scenario seed.
 #: Append new features at the end only: the position of a name fixes its random stream.
@@ -35,73 +37,6 @@ FEATURES = ("wind", "sensors", "links", "plant", "motors")
 
 KNOT = 0.514444  #: m/s per knot
 FOOT = 0.3048  #: m per foot
-#: Wind speed at 20 ft, W20, of the low-altitude turbulence severities (MIL-F-8785C), kt.
-TURBULENCE_W20_KT = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
-TURBULENCE = ("off", "light", "moderate", "severe", "custom")
-FIELDS = ("shared", "per_drone")
-
-
-def _number(v, what: str, meta) -> float:
-    """One number checked against a field's bounds (NaN passes for "optfloat")."""
-    unit = meta["unit"]
-    unit_txt = f" ({unit})" if unit and unit != "-" else ""
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"{what} = {v!r}: expected a number{unit_txt}")
-    v = float(v)
-    if math.isnan(v) and meta["kind"] == "optfloat":
-        return v
-    if not math.isfinite(v):
-        raise ParameterError(f"{what} = {v!r}: expected a finite number{unit_txt}")
-    for bound, text in (("gt", ">"), ("ge", ">="), ("le", "<=")):
-        b = meta.get(bound)
-        if b is not None and not {"gt": v > b, "ge": v >= b, "le": v <= b}[bound]:
-            raise ParameterError(f"{what} = {v!r}: must be {text} {b}{unit_txt}")
-    return v
-
-
-def _validate(obj, section: str) -> None:
-    """Check every field of a section against its metadata; store lists as lists of floats.
-
-    The scenario loader checks scalars the same way before building a section; this check
-    also covers sections built from Python and the "floats" kind.
-
-    Raises
-    ------
-    ParameterError
-        naming ``[section] key``, the value and what is accepted.
-    """
-    for f in dataclasses.fields(obj):
-        meta, value, key = f.metadata, getattr(obj, f.name), f"[{section}] {f.name}"
-        kind, unit = meta["kind"], meta["unit"]
-        unit_txt = f" ({unit})" if unit and unit != "-" else ""
-
-        def number(v, what=key, meta=meta):
-            return _number(v, what, meta)
-
-        if kind in ("float", "optfloat"):
-            object.__setattr__(obj, f.name, number(value))
-        elif kind == "str":
-            if not isinstance(value, str) or value not in meta["choices"]:
-                raise ParameterError(f"{key} = {value!r}: accepted values are "
-                                     f"{', '.join(map(repr, meta['choices']))}")
-        elif kind == "vec3":
-            if not isinstance(value, (list, tuple)) or len(value) != 3:
-                raise ParameterError(f"{key} = {value!r}: expected a list of three "
-                                     f"numbers{unit_txt}")
-            object.__setattr__(obj, f.name, [number(v, f"{key}[{i}]")
-                                             for i, v in enumerate(value)])
-        elif kind == "floats":
-            if not isinstance(value, (list, tuple)):
-                raise ParameterError(f"{key} = {value!r}: expected a list of numbers{unit_txt}")
-            object.__setattr__(obj, f.name, [number(v, f"{key}[{i}]")
-                                             for i, v in enumerate(value)])
-        elif kind == "matrix3":
-            if not isinstance(value, (list, tuple)) or not all(
-                    isinstance(r, (list, tuple)) and len(r) == 3 for r in value):
-                raise ParameterError(f"{key} = {value!r}: expected a list of [x, y, z] "
-                                     f"triples{unit_txt}")
-            object.__setattr__(obj, f.name, [[number(v, f"{key}[{i}]") for v in r]
-                                             for i, r in enumerate(value)])
 
 
 def feature_generators(seed: int) -> dict[str, np.random.Generator]:
@@ -128,78 +63,6 @@ def feature_generators(seed: int) -> dict[str, np.random.Generator]:
 
 
 # --- wind -------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class WindSection:
-    """``[wind]``: mean wind, discrete 1 - cos gusts and Dryden turbulence (world frame).
-
-    The wind velocity is the velocity of the air, world frame, z up: ``mean = [3, 0, 0]``
-    blows towards +x. Gusts are given as parallel lists, one entry per gust. Turbulence is
-    the MIL-F-8785C low-altitude Dryden model; its u component lies along the horizontal
-    mean wind (world x when there is none), v horizontal to its left, w up.
-    """
-
-    mean: list = _f([0.0, 0.0, 0.0], "m/s", "mean wind velocity, world frame (the "
-                    "direction the air moves to)", kind="vec3")
-    gust_start: list = _f([], "s", "start time of each gust", kind="floats", ge=0)
-    gust_duration: list = _f([], "s", "duration of each gust (1 - cos from zero back to "
-                             "zero, peak at start + duration / 2)", kind="floats", gt=0)
-    gust_amplitude: list = _f([], "m/s", "peak wind speed of each gust", kind="floats", ge=0)
-    gust_direction: list = _f([], "-", "direction of each gust's air motion, world frame "
-                              "[x, y, z] (normalized)", kind="matrix3")
-    turbulence: str = _f("off", "-", "Dryden turbulence: a MIL-F-8785C severity (W20 = 15, "
-                         "30, 45 kt), custom (sigma_u, sigma_v, sigma_w given) or off",
-                         kind="str", choices=TURBULENCE)
-    sigma_u: float = _f(math.nan, "m/s", "RMS turbulence along the mean wind (default: from "
-                        "the severity and altitude)", kind="optfloat", ge=0)
-    sigma_v: float = _f(math.nan, "m/s", "RMS lateral turbulence (default as sigma_u)",
-                        kind="optfloat", ge=0)
-    sigma_w: float = _f(math.nan, "m/s", "RMS vertical turbulence (default 0.1 W20)",
-                        kind="optfloat", ge=0)
-    L_u: float = _f(math.nan, "m", "length scale along the mean wind (default h / (0.177 + "
-                    "0.000823 h)^1.2, h in ft)", kind="optfloat", gt=0)
-    L_v: float = _f(math.nan, "m", "lateral length scale (default as L_u)", kind="optfloat",
-                    gt=0)
-    L_w: float = _f(math.nan, "m", "vertical length scale (default h)", kind="optfloat", gt=0)
-    altitude: float = _f(5.0, "m", "height h at which intensities and length scales are "
-                         "taken (the low-altitude model holds for 10 to 1000 ft)",
-                         ge=3.048, le=304.8)
-    airspeed: float = _f(5.0, "m/s", "speed V at which the frozen turbulence field passes "
-                         "the drone (time scales L / V); for a hovering drone, the mean wind "
-                         "speed", gt=0)
-    field: str = _f("shared", "-", "shared: one turbulence field for the formation; "
-                    "per_drone: independent draws per drone", kind="str", choices=FIELDS)
-
-    def __post_init__(self) -> None:
-        _validate(self, "wind")
-        n = len(self.gust_start)
-        lengths = {"gust_duration": len(self.gust_duration),
-                   "gust_amplitude": len(self.gust_amplitude),
-                   "gust_direction": len(self.gust_direction)}
-        for key, m in lengths.items():
-            if m != n:
-                raise ParameterError(f"[wind] {key} has {m} entries but gust_start has {n}: "
-                                     "give start, duration, amplitude and direction for "
-                                     "every gust")
-        for i, d in enumerate(self.gust_direction):
-            if not any(d):
-                raise ParameterError(f"[wind] gust_direction[{i}] = {d}: a direction must not "
-                                     "be the zero vector")
-        sigmas = (self.sigma_u, self.sigma_v, self.sigma_w)
-        if self.turbulence == "custom" and any(math.isnan(s) for s in sigmas):
-            raise ParameterError("[wind] turbulence = 'custom' needs sigma_u, sigma_v and "
-                                 "sigma_w (m/s); or choose light, moderate or severe")
-        given = [k for k in ("sigma_u", "sigma_v", "sigma_w", "L_u", "L_v", "L_w")
-                 if not math.isnan(getattr(self, k))]
-        if self.turbulence == "off" and given:
-            raise ParameterError(f"[wind] {', '.join(given)} given but turbulence = 'off'; "
-                                 "set turbulence to light, moderate, severe or custom")
-
-    @property
-    def active(self) -> bool:
-        """True when any part of the wind is non-zero."""
-        return (any(self.mean) or any(a > 0 for a in self.gust_amplitude)
-                or self.turbulence != "off")
 
 
 @dataclass(frozen=True)
@@ -497,68 +360,7 @@ def hover_tilt(wind_speed: float | np.ndarray, params: QuadrotorParams) -> np.nd
 
 # --- sensors ------------------------------------------------------------------------
 
-#: State groups of the sensor model and their indices in the paper's 12-state.
-SENSOR_GROUPS = {"attitude": ANGLES, "rates": RATES, "position": POS, "velocity": VEL}
 
-
-@dataclass(frozen=True)
-class SensorsSection:
-    """``[sensors]``: additive white Gaussian noise and constant bias on the measured state.
-
-    Per state group (attitude phi, theta, psi; their rates; world position; world
-    velocity), the error is ``bias + noise``: ``noise`` is drawn afresh at every control
-    update with the given std (per sample, as MuJoCo's sensor ``noise`` attribute);
-    the bias is the fixed vector ``*_bias`` plus, per drone and axis, a value drawn once at
-    the start with std ``*_bias_std``.
-    """
-
-    attitude_noise: float = _f(0.0, "rad", "white noise std of phi, theta, psi", ge=0)
-    rates_noise: float = _f(0.0, "rad/s", "white noise std of the Euler rates", ge=0)
-    position_noise: float = _f(0.0, "m", "white noise std of x, y, z", ge=0)
-    velocity_noise: float = _f(0.0, "m/s", "white noise std of the world velocity", ge=0)
-    attitude_bias: list = _f([0.0, 0.0, 0.0], "rad", "fixed bias of (phi, theta, psi), "
-                             "every drone", kind="vec3")
-    rates_bias: list = _f([0.0, 0.0, 0.0], "rad/s", "fixed bias of the Euler rates",
-                          kind="vec3")
-    position_bias: list = _f([0.0, 0.0, 0.0], "m", "fixed bias of (x, y, z)", kind="vec3")
-    velocity_bias: list = _f([0.0, 0.0, 0.0], "m/s", "fixed bias of the world velocity",
-                             kind="vec3")
-    attitude_bias_std: float = _f(0.0, "rad", "std of a bias drawn once per drone and axis",
-                                  ge=0)
-    rates_bias_std: float = _f(0.0, "rad/s", "std of a bias drawn once per drone and axis",
-                               ge=0)
-    position_bias_std: float = _f(0.0, "m", "std of a bias drawn once per drone and axis",
-                                  ge=0)
-    velocity_bias_std: float = _f(0.0, "m/s", "std of a bias drawn once per drone and axis",
-                                  ge=0)
-
-    def __post_init__(self) -> None:
-        _validate(self, "sensors")
-
-    def _vector(self, suffix: str) -> np.ndarray:
-        out = np.zeros(NX)
-        for group, idx in SENSOR_GROUPS.items():
-            out[idx] = getattr(self, f"{group}_{suffix}")
-        return out
-
-    @property
-    def noise_std(self) -> np.ndarray:
-        """(12,) white-noise std per state, paper order."""
-        return self._vector("noise")
-
-    @property
-    def bias(self) -> np.ndarray:
-        """(12,) fixed bias per state, paper order."""
-        return self._vector("bias")
-
-    @property
-    def bias_std(self) -> np.ndarray:
-        """(12,) std of the per-drone drawn bias per state, paper order."""
-        return self._vector("bias_std")
-
-    @property
-    def active(self) -> bool:
-        return bool(self.noise_std.any() or self.bias.any() or self.bias_std.any())
 
 
 def sensor_noise_table(cfg: SensorsSection, T: int, n_drones: int, rng: np.random.Generator
@@ -594,33 +396,6 @@ def sensor_noise_table(cfg: SensorsSection, T: int, n_drones: int, rng: np.rando
 
 
 # --- model mismatch -------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class PlantSection:
-    """``[plant]``: the flown drone relative to the controller's ``[quadrotor]`` model.
-
-    Each value multiplies the matching ``[quadrotor]`` parameter for the MuJoCo scene; the
-    T-S model and the gains keep ``[quadrotor]``. ``mass = 1.2`` flies a drone 20 % heavier
-    than the one the controller was designed for.
-    """
-
-    mass: float = _f(1.0, "-", "factor on the mass", gt=0)
-    inertia: float = _f(1.0, "-", "factor on Ix, Iy, Iz", gt=0)
-    inertia_axes: list = _f([1.0, 1.0, 1.0], "-", "further factors on Ix, Iy, Iz",
-                            kind="vec3", gt=0)
-    thrust_coeff: float = _f(1.0, "-", "factor on the lift coefficient b", gt=0)
-    drag_coeff: float = _f(1.0, "-", "factor on the rotor drag coefficient d", gt=0)
-    arm_length: float = _f(1.0, "-", "factor on the arm length l", gt=0)
-    friction: float = _f(1.0, "-", "factor on the rotational and translational friction "
-                         "coefficients Kfa, Kft", ge=0)
-
-    def __post_init__(self) -> None:
-        _validate(self, "plant")
-
-    @property
-    def active(self) -> bool:
-        return any(getattr(self, f.name) != 1.0 for f in dataclasses.fields(self)
-                   if f.name != "inertia_axes") or any(v != 1.0 for v in self.inertia_axes)
 
 
 def plant_params(quadrotor: QuadrotorParams, plant: PlantSection) -> QuadrotorParams:
@@ -662,25 +437,6 @@ def plant_params(quadrotor: QuadrotorParams, plant: PlantSection) -> QuadrotorPa
 
 # --- motors ---------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class MotorsSection:
-    """``[motors]``: first-order rotor-speed lag and rate limit between command and rotor.
-
-    ``d omega / dt = (omega_cmd - omega) / tau``, with ``|d omega / dt|`` at most
-    ``rate_limit``; tau = 0 and rate_limit = 0 switch each part off.
-    """
-
-    tau: float = _f(0.0, "s", "rotor-speed time constant (0 = instant rotors)", ge=0, le=1.0)
-    rate_limit: float = _f(0.0, "rad/s^2", "largest rotor acceleration (0 = unlimited)",
-                           ge=0)
-
-    def __post_init__(self) -> None:
-        _validate(self, "motors")
-
-    @property
-    def active(self) -> bool:
-        return self.tau > 0 or self.rate_limit > 0
-
 
 def motor_lag_coefficient(tau: float, dt: float) -> float:
     """alpha = 1 - exp(-dt / tau): omega_{k+1} = omega_k + alpha (omega_cmd - omega_k).
@@ -699,38 +455,6 @@ def motor_step_response(t: np.ndarray, tau: float) -> np.ndarray:
 
 
 # --- links ----------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class LinksSection:
-    """``[links]``: delay and packet loss of the states the followers receive.
-
-    The leader's state reaches each follower ``leader_delay`` seconds late, rounded to the
-    nearest whole number of control periods; each packet is lost with probability
-    ``leader_loss``, independently per receiver and update, and a lost packet leaves the
-    last one received in use. Follower-to-follower neighbour states, used by the potential
-    fields, have their own delay and loss.
-    """
-
-    leader_delay: float = _f(0.0, "s", "leader-to-follower delay (whole control periods)",
-                             ge=0, le=10.0)
-    leader_loss: float = _f(0.0, "-", "probability that a leader packet is lost, in [0, 1)",
-                            ge=0)
-    neighbour_delay: float = _f(0.0, "s", "follower-to-follower delay (whole control "
-                                "periods)", ge=0, le=10.0)
-    neighbour_loss: float = _f(0.0, "-", "probability that a neighbour packet is lost, in "
-                               "[0, 1)", ge=0)
-
-    def __post_init__(self) -> None:
-        _validate(self, "links")
-        for key in ("leader_loss", "neighbour_loss"):
-            if not getattr(self, key) < 1.0:
-                raise ParameterError(f"[links] {key} = {getattr(self, key)!r}: must be in "
-                                     "[0, 1) (1 would never deliver a packet)")
-
-    @property
-    def active(self) -> bool:
-        return any((self.leader_delay, self.leader_loss, self.neighbour_delay,
-                    self.neighbour_loss))
 
 
 def delay_samples(delay: float, dt: float, *, key: str = "delay") -> int:
@@ -833,9 +557,3 @@ def resolved_section(section) -> dict:
             else:
                 out[key] = getattr(params, key)
     return out
-
-
-#: The sections of this module by scenario table name, for ``scenario.SECTIONS``.
-SECTIONS: dict[str, type] = {"wind": WindSection, "sensors": SensorsSection,
-                             "plant": PlantSection, "motors": MotorsSection,
-                             "links": LinksSection}

@@ -19,8 +19,7 @@ import numpy as np
 from quadformation.frames import (DPHI, DPSI, DTHETA, DX, DY, DZ, NX, PHI, PSI, THETA, X, Y,
                                   Z, quat_to_rotmat)
 from quadformation.mixer import ROTOR_DIRECTIONS, ROTOR_YAW_SIGNS, Mixer, rotor_speed_sum
-from quadformation.params import QuadrotorParams
-from quadformation.schema import key
+from quadformation.config.vehicle import AeroSwitches, QuadrotorParams  # noqa: F401
 
 
 def rotor_speeds_of_inputs(u: np.ndarray, params: QuadrotorParams) -> np.ndarray:
@@ -85,31 +84,6 @@ def paper_f(x: np.ndarray, u: np.ndarray, params: QuadrotorParams, *,
 
 
 # --- the exact rigid-body model ------------------------------------------------------
-
-def _switch(default: bool, doc: str):
-    return key(default, "-", doc, kind="bool")
-
-
-@dataclass(frozen=True)
-class AeroSwitches:
-    """Which aerodynamic terms act (each can be switched off); the scenario's ``[aero]``.
-
-    Attributes
-    ----------
-    rot_friction : quadratic rotational friction -K_fa w|w| (body axes).
-    trans_friction : linear translational friction -K_ft v (world axes).
-    gyroscopic : rotor gyroscopic torque J_r Omega_r (-q, p, 0) (body axes).
-    body_drag : quadratic body drag -1/2 rho (C_d A)_a |v_rel| v_rel,a per body axis, with
-        v_rel the velocity relative to the air (not in the paper; off by default).
-    """
-
-    rot_friction: bool = _switch(True, "quadratic rotational friction -K_fa w|w|")
-    trans_friction: bool = _switch(True, "linear translational friction -K_ft v")
-    gyroscopic: bool = _switch(True, "rotor gyroscopic torque J_r Omega_r")
-    body_drag: bool = _switch(False, "quadratic body drag 1/2 rho C_d A |v_rel| v_rel per body "
-                              "axis against the air-relative velocity (not in the paper; "
-                              "quadrotor.drag_area_*, quadrotor.air_density)")
-
 
 def aero_body_torque(omega_body: np.ndarray, rotor_speed: np.ndarray,
                      params: QuadrotorParams, switches: AeroSwitches = AeroSwitches()

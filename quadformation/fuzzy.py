@@ -20,7 +20,7 @@ from quadformation.errors import ParameterError
 from quadformation.frames import ANGLES, PSI, wrap, wrap_angle
 from quadformation.jit import kernel
 from quadformation.linearize import LocalModels, linearize
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 #: sigma = spacing / (2 sqrt(2 ln 2)): neighbouring memberships cross at 0.5.
 HALF_CROSSING = 1.0 / (2.0 * np.sqrt(2.0 * np.log(2.0)))

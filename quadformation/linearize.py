@@ -18,7 +18,7 @@ from quadformation.dynamics import paper_f, rotor_speeds_of_inputs
 from quadformation.frames import (DPHI, DPSI, DTHETA, DX, DY, DZ, NU, NX, PHI, PSI, THETA, X,
                                   Y, Z)
 from quadformation.mixer import ROTOR_YAW_SIGNS, Mixer
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 
 def trim_input(euler: np.ndarray, params: QuadrotorParams) -> np.ndarray:

@@ -8,7 +8,8 @@ Per drone, in order (each piece a kernel of its own module, :mod:`quadformation.
 4. its reference: the leader's from the precomputed table; a follower's from the states it
    has *received* of the others (link-delay table, ``[links]``) through
    :func:`formation.follower_ref_of`;
-5. the control law, whichever it is (:mod:`quadformation.law`): commands u;
+5. the control law, whichever it is (:mod:`quadformation.laws.base`): commands u, which
+   must be finite (else the flight ends as diverged, naming the law and the drone);
 6. the mixer with reported saturation (:func:`mixer.mix_of`): commanded rotor speeds;
 7. the rotors (:func:`forces.motor_speed_of`, ``[motors]``): actual rotor speeds and the
    thrusts MuJoCo applies, scaled to the plant's own b (``[plant]``);
@@ -37,8 +38,9 @@ from quadformation.jit import kernel
 from quadformation.mixer import MixerParams, mix_of
 from quadformation.mjc import mj_step
 
-#: Status codes of :func:`control_step` (and :func:`state_status`).
-OK, NONFINITE, TILTED, RUNAWAY = 0, 1, 2, 3
+#: Status codes of :func:`control_step` (and :func:`state_status`); BADCOMMAND: a law's
+#: command was not finite.
+OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND = 0, 1, 2, 3, 4
 
 
 class LoopConstants(NamedTuple):
@@ -95,28 +97,14 @@ def state_status(x, max_cos_tilt, max_distance):
     return OK
 
 
-@kernel(cache=False)
-def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen, ctrl,
-                 aero):
-    """Control update ``k`` of every drone; row k of every log written, outputs in place.
-
-    Parameters
-    ----------
-    k : int, control update index (row of every table and log).
-    qpos (N, 7), qvel (N, 6) : MuJoCo free-joint state (views into MjData).
-    update, law_params, law_state : the control law (:class:`law.CompiledLaw`), its
-        constants and its (N, state_size) per-drone states.
-    c : LoopConstants.  tab : Tables.  log : LogArrays.
-    seen : (N, 12) scratch: the states a follower has received (links on).
-    ctrl : (N, 4) receives the rotor thrusts, N (a view of ``data.ctrl``, or the plant's
-        buffer for the wrench path).
-    aero : (N, 6) receives each drone's world-frame aerodynamic wrench, held over the
-        control period (the plant's ``aero_buffer``).
+@kernel
+def sense_step(k, qpos, qvel, c, tab, log, seen):
+    """Steps 1-4 of control update ``k`` for every drone: state (logged), checks, what each
+    drone measures, its reference; rows k of x, xm, qpos, qvel and ref written.
 
     Returns
     -------
-    (status, drone): OK, or the first drone's failed check; then only the state rows of
-    row k are written.
+    (status, drone): OK, or the first drone's failed check.
     """
     n = qpos.shape[0]
     x = log.x[k]
@@ -150,30 +138,80 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
             follower_ref_of(i, seen, c.formation, ref[i])
         else:
             follower_ref_of(i, xm, c.formation, ref[i])
-    thrust_ff = tab.thrust_ff[k]
+    return OK, -1
+
+
+@kernel
+def command_status(u):
+    """OK, or BADCOMMAND when a law's command u (4,) is not finite."""
+    for m in range(4):
+        if not math.isfinite(u[m]):
+            return BADCOMMAND
+    return OK
+
+
+@kernel
+def actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero):
+    """Steps 6-8 of control update ``k`` for drone i, from its command ``log.u[k, i]``:
+    mixer, rotors, the thrusts into ``ctrl[i]`` and the aerodynamic wrench into
+    ``aero[i]``."""
     w_row = 0 if tab.wind.shape[0] == 1 else k
-    for i in range(n):
-        update(law_params, law_state[i], xm[i], ref[i], thrust_ff, log.u[k, i], log.law[k, i])
-        thrust, speed, cmd = log.thrust[k, i], log.speed[k, i], log.speed_cmd[k, i]
-        mix_of(log.u[k, i], c.mixer, thrust, cmd, log.saturated[k, i])
-        if c.motors_on:
-            if k == 0:
-                for m in range(4):
-                    speed[m] = cmd[m]  # rotors spun up to the first command at t = 0
-            else:
-                motor_speed_of(log.speed_cmd[k - 1, i], log.speed[k - 1, i], speed,
-                               c.motor_decay, c.motor_max_step)
+    thrust, speed, cmd = log.thrust[k, i], log.speed[k, i], log.speed_cmd[k, i]
+    mix_of(log.u[k, i], c.mixer, thrust, cmd, log.saturated[k, i])
+    if c.motors_on:
+        if k == 0:
             for m in range(4):
-                s = min(max(speed[m], 0.0), c.plant.max_rotor_speed)
-                speed[m] = s
-                thrust[m] = c.plant.thrust_coeff * s * s
+                speed[m] = cmd[m]  # rotors spun up to the first command at t = 0
         else:
-            for m in range(4):
-                speed[m] = cmd[m]
-                thrust[m] *= c.plant.thrust_scale
+            motor_speed_of(log.speed_cmd[k - 1, i], log.speed[k - 1, i], speed,
+                           c.motor_decay, c.motor_max_step)
         for m in range(4):
-            ctrl[i, m] = thrust[m]
-        aero_wrench_of(qpos[i], qvel[i], speed, tab.wind[w_row, i], c.plant, aero[i])
+            s = min(max(speed[m], 0.0), c.plant.max_rotor_speed)
+            speed[m] = s
+            thrust[m] = c.plant.thrust_coeff * s * s
+    else:
+        for m in range(4):
+            speed[m] = cmd[m]
+            thrust[m] *= c.plant.thrust_scale
+    for m in range(4):
+        ctrl[i, m] = thrust[m]
+    aero_wrench_of(qpos[i], qvel[i], speed, tab.wind[w_row, i], c.plant, aero[i])
+
+
+@kernel(cache=False)
+def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen, ctrl,
+                 aero):
+    """Control update ``k`` of every drone; row k of every log written, outputs in place.
+
+    Parameters
+    ----------
+    k : int, control update index (row of every table and log).
+    qpos (N, 7), qvel (N, 6) : MuJoCo free-joint state (views into MjData).
+    update, law_params, law_state : the control law (:class:`law.CompiledLaw`), its
+        constants and its (N, state_size) per-drone states.
+    c : LoopConstants.  tab : Tables.  log : LogArrays.
+    seen : (N, 12) scratch: the states a follower has received (links on).
+    ctrl : (N, 4) receives the rotor thrusts, N (a view of ``data.ctrl``, or the plant's
+        buffer for the wrench path).
+    aero : (N, 6) receives each drone's world-frame aerodynamic wrench, held over the
+        control period (the plant's ``aero_buffer``).
+
+    Returns
+    -------
+    (status, drone): OK, or the first drone's failed check (then only the state rows of
+    row k are written), or BADCOMMAND for the first drone whose command is not finite.
+    """
+    status, drone = sense_step(k, qpos, qvel, c, tab, log, seen)
+    if status != OK:
+        return status, drone
+    xm = log.xm[k] if c.sensors_on else log.x[k]
+    ref = log.ref[k]
+    thrust_ff = tab.thrust_ff[k]
+    for i in range(qpos.shape[0]):
+        update(law_params, law_state[i], xm[i], ref[i], thrust_ff, log.u[k, i], log.law[k, i])
+        if command_status(log.u[k, i]) != OK:
+            return BADCOMMAND, i
+        actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero)
     return OK, -1
 
 
@@ -197,6 +235,27 @@ def physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
             if wrench:
                 joint_forces(qpos, ctrl, aero, plant, qfrc)
         mj_step(model, data)
+
+
+@kernel(cache=False)
+def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, c,
+                 tab, log, seen, ctrl, aero, qfrc):
+    """The rest of update ``k`` after a plain-Python law wrote every command into
+    ``log.u[k]`` (:mod:`quadformation.laws.host`): steps 6-8 for every drone, then, unless
+    k is ``k_last``, the physics steps and steps 1-4 of update k + 1.
+
+    Returns
+    -------
+    (status, drone) of update k + 1's checks (OK at ``k_last``).
+    """
+    for i in range(qpos.shape[0]):
+        actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero)
+    if k == k_last:
+        return OK, -1
+    w_row = 0 if tab.wind.shape[0] == 1 else k
+    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.speed[k],
+                  tab.wind[w_row], c.plant, aero, ctrl, qfrc)
+    return sense_step(k + 1, qpos, qvel, c, tab, log, seen)
 
 
 @kernel(cache=False)

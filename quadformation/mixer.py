@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from quadformation.jit import kernel
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 #: Rotor positions in the body frame, as unit directions (times the arm length).
 ROTOR_DIRECTIONS = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0],

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 
 def prbs_rotor_speeds(params: QuadrotorParams, steps: int, *, dt: float, seed: int,

@@ -23,7 +23,7 @@ import numpy as np
 from quadformation.errors import ParameterError
 from quadformation.frames import euler_to_quat
 from quadformation.layout import DRONE_COLOURS  # noqa: F401 - drawn in every view
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.resources import model_path
 
 #: The bundled quadrotor model.

@@ -21,15 +21,13 @@ from tqdm import tqdm
 
 from quadformation import disturbances, logstore, mjc
 from quadformation import loop as loop_kernel
-from quadformation.control import (PDCController, blended_hover_max_eig, design_lqr,
-                                   hover_rule_base)
 from quadformation.errors import ParameterError, ScenarioError
 from quadformation.formation import FollowerReferences
 from quadformation.forces import plant_constants
 from quadformation.frames import NX
-from quadformation.fuzzy import TSModel
 from quadformation.jit import uncompiled
-from quadformation.law import CompiledLaw, Controller
+from quadformation.laws import host
+from quadformation.laws.base import CompiledLaw, Controller
 from quadformation.mixer import Mixer
 from quadformation.plant import MujocoPlant
 from quadformation.references import leader_reference_table
@@ -38,10 +36,6 @@ from quadformation.scenario import Scenario
 from quadformation.scene import Scene, build_scene
 
 __all__ = ["Loop", "SimResult", "simulate", "resolve_actuation"]
-
-#: Pre-flight check: the PDC blend linearized at hover at the leader's heading must decay
-#: at least this fast, 1/s (a 10 s time constant); see control.blended_hover_max_eig.
-PREFLIGHT_MARGIN = 0.1
 
 #: With "auto" actuation, scenes of more drones than this use the wrench path: MuJoCo's
 #: site-actuator transmissions cost ~ actuators x DOF (docs/performance.md).
@@ -66,11 +60,15 @@ class Loop:
     followers: FollowerReferences
 
     @classmethod
-    def build(cls, sc: Scenario) -> "Loop":
+    def build(cls, sc: Scenario, *, law=None) -> "Loop":
         """Build the loop; a parameter set that MuJoCo, the LQR design or the pre-flight
-        stability check rejects raises ScenarioError naming the scenario."""
+        stability check rejects raises ScenarioError naming the scenario.
+
+        ``law`` replaces the scenario's ``control.law``: a controller (``law()`` returning
+        a :class:`~quadformation.laws.base.CompiledLaw`), or a plain-Python law
+        (:mod:`quadformation.laws.host`: an object with ``update`` or a function)."""
         try:
-            return cls._build(sc)
+            return cls._build(sc, law)
         except ParameterError as exc:
             raise ScenarioError(f"{sc.source}: {exc}") from None
         except ValueError as exc:  # MuJoCo's compiler on extreme parameters
@@ -78,7 +76,7 @@ class Loop:
                                 f"parameters ({exc}); check [quadrotor]") from None
 
     @classmethod
-    def _build(cls, sc: Scenario) -> "Loop":
+    def _build(cls, sc: Scenario, law=None) -> "Loop":
         if resolve_actuation(sc) == "wrench" and sc.sim.integrator == "rk4":
             raise ParameterError(
                 f"[sim] actuation = {sc.sim.actuation!r} (the wrench path) with integrator = "
@@ -100,44 +98,38 @@ class Loop:
         plant = MujocoPlant(scene, aero=aero, aero_update=sc.sim.aero_update,
                             constants=plant_constants(flown, aero=aero,
                                                       controller_thrust_coeff=p.thrust_coeff))
-        controller = build_controller(sc)
+        if law is None:
+            controller = build_controller(sc)
+        else:
+            controller = law if hasattr(law, "law") else host.as_host_law(law)
         followers = FollowerReferences(sc.formation_config(), sc.n_followers)
         return cls(sc, scene, plant, controller, Mixer(p), followers)
 
 
 def build_controller(sc: Scenario) -> Controller:
-    """The scenario's control law (``control.law``), gains designed ahead of the loop."""
-    p = sc.quadrotor
-    law = sc.control.law
-    if law == "pid":
-        from quadformation.pid import PIDController
+    """The scenario's control law (``control.law``), gains designed ahead of the loop, by
+    the law's own builder from the registry (:mod:`quadformation.laws`).
 
-        return PIDController.from_scenario(sc)
-    rules = sc.rule_base()
-    if law == "lqr":
-        rules = hover_rule_base(rules)
-    model = TSModel.build(rules, p)
-    gains = design_lqr(model, sc.lqr)
-    yaw = np.deg2rad(sc.leader.yaw_deg)
-    eig = blended_hover_max_eig(model, gains, yaw)
-    if eig > -PREFLIGHT_MARGIN:
-        raise ParameterError(
-            f"[leader] yaw_deg = {sc.leader.yaw_deg:g} with these [lqr] weights, [fuzzy] "
-            f"rules and [quadrotor] values: at this heading the PDC blend of the "
-            f"{rules.name!r} rule base is unstable or too slow even in hover "
-            f"(max Re eig {eig:+.2f} 1/s; needs < -{PREFLIGHT_MARGIN:g}). Near 0 deg the "
-            "cause is the weights or the model (e.g. tiny position or huge angle or thrust "
-            "weights); the paper's rule base (yaw rules at 0 and +-60 deg) holds headings "
-            "within about +-95 deg: fly another heading, or use a rule base whose yaw "
-            "centres cover it (fuzzy.rule_base = 'custom', centres_deg every 60 deg)")
-    return PDCController(model, gains, trim=sc.control.trim, name=law)
-
-
+    Raises
+    ------
+    ParameterError
+        what the design refuses; a plug-in law that raises anything else is reported with
+        its name and package.
+    """
+    law = sc.law
+    try:
+        return law.build(sc)
+    except ParameterError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a plug-in's bug, reported as such
+        raise ParameterError(f"control.law = {law.name!r} (from {law.package}): designing its "
+                             f"gains raised {type(exc).__name__}: {exc}") from exc
 
 
 _WHY = {loop_kernel.NONFINITE: "has a non-finite state",
         loop_kernel.TILTED: "tilted beyond sim.max_tilt_deg",
-        loop_kernel.RUNAWAY: "went beyond sim.max_distance"}
+        loop_kernel.RUNAWAY: "went beyond sim.max_distance",
+        loop_kernel.BADCOMMAND: "got a non-finite command from its control law"}
 
 #: MuJoCo's warnings that mean its state can no longer be trusted (it may have reset it).
 FATAL_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
@@ -170,30 +162,84 @@ def allocate_log(T: int, n: int, law_log_size: int, *, measured: bool,
                                                      buffers=buffers))
 
 
+@dataclass(frozen=True)
+class HostLawInfo:
+    """What a result records of a plain-Python law (a :class:`CompiledLaw`'s names)."""
+
+    name: str
+    log_name: str
+    log_size: int
+
+
 @dataclass
 class _Run:
     """The loop's state for one flight (built by :func:`prepare_run`)."""
 
     loop: Loop
-    law: CompiledLaw
-    fly: object  # loop.fly_chunk, or its un-compiled self
-    update: object  # the law's kernel, or its un-compiled self
+    law: CompiledLaw | HostLawInfo
+    fly: object  # loop.fly_chunk (loop.host_advance for a host law), or its un-compiled self
+    update: object  # the law's kernel, or its un-compiled self (None for a host law)
     law_state: np.ndarray
     consts: loop_kernel.LoopConstants
     tables: loop_kernel.Tables
     log: loop_kernel.LogArrays
     seen: np.ndarray
     log_dir: Path | None = None
+    host: object = None  # a plain-Python law, called once per update
+    t: np.ndarray | None = None  # (T,) s, control times (host laws are given t)
+    problem: str = ""  # why a host law's command could not be flown
+    sensed: int = -1  # the last row a host flight has sensed (steps 1-4)
+    sense: object = None  # loop.sense_step, or its un-compiled self (host laws)
 
     def chunk(self, k0: int, k1: int, k_last: int) -> tuple[int, int, int]:
         """Fly control updates k0 .. k1 - 1 (see :func:`loop.fly_chunk`)."""
         pl = self.loop.plant
         model, data = mjc.addresses(pl.model, pl.data)
+        if self.host is not None:
+            return self._host_chunk(k0, k1, k_last, model, data)
         return self.fly(k0, k1, k_last, model, data, self.loop.scenario.substeps,
                         pl.per_step_forces, pl.aero_update == "physics",
                         pl.actuation == "wrench", pl.qpos, pl.qvel, self.update,
                         self.law.params, self.law_state, self.consts, self.tables, self.log,
                         self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+
+    def _host_chunk(self, k0: int, k1: int, k_last: int, model, data
+                    ) -> tuple[int, int, int]:
+        """The host path: per update, the law in Python between two compiled calls' worth
+        of the same kernels the compiled loop runs (sensing; actuation, physics and the
+        next update's sensing)."""
+        pl, c, tab, log = self.loop.plant, self.consts, self.tables, self.log
+        sense = self.sense
+        if self.sensed != k0:
+            status, drone = sense(k0, pl.qpos, pl.qvel, c, tab, log, self.seen)
+            self.sensed = k0
+            if status != loop_kernel.OK:
+                return k0, status, drone
+        measured = log.xm if c.sensors_on else log.x
+        n, size, name = pl.qpos.shape[0], self.law.log_size, self.law.name
+        for k in range(k0, k1):
+            x, ref = measured[k].view(), log.ref[k].view()
+            x.flags.writeable = ref.flags.writeable = False
+            try:
+                u, extra = host.checked_command(
+                    self.host.update(float(self.t[k]), x, ref, float(tab.thrust_ff[k])),
+                    n, size, name, k)
+            except host.BadCommand as exc:
+                self.problem = str(exc)
+                return k, loop_kernel.BADCOMMAND, exc.drone
+            log.u[k] = u
+            if size:
+                log.law[k] = extra
+            status, drone = self.fly(k, k_last, model, data, self.loop.scenario.substeps,
+                                     pl.per_step_forces, pl.aero_update == "physics",
+                                     pl.actuation == "wrench", pl.qpos, pl.qvel, c, tab, log,
+                                     self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+            if k == k_last:
+                return k + 1, loop_kernel.OK, -1
+            self.sensed = k + 1
+            if status != loop_kernel.OK:
+                return k + 1, status, drone
+        return k1, loop_kernel.OK, -1
 
     def call(self, k: int) -> tuple[int, int]:
         """Control update k alone, no physics step (row k of the log)."""
@@ -231,7 +277,7 @@ def _fly(run: _Run, *, n_steps: int, dt: float, bar) -> tuple[int, int, int, str
         if problems:
             return k_new, -1, -1, "MuJoCo warned: " + ", ".join(problems)
         if status != loop_kernel.OK:
-            return k_new, status, drone, ""
+            return k_new, status, drone, run.problem
         bar.update(min(k_new, n_steps) - min(k, n_steps))
         run.mark(k_new)
         k = k_new
@@ -239,12 +285,17 @@ def _fly(run: _Run, *, n_steps: int, dt: float, bar) -> tuple[int, int, int, str
 
 
 def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = True,
-             loop: Loop | None = None, log_dir: str | Path | None = None) -> SimResult:
+             loop: Loop | None = None, log_dir: str | Path | None = None,
+             law=None) -> SimResult:
     """Fly a scenario on MuJoCo.
 
     Parameters
     ----------
     sc : Scenario.
+    law : fly this law instead of the scenario's ``control.law``: a controller object
+        (``law()`` returning a :class:`~quadformation.laws.base.CompiledLaw`), a
+        plain-Python law (an object with ``update(t, x, ref, thrust_ff)``, or such a
+        function: :mod:`quadformation.laws.host`). Not with ``loop``.
     duration : s, overrides ``sc.sim.duration`` (and shortens ``final_window`` to fit); the
         result's scenario records it.
     progress : show a progress bar on stderr.
@@ -258,8 +309,10 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
         # recorded in the result's scenario, so its resolved form re-runs this flight
         sim = dataclasses.replace(sc.sim, duration=float(duration),
                                   final_window=min(sc.sim.final_window, float(duration)))
-        sc = dataclasses.replace(sc, sim=sim)
-    loop = loop or Loop.build(sc)
+        sc = sc.replace(sim=sim)
+    if loop is not None and law is not None:
+        raise ValueError("simulate(): give law= or loop=, not both (a loop has its law)")
+    loop = loop or Loop.build(sc, law=law)
     run, t = prepare_run(sc, loop, log_dir=None if log_dir is None else Path(log_dir))
     n_steps = len(t) - 1
     dt_c = 1.0 / sc.sim.control_rate
@@ -309,12 +362,18 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     """Everything one flight needs ahead of the loop: tables, constants, the log (in memory
     or streamed into ``log_dir``), the law's states, compiled (numba's cache loaded) unless
     ``sim.engine = "reference"``. Returns the run and the control times t (T,)."""
-    _check_log_room(sc, log_dir)
     n = 1 + sc.n_followers
+    plain = host.is_host_law(loop.controller)
+    if plain:
+        law = HostLawInfo(name=host.law_name(loop.controller),
+                          log_name=str(getattr(loop.controller, "log_name", "law")),
+                          log_size=host.log_size_of(loop.controller))
+    else:
+        law = loop.controller.law()
+    _check_log_room(sc, log_dir, law.log_size)
     t, tables, consts = flight_inputs(sc, mixer=loop.mixer.constants,
                                       formation=loop.followers.constants,
                                       plant=loop.plant.constants)
-    law = loop.controller.law()
     log = allocate_log(len(t), n, law.log_size, measured=consts.sensors_on,
                        directory=log_dir)
     if log_dir is not None:
@@ -325,9 +384,27 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
         if sc.wind.active:
             logstore.save_table(log_dir, "wind", tables.wind)
     compiled = sc.sim.engine == "fast"
-    run = _Run(loop=loop, law=law,
-               fly=loop_kernel.fly_chunk if compiled else uncompiled(loop_kernel.fly_chunk),
-               update=law.update if compiled else uncompiled(law.update),
+
+    def made(f):
+        return f if compiled else uncompiled(f)
+
+    if plain:
+        run = _Run(loop=loop, law=law, fly=made(loop_kernel.host_advance), update=None,
+                   law_state=np.zeros((n, 0)), consts=consts, tables=tables, log=log,
+                   seen=np.zeros((n, NX)), log_dir=log_dir, host=loop.controller, t=t,
+                   sense=made(loop_kernel.sense_step))
+        if compiled:  # compile both kernels on row 0 (no physics step, no call of the law)
+            pl = loop.plant
+            model, data = mjc.addresses(pl.model, pl.data)
+            run.sense(0, pl.qpos, pl.qvel, consts, tables, log, run.seen)
+            run.fly(0, 0, model, data, sc.substeps, pl.per_step_forces,
+                    pl.aero_update == "physics", pl.actuation == "wrench", pl.qpos, pl.qvel,
+                    consts, tables, log, run.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+        reset = getattr(loop.controller, "reset", None)
+        if callable(reset):
+            reset(n, 1.0 / sc.sim.control_rate)
+        return run, t
+    run = _Run(loop=loop, law=law, fly=made(loop_kernel.fly_chunk), update=made(law.update),
                law_state=law.new_state(n), consts=consts, tables=tables, log=log,
                seen=np.zeros((n, NX)), log_dir=log_dir)
     if compiled:
@@ -338,11 +415,12 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     return run, t
 
 
-def _check_log_room(sc: Scenario, log_dir: Path | None) -> None:
+def _check_log_room(sc: Scenario, log_dir: Path | None, law_log_size: int) -> None:
     """The log must fit: in memory within the budget, streamed on the folder's disk."""
-    from quadformation.scenario import LOG_BUDGET_BYTES, log_bytes
+    from quadformation.scenario import LOG_BUDGET_BYTES, control_updates
 
-    size = log_bytes(sc)
+    size = control_updates(sc) * logstore.bytes_per_row(
+        1 + sc.n_followers, law_log_size, measured=sc.sensors.active)
     keys = "[sim] duration, control_rate and the formation's size"
     if log_dir is None:
         if size > LOG_BUDGET_BYTES:

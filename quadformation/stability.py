@@ -287,7 +287,7 @@ def check_design(model, gains, **kwargs) -> PDCStabilityResult:
     Parameters
     ----------
     model : quadformation.fuzzy.TSModel
-    gains : quadformation.control.Gains
+    gains : quadformation.laws.pdc.law.Gains
     **kwargs : passed on to :func:`check_pdc_stability`.
     """
     return check_pdc_stability(model.local.A, model.local.B, gains.K, **kwargs)

@@ -26,13 +26,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadformation.control import Gains, LqrWeights, design_lqr
+from quadformation.laws.pdc.law import Gains, LqrWeights, design_lqr
 from quadformation.dynamics import paper_f, rk4_paper_step
 from quadformation.errors import DivergenceError, ParameterError
 from quadformation.frames import DZ, NX, POS, PSI, STATE_NAMES, STATE_UNITS, Z, wrap_angle
 from quadformation.fuzzy import RuleBase, TSModel
 from quadformation.mixer import Mixer
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.plant import MujocoPlant
 from quadformation.prbs import prbs_rotor_speeds
 from quadformation.scene import build_scene

@@ -2,8 +2,8 @@
 to the same bits: ``python scripts/fingerprint.py [--all] > fingerprints.json``.
 
 A scenario's fingerprint is the SHA-256 of every array its flight logs (``SimResult``) and
-its status; a sweep sample's is the SHA-256 of its row's metrics and status (wall times
-left out), flown as a sweep flies it (batched worlds where batchable). Without ``--all``
+its status; a sweep sample's is the SHA-256 of its row's metrics and status (the timing
+columns left out), flown as a sweep flies it (batched worlds where batchable). Without ``--all``
 every sweep contributes its first and last samples and every 25th (tests/test_identity.py
 flies those); with it, every sample.
 """
@@ -39,8 +39,12 @@ def array_digest(res) -> str:
     return h.hexdigest()
 
 
+#: Columns of a sweep row that time the flight (they differ between any two runs).
+TIMING = ("sample_wall_time_s", "wall_time_s", "realtime_factor")
+
+
 def row_digest(row: dict) -> str:
-    kept = {k: v for k, v in row.items() if k != "sample_wall_time_s"}
+    kept = {k: v for k, v in row.items() if k not in TIMING}
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=repr).encode()).hexdigest()
 
 

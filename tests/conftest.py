@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 
 @pytest.fixture

@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 
 from quadformation import frames as F
-from quadformation.control import PDCController, design_lqr
+from quadformation.laws.pdc.law import PDCController, design_lqr
 from quadformation.dynamics import rk4_paper_step
 from quadformation.fuzzy import RuleBase, TSModel
 from quadformation.mixer import Mixer
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.plant import MujocoPlant
 from quadformation.scene import build_scene
 

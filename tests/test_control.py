@@ -10,10 +10,10 @@ from hypothesis import given, note, settings, strategies as st
 
 from quadformation import frames as F
 from quadformation import riccati
-from quadformation.control import LqrWeights, PDCController, design_lqr
+from quadformation.laws.pdc.law import LqrWeights, PDCController, design_lqr
 from quadformation.errors import ParameterError
 from quadformation.fuzzy import RuleBase, TSModel
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 PARAMS = QuadrotorParams()
 

@@ -14,7 +14,7 @@ import scipy.signal
 from quadformation import disturbances as dist
 from quadformation.errors import ParameterError
 from quadformation.frames import ANGLES, POS, RATES, VEL
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 
 def fresh(seed=0, feature="wind"):

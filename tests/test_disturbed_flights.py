@@ -9,8 +9,8 @@ import pytest
 from quadformation import disturbances as dist
 from quadformation.frames import ANGLES, POS, THETA, Z
 from quadformation.fuzzy import RuleBase, TSModel
-from quadformation.control import design_lqr
-from quadformation.params import QuadrotorParams
+from quadformation.laws.pdc.law import design_lqr
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.results import SimResult
 from quadformation.scenario import load_scenario
 from quadformation.sim import simulate

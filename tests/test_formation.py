@@ -135,7 +135,7 @@ def test_attitude_feedforward_produces_the_acceleration(params, acc, yaw):
 @pytest.mark.slow
 def test_k_att_limit_predicts_the_flights(params):
     """The linear limit of the Fig. 5 outer loop separates flights that hold from crashes."""
-    from quadformation.control import design_lqr
+    from quadformation.laws.pdc.law import design_lqr
     from quadformation.formation import position_gain_limit
     from quadformation.fuzzy import RuleBase, TSModel
     from quadformation.metrics import compute_metrics

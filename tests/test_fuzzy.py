@@ -17,7 +17,7 @@ from quadformation.dynamics import paper_f
 from quadformation.errors import ParameterError
 from quadformation.fuzzy import (HALF_CROSSING, RuleBase, TSModel, grid_centres,
                                  memberships, paper_centres)
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 PARAMS = QuadrotorParams()
 PAPER = RuleBase.make("paper")

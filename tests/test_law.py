@@ -16,12 +16,12 @@ from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
 from quadformation import forces, formation, frames, fuzzy, loop, mixer
-from quadformation.control import PDCController, design_lqr, pdc_update
+from quadformation.laws.pdc.law import PDCController, design_lqr, pdc_update
 from quadformation.dynamics import AeroSwitches, aero_body_torque, rotor_body_wrench
 from quadformation.frames import euler_to_quat, quat_to_rotmat
 from quadformation.fuzzy import RuleBase, TSModel
 from quadformation.jit import uncompiled
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.scenario import load_scenario
 from quadformation.sim import simulate
 

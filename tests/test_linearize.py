@@ -19,7 +19,7 @@ from quadformation.dynamics import paper_f
 from quadformation.fuzzy import paper_centres
 from quadformation.linearize import jacobians, linearize, operating_state, trim_input
 from quadformation.mixer import Mixer
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.scene import build_scene
 
 

@@ -88,7 +88,7 @@ def test_import_is_light_and_the_api_is_lazy():
             "heavy = ('mujoco', 'numba', 'matplotlib', 'quadformation.sim')\n"
             "print(sorted(m for m in heavy if m in sys.modules))\n"
             "q.QuadrotorParams\n"
-            "print('quadformation.params' in sys.modules, 'mujoco' in sys.modules)\n")
+            "print('quadformation.config.vehicle' in sys.modules, 'mujoco' in sys.modules)\n")
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, check=True, cwd=REPO)
@@ -96,7 +96,8 @@ def test_import_is_light_and_the_api_is_lazy():
 
 
 def test_public_api_names_the_defining_objects():
-    from quadformation import metrics, params, scenario, sim
+    from quadformation import metrics, scenario, sim
+    from quadformation.config import vehicle as params
 
     assert quadformation.load_scenario is scenario.load_scenario
     assert quadformation.Scenario is scenario.Scenario

@@ -3,7 +3,7 @@ import math
 import pytest
 
 from quadformation.errors import ParameterError
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 
 def test_table1_values(params):

@@ -23,8 +23,8 @@ from hypothesis.extra import numpy as hnp
 from quadformation.errors import ParameterError, ScenarioError
 from quadformation.jit import uncompiled
 from quadformation.metrics import compute_metrics
-from quadformation.params import QuadrotorParams
-from quadformation.pid import LOG_FIELDS, STATE_FIELDS, PIDController, PIDGains, pid_update
+from quadformation.config.vehicle import QuadrotorParams
+from quadformation.laws.pid.law import LOG_FIELDS, STATE_FIELDS, PIDController, PIDGains, pid_update
 from quadformation.references import attitude_for_acceleration
 from quadformation.scenario import load_scenario
 from quadformation.sim import Loop, simulate
@@ -146,7 +146,7 @@ def test_feedforward_returns_the_reference_attitude():
 
 
 def test_gains_are_checked():
-    with pytest.raises(ParameterError, match="pid.rate_p"):
+    with pytest.raises(ParameterError, match=r"\[pid\] rate_p"):
         PIDGains(rate_p=-1.0)
     with pytest.raises(ParameterError, match="pos_i_z"):
         PIDGains(pos_i_z=100.0)  # d p < i: the z loop is unstable

@@ -14,7 +14,7 @@ import pytest
 
 from quadformation import render
 from quadformation.errors import ParameterError, RenderError
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.plant import MujocoPlant, record_open_loop
 from quadformation.render import (
     VideoOptions,
@@ -109,7 +109,7 @@ def test_nearest_samples_is_the_nearest(rng):
     ("inset_size", 0.0), ("inset_size", 1.5), ("chase_lag", -0.1), ("hud", 1),
 ])
 def test_video_options_reject_bad_values(field, value):
-    with pytest.raises(ParameterError, match=f"video {field}"):
+    with pytest.raises(ParameterError, match=rf"\[video\] {field}"):
         VideoOptions(**{field: value})
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from quadformation.mixer import ROTOR_DIRECTIONS, ROTOR_YAW_SIGNS
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.scene import QUADROTOR_XML, build_scene
 
 PAPER_START = np.array([[1, 0, 2], [0.5, -1.4, 2], [0.1, 1.2, 2], [2.5, 0.2, 2]], float)

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from quadformation import frames as F
-from quadformation.control import design_lqr
+from quadformation.laws.pdc.law import design_lqr
 from quadformation.fuzzy import RuleBase, TSModel
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 from quadformation.stability import (check_design, check_pdc_stability, decay_rate_bracket,
                                      pdc_lmi_matrices, unique_rules)
 

@@ -17,7 +17,7 @@ from quadformation import frames as F
 from quadformation import validation as V
 from quadformation import validation_report as R
 from quadformation.fuzzy import RuleBase, TSModel
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 
 @pytest.fixture(scope="module")

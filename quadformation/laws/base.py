@@ -19,8 +19,8 @@ log         (log_size,) out: what the law wants logged per update (the PDC: its 
             activations mu); named by ``log_name``
 =========== ============================================================================
 
-The PDC (:mod:`quadformation.control`, also the single-LQR baseline) and the cascaded PID
-(:mod:`quadformation.pid`) are implementations. A new law is one module: a params
+The PDC (:mod:`quadformation.laws.pdc.law`, also the single-LQR baseline) and the cascaded PID
+(:mod:`quadformation.laws.pid.law`) are implementations. A new law is one module: a params
 NamedTuple, an ``update`` kernel and a class with a ``law()`` method.
 """
 

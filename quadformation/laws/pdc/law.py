@@ -20,7 +20,7 @@ multi-model design is meant to beat.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -30,60 +30,10 @@ from quadformation.errors import ParameterError
 from quadformation.frames import wrap
 from quadformation.fuzzy import RuleBase, TSModel, membership_of
 from quadformation.jit import kernel
-from quadformation.law import CompiledLaw, ControlOutput, command
+from quadformation.config.sections import TRIMS
+from quadformation.laws.base import CompiledLaw, ControlOutput, command
+from quadformation.laws.pdc.weights import WEIGHT_MAX, LqrWeights  # noqa: F401
 
-TRIMS = ("rules", "attitude")
-#: LQR weights are kept within [1 / WEIGHT_MAX, WEIGHT_MAX] (or 0 for Q).
-WEIGHT_MAX = 1e8
-
-
-def _w(default: float, unit: str, doc: str):
-    return field(default=default, metadata={"unit": unit, "doc": doc})
-
-
-@dataclass(frozen=True)
-class LqrWeights:
-    """Diagonal LQR weights Q (12 x 12) and R (4 x 4) (Eq. 21), chosen here (not in the paper).
-
-    Bryson-style: each weight is 1 / (acceptable excursion)^2. The defaults were tuned
-    for the paper's 1 m steps: settle in ~3 s, tilt under ~15 deg, no rotor saturation.
-    """
-
-    angle: float = _w(4.0, "1/rad^2", "roll and pitch angle")
-    angle_rate: float = _w(0.5, "s^2/rad^2", "roll and pitch rate")
-    yaw: float = _w(4.0, "1/rad^2", "yaw angle")
-    yaw_rate: float = _w(0.5, "s^2/rad^2", "yaw rate")
-    pos_xy: float = _w(4.0, "1/m^2", "x and y position")
-    vel_xy: float = _w(2.0, "s^2/m^2", "x and y velocity")
-    pos_z: float = _w(16.0, "1/m^2", "z position")
-    vel_z: float = _w(4.0, "s^2/m^2", "z velocity")
-    thrust: float = _w(1.0, "1/N^2", "total thrust u1")
-    torque: float = _w(100.0, "1/N^2", "roll and pitch force differences u2, u3")
-    yaw_torque: float = _w(2000.0, "1/(N m)^2", "yaw torque u4")
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-                raise ParameterError(f"lqr.{f.name} must be a finite number, got {v!r}")
-            if v < 0 or (v == 0 and f.name in ("thrust", "torque", "yaw_torque")):
-                raise ParameterError(
-                    f"lqr.{f.name} = {v!r}: Q weights must be >= 0 and R weights > 0 "
-                    f"({f.metadata['unit']}, {f.metadata['doc']})")
-            if v > WEIGHT_MAX or (0 < v < 1.0 / WEIGHT_MAX):
-                raise ParameterError(
-                    f"lqr.{f.name} = {v!r}: keep weights within [1e-8, 1e8] "
-                    f"({f.metadata['unit']}); the Riccati solver is ill-conditioned beyond")
-
-    @property
-    def Q(self) -> np.ndarray:
-        return np.diag([self.angle, self.angle_rate, self.angle, self.angle_rate,
-                        self.yaw, self.yaw_rate, self.pos_xy, self.vel_xy,
-                        self.pos_xy, self.vel_xy, self.pos_z, self.vel_z])
-
-    @property
-    def R(self) -> np.ndarray:
-        return np.diag([self.thrust, self.torque, self.torque, self.yaw_torque])
 
 
 @dataclass(frozen=True)
@@ -214,7 +164,7 @@ def pdc_update(p, state, x, ref, thrust_ff, u, mu):
 
 
 class PDCController:
-    """The PDC law for a batch of drones; all gains precomputed. A :class:`~quadformation.law.Controller`.
+    """The PDC law for a batch of drones; all gains precomputed. A :class:`~quadformation.laws.base.Controller`.
 
     Parameters
     ----------

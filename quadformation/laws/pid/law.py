@@ -31,13 +31,12 @@ Three nested loops, each a few times faster than the one it serves (docs/control
 
 Gains are model-free (accelerations per error); the model enters only through m, g,
 I and l. The law is one per-drone kernel (:func:`pid_update`) behind the controller seam
-(:mod:`quadformation.law`), compiled for the loop and run un-compiled as the reference.
+(:mod:`quadformation.laws.base`), compiled for the loop and run un-compiled as the reference.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -45,94 +44,10 @@ import numpy as np
 from quadformation.errors import ParameterError
 from quadformation.frames import wrap
 from quadformation.jit import kernel
-from quadformation.law import CompiledLaw, ControlOutput, command
-from quadformation.params import QuadrotorParams
-from quadformation.schema import key as _g
+from quadformation.config.vehicle import QuadrotorParams
+from quadformation.laws.base import CompiledLaw, ControlOutput, command
+from quadformation.laws.pid.gains import LOG_FIELDS, STATE_FIELDS, PIDGains  # noqa: F401
 
-#: Per-drone state of :func:`pid_update` (``CompiledLaw.state_size`` entries).
-STATE_FIELDS = ("int_x", "int_y", "int_z",  # m s, integral of the position error (world)
-                "int_p", "int_q", "int_r",  # rad, integral of the body-rate error
-                "prev_p", "prev_q", "prev_r",  # rad/s, body rate at the previous update
-                "primed")  # 1 once prev_* hold a measurement (the rate D term starts then)
-#: What the law logs per update (``log_name = "pid"``).
-LOG_FIELDS = ("phi_des", "theta_des", "thrust_des")  # rad, rad, N (= u1)
-
-
-@dataclass(frozen=True)
-class PIDGains:
-    """Gains of the cascaded PID (scenario section ``[pid]``).
-
-    Every gain is model-free: the outer loop's are accelerations per position, velocity
-    and integrated error; the inner loops' are rates per angle error and angular
-    accelerations per rate error. The defaults are tuned for the Table 1 quadrotor at
-    250 Hz by pole placement with bandwidths ~2 (position) : ~10 (attitude) : ~40 rad/s
-    (rate); docs/control.md gives the design and the measured step responses.
-    """
-
-    pos_p_xy: float = _g(5.2, "1/s^2", "x and y position P gain: m/s^2 per m of error",
-                         ge=0)
-    pos_d_xy: float = _g(4.3, "1/s", "x and y velocity-error (D) gain: m/s^2 per m/s",
-                         ge=0)
-    pos_i_xy: float = _g(1.2, "1/s^3", "x and y position integral gain: m/s^2 per m s",
-                         ge=0)
-    pos_p_z: float = _g(12.0, "1/s^2", "z position P gain", ge=0)
-    pos_d_z: float = _g(6.5, "1/s", "z velocity-error (D) gain", ge=0)
-    pos_i_z: float = _g(4.5, "1/s^3", "z position integral gain (removes the altitude "
-                        "error of a mass or thrust mismatch)", ge=0)
-    integral_limit: float = _g(3.0, "m/s^2", "anti-windup: largest acceleration the "
-                               "position integrator may contribute, per axis", ge=0)
-    max_tilt_deg: float = _g(35.0, "deg", "largest tilt the position loop may ask for",
-                             gt=0, le=80.0)
-    min_thrust_ratio: float = _g(0.2, "-", "lowest vertical thrust the position loop may "
-                                 "ask for, as a fraction of m g (keeps the desired tilt "
-                                 "defined in a fast descent)", gt=0, le=1.0)
-    att_p: float = _g(8.0, "1/s", "roll and pitch angle P gain: rad/s per rad", ge=0)
-    yaw_p: float = _g(4.0, "1/s", "yaw angle P gain: rad/s per rad", ge=0)
-    rate_p: float = _g(40.0, "1/s", "roll and pitch body-rate P gain: rad/s^2 per rad/s",
-                       ge=0)
-    rate_i: float = _g(0.0, "1/s^2", "roll and pitch body-rate integral gain", ge=0)
-    rate_d: float = _g(0.0, "-", "roll and pitch body-rate D gain (on the measured rate): "
-                       "rad/s^2 per rad/s^2", ge=0)
-    yaw_rate_p: float = _g(20.0, "1/s", "yaw body-rate P gain", ge=0)
-    yaw_rate_i: float = _g(0.0, "1/s^2", "yaw body-rate integral gain", ge=0)
-    yaw_rate_d: float = _g(0.0, "-", "yaw body-rate D gain", ge=0)
-    rate_integral_limit: float = _g(20.0, "rad/s^2", "anti-windup: largest angular "
-                                    "acceleration the rate integrator may contribute, per "
-                                    "axis", ge=0)
-    attitude_feedforward: bool = _g(True, "-", "add the reference's acceleration (read from "
-                                    "its roll and pitch) and its angular rates as "
-                                    "feedforward", kind="bool")
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            meta = f.metadata
-            if meta["kind"] == "bool":
-                if not isinstance(v, bool):
-                    raise ParameterError(f"pid.{f.name} must be true or false, got {v!r}")
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ParameterError(f"pid.{f.name} must be a finite number "
-                                     f"({meta['unit']}), got {v!r}")
-            for bound, ok, word in (("ge", lambda a, b: a >= b, ">="),
-                                    ("gt", lambda a, b: a > b, ">"),
-                                    ("le", lambda a, b: a <= b, "<=")):
-                if meta[bound] is not None and not ok(v, meta[bound]):
-                    raise ParameterError(f"pid.{f.name} = {v!r}: must be {word} "
-                                         f"{meta[bound]} ({meta['unit']}; {meta['doc']})")
-        for axis in ("xy", "z"):
-            kp, kd, ki = (getattr(self, f"pos_{k}_{axis}") for k in "pdi")
-            # Routh-Hurwitz of s^3 + kd s^2 + kp s + ki (double integrator, perfect inner loop)
-            if kp <= 0 or kd <= 0 or kd * kp <= ki:
-                raise ParameterError(
-                    f"pid.pos_p_{axis} = {kp:g}, pos_d_{axis} = {kd:g}, pos_i_{axis} = "
-                    f"{ki:g}: the position loop s^3 + d s^2 + p s + i is stable only with "
-                    f"p > 0, d > 0 and d p > i; raise pos_d_{axis} or lower pos_i_{axis}")
-        if self.att_p <= 0 or self.rate_p <= 0 or self.yaw_p <= 0 or self.yaw_rate_p <= 0:
-            raise ParameterError(
-                "pid.att_p, yaw_p, rate_p and yaw_rate_p must be > 0: without them the "
-                f"attitude is not held (got {self.att_p:g}, {self.yaw_p:g}, "
-                f"{self.rate_p:g}, {self.yaw_rate_p:g} 1/s)")
 
 
 class PIDParams(NamedTuple):
@@ -191,7 +106,7 @@ def _rate_axis(p, state, a, err, rate, primed):
 @kernel
 def pid_update(p, state, x, ref, thrust_ff, u, log):
     """The cascaded PID for one drone: commands u (4,), log (3,) and its state (10,)
-    updated in place (signature and units in :mod:`quadformation.law`).
+    updated in place (signature and units in :mod:`quadformation.laws.base`).
 
     Any non-finite input (state, reference, feedforward or law state) gives NaN commands
     and log and leaves the state untouched: the same in compiled and un-compiled form.
@@ -267,7 +182,7 @@ def pid_update(p, state, x, ref, thrust_ff, u, log):
 
 
 class PIDController:
-    """The cascaded PID for a batch of drones. A :class:`~quadformation.law.Controller`.
+    """The cascaded PID for a batch of drones. A :class:`~quadformation.laws.base.Controller`.
 
     Parameters
     ----------

@@ -1,0 +1,65 @@
+"""The key table: every scenario key with its default, unit and meaning, generated from
+the sections' own declarations (plug-in laws' tables included).
+
+``quadformation keys`` prints it; ``scenarios/README.md`` carries it
+(``python -m quadformation.scenario --write-readme``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+from quadformation.config.registry import laws
+from quadformation.config.scenario import TOP_LEVEL, sections
+from quadformation.resources import scenario_dir
+
+README_MARKER = "<!-- generated: python -m quadformation.scenario --write-readme -->"
+
+
+def _owner(table: str) -> str:
+    """", read by law(s) ..." for a law's table."""
+    names = [law.name for law in laws().values() if table in law.sections]
+    return f" (read by control.law = {' / '.join(names)})" if names else ""
+
+
+def describe_schema() -> str:
+    """Markdown reference of every key: the body of scenarios/README.md."""
+    lines = ["| key | default | unit | meaning |", "| --- | --- | --- | --- |"]
+    for key, doc in TOP_LEVEL.items():
+        lines.append(f"| `{key}` | | | {doc} |")
+
+    def rows(prefix: str, cls: type, note: str = ""):
+        inst = cls()
+        for f in dataclasses.fields(cls):
+            value = getattr(inst, f.name)
+            if dataclasses.is_dataclass(value):
+                rows(f"{prefix}.{f.name}", type(value))
+                continue
+            meta = f.metadata
+            default = "computed" if isinstance(value, float) and math.isnan(value) else (
+                "[]" if value == [] else repr(value).replace("'", '"'))
+            if isinstance(value, bool):
+                default = str(value).lower()
+            doc = meta.get("doc", "")
+            choices = meta.get("choices")
+            if choices:
+                doc += " (one of: " + ", ".join(choices) + ")"
+            if meta.get("source"):
+                doc += f"; source: {meta['source']}"
+            lines.append(f"| `{prefix}.{f.name}` | {default} | {meta.get('unit', '')} | "
+                         f"{doc}{note} |")
+            note = ""
+
+    for key, cls in sections().items():
+        rows(key, cls, _owner(key))
+    return "\n".join(lines)
+
+
+def write_readme(path: Path | None = None) -> None:
+    """Regenerate the key table of scenarios/README.md (everything after the marker)."""
+    path = scenario_dir() / "README.md" if path is None else path
+    text = path.read_text(encoding="utf-8")
+    head = text.split(README_MARKER)[0]
+    path.write_text(head + README_MARKER + "\n\n" + describe_schema() + "\n", encoding="utf-8")

@@ -1,0 +1,55 @@
+"""The PDC's design pipeline, ahead of the loop: rule base, T-S model, one LQR per rule,
+and the pre-flight check of the blend.
+
+``control.law = "pdc"`` designs on the scenario's rule base (``[fuzzy]``);
+``control.law = "lqr"`` on a single rule at hover with the same widths, Q and R (the
+single-model baseline). Both fly :class:`~quadformation.laws.pdc.law.PDCController`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadformation.errors import ParameterError
+from quadformation.fuzzy import TSModel
+from quadformation.laws.pdc.law import (PDCController, blended_hover_max_eig, design_lqr,
+                                        hover_rule_base)
+
+#: Pre-flight check: the PDC blend linearized at hover at the leader's heading must decay
+#: at least this fast, 1/s (a 10 s time constant); see blended_hover_max_eig.
+PREFLIGHT_MARGIN = 0.1
+
+
+def build_pdc(sc, *, single_rule: bool = False) -> PDCController:
+    """The PDC of a scenario (the single hover LQR with ``single_rule``), its gains
+    designed on ``[quadrotor]`` (the controller's model) with the ``[lqr]`` weights.
+
+    Raises
+    ------
+    ParameterError
+        when the design fails or the blend is unstable in hover at the leader's heading.
+    """
+    rules = sc.rule_base()
+    if single_rule:
+        rules = hover_rule_base(rules)
+    model = TSModel.build(rules, sc.quadrotor)
+    gains = design_lqr(model, sc.lqr)
+    yaw = np.deg2rad(sc.leader.yaw_deg)
+    eig = blended_hover_max_eig(model, gains, yaw)
+    if eig > -PREFLIGHT_MARGIN:
+        raise ParameterError(
+            f"[leader] yaw_deg = {sc.leader.yaw_deg:g} with these [lqr] weights, [fuzzy] "
+            f"rules and [quadrotor] values: at this heading the PDC blend of the "
+            f"{rules.name!r} rule base is unstable or too slow even in hover "
+            f"(max Re eig {eig:+.2f} 1/s; needs < -{PREFLIGHT_MARGIN:g}). Near 0 deg the "
+            "cause is the weights or the model (e.g. tiny position or huge angle or thrust "
+            "weights); the paper's rule base (yaw rules at 0 and +-60 deg) holds headings "
+            "within about +-95 deg: fly another heading, or use a rule base whose yaw "
+            "centres cover it (fuzzy.rule_base = 'custom', centres_deg every 60 deg)")
+    return PDCController(model, gains, trim=sc.control.trim,
+                         name="lqr" if single_rule else "pdc")
+
+
+def build_lqr(sc) -> PDCController:
+    """The single-model baseline: :func:`build_pdc` with one rule at hover."""
+    return build_pdc(sc, single_rule=True)
