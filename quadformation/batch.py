@@ -141,6 +141,9 @@ def _world(sc: Scenario) -> _World:
     p = sc.quadrotor
     flown = plant_params(p, sc.plant)
     controller = build_controller(sc)
+    if not hasattr(controller, "law"):
+        raise ParameterError(f"control.law = {sc.control.law!r} is a plain-Python law: it flies "
+                             "one world at a time (batched worlds run compiled laws)")
     law = controller.law()
     followers = FollowerReferences(sc.formation_config(), sc.n_followers)
     n = 1 + sc.n_followers

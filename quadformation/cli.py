@@ -1,4 +1,4 @@
-"""Command line: ``quadformation run | render | list | validate | keys | sweep | sweep-plot``."""
+"""Command line: ``quadformation run | render | list | validate | keys | laws | sweep | sweep-plot``."""
 
 from __future__ import annotations
 
@@ -50,6 +50,8 @@ def _parser() -> argparse.ArgumentParser:
                          "inputs (paper Fig. 4)")
     val.add_argument("--out", metavar="DIR", help="output folder (default renders/validation/)")
     sub.add_parser("keys", help="print every scenario key with default, unit and meaning")
+    sub.add_parser("laws", help="list the control laws (built in and from installed plug-ins), "
+                   "their packages and scenario tables; and plug-ins that failed to load")
     sweep_cli.add_parsers(sub)
     return p
 
@@ -178,6 +180,17 @@ def cmd_keys(_args) -> int:
     return EXIT_OK
 
 
+def cmd_laws(_args) -> int:
+    from quadformation.config.registry import laws, problems
+
+    for law in laws().values():
+        tables = ", ".join(f"[{t}]" for t in law.sections) or "no table of its own"
+        print(f"{law.name:8s} {law.package:20s} {tables:14s} {law.doc}")
+    for name, why in problems().items():
+        print(f"warning: plug-in {name!r} is not available: {why}", file=sys.stderr)
+    return EXIT_OK
+
+
 def _import_mujoco() -> str | None:
     """Import MuJoCo once, up front: a broken OpenGL backend choice fails at import."""
     try:
@@ -198,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {problem}", file=sys.stderr)
         return EXIT_INPUT
     handler = {"run": cmd_run, "render": cmd_render, "list": cmd_list, "validate": cmd_validate,
-               "keys": cmd_keys, **sweep_cli.COMMANDS}[args.command]
+               "keys": cmd_keys, "laws": cmd_laws, **sweep_cli.COMMANDS}[args.command]
     try:
         return handler(args)
     except DivergenceError as exc:

@@ -20,7 +20,7 @@ from pathlib import Path
 from quadformation.errors import ParameterError
 
 #: The data folders shipped with the package.
-DATA_KINDS = ("models", "scenarios")
+DATA_KINDS = ("models", "scenarios", "vehicles")
 
 
 def data_dir(kind: str) -> Path:
@@ -80,3 +80,8 @@ def scenario_dir() -> Path:
 def bundled_scenarios() -> list[Path]:
     """The bundled scenario files, sorted by name (the paper's ``sine``, ``x``, ``xy``, ``xyz``)."""
     return sorted(scenario_dir().glob("*.toml"))
+
+
+def vehicle_dir() -> Path:
+    """The folder of the bundled vehicle parameter sets (``vehicles/``)."""
+    return data_dir("vehicles")

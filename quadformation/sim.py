@@ -410,9 +410,27 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     if compiled:
         # Compile (or load numba's cache) outside the timed loop; row 0 and the law's
         # state are computed again from the start.
-        run.call(0)
+        try:
+            run.call(0)
+        except Exception as exc:  # noqa: BLE001 - numba's errors, reported for the law
+            if not type(exc).__module__.startswith("numba"):
+                raise
+            first = str(exc).strip().splitlines()
+            where = _law_origin(sc, law.name)
+            raise ParameterError(
+                f"control law {law.name!r}{where}: its kernel does not compile with numba "
+                f"({' '.join(first[:3])[:400]} ...); run it with sim.engine = 'reference' to "
+                "find the line in plain Python") from None
         run.law_state[:] = law.new_state(n)
     return run, t
+
+
+def _law_origin(sc: Scenario, name: str) -> str:
+    """" (from PACKAGE)" for a registered law of that name."""
+    from quadformation.config.registry import laws
+
+    law = laws().get(name)
+    return f" (from {law.package})" if law is not None else ""
 
 
 def _check_log_room(sc: Scenario, log_dir: Path | None, law_log_size: int) -> None:

@@ -31,7 +31,7 @@ def test_resources_resolve_to_the_checkouts_top_level_folders():
     assert Path(quadformation.__file__).resolve().parent == REPO / "quadformation"
     assert resources.model_path() == REPO / "models" / "quadrotor.xml"
     assert resources.scenario_dir() == REPO / "scenarios"
-    assert {p.stem for p in resources.bundled_scenarios()} == PAPER_CASES | {"gusty"}
+    assert {p.stem for p in resources.bundled_scenarios()} == PAPER_CASES | {"gusty", "x_crazyflie"}
     assert all(p.parent == REPO / "scenarios" for p in resources.bundled_scenarios())
     # the modules that read them use the same paths
     from quadformation.scenario import SCENARIO_DIR
@@ -134,7 +134,7 @@ def _source_copy(dest: Path) -> Path:
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy2(REPO / name, dest / name)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for name in ("quadformation", "models", "scenarios"):
+    for name in ("quadformation", "models", "scenarios", "vehicles"):
         shutil.copytree(REPO / name, dest / name, ignore=ignore)
     return dest
 
@@ -184,7 +184,7 @@ def test_wheel_installs_into_a_fresh_venv_and_flies_from_elsewhere(tmp_path):
                                                                    pyproject_version()]
     listed = run(exe, "list")
     assert listed.returncode == 0, listed.stderr
-    assert {line.split()[0] for line in listed.stdout.splitlines()} == PAPER_CASES | {"gusty"}
+    assert {line.split()[0] for line in listed.stdout.splitlines()} == PAPER_CASES | {"gusty", "x_crazyflie"}
     out = tmp_path / "out"
     flown = run(exe, "run", "x", "--no-video", "--duration", "2", "--no-progress",
                 "--out", str(out))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from quadformation.params import QuadrotorParams
+from quadformation.config.vehicle import QuadrotorParams
 
 REPO = Path(__file__).resolve().parents[1]
 VEHICLES = REPO / "vehicles"
@@ -128,6 +128,7 @@ def test_crazyflie_scenario_carries_the_vehicle_file():
 
     _, values = _vehicle("crazyflie2")
     sc = load_scenario("x_crazyflie")
+    assert sc.vehicle == "crazyflie2"
     assert sc.quadrotor == QuadrotorParams(**values)
     # the paper's x case at 0.4 x: radius, start, goal and step scaled together
     assert sc.formation.radius == pytest.approx(0.4 * 1.5)
@@ -171,7 +172,7 @@ def test_crazyflie_x_case_holds_its_formation(crazyflie_flight):
 def test_default_weights_saturate_the_crazyflie():
     # why x_crazyflie.toml scales R: the default weights (tuned in newtons for a 0.486 kg
     # body) leave a 30 g vehicle's inputs nearly free, and the gains saturate its rotors
-    from quadformation.control import LqrWeights
+    from quadformation.laws.pdc.law import LqrWeights
     from quadformation.metrics import compute_metrics
     from quadformation.scenario import load_scenario
     from quadformation.sim import simulate
@@ -181,3 +182,30 @@ def test_default_weights_saturate_the_crazyflie():
                                        f"lqr.yaw_torque={d.yaw_torque}"])
     m = compute_metrics(simulate(sc, progress=False))
     assert m.rotor_saturation_fraction > 0.1
+
+
+def test_vehicle_key_selects_a_parameter_set_that_other_keys_override(tmp_path):
+    from quadformation.errors import ScenarioError
+    from quadformation.scenario import load_scenario
+
+    _, values = _vehicle("crazyflie2")
+    sc = load_scenario("x_crazyflie", ["quadrotor.mass=0.033"])
+    assert sc.quadrotor.mass == 0.033 and sc.quadrotor.Ix == values["Ix"]
+    # the resolved scenario reloads to the same vehicle
+    import tomli_w
+
+    (tmp_path / "again.toml").write_text(tomli_w.dumps(sc.resolved()))
+    assert load_scenario(tmp_path / "again.toml").quadrotor == sc.quadrotor
+    # table1 is the default set; an unknown name says what is accepted
+    assert load_scenario("x", ["vehicle=table1"]).quadrotor == QuadrotorParams()
+    with pytest.raises(ScenarioError, match=r"--set vehicle: vehicle = 'crazyfly'.*"
+                                            r"'crazyflie2', 'table1'"):
+        load_scenario("x", ["vehicle=crazyfly"])
+    # a vehicle file of one's own: a path, relative to the scenario; values still validated
+    (tmp_path / "heavy.toml").write_text('name = "heavy"\nmass = 0.6\n')
+    (tmp_path / "s.toml").write_text('vehicle = "heavy.toml"\n')
+    assert load_scenario(tmp_path / "s.toml").quadrotor.mass == 0.6
+    (tmp_path / "bad.toml").write_text('mass = -1.0\n')
+    (tmp_path / "s2.toml").write_text('vehicle = "bad.toml"\n')
+    with pytest.raises(ScenarioError, match=r"\[quadrotor\] mass = -1.0: must be > 0"):
+        load_scenario(tmp_path / "s2.toml")

@@ -45,9 +45,10 @@ class LazyChoices(tuple):
     """Accepted strings that are known only at run time (the registered laws): a tuple
     whose items are asked of ``names()`` each time it is read."""
 
-    def __new__(cls, names):
+    def __new__(cls, names, explain=None):
         obj = super().__new__(cls)
         obj._names = names
+        obj.explain = explain  # explain(value) -> why it is missing, or None
         return obj
 
     def _now(self) -> tuple:
@@ -83,7 +84,7 @@ def key(default, unit: str, doc: str, *, kind: str = "float", choices=None, gt=N
     doc : one line: what the value means.
     kind : one of :data:`KINDS`.
     choices : accepted strings (kind "str"), or a function returning them (names that
-        plug-ins register).
+        plug-ins register), or a :class:`LazyChoices`.
     gt, ge, le : bounds (element-wise for vectors and lists).
     range : (lo, hi), the plausible range the model is checked for (beyond it the design
         is ill-conditioned); refused with its own message.
@@ -91,7 +92,9 @@ def key(default, unit: str, doc: str, *, kind: str = "float", choices=None, gt=N
     """
     if kind not in KINDS:
         raise ValueError(f"unknown key kind {kind!r}; accepted: {', '.join(KINDS)}")
-    if callable(choices):
+    if isinstance(choices, LazyChoices):
+        pass
+    elif callable(choices):
         choices = LazyChoices(choices)
     elif choices is not None:
         choices = tuple(choices)
@@ -181,7 +184,10 @@ def check_value(table: str, name: str, value: Any, meta, *, default: Any = None)
             fail(name, value, "expected a string")
         choices = meta.get("choices")
         if choices and value not in choices:
-            fail(name, value, "accepted values are " + ", ".join(map(repr, choices)))
+            why = choices.explain(value) if isinstance(choices, LazyChoices) and \
+                choices.explain else None
+            fail(name, value, (why + "; " if why else "")
+                 + "accepted values are " + ", ".join(map(repr, choices)))
         return value
     if kind == "vec3":
         if not isinstance(value, (list, tuple)) or len(value) != 3:

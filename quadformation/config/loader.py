@@ -21,6 +21,7 @@ from quadformation.config import checks
 from quadformation.config.fields import FieldError, Section, check_value
 from quadformation.config.scenario import TOP_LEVEL, Scenario, sections
 from quadformation.config.sections import SimSection
+from quadformation.config.vehicle import DEFAULT_VEHICLE, vehicle_values
 from quadformation.errors import ParameterError, ScenarioError
 from quadformation.resources import scenario_dir
 
@@ -239,11 +240,24 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
         raise ScenarioError(f"{origin.of('seed')}: seed = {str(seed)[:60]}: expected a whole "
                             "number in [0, 2**64)")
+    vehicle = raw.get("vehicle", DEFAULT_VEHICLE)
+    if not isinstance(vehicle, str):
+        raise ScenarioError(f"{origin.of('vehicle')}: vehicle = {str(vehicle)[:60]!r}: "
+                            "expected a bundled vehicle's name or a vehicle .toml path")
+    if vehicle != DEFAULT_VEHICLE or "vehicle" in raw:
+        try:
+            values = vehicle_values(vehicle, relative_to=Path(source).parent)
+        except ParameterError as exc:
+            raise ScenarioError(f"{origin.of('vehicle')}: {exc}") from None
+        given = raw.get("quadrotor", {})
+        if isinstance(given, dict):  # the scenario's own [quadrotor] keys override it
+            raw = {**raw, "quadrotor": {**values, **given}}
     built = {key: build_section(cls, raw.get(key, {}), origin, key)
              for key, cls in tables.items()}
     # errors found later (sim.Loop.build) name the file and the keys --set changed
     label = source + (f" with --set {', '.join(sorted(overridden))}" if overridden else "")
-    sc = Scenario(name=name, description=description, seed=seed, tables=built, source=label)
+    sc = Scenario(name=name, description=description, seed=seed, tables=built, source=label,
+                  vehicle=vehicle)
     checks.cross_checks(sc, lambda keys, text: _fail(origin, keys, text))
     return sc
 

@@ -212,3 +212,8 @@ def law_sections() -> dict[str, type]:
 
 #: The public name of :func:`register` (``quadformation.register_law``).
 register_law = register
+
+
+def why_missing(name: str) -> str | None:
+    """Why a plug-in law of that name is not registered, if one failed; else None."""
+    return problems().get(name)

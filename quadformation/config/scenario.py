@@ -36,7 +36,11 @@ TOP_LEVEL = {"name": "scenario name (default: the file name)",
              "seed": "seed of every random draw (int >= 0): each feature (wind, sensors, links) "
                      "draws from its own generator derived from it (numpy SeedSequence.spawn), "
                      "so the same seed re-flies a noisy run exactly; flights without random "
-                     "features draw nothing"}
+                     "features draw nothing",
+             "vehicle": "the [quadrotor] parameter set the others override: a bundled "
+                        "vehicle (table1: the paper's Table 1 quadrotor, the default; "
+                        "crazyflie2: a Crazyflie 2.x, docs/vehicles.md) or the path of a "
+                        "vehicle .toml file (relative to the scenario file)"}
 
 
 def sections() -> dict[str, type]:
@@ -62,6 +66,7 @@ class Scenario:
     seed: int
     tables: Mapping[str, Any] = field(default_factory=dict)
     source: str = ""
+    vehicle: str = "table1"
 
     def __getattr__(self, name: str):
         if name.startswith("_") or name == "tables":
@@ -73,7 +78,7 @@ class Scenario:
 
     def replace(self, **changes) -> "Scenario":
         """A copy with top-level values or whole sections replaced (``sim=...``)."""
-        top = {k: changes.pop(k) for k in ("name", "description", "seed", "source")
+        top = {k: changes.pop(k) for k in ("name", "description", "seed", "source", "vehicle")
                if k in changes}
         unknown = set(changes) - set(self.tables)
         if unknown:
@@ -208,6 +213,8 @@ class Scenario:
             return obj
         out: dict[str, Any] = {"name": self.name, "description": self.description,
                                "seed": self.seed}
+        if self.vehicle != "table1":  # the quadrotor values below are written out anyway
+            out["vehicle"] = self.vehicle
         for key in self.written_tables():
             section = self.tables[key]
             out[key] = plain(resolved_section(section) if key in DISTURBANCES else section)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from quadformation.config.fields import Section, key, subsection
-from quadformation.config.registry import law_names
+from quadformation.config.fields import LazyChoices, Section, key, subsection
+from quadformation.config.registry import law_names, why_missing
 
 #: MuJoCo integrators by scenario name (quadformation.scene maps them to MuJoCo's enum).
 INTEGRATORS = ("euler", "rk4", "implicit", "implicitfast")
@@ -128,7 +128,7 @@ class ControlSection(Section):
     law: str = key("pdc", "-", "pdc: the paper's T-S PDC (one LQR per rule, blended); lqr: one "
                   "LQR at hover with the same Q and R (the single-model baseline); pid: a "
                   "cascaded position-attitude-rate PID ([pid] gains)", kind="str",
-                  choices=law_names)
+                  choices=LazyChoices(law_names, why_missing))
     trim: str = key("attitude", "-", "rules: blend the rules' trims u_i (paper's form, ~1.4 cm "
                    "altitude bias); attitude: exact m g / (cos phi cos theta)", kind="str",
                    choices=TRIMS)

@@ -13,6 +13,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import tomllib
+from pathlib import Path
+
 from quadformation.config.fields import FieldError, Section, key
 from quadformation.errors import ParameterError
 
@@ -205,6 +208,60 @@ class QuadrotorParams(Section):
             rows.append(f"{f.name:16s} {f.default:<12g} {f.metadata['unit']:16s} "
                         f"{f.metadata['source']}: {f.metadata['doc']}")
         return "\n".join(rows)
+
+
+#: The vehicle of a scenario that names none: the paper's Table 1 quadrotor (the defaults).
+DEFAULT_VEHICLE = "table1"
+#: Descriptive keys of a vehicle file (every other key is a QuadrotorParams field).
+VEHICLE_INFO = ("name", "description")
+
+
+def vehicle_names() -> list[str]:
+    """The bundled vehicles (``vehicles/*.toml``), by name."""
+    from quadformation.resources import vehicle_dir
+
+    return sorted(p.stem for p in vehicle_dir().glob("*.toml"))
+
+
+def vehicle_values(vehicle: str, *, relative_to: Path | None = None) -> dict[str, float]:
+    """The [quadrotor] values of a vehicle: a bundled name (``crazyflie2``) or the path of a
+    vehicle TOML file (relative to ``relative_to``, the scenario's folder).
+
+    A vehicle file is data: a flat table of :class:`QuadrotorParams` fields (a subset: the
+    others keep the Table 1 defaults) plus ``name`` and ``description``.
+
+    Raises
+    ------
+    ParameterError
+        naming the vehicle, the file and the accepted names or keys.
+    """
+    from quadformation.resources import vehicle_dir
+
+    names = vehicle_names()
+    if vehicle in names:
+        path = vehicle_dir() / f"{vehicle}.toml"
+    elif vehicle.endswith(".toml"):
+        path = Path(vehicle)
+        if not path.is_absolute() and relative_to is not None:
+            path = relative_to / path
+    else:
+        raise ParameterError(f"vehicle = {vehicle!r}: accepted values are "
+                             f"{', '.join(map(repr, names))} (bundled), or the path of a "
+                             "vehicle .toml file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ParameterError(f"vehicle = {vehicle!r}: {path} cannot be read "
+                             f"({exc.strerror or exc})") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"vehicle = {vehicle!r}: {path} is not valid TOML ({exc})") from None
+    values = {k: v for k, v in data.items() if k not in VEHICLE_INFO}
+    unknown = sorted(set(values) - set(QuadrotorParams.field_names()))
+    if unknown:
+        raise ParameterError(f"vehicle = {vehicle!r}: {path}: unknown key(s) "
+                             f"{', '.join(unknown)}; accepted: name, description, "
+                             f"{', '.join(QuadrotorParams.field_names())}")
+    return values
 
 
 def _switch(default: bool, doc: str):
