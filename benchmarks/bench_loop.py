@@ -32,7 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadformation import forces, formation, frames, fuzzy, mixer  # noqa: E402
-from quadformation import law as law_module  # noqa: E402
+from quadformation.laws import base as law_module  # noqa: E402
 from quadformation.jit import kernel  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
 from quadformation.sim import Loop, prepare_run, resolve_actuation, simulate  # noqa: E402

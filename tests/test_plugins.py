@@ -27,14 +27,18 @@ def _env(**extra) -> dict:
 def pd_law():
     """The example plug-in's Law, registered from its source folder (as its entry point
     would after installation)."""
-    from quadformation.laws import laws, register
+    from quadformation.laws import laws, register, unregister
 
     sys.path.insert(0, str(PLUGIN))
     import quadformation_pd
 
-    if "pd" not in laws():
+    ours = "pd" not in laws()
+    if ours:
         register(quadformation_pd.LAW, package="quadformation-pd (source)")
-    return quadformation_pd.LAW
+    yield quadformation_pd.LAW
+    if ours:  # the other tests see the registry as installed
+        unregister("pd")
+    sys.path.remove(str(PLUGIN))
 
 
 def test_plugin_section_is_validated_and_named_like_ours(pd_law):
@@ -135,9 +139,14 @@ def test_plugin_package_installs_into_a_fresh_environment_and_flies(tmp_path):
     """Build examples/plugin_law as a wheel, install it into a new venv that sees this
     environment's packages (quadformation included) through a .pth file, and use it from
     the command line: listed, documented, flown, refused with our errors, swept batched."""
+    import shutil
+
+    src = tmp_path / "src"  # built from a copy: no build/ or egg-info left in the checkout
+    shutil.copytree(PLUGIN, src, ignore=shutil.ignore_patterns("__pycache__", "build",
+                                                               "*.egg-info"))
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels),
-                    str(PLUGIN)], check=True, capture_output=True, text=True)
+                    str(src)], check=True, capture_output=True, text=True)
     (wheel,) = wheels.glob("quadformation_pd-*.whl")
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)

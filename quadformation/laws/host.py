@@ -129,8 +129,8 @@ def checked_command(out: Any, n: int, log_size: int, who: str, k: int
     bad = ~np.isfinite(u).all(axis=1)
     if bad.any():
         i = int(np.argmax(bad))
-        raise BadCommand(i, f"control law {who!r} gave drone {i} the non-finite command "
-                         f"{u[i].tolist()} at update {k}")
+        raise BadCommand(i, f"got the non-finite command {u[i].tolist()} from control law "
+                         f"{who!r} at update {k}")
     if log_size:
         log = np.asarray(log, dtype=float) if log is not None else None
         if log is None or log.shape != (n, log_size):

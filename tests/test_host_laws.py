@@ -1,0 +1,144 @@
+"""Plain-Python laws (quadformation.laws.host) on the host path: the same sensing,
+actuation and physics as the compiled loop, so a host law that computes the PDC's own
+commands flies the compiled PDC's flight to the bit; bad commands end the flight as
+diverged, naming the law, the drone and the update."""
+
+import numpy as np
+import pytest
+
+from quadformation.scenario import load_scenario
+from quadformation.sim import build_controller, simulate
+
+ARRAYS = ("state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_speed",
+          "rotor_speed_cmd", "saturated", "law_log", "wind")
+
+
+class PDCThroughHost:
+    """The scenario's PDC, called as a plain-Python law (its NumPy ``command``)."""
+
+    log_name = "mu"
+
+    def __init__(self, sc):
+        self.pdc = build_controller(sc)
+        self.log_size = self.pdc.law().log_size
+        self.name = "pdc-host"
+        self.resets = []
+
+    def reset(self, n, dt):
+        self.resets.append((n, dt))
+
+    def update(self, t, x, ref, thrust_ff):
+        assert not x.flags.writeable and not ref.flags.writeable
+        out = self.pdc.command(x, ref, thrust_ff=thrust_ff)
+        return out.u, out.log
+
+
+@pytest.mark.parametrize("name,sets", [
+    ("x", ["sim.duration=3", "sim.final_window=1"]),
+    # wind, turbulence, gusts, sensor noise and bias, motor lag, link delay and loss
+    ("gusty", ["sim.duration=3", "sim.final_window=1"]),
+])
+def test_host_path_flies_the_compiled_flight_bit_for_bit(name, sets):
+    sc = load_scenario(name, sets)
+    compiled = simulate(sc, progress=False)
+    law = PDCThroughHost(sc)
+    hosted = simulate(sc, law=law, progress=False)
+    assert law.resets == [(1 + sc.n_followers, 1.0 / sc.sim.control_rate)]
+    assert hosted.status == compiled.status == "completed"
+    assert hosted.law == "pdc-host" and hosted.law_log_name == "mu"
+    for a in ARRAYS:
+        want, got = getattr(compiled, a), getattr(hosted, a)
+        if want is None:
+            assert got is None, a
+        else:
+            np.testing.assert_array_equal(got, want, err_msg=a)
+
+
+def test_reference_engine_runs_the_host_path_uncompiled_to_the_same_bits():
+    sc = load_scenario("x", ["sim.duration=0.2", "sim.final_window=0.1"])
+    fast = simulate(sc, law=PDCThroughHost(sc), progress=False)
+    ref = simulate(load_scenario("x", ["sim.duration=0.2", "sim.final_window=0.1",
+                                       "sim.engine=reference"]),
+                   law=PDCThroughHost(sc), progress=False)
+    np.testing.assert_array_equal(fast.state, ref.state)
+
+
+def hover_pd(t, x, ref, thrust_ff):
+    """A plain NumPy PD law: what a user writes."""
+    m, g = 0.486, 9.81
+    e = ref - x
+    u = np.zeros((len(x), 4))
+    u[:, 0] = m * (g + 4.0 * e[:, 10] + 3.0 * e[:, 11]) + thrust_ff
+    u[:, 1] = 0.6 * (-(2.0 * e[:, 8] + 2.5 * e[:, 9]) / g - x[:, 0]) - 0.12 * x[:, 1]
+    u[:, 2] = 0.6 * ((2.0 * e[:, 6] + 2.5 * e[:, 7]) / g - x[:, 2]) - 0.12 * x[:, 3]
+    u[:, 3] = 0.05 * e[:, 4] - 0.02 * x[:, 5]
+    return u
+
+
+def test_a_plain_function_flies_the_x_case_and_holds_the_formation():
+    from quadformation.metrics import compute_metrics
+
+    res = simulate(load_scenario("x"), law=hover_pd, progress=False)
+    m = compute_metrics(res)
+    assert res.status == "completed" and res.law == "hover_pd"
+    assert m.formation_radius_error_m < 0.1  # measured 6.7 cm (the PDC: 0.20 cm)
+    assert res.law_log.shape[-1] == 0
+
+
+@pytest.mark.parametrize("bad,match,drone", [
+    (lambda u: u[:, :3], r"command of shape \(4, 3\) at update 0; expected \(4, 4\)", None),
+    (lambda u: "thrust", r"returned str, not a \(4, 4\) array", None),
+    (lambda u: np.where(np.arange(4)[:, None] == 2, np.nan, u),
+     r"drone 2 \(follower2\) got the non-finite command \[.*nan.*\] from control law 'bad' "
+     r"at update 0 at t = 0.200 s", 2),
+])
+def test_bad_host_commands_end_the_flight_as_diverged_naming_law_drone_and_update(
+        bad, match, drone):
+    from quadformation.laws.host import HostLaw
+
+    class Bad(HostLaw):
+        name = "bad"
+
+        def update(self, t, x, ref, thrust_ff):
+            u = hover_pd(t, x, ref, thrust_ff)
+            return bad(u) if t >= 0.2 else u
+
+    res = simulate(load_scenario("x", ["sim.duration=1", "sim.final_window=0.5"]), law=Bad(),
+                   progress=False)
+    assert res.status == "diverged"
+    assert len(res.t) == 50  # rows 0 .. 49 kept: update 50 (t = 0.2 s) did not fly
+    assert __import__("re").search(match.replace("update 0", "update 50"), res.message), \
+        res.message
+
+
+def test_a_compiled_law_with_a_non_finite_command_diverges_naming_the_drone():
+    from quadformation.laws.pdc.law import PDCController
+
+    sc = load_scenario("x", ["sim.duration=0.5", "sim.final_window=0.2"])
+    pdc = build_controller(sc)
+    law = pdc.law()
+    broken = law.params._replace(hover_thrust=float("nan"))
+
+    class NaNPDC:
+        name = "pdc"
+
+        def law(self):
+            import dataclasses
+            return dataclasses.replace(law, params=broken)
+
+    res = simulate(sc, law=NaNPDC(), progress=False)
+    assert res.status == "diverged"
+    assert "drone 0 (leader) got a non-finite command from its control law at t = 0.000 s" \
+        in res.message
+    assert isinstance(pdc, PDCController)
+
+
+def test_host_laws_refuse_what_cannot_be_a_law():
+    with pytest.raises(TypeError, match=r"must take \(t, x, ref, thrust_ff\)"):
+        simulate(load_scenario("x", ["sim.duration=0.1", "sim.final_window=0.1"]),
+                 law=lambda t: None, progress=False)
+    with pytest.raises(ValueError, match="law= or loop="):
+        from quadformation.sim import Loop
+
+        sc = load_scenario("x", ["sim.duration=0.1", "sim.final_window=0.1"])
+        simulate(sc, law=hover_pd, loop=Loop.build(sc), progress=False)
