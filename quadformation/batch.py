@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -43,7 +42,6 @@ from quadformation.jit import kernel
 from quadformation.layout import NX
 from quadformation.mixer import Mixer
 from quadformation.config.vehicle import QuadrotorParams
-from quadformation.results import SimResult
 from quadformation.scenario import Scenario
 from quadformation.scene import build_scene
 from quadformation.logstore import LogBuffers

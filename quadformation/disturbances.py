@@ -17,15 +17,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 import scipy.signal
 
 from quadformation.errors import ParameterError
-from quadformation.layout import ANGLES, NX, POS, RATES, VEL
-from quadformation.config.disturbances import (FIELDS, SECTIONS, SENSOR_GROUPS,  # noqa: F401
+from quadformation.layout import NX
+from quadformation.config.disturbances import (FIELDS, FOOT, KNOT, SECTIONS,  # noqa: F401
+                                               SENSOR_GROUPS,
+                                               DrydenParams, dryden_params, resolved_section,
                                                TURBULENCE, TURBULENCE_W20_KT, LinksSection,
                                                MotorsSection, PlantSection, SensorsSection,
                                                WindSection)
@@ -35,8 +36,6 @@ from quadformation.config.vehicle import QuadrotorParams
 #: Append new features at the end only: the position of a name fixes its random stream.
 FEATURES = ("wind", "sensors", "links", "plant", "motors")
 
-KNOT = 0.514444  #: m/s per knot
-FOOT = 0.3048  #: m per foot
 
 
 def feature_generators(seed: int) -> dict[str, np.random.Generator]:
@@ -63,62 +62,6 @@ def feature_generators(seed: int) -> dict[str, np.random.Generator]:
 
 
 # --- wind -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class DrydenParams:
-    """Resolved Dryden turbulence parameters (what a ``[wind]`` section amounts to)."""
-
-    sigma_u: float  #: m/s, RMS along the mean wind
-    sigma_v: float  #: m/s, RMS lateral
-    sigma_w: float  #: m/s, RMS vertical
-    L_u: float  #: m, length scale along the mean wind
-    L_v: float  #: m, lateral length scale
-    L_w: float  #: m, vertical length scale
-    airspeed: float  #: m/s, speed V of the turbulence field past the drone
-
-    @property
-    def sigmas(self) -> np.ndarray:
-        """(3,) m/s, (sigma_u, sigma_v, sigma_w)."""
-        return np.array([self.sigma_u, self.sigma_v, self.sigma_w])
-
-    @property
-    def lengths(self) -> np.ndarray:
-        """(3,) m, (L_u, L_v, L_w)."""
-        return np.array([self.L_u, self.L_v, self.L_w])
-
-
-def dryden_params(cfg: WindSection) -> DrydenParams | None:
-    """Intensities and length scales of the low-altitude Dryden model (MIL-F-8785C).
-
-    With h the altitude in ft (10 ft <= h <= 1000 ft) and W20 the wind speed at 20 ft of the
-    severity: sigma_w = 0.1 W20, sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4,
-    L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2. Values given in the section replace
-    the computed ones.
-
-    Returns
-    -------
-    DrydenParams or None
-        None when ``turbulence = 'off'``.
-    """
-    if cfg.turbulence == "off":
-        return None
-    h_ft = cfg.altitude / FOOT
-    c = 0.177 + 0.000823 * h_ft
-    if cfg.turbulence == "custom":
-        sigma_w = sigma_uv = math.nan  # all three are given (checked by the section)
-    else:
-        sigma_w = 0.1 * TURBULENCE_W20_KT[cfg.turbulence] * KNOT
-        sigma_uv = sigma_w / c**0.4
-    length_uv = h_ft / c**1.2 * FOOT
-
-    def pick(given, computed):
-        return computed if math.isnan(given) else given
-
-    return DrydenParams(sigma_u=pick(cfg.sigma_u, sigma_uv), sigma_v=pick(cfg.sigma_v, sigma_uv),
-                        sigma_w=pick(cfg.sigma_w, sigma_w), L_u=pick(cfg.L_u, length_uv),
-                        L_v=pick(cfg.L_v, length_uv), L_w=pick(cfg.L_w, cfg.altitude),
-                        airspeed=cfg.airspeed)
 
 
 def dryden_transfer_function(sigma: float, length: float, airspeed: float, component: str
@@ -538,22 +481,3 @@ def link_table(cfg: LinksSection, T: int, n_drones: int, rng: np.random.Generato
         block[:, own, own] = k[:, None]
         table[:, 1:, 1:] = block
     return table
-
-
-def resolved_section(section) -> dict:
-    """A section as the plain mapping the resolved ``scenario.toml`` writes.
-
-    Computed defaults are written out (the Dryden intensities and length scales of a
-    severity), and the not-a-number placeholders of switched-off turbulence are left out,
-    since TOML has no "computed" value to read back. Loading the mapping again gives a
-    section with the same tables.
-    """
-    out = {f.name: getattr(section, f.name) for f in dataclasses.fields(section)}
-    if isinstance(section, WindSection):
-        params = dryden_params(section)
-        for key in ("sigma_u", "sigma_v", "sigma_w", "L_u", "L_v", "L_w"):
-            if params is None:
-                del out[key]
-            else:
-                out[key] = getattr(params, key)
-    return out

@@ -21,7 +21,6 @@ loop and its un-compiled reference; :class:`FollowerReferences` runs them over a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -29,9 +28,10 @@ import numpy as np
 from quadformation.errors import ParameterError
 from quadformation.frames import NX, POS
 from quadformation.geometry import neighbour_distance, polygon_offsets  # noqa: F401
+from quadformation.config.formation import FormationConfig  # noqa: F401
+from quadformation.config.sections import MODES  # noqa: F401
 from quadformation.jit import kernel
 
-MODES = ("potential", "offsets")
 
 
 def potential_energy(p_leader: np.ndarray, p_followers: np.ndarray, *, radius: float,
@@ -142,41 +142,6 @@ def follower_ref_of(i, x, p, ref):
 def _follower_rows(x, p, out):
     for i in range(1, x.shape[0]):
         follower_ref_of(i, x, p, out[i - 1])
-
-
-@dataclass(frozen=True)
-class FormationConfig:
-    """How followers make their references.
-
-    Attributes
-    ----------
-    mode : "potential" (Eq. 30-36) or "offsets" (Eq. 27).
-    radius : R, m, leader-follower distance.
-    neighbour_distance : d, m, desired distance between adjacent followers.
-    k_att : attraction gain (dimensionless: metres of reference shift per metre of
-        radial error).
-    k_rep : repulsion gain (dimensionless, as k_att).
-    k_damp : s, D_a gain on the velocity difference to the leader (0 = off).
-    offsets : (n, 3) m, follower offsets from the leader (offsets mode).
-    """
-
-    mode: str
-    radius: float
-    neighbour_distance: float
-    k_att: float
-    k_rep: float
-    k_damp: float
-    offsets: np.ndarray
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ParameterError(f"formation.mode must be one of {MODES}, got {self.mode!r}")
-        for name in ("radius", "neighbour_distance"):
-            if not getattr(self, name) > 0:
-                raise ParameterError(f"formation.{name} must be > 0 m")
-        for name in ("k_att", "k_rep", "k_damp"):
-            if not getattr(self, name) >= 0:
-                raise ParameterError(f"formation.{name} must be >= 0")
 
 
 class FollowerReferences:

@@ -22,10 +22,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
-import secrets
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,9 +29,11 @@ import numpy as np
 import tomli_w
 
 from quadformation.errors import OutputError
-from quadformation.layout import INPUT_NAMES, INPUT_UNITS, STATE_NAMES, STATE_UNITS
+from quadformation.layout import INPUT_NAMES, STATE_NAMES, STATE_UNITS
 from quadformation.metrics import Metrics
-from quadformation.results import STREAMED, SimResult, jsonable
+from quadformation.files import TEMP_MARK, atomic_path, prepare_dir, write_atomic  # noqa: F401
+from quadformation.results import (STREAMED, SimResult, jsonable, write_npz,  # noqa: F401
+                                   write_scenario)
 
 
 @dataclass
@@ -44,57 +42,6 @@ class Written:
 
     files: dict[str, Path] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
-
-
-#: Marks the temporary files of :func:`atomic_path` (hidden, same folder, same suffix).
-TEMP_MARK = ".tmp-"
-
-
-@contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
-
-    The temporary name is hidden (``.<name>.tmp-<random><suffix>``) and keeps the suffix,
-    so writers that choose a format by extension (numpy, matplotlib, ffmpeg) still do.
-    ``os.replace`` is atomic within a folder: readers see the old file or the new one.
-    If the body raises (or is interrupted), the temporary file is removed and ``path`` is
-    left as it was.
-
-    Examples
-    --------
-    >>> with atomic_path(out / "metrics.json") as tmp:   # doctest: +SKIP
-    ...     tmp.write_text(text)
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}{TEMP_MARK}{secrets.token_hex(4)}{path.suffix}")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def write_atomic(path: Path, writer: Callable[[Path], object]) -> Path:
-    """Call ``writer(tmp)`` on a temporary path and rename it onto ``path``; return ``path``."""
-    with atomic_path(path) as tmp:
-        writer(tmp)
-    return Path(path)
-
-
-def write_npz(res: SimResult, path: Path) -> Path:
-    return write_atomic(path, lambda tmp: _savez(res, tmp))
-
-
-def _savez(res: SimResult, path: Path) -> None:
-    sc = res.scenario
-    np.savez_compressed(
-        path, **res.arrays(), drone_names=np.array(res.drone_names),
-        meta=np.array(json.dumps(jsonable(res.meta()))),
-        state_names=np.array(STATE_NAMES), state_units=np.array(STATE_UNITS),
-        input_names=np.array(INPUT_NAMES), input_units=np.array(INPUT_UNITS),
-        status=np.array(res.status), message=np.array(res.message),
-        scenario=np.array(json.dumps(jsonable(sc.resolved()))))
 
 
 def write_csv(res: SimResult, path: Path) -> Path:
@@ -117,34 +64,12 @@ def write_csv(res: SimResult, path: Path) -> Path:
                                                      fmt=fmt))
 
 
-def write_scenario(sc, path: Path) -> Path:
-    """The resolved Scenario ``sc`` as TOML (every default written out, re-runnable)."""
-    text = ("# Resolved scenario: every default written out. Re-run with\n"
-            f"#   quadformation run {path}\n" + tomli_w.dumps(sc.resolved()))
-    return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-
 def write_metrics(res: SimResult, metrics: Metrics, path: Path) -> Path:
     data = metrics.as_dict()
     data["message"] = res.message
     data["scenario"] = res.scenario.name
     text = json.dumps(jsonable(data), indent=2) + "\n"
     return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-
-def prepare_dir(path: Path, *, flag: str = "--out") -> Path:
-    """Create an output folder (and its parents), or say clearly why it cannot be."""
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise OutputError(f"output folder {path} exists and is not a folder; choose another "
-                          f"with {flag}") from None
-    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
-        raise OutputError(f"cannot create output folder {str(path)[:200]!r}: "
-                          f"{getattr(exc, 'strerror', None) or exc}; choose another with "
-                          f"{flag}") from None
-    return path
 
 
 RUN_FILES = ("scenario.toml", "metrics.json", "trajectory.npz", "trajectory.csv",
@@ -229,12 +154,6 @@ def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = Tr
         except Exception as exc:  # noqa: BLE001 - report and keep writing the rest
             w.errors[kind] = f"{type(exc).__name__}: {exc}"
     return w
-
-
-def load_run(out_dir: Path) -> dict[str, np.ndarray]:
-    """Read a run's trajectory.npz back as a dict of arrays."""
-    with np.load(Path(out_dir) / "trajectory.npz") as z:
-        return {k: z[k] for k in z.files}
 
 
 def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):

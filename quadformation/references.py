@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadformation.errors import ParameterError
-from quadformation.frames import DPHI, DTHETA, NX, PHI, POS, PSI, THETA, VEL
+from quadformation.layout import DPHI, DTHETA, NX, PHI, POS, PSI, THETA, VEL
 
 
 @dataclass(frozen=True)

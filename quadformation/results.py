@@ -1,4 +1,5 @@
-"""A run's results as a named object: time-major logs, status, and save / load.
+"""A run's results as a named object: time-major logs, status, and its file format
+(save / load: the one place that writes and reads ``trajectory.npz`` and ``scenario.toml``).
 
 This module imports neither MuJoCo nor numba: metrics, figures and the renderer read a
 saved run through :meth:`SimResult.load` (loading the resolved scenario imports the
@@ -17,7 +18,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import tomli_w
 
+from quadformation.files import prepare_dir, write_atomic
 from quadformation.layout import INPUT_NAMES, INPUT_UNITS, POS, STATE_NAMES, STATE_UNITS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -126,11 +129,9 @@ class SimResult:
 
     def save(self, out_dir: str | Path) -> Path:
         """Write ``trajectory.npz`` and ``scenario.toml`` into out_dir; returns out_dir."""
-        from quadformation import outputs
-
-        out_dir = outputs.prepare_dir(Path(out_dir))
-        outputs.write_npz(self, out_dir / "trajectory.npz")
-        outputs.write_scenario(self.scenario, out_dir / "scenario.toml")
+        out_dir = prepare_dir(Path(out_dir))
+        write_npz(self, out_dir / "trajectory.npz")
+        write_scenario(self.scenario, out_dir / "scenario.toml")
         return out_dir
 
     @classmethod
@@ -203,3 +204,28 @@ class SimResult:
 
 __all__ = ["SimResult", "ARRAYS", "jsonable", "STATE_NAMES", "STATE_UNITS", "INPUT_NAMES",
            "INPUT_UNITS"]
+
+
+# --- the run's file format -----------------------------------------------------------------
+
+def write_npz(res: SimResult, path: Path) -> Path:
+    """The run's arrays, names, units, status and resolved scenario as ``trajectory.npz``."""
+    return write_atomic(path, lambda tmp: _savez(res, tmp))
+
+
+def _savez(res: SimResult, path: Path) -> None:
+    sc = res.scenario
+    np.savez_compressed(
+        path, **res.arrays(), drone_names=np.array(res.drone_names),
+        meta=np.array(json.dumps(jsonable(res.meta()))),
+        state_names=np.array(STATE_NAMES), state_units=np.array(STATE_UNITS),
+        input_names=np.array(INPUT_NAMES), input_units=np.array(INPUT_UNITS),
+        status=np.array(res.status), message=np.array(res.message),
+        scenario=np.array(json.dumps(jsonable(sc.resolved()))))
+
+
+def write_scenario(sc, path: Path) -> Path:
+    """The resolved Scenario ``sc`` as TOML (every default written out, re-runnable)."""
+    text = ("# Resolved scenario: every default written out. Re-run with\n"
+            f"#   quadformation run {path}\n" + tomli_w.dumps(sc.resolved()))
+    return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadformation import cli, outputs
+from quadformation import cli, files, outputs
 from quadformation.errors import ScenarioError
 from quadformation.scenario import load_scenario
 
@@ -228,7 +228,7 @@ def test_every_file_of_a_run_is_renamed_into_place(capsys, tmp_path, monkeypatch
             replaced.append(Path(dst).name)
         return real(src, dst)
 
-    monkeypatch.setattr(outputs.os, "replace", spy)
+    monkeypatch.setattr(files.os, "replace", spy)  # the one atomic writer (files.py)
     code, out, err = run(capsys, "run", "x", "--no-video", "--no-progress", "--duration", "0.2",
                          "--out", str(tmp_path))
     assert code == 0, err

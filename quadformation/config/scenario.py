@@ -129,7 +129,7 @@ class Scenario:
         """The formation layer's :class:`~quadformation.formation.FormationConfig`."""
         import numpy as np
 
-        from quadformation.formation import FormationConfig
+        from quadformation.config.formation import FormationConfig
         from quadformation.geometry import polygon_offsets
 
         f = self.formation
@@ -151,7 +151,7 @@ class Scenario:
         """The ``[fuzzy]`` rule base (:class:`~quadformation.fuzzy.RuleBase`)."""
         import numpy as np
 
-        from quadformation.fuzzy import RuleBase
+        from quadformation.config.rules import RuleBase
 
         z = self.fuzzy
         return RuleBase.make(
@@ -201,7 +201,7 @@ class Scenario:
         """The scenario as a plain dict with every computed default written out."""
         import numpy as np
 
-        from quadformation.disturbances import resolved_section
+        from quadformation.config.disturbances import resolved_section
 
         def plain(obj):
             if dataclasses.is_dataclass(obj):

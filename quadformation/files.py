@@ -1,0 +1,66 @@
+"""Files written so that nothing is half-written: the one atomic writer, and output folders
+made with a clear error.
+
+Every file the project writes (run outputs, streamed logs' companions, sweep tables,
+figures, the validation report) goes through :func:`atomic_path` or :func:`write_atomic`.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from quadformation.errors import OutputError
+
+#: Marks the temporary files of :func:`atomic_path` (hidden, same folder, same suffix).
+TEMP_MARK = ".tmp-"
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
+
+    The temporary name is hidden (``.<name>.tmp-<random><suffix>``) and keeps the suffix,
+    so writers that choose a format by extension (numpy, matplotlib, ffmpeg) still do.
+    ``os.replace`` is atomic within a folder: readers see the old file or the new one.
+    If the body raises (or is interrupted), the temporary file is removed and ``path`` is
+    left as it was.
+
+    Examples
+    --------
+    >>> with atomic_path(out / "metrics.json") as tmp:   # doctest: +SKIP
+    ...     tmp.write_text(text)
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}{TEMP_MARK}{secrets.token_hex(4)}{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_atomic(path: Path, writer: Callable[[Path], object]) -> Path:
+    """Call ``writer(tmp)`` on a temporary path and rename it onto ``path``; return ``path``."""
+    with atomic_path(path) as tmp:
+        writer(tmp)
+    return Path(path)
+
+
+def prepare_dir(path: Path, *, flag: str = "--out") -> Path:
+    """Create an output folder (and its parents), or say clearly why it cannot be."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"output folder {path} exists and is not a folder; choose another "
+                          f"with {flag}") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        raise OutputError(f"cannot create output folder {str(path)[:200]!r}: "
+                          f"{getattr(exc, 'strerror', None) or exc}; choose another with "
+                          f"{flag}") from None
+    return path
