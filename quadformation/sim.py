@@ -487,8 +487,10 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant
     from the scenario seed's generators, one per feature) and the loop's constants, from the
     mixer's, formation's and plant's constants. A feature that is off gets no table and its
     switch off."""
+    from quadformation.scenario import control_updates
+
     dt = 1.0 / sc.sim.control_rate
-    t = np.arange(int(round(sc.sim.duration / dt)) + 1) * dt
+    t = np.arange(control_updates(sc)) * dt  # the rows the log is sized for
     # thrust_ff goes to every drone: the followers track the leader's velocity, so they
     # share its vertical acceleration
     leader_refs, thrust_ff = _leader_table(sc, t, dt)

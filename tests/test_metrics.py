@@ -12,7 +12,7 @@ from hypothesis.extra import numpy as hnp
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.transform import Rotation
 
-from quadformation import metrics
+from quadformation import metrics, shapefit
 from quadformation.formation import polygon_offsets
 from quadformation.frames import NX, PHI, POS, THETA
 from quadformation.metrics import compute_metrics, neighbour_spread, rigid_fit
@@ -176,7 +176,7 @@ costs = st.integers(1, 6).flatmap(lambda n: st.integers(1, 4).flatmap(
 @given(cost=costs)
 def test_the_vectorized_assignment_is_scipys_optimum(cost):
     # small floats (width 16) make ties common: then any optimal matching will do
-    vertex = metrics._assign(cost.copy())
+    vertex = shapefit._assign(cost.copy())
     n, _, T = cost.shape
     for t in range(T):
         c = cost[:, :, t]
@@ -199,7 +199,7 @@ def test_every_path_of_the_assignment_matches_scipy(n):
     cost[:, :, :20] = rng.random((n, n, 20)) + 10.0 * (1.0 - np.eye(n))[:, :, None]
     nearest = cost.argmin(axis=1)
     assert (np.sort(nearest, axis=0) != np.arange(n)[:, None]).any(axis=0).sum() >= 130
-    vertex = metrics._assign(cost.copy())
+    vertex = shapefit._assign(cost.copy())
     for t in range(cost.shape[2]):
         np.testing.assert_array_equal(vertex[:, t], linear_sum_assignment(cost[:, :, t])[1])
 
@@ -232,8 +232,8 @@ def test_the_batched_rotations_equal_scipys_align_vectors_per_sample(kind):
     P = (np.einsum("tij,tnj->tni", Rotation.random(T, random_state=3).as_matrix(), V[vertex])
          + 0.3 * rng.normal(size=(T, n, 3)))
     P[:5] = P[:5, :1] * np.arange(1, n + 1)[None, :, None]         # collinear with the leader
-    shape = metrics._Shape.of(V)
-    Q = metrics._rotations(np.ascontiguousarray(P.transpose(2, 1, 0)), shape, vertex.T)
+    shape = shapefit._Shape.of(V)
+    Q = shapefit._rotations(np.ascontiguousarray(P.transpose(2, 1, 0)), shape, vertex.T)
     for t in range(T):
         ref, W = align(P[t], V[vertex[t]]), V[vertex[t]].T
         # the least sum of squares always; the rotation where it is unique (not about a
@@ -252,7 +252,7 @@ def test_a_rotated_flat_shape_is_fitted_by_its_rotation_exactly():
     V = np.c_[rng.normal(size=(4, 2)), np.zeros(4)]
     truth = Rotation.random(50, random_state=5).as_matrix()
     P = np.einsum("tij,nj->tni", truth, V)
-    Q = metrics._rotations(np.ascontiguousarray(P.transpose(2, 1, 0)), metrics._Shape.of(V),
+    Q = shapefit._rotations(np.ascontiguousarray(P.transpose(2, 1, 0)), shapefit._Shape.of(V),
                            np.tile(np.arange(4)[:, None], (1, 50)))
     np.testing.assert_allclose(Q.transpose(2, 0, 1), truth, atol=1e-13)
 
@@ -263,7 +263,7 @@ def test_the_start_matches_a_turned_copy_of_the_shape_vertex_for_vertex(kind):
     # its followers in any order: the start already is the right matching
     rng = np.random.default_rng(19)
     V = shapes(rng)[kind]
-    shape = metrics._Shape.of(V)
+    shape = shapefit._Shape.of(V)
     normal = shape.basis[:, 2] if kind != "straight" else shape.basis[:, 1]
     T, n = 60, len(V)
     turn = Rotation.from_rotvec(np.outer(rng.uniform(-np.pi, np.pi, T), normal)).as_matrix()
@@ -277,7 +277,7 @@ def test_far_from_its_shape_the_fit_is_the_best_of_all_matchings():
     # followers anywhere: the alternation alone stops in local minima (the fit before the
     # exact search did in 55-78 % of such samples); the exact search must find the best fit
     rng = np.random.default_rng(23)
-    for n in range(2, metrics.BEST_OF_ALL_MAX + 1):
+    for n in range(2, shapefit.BEST_OF_ALL_MAX + 1):
         V = np.c_[rng.normal(size=(n, 2)), np.zeros(n)]
         rel = rng.normal(size=(40, n, 3))
         fit = rigid_fit(rel, V)

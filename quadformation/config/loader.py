@@ -317,9 +317,10 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None, *,
         raise ScenarioError(f"{text[:200]}: cannot be opened ({exc.strerror or exc})") from None
     if not found:
         names = [q.stem for q in bundled_scenarios()]
-        what = "a folder, not a scenario file" if p.is_dir() else "no such scenario file"
+        folder = p.is_dir()
+        what = "a folder, not a scenario file" if folder else "no such scenario file"
         raise ScenarioError(f"{text[:200]}: {what} (bundled: {', '.join(names)})"
-                            f"{suggest(text, names) if what != 'a folder, not a scenario file' else ''}")
+                            f"{'' if folder else suggest(text, names)}")
     raw = parse_toml(read_text(p), str(p))
     replaced: dict = {}
     overridden = {apply_override(raw, item, replaced) for item in overrides or []}

@@ -231,8 +231,9 @@ class Scenario:
 # --- sizes of a flight ------------------------------------------------------------------
 
 def control_updates(sc: Scenario) -> int:
-    """Rows of the flight's log: control updates including t = 0."""
-    return int(round(sc.sim.duration * sc.sim.control_rate)) + 1
+    """Rows of the flight's log: control updates including t = 0, the one run-length
+    formula (the flight's times are ``arange(control_updates(sc)) / control_rate``)."""
+    return int(round(sc.sim.duration / (1.0 / sc.sim.control_rate))) + 1
 
 
 def input_table_bytes(sc: Scenario) -> int:

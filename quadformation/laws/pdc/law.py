@@ -164,7 +164,7 @@ def pdc_update(p, state, x, ref, thrust_ff, u, mu):
 
 
 class PDCController:
-    """The PDC law for a batch of drones; all gains precomputed. A :class:`~quadformation.laws.base.Controller`.
+    """The PDC law for a batch of drones, all gains precomputed (a :class:`Controller`).
 
     Parameters
     ----------

@@ -182,7 +182,7 @@ def pid_update(p, state, x, ref, thrust_ff, u, log):
 
 
 class PIDController:
-    """The cascaded PID for a batch of drones. A :class:`~quadformation.laws.base.Controller`.
+    """The cascaded PID for a batch of drones (a :class:`~quadformation.laws.base.Controller`).
 
     Parameters
     ----------
