@@ -133,3 +133,34 @@ def test_video_section_is_the_renderer_options():
     from quadformation.scenario import SECTIONS
 
     assert SECTIONS["video"] is VideoOptions  # one schema: no hand-kept copy to drift
+
+
+def test_unknown_keys_get_a_did_you_mean(tmp_path):
+    with pytest.raises(ScenarioError, match=r"--set sim.durration: \[sim\]: unknown key\(s\) "
+                                            r"'durration'; accepted: .*did you mean 'duration'\?"):
+        load_scenario("x", ["sim.durration=3"])
+    with pytest.raises(ScenarioError, match=r"unknown key\(s\) or table\(s\) 'formaton'.*did "
+                                            r"you mean 'formation'\?"):
+        load_scenario("x", ["formaton.radius=2"])
+    with pytest.raises(ScenarioError, match=r"no such scenario file .*did you mean 'gusty'\?"):
+        load_scenario("gustty")
+    # nothing close: no guess
+    with pytest.raises(ScenarioError) as err:
+        load_scenario("x", ["sim.qqqq=1"])
+    assert "did you mean" not in str(err.value)
+
+
+@pytest.mark.parametrize("text", ["duration = nan", "final_window = " + "9" * 400,
+                                  'duration = "long"'])
+def test_a_files_own_values_are_checked_even_where_an_option_replaces_them(tmp_path, text):
+    path = tmp_path / "bad.toml"
+    path.write_text(f"[sim]\n{text}\n")
+    with pytest.raises(ScenarioError, match=r"bad.toml: \[sim\] (duration|final_window) = .*"
+                                            r"\(the file's value, replaced by a command-line "
+                                            r"option, must still be valid\)"):
+        load_scenario(path, duration=2.0)
+    with pytest.raises(ScenarioError, match="must still be valid"):
+        load_scenario(path, ["sim.duration=3", "sim.final_window=1"])
+    # a valid file value replaced by an option is fine
+    path.write_text("[sim]\nduration = 10.0\n")
+    assert load_scenario(path, duration=2.0).sim.duration == 2.0
