@@ -103,7 +103,7 @@ def stage_costs(sc, repeat: int) -> dict[str, float]:
     pl, law = loop.plant, run.law
     log = run.log
     n = loop.scene.n_drones
-    x, ref, u = log.x[0], log.ref[0], log.u[0]
+    x, ref, u = log.state[0], log.ref[0], log.u[0]
     frames._paper_rows(pl.qpos, pl.qvel, x)
     rules = loop.controller.model.rules if hasattr(loop.controller, "model") else None
     xi = np.ascontiguousarray(x[:, frames.ANGLES])
@@ -114,15 +114,15 @@ def stage_costs(sc, repeat: int) -> dict[str, float]:
     }
     if rules is not None:
         out["memberships"] = per_call_us(fuzzy._membership_rows,
-                                         (xi, rules.centres, rules.inv_sigma, log.law[0]),
+                                         (xi, rules.centres, rules.inv_sigma, log.law_log[0]),
                                          repeat)
     out[f"control law ({law.name}, memberships included)"] = per_call_us(
         law_module._law_rows, (law.update, law.params, run.law_state, x, ref, 0.0, u,
-                               log.law[0]), repeat)
+                               log.law_log[0]), repeat)
     out["mixer"] = per_call_us(mixer._mix_rows, (u, loop.mixer.constants, log.thrust[0],
-                                                 log.speed[0], log.saturated[0]), repeat)
+                                                 log.rotor_speed[0], log.saturated[0]), repeat)
     out["force application"] = per_call_us(
-        forces.aero_wrenches, (pl.qpos, pl.qvel, log.speed[0], run.tables.wind[0],
+        forces.aero_wrenches, (pl.qpos, pl.qvel, log.rotor_speed[0], run.tables.wind[0],
                                pl.constants, pl.aero_buffer), repeat)
     if loop.scene.actuation == "wrench":
         wrench = np.zeros((n, 6))

@@ -24,10 +24,12 @@ from quadformation.layout import NX
 MARK_EVERY = 250
 PROGRESS = "progress.json"
 
-#: Log arrays: name -> (entries per drone, dtype). "law" has the law's own width.
-LAYOUT = {"x": (NX, float), "xm": (NX, float), "qpos": (7, float), "qvel": (6, float),
-          "ref": (NX, float), "u": (4, float), "thrust": (4, float), "speed_cmd": (4, float),
-          "speed": (4, float), "saturated": (4, bool), "law": (None, float)}
+#: Log arrays: name -> (entries per drone, dtype); the names of quadformation.results.SimResult
+#: and quadformation.loop.LogArrays alike. "law_log" has the law's own width.
+LAYOUT = {"state": (NX, float), "measured": (NX, float), "qpos": (7, float),
+          "qvel": (6, float), "ref": (NX, float), "u": (4, float), "thrust": (4, float),
+          "rotor_speed_cmd": (4, float), "rotor_speed": (4, float), "saturated": (4, bool),
+          "law_log": (None, float)}
 
 
 def _array(directory: Path | None, name: str, shape: tuple, dtype) -> np.ndarray:
@@ -78,8 +80,8 @@ def allocate(T: int, n: int, law_log_size: int, *, measured: bool,
     lead = () if worlds is None else (worlds,)
     out = {}
     for name, (width, dtype) in LAYOUT.items():
-        if name == "xm" and not measured:
-            out[name] = out["x"]
+        if name == "measured" and not measured:
+            out[name] = out["state"]
             continue
         shape = lead + (T, n, law_log_size if width is None else width)
         out[name] = (buffers.array(name, shape, dtype) if buffers is not None
@@ -91,7 +93,7 @@ def bytes_per_row(n: int, law_log_size: int, *, measured: bool) -> int:
     """Bytes one control update adds to the log of n drones, from :data:`LAYOUT`."""
     total = 0
     for name, (width, dtype) in LAYOUT.items():
-        if name == "xm" and not measured:
+        if name == "measured" and not measured:
             continue
         total += n * (law_log_size if width is None else width) * np.dtype(dtype).itemsize
     return total

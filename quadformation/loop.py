@@ -69,19 +69,21 @@ class Tables(NamedTuple):
 
 
 class LogArrays(NamedTuple):
-    """The run's time-major log (T rows); written row k by update k."""
+    """The run's time-major log (T rows); written row k by update k. Its names are the
+    :class:`~quadformation.results.SimResult` fields' (one vocabulary, :data:`logstore.LAYOUT`)."""
 
-    x: np.ndarray  #: (T, N, 12) true paper state
-    xm: np.ndarray  #: (T, N, 12) measured state (the same array as x without sensor noise)
+    state: np.ndarray  #: (T, N, 12) true paper state
+    measured: np.ndarray  #: (T, N, 12) measured state (the same array as state without sensor
+    #: noise)
     qpos: np.ndarray  #: (T, N, 7)
     qvel: np.ndarray  #: (T, N, 6)
     ref: np.ndarray  #: (T, N, 12)
     u: np.ndarray  #: (T, N, 4) law commands before saturation
     thrust: np.ndarray  #: (T, N, 4) N, thrust the plant's rotors make
-    speed_cmd: np.ndarray  #: (T, N, 4) rad/s, mixer's rotor-speed command
-    speed: np.ndarray  #: (T, N, 4) rad/s, actual rotor speed
+    rotor_speed_cmd: np.ndarray  #: (T, N, 4) rad/s, mixer's rotor-speed command
+    rotor_speed: np.ndarray  #: (T, N, 4) rad/s, actual rotor speed
     saturated: np.ndarray  #: (T, N, 4) bool
-    law: np.ndarray  #: (T, N, log_size) the law's own log (PDC: mu)
+    law_log: np.ndarray  #: (T, N, log_size) the law's own log (PDC: mu)
 
 
 @kernel
@@ -107,7 +109,7 @@ def sense_step(k, qpos, qvel, c, tab, log, seen):
     (status, drone): OK, or the first drone's failed check.
     """
     n = qpos.shape[0]
-    x = log.x[k]
+    x = log.state[k]
     for i in range(n):
         for j in range(7):
             log.qpos[k, i, j] = qpos[i, j]
@@ -120,7 +122,7 @@ def sense_step(k, qpos, qvel, c, tab, log, seen):
             return status, i
     # what the drones measure: the true states plus noise, or the true states themselves
     # (a log without noise may have no measured-state array of its own: batched worlds)
-    measured = log.xm if c.sensors_on else log.x
+    measured = log.measured if c.sensors_on else log.state
     xm = measured[k]
     if c.sensors_on:
         for i in range(n):
@@ -156,14 +158,14 @@ def actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero):
     mixer, rotors, the thrusts into ``ctrl[i]`` and the aerodynamic wrench into
     ``aero[i]``."""
     w_row = 0 if tab.wind.shape[0] == 1 else k
-    thrust, speed, cmd = log.thrust[k, i], log.speed[k, i], log.speed_cmd[k, i]
+    thrust, speed, cmd = log.thrust[k, i], log.rotor_speed[k, i], log.rotor_speed_cmd[k, i]
     mix_of(log.u[k, i], c.mixer, thrust, cmd, log.saturated[k, i])
     if c.motors_on:
         if k == 0:
             for m in range(4):
                 speed[m] = cmd[m]  # rotors spun up to the first command at t = 0
         else:
-            motor_speed_of(log.speed_cmd[k - 1, i], log.speed[k - 1, i], speed,
+            motor_speed_of(log.rotor_speed_cmd[k - 1, i], log.rotor_speed[k - 1, i], speed,
                            c.motor_decay, c.motor_max_step)
         for m in range(4):
             s = min(max(speed[m], 0.0), c.plant.max_rotor_speed)
@@ -204,11 +206,11 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
     status, drone = sense_step(k, qpos, qvel, c, tab, log, seen)
     if status != OK:
         return status, drone
-    xm = log.xm[k] if c.sensors_on else log.x[k]
+    xm = log.measured[k] if c.sensors_on else log.state[k]
     ref = log.ref[k]
     thrust_ff = tab.thrust_ff[k]
     for i in range(qpos.shape[0]):
-        update(law_params, law_state[i], xm[i], ref[i], thrust_ff, log.u[k, i], log.law[k, i])
+        update(law_params, law_state[i], xm[i], ref[i], thrust_ff, log.u[k, i], log.law_log[k, i])
         if command_status(log.u[k, i]) != OK:
             return BADCOMMAND, i
         actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero)
@@ -253,7 +255,7 @@ def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, q
     if k == k_last:
         return OK, -1
     w_row = 0 if tab.wind.shape[0] == 1 else k
-    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.speed[k],
+    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.rotor_speed[k],
                   tab.wind[w_row], c.plant, aero, ctrl, qfrc)
     return sense_step(k + 1, qpos, qvel, c, tab, log, seen)
 
@@ -277,5 +279,5 @@ def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench,
             return k + 1, OK, -1
         w_row = 0 if tab.wind.shape[0] == 1 else k
         physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
-                      log.speed[k], tab.wind[w_row], c.plant, aero, ctrl, qfrc)
+                      log.rotor_speed[k], tab.wind[w_row], c.plant, aero, ctrl, qfrc)
     return k1, OK, -1

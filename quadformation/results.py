@@ -30,11 +30,10 @@ if TYPE_CHECKING:  # pragma: no cover
 ARRAYS = ("t", "state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_speed",
           "rotor_speed_cmd", "saturated", "law_log", "wind")
 OPTIONAL = ("measured", "wind")
-#: The result field of each array of a flight's log (quadformation.loop.LogArrays and
-#: quadformation.logstore.LAYOUT name them alike).
-FROM_LOG = {"x": "state", "xm": "measured", "qpos": "qpos", "qvel": "qvel", "ref": "ref",
-            "u": "u", "thrust": "thrust", "speed_cmd": "rotor_speed_cmd",
-            "speed": "rotor_speed", "saturated": "saturated", "law": "law_log"}
+#: The arrays of a flight's log (quadformation.loop.LogArrays and quadformation.logstore.LAYOUT
+#: use these same names).
+FROM_LOG = ("state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_speed_cmd",
+            "rotor_speed", "saturated", "law_log")
 #: Folder of a run's output where ``quadformation run`` streams the log while flying.
 STREAMED = "log"
 
@@ -171,7 +170,7 @@ class SimResult:
         """A result from a flight's log arrays, named as the log names them
         (:data:`FROM_LOG`), cut to their first ``rows`` rows; ``facts`` are the other fields
         (status, message, wall_time_s, drone_names, law, law_log_name)."""
-        kw = {field: arrays[name][:rows] for name, field in FROM_LOG.items() if name in arrays}
+        kw = {name: arrays[name][:rows] for name in FROM_LOG if name in arrays}
         if not measured:
             kw["measured"] = None  # the measured-state array is the true state itself
         return cls(scenario=scenario, t=t[:rows], wind=None if wind is None else wind[:rows],
@@ -189,7 +188,7 @@ class SimResult:
         rows = int(progress["rows"])
         return cls.from_log_arrays(
             load_scenario(log_dir / "scenario.toml"), np.arange(rows) * float(progress["dt"]),
-            arrays, rows=rows, measured=bool(progress.get("measured", "xm" in arrays)),
+            arrays, rows=rows, measured=bool(progress.get("measured", "measured" in arrays)),
             wind=arrays.get("wind"), status=str(progress["status"]),
             message=str(progress.get("message", "")), wall_time_s=0.0,
             drone_names=tuple(progress.get("drone_names", ())),

@@ -215,7 +215,7 @@ class _Run:
             self.sensed = k0
             if status != loop_kernel.OK:
                 return k0, status, drone
-        measured = log.xm if c.sensors_on else log.x
+        measured = log.measured if c.sensors_on else log.state
         n, size, name = pl.qpos.shape[0], self.law.log_size, self.law.name
         for k in range(k0, k1):
             x, ref = measured[k].view(), log.ref[k].view()
@@ -229,7 +229,7 @@ class _Run:
                 return k, loop_kernel.BADCOMMAND, exc.drone
             log.u[k] = u
             if size:
-                log.law[k] = extra
+                log.law_log[k] = extra
             status, drone = self.fly(k, k_last, model, data, self.loop.scenario.substeps,
                                      pl.per_step_forces, pl.aero_update == "physics",
                                      pl.actuation == "wrench", pl.qpos, pl.qvel, c, tab, log,
