@@ -5,8 +5,8 @@
 On the paper's 4-drone x case, 250 Hz control, 1 kHz physics:
 
 (a) the compiled PDC (``control.law = "pdc"``: the whole loop in numba);
-(b) the host path with a trivial NumPy law (hover thrust plus a PD on position and
-    attitude, vectorized over the drones): Python is entered once per control update;
+(b) the host path with a plain NumPy law (examples/host_law_vs_pdc.py's cascaded PD,
+    vectorized over the drones): Python is entered once per control update;
 (c) the host path with the PDC's own NumPy ``command`` (the same flight as (a), bit for bit).
 
 Prints each one's real-time factor (simulated s per wall s of the flight loop, set-up
@@ -21,7 +21,6 @@ import statistics
 import sys
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -30,17 +29,11 @@ from quadformation.sim import build_controller, simulate  # noqa: E402
 
 
 def trivial_law(sc):
-    m, g = sc.quadrotor.mass, sc.quadrotor.gravity
+    """examples/host_law_vs_pdc.py's NumPy PD: a cascaded PD, vectorized over the drones."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
+    from host_law_vs_pdc import NumpyPD, NumpyPDGains
 
-    def hover_pd(t, x, ref, thrust_ff):
-        e = ref - x
-        u = np.zeros((len(x), 4))
-        u[:, 0] = m * (g + 4.0 * e[:, 10] + 3.0 * e[:, 11]) + thrust_ff
-        u[:, 1] = 0.6 * (-(2.0 * e[:, 8] + 2.5 * e[:, 9]) / g - x[:, 0]) - 0.12 * x[:, 1]
-        u[:, 2] = 0.6 * ((2.0 * e[:, 6] + 2.5 * e[:, 7]) / g - x[:, 2]) - 0.12 * x[:, 3]
-        u[:, 3] = 0.05 * e[:, 4] - 0.02 * x[:, 5]
-        return u
-    return hover_pd
+    return NumpyPD(sc.quadrotor, NumpyPDGains())
 
 
 def pdc_via_host(sc):
@@ -62,7 +55,7 @@ def main() -> None:
     args = ap.parse_args()
     sc = load_scenario("x", [f"sim.duration={args.duration}",
                              f"sim.final_window={min(5.0, args.duration)}"])
-    cases = {"compiled PDC": lambda: None, "host, trivial NumPy law": lambda: trivial_law(sc),
+    cases = {"compiled PDC": lambda: None, "host, a NumPy PD law": lambda: trivial_law(sc),
              "host, the PDC's NumPy command": lambda: pdc_via_host(sc)}
     for make in cases.values():  # compile everything before timing
         simulate(sc, law=make(), progress=False, duration=0.1)

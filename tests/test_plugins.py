@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from wheels import build_wheel, fresh_venv
 
 REPO = Path(__file__).resolve().parent.parent
 PLUGIN = REPO / "examples" / "plugin_law"
@@ -144,20 +145,10 @@ def test_plugin_package_installs_into_a_fresh_environment_and_flies(tmp_path):
     src = tmp_path / "src"  # built from a copy: no build/ or egg-info left in the checkout
     shutil.copytree(PLUGIN, src, ignore=shutil.ignore_patterns("__pycache__", "build",
                                                                "*.egg-info"))
-    wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels),
-                    str(src)], check=True, capture_output=True, text=True)
-    (wheel,) = wheels.glob("quadformation_pd-*.whl")
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    py = venv / "bin" / "python"
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q",
-                    "--no-deps", "--no-index", str(wheel)], check=True, capture_output=True,
-                   text=True)
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
-                           "['purelib'])"], capture_output=True, text=True, check=True)
+    wheel = build_wheel(src, tmp_path / "wheels", "quadformation_pd-*.whl")
+    py, site = fresh_venv(tmp_path / "venv", wheel)
     ours = sysconfig.get_paths()["purelib"]  # addsitedir: the editable install's hook too
-    Path(site.stdout.strip(), "_ours.pth").write_text(f"import site; site.addsitedir({ours!r})\n")
+    (site / "_ours.pth").write_text(f"import site; site.addsitedir({ours!r})\n")
     work = tmp_path / "work"
     work.mkdir()
 
