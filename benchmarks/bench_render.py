@@ -38,6 +38,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadformation import render  # noqa: E402
+from quadformation.rendering import canvas  # noqa: E402
 from quadformation.params import QuadrotorParams  # noqa: E402
 from quadformation.plant import MujocoPlant, record_open_loop  # noqa: E402
 from quadformation.render import VideoOptions, iter_frames, render_video  # noqa: E402
@@ -65,16 +66,16 @@ def fly(seconds: float):
 @contextlib.contextmanager
 def fine_floor_grid(scene):
     """Render the floor with a 0.1 m render grid (MuJoCo's usual plane spacing): the
-    scene's floor spacing set to 0.1 m and render.py's coarsening off, for this block."""
-    saved_cells = render.PLANE_RENDER_CELLS
+    scene's floor spacing set to 0.1 m and the renderer's coarsening off, for this block."""
+    saved_cells = canvas.PLANE_RENDER_CELLS
     floors = np.flatnonzero(scene.model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
     saved_size = scene.model.geom_size[floors, 2].copy()
-    render.PLANE_RENDER_CELLS = 10**9
+    canvas.PLANE_RENDER_CELLS = 10**9
     scene.model.geom_size[floors, 2] = 0.1
     try:
         yield
     finally:
-        render.PLANE_RENDER_CELLS = saved_cells
+        canvas.PLANE_RENDER_CELLS = saved_cells
         scene.model.geom_size[floors, 2] = saved_size
 
 

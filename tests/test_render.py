@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from quadformation import render
+from quadformation.rendering import decoration
 from quadformation.errors import ParameterError, RenderError
 from quadformation.params import QuadrotorParams
 from quadformation.plant import MujocoPlant, record_open_loop
@@ -258,7 +259,7 @@ def test_reused_trail_geoms_draw_the_same_frames(flight, monkeypatch):
     options = VideoOptions(width=160, height=120, fps=15.0, camera="overview",
                            trail_seconds=0.0, trail_fade=False)
     reused = list(iter_frames(scene, times, qpos, options=options))
-    monkeypatch.setattr(render, "_REUSE_TRAIL_GEOMS", False)
+    monkeypatch.setattr(decoration, "_REUSE_TRAIL_GEOMS", False)
     fresh = list(iter_frames(scene, times, qpos, options=options))
     assert len(reused) == len(fresh) == 31
     for a, b in zip(reused, fresh):

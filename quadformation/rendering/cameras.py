@@ -1,0 +1,171 @@
+"""Free cameras of a video: where each camera looks and from how far, frame by frame, and
+where a world point lands in the picture."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadformation.errors import RenderError
+from quadformation.rendering.options import CAMERAS
+from quadformation.rendering.timebase import _lag, _running_max, _smooth
+
+#: Free-camera elevation, deg (negative looks down) of each camera.
+TRACKING_ELEVATION = -25.0
+CHASE_ELEVATION = -22.0
+OVERVIEW_ELEVATION = -35.0
+#: Almost straight down (exactly -90 deg leaves MuJoCo's free camera without an up axis).
+TOP_ELEVATION = -89.9
+#: Free-camera azimuth, deg: looks from the +x/-y quadrant, so the paper's formation
+#: (leader ahead on +x, followers either side) reads left to right.
+CAMERA_AZIMUTH = 135.0
+#: Azimuth of the top-down views, deg: +x to the right and +y up in the picture.
+TOP_AZIMUTH = 90.0
+#: Tracking distance = FRAME_MARGIN * spread / tan(fovy / 2) + MIN_CAMERA_DISTANCE, m;
+#: spread is the largest drone distance from the centroid: a margin of 1 fits that sphere
+#: in the vertical field of view; the minimum keeps one drone (0.45 m across) readable.
+FRAME_MARGIN = 1.0
+MIN_CAMERA_DISTANCE = 2.0
+#: Fixed cameras (overview, top) fit every logged position inside this fraction of the
+#: half-width and half-height of the picture.
+FIT_FILL = 0.9
+#: Width (standard deviation) of the camera's zero-phase smoothing, s: removes jitter
+#: faster than this, adds no lag.
+CAMERA_SMOOTHING = 0.5
+#: The inset map spans this many formation radii R from the leader to its edge (or the
+#: farthest follower times INSET_MARGIN, if farther).
+INSET_RADII = 2.0
+INSET_MARGIN = 1.25
+
+
+@dataclass(frozen=True)
+class CameraPath:
+    """The free camera of every frame.
+
+    Attributes
+    ----------
+    lookat : (F, 3) m, world frame, point the camera looks at.
+    distance : (F,) m, from ``lookat`` to the camera.
+    azimuth, elevation : float, deg (MuJoCo free-camera convention).
+    """
+
+    lookat: np.ndarray
+    distance: np.ndarray
+    azimuth: float
+    elevation: float
+
+
+
+def camera_axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Forward, right and up unit vectors (world frame) of MuJoCo's free camera.
+
+    MuJoCo (``mjv_cameraInModel``): forward = (cos a cos e, sin a cos e, sin e),
+    up = (-cos a sin e, -sin a sin e, cos e), right = forward x up; the camera sits at
+    ``lookat - distance * forward``.
+    """
+    a, e = math.radians(azimuth), math.radians(elevation)
+    fwd = np.array([math.cos(a) * math.cos(e), math.sin(a) * math.cos(e), math.sin(e)])
+    up = np.array([-math.cos(a) * math.sin(e), -math.sin(a) * math.sin(e), math.cos(e)])
+    return fwd, np.cross(fwd, up), up
+
+
+def fit_distance(points: np.ndarray, lookat: np.ndarray, *, azimuth: float, elevation: float,
+                 fovy: float, aspect: float, fill: float = FIT_FILL) -> float:
+    """Smallest camera distance at which every point projects inside the picture.
+
+    Parameters
+    ----------
+    points : (P, 3) m, world frame.
+    lookat : (3,) m, where the camera looks.
+    azimuth, elevation : deg, MuJoCo free-camera angles.
+    fovy : deg, vertical field of view; the horizontal one follows from ``aspect``.
+    aspect : width / height of the picture.
+    fill : each point lands within this fraction of the half-width and half-height.
+
+    Returns
+    -------
+    float, m: for a point at (x, y) right/up of the view axis and z ahead of ``lookat``,
+    the distance d needs |x| <= fill tan(hfov/2) (d + z) and the same for y.
+    """
+    fwd, right, up = camera_axes(azimuth, elevation)
+    rel = np.asarray(points, dtype=float).reshape(-1, 3) - np.asarray(lookat, dtype=float)
+    z, x, y = rel @ fwd, rel @ right, rel @ up
+    tan_v = fill * math.tan(math.radians(fovy) / 2)
+    tan_h = tan_v * aspect
+    need = np.maximum(np.abs(x) / tan_h, np.abs(y) / tan_v) - z
+    return float(max(need.max(initial=0.0), MIN_CAMERA_DISTANCE))
+
+
+def camera_path(pos_frames: np.ndarray, pos_all: np.ndarray, *, fps: float, camera: str,
+                fovy: float, aspect: float = 16 / 9, lag: float = 0.0) -> CameraPath:
+    """Free camera for every frame (the main view of ``composite`` is ``chase``).
+
+    Parameters
+    ----------
+    pos_frames : (F, N, 3) m, world frame, drone positions at the frames.
+    pos_all : (T, N, 3) m, every logged position (the fixed cameras frame them all).
+    fps : frames per second.
+    camera : one of :data:`CAMERAS`.
+    fovy : vertical field of view, deg (``model.vis.global_.fovy``).
+    aspect : width / height of the picture.
+    lag : s, time constant of the chase camera's lag behind the formation's centroid.
+
+    Returns
+    -------
+    CameraPath
+    """
+    if camera not in CAMERAS:
+        raise RenderError(f"camera must be one of {', '.join(map(repr, CAMERAS))}, "
+                          f"got {camera!r}")
+    half_fov = math.radians(fovy) / 2
+    n_frames = len(pos_frames)
+    if camera in ("overview", "top"):
+        pts = pos_all.reshape(-1, 3)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+        if camera == "overview":
+            az, el = CAMERA_AZIMUTH, OVERVIEW_ELEVATION
+        else:
+            az, el = TOP_AZIMUTH, TOP_ELEVATION
+        dist = fit_distance(box, centre, azimuth=az, elevation=el, fovy=fovy, aspect=aspect)
+        return CameraPath(lookat=np.tile(centre, (n_frames, 1)),
+                          distance=np.full(n_frames, dist), azimuth=az, elevation=el)
+    centroid = pos_frames.mean(axis=1)
+    spread = np.linalg.norm(pos_frames - centroid[:, None, :], axis=-1).max(axis=1)
+    if camera == "tracking":
+        lookat, elevation, behind = _smooth(centroid, fps, CAMERA_SMOOTHING), \
+            TRACKING_ELEVATION, 0.0
+    else:  # chase, composite: the group runs ahead of a lagging camera, so motion reads
+        lookat = _smooth(_lag(centroid, fps, lag), fps, CAMERA_SMOOTHING / 2)
+        elevation = CHASE_ELEVATION
+        behind = np.linalg.norm(centroid - lookat, axis=-1)
+    need = FRAME_MARGIN * (spread + behind) / math.tan(half_fov) + MIN_CAMERA_DISTANCE
+    # Hold the largest need over the smoothing window first, so smoothing does not dip
+    # below what a frame needs when the group spreads quickly.
+    need = _running_max(need, int(round(2 * CAMERA_SMOOTHING * fps)))
+    return CameraPath(lookat=lookat, distance=_smooth(need, fps, CAMERA_SMOOTHING),
+                      azimuth=CAMERA_AZIMUTH, elevation=elevation)
+
+
+def inset_camera_path(pos_frames: np.ndarray, *, fps: float, fovy: float,
+                      radius: float) -> CameraPath:
+    """Top-down camera of the inset map: centred on the leader, +x right, +y up.
+
+    The map's half-height is ``INSET_RADII * R``, or ``INSET_MARGIN`` times the farthest
+    follower's horizontal distance from the leader when that is larger (smoothed).
+    """
+    leader = pos_frames[:, 0]
+    reach = np.linalg.norm((pos_frames[:, 1:, :2] - leader[:, None, :2]), axis=-1)
+    reach = reach.max(axis=1) if pos_frames.shape[1] > 1 else np.zeros(len(leader))
+    r = radius if math.isfinite(radius) and radius > 0 else 1.0
+    half = np.maximum(INSET_RADII * r, INSET_MARGIN * reach)
+    half = _smooth(_running_max(half, int(round(2 * CAMERA_SMOOTHING * fps))), fps,
+                   CAMERA_SMOOTHING)
+    # Perspective from above: the plane of the leader is `half` from the centre to the top.
+    dist = half / math.tan(math.radians(fovy) / 2)
+    return CameraPath(lookat=leader.copy(), distance=dist, azimuth=TOP_AZIMUTH,
+                      elevation=TOP_ELEVATION)

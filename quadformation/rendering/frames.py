@@ -1,0 +1,168 @@
+"""A logged run's frames, one RGB image at a time: cameras, decoration, inset map and HUD
+put together (:func:`iter_frames`)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import mujoco
+import numpy as np
+
+from quadformation.errors import RenderError
+from quadformation.rendering.annotation import Annotation
+from quadformation.rendering.cameras import camera_path, inset_camera_path
+from quadformation.rendering.canvas import _Canvas, render_model
+from quadformation.rendering.colours import hull_colours
+from quadformation.rendering.decoration import (CIRCLE_SEGMENTS, PATH_AHEAD_STEP, _Decoration,
+                                                trail_stride)
+from quadformation.rendering.hud import _draw_hud, _inset_rect, hud_frames
+from quadformation.rendering.options import VideoOptions
+from quadformation.rendering.timebase import frame_times, nearest_samples
+from quadformation.scene import Scene
+
+
+def _check_inputs(scene: Scene, times: np.ndarray, qpos: np.ndarray,
+                  options: VideoOptions) -> None:
+    if times.ndim != 1 or len(times) < 1:
+        raise RenderError(f"render times must be a (T,) array with T >= 1, got {times.shape}")
+    if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
+        raise RenderError("render times must be finite and strictly increasing (s)")
+    if qpos.shape != (len(times), scene.n_drones, 7):
+        raise RenderError(f"render qpos must be (T, N, 7) = ({len(times)}, {scene.n_drones}, 7) "
+                          f"(free-joint position and quaternion per drone), got {qpos.shape}")
+    if not np.all(np.isfinite(qpos)):
+        raise RenderError("render qpos holds NaN or inf; the run diverged before the end of "
+                          "the log (truncate the log or fix the run)")
+    vis = scene.model.vis.global_
+    if options.width > vis.offwidth or options.height > vis.offheight:
+        raise RenderError(
+            f"video size {options.width}x{options.height} px exceeds the scene's off-screen "
+            f"framebuffer {vis.offwidth}x{vis.offheight} px (model.vis.global_.offwidth/"
+            f"offheight); build the scene with build_scene(..., render_size=({options.width}, "
+            f"{options.height})) or lower VideoOptions.width/height")
+
+
+def _check_annotation(annotation: Annotation, times: np.ndarray, n_drones: int) -> None:
+    if annotation.leader_ref is not None and annotation.leader_ref.shape != (len(times), 3):
+        raise RenderError(f"annotation leader_ref must be (T, 3) = ({len(times)}, 3) m, got "
+                          f"{annotation.leader_ref.shape}")
+    if annotation.wind is not None and annotation.wind.shape != (len(times), n_drones, 3):
+        raise RenderError(f"annotation wind must be (T, N, 3) = ({len(times)}, {n_drones}, 3) "
+                          f"m/s, got {annotation.wind.shape}")
+
+
+
+def iter_frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, *,
+                options: VideoOptions = VideoOptions(),
+                annotation: Annotation | None = None) -> Iterator[np.ndarray]:
+    """Render the frames of a logged run, one at a time, without encoding.
+
+    Parameters
+    ----------
+    scene : Scene the run was simulated in (its model is copied, never modified).
+    times : (T,) s, increasing, the log's sample times.
+    qpos : (T, N, 7) each drone's free-joint qpos at those times: position (m, world) and
+        quaternion (w, x, y, z).
+    options : VideoOptions.
+    annotation : Annotation for the HUD, legend and guides; None draws the legend with the
+        scene's drone names and no formation guides.
+
+    Returns
+    -------
+    Iterator of (height, width, 3) uint8 RGB images, one per frame at
+    ``frame_times(times[-1], fps)``. Inputs are checked at once; OpenGL starts at the first
+    frame and is released when the iterator is exhausted or closed.
+    """
+    times = np.asarray(times, dtype=float)
+    qpos = np.asarray(qpos, dtype=float)
+    _check_inputs(scene, times, qpos, options)
+    if annotation is None:
+        annotation = Annotation(names=tuple(scene.names))
+    _check_annotation(annotation, times, scene.n_drones)
+    return _frames(scene, times, qpos, options, annotation)
+
+
+def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptions,
+            annotation: Annotation) -> Iterator[np.ndarray]:
+    t_frames = frame_times(float(times[-1]), float(options.fps))
+    samples = nearest_samples(times, t_frames)
+    pos_frames = qpos[samples, :, :3]
+    n_frames, n_drones = pos_frames.shape[:2]
+    fps = float(options.fps)
+
+    # Render-only settings go on a copy: the scene's model stays as the physics built it.
+    model = render_model(scene.model, options)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    qidx = (scene.qpos_adr[:, None] + np.arange(7)).ravel()
+    fovy = float(model.vis.global_.fovy)
+
+    composite = options.camera == "composite"
+    cam_path = camera_path(pos_frames, qpos[..., :3], fps=fps,
+                           camera="chase" if composite else options.camera, fovy=fovy,
+                           aspect=options.width / options.height, lag=options.chase_lag)
+    cams = [(cam_path, None)]
+    if composite:
+        cams.append((inset_camera_path(pos_frames, fps=fps, fovy=fovy,
+                                       radius=annotation.radius), _inset_rect(options)))
+
+    window = (int(round(options.trail_seconds * fps)) if options.trail_seconds > 0
+              else n_frames)
+    stride = trail_stride(window, n_drones, options.trail_stride)
+    colours = hull_colours(scene)
+    decoration = _Decoration(pos_frames, t_frames, stride, colours, options, annotation,
+                             times)
+    hud = hud_frames(times, qpos, samples, t_frames, annotation)
+
+    # The model's own geoms (every geom is drawn once with the default visual options) plus
+    # the decoration, with headroom for anything mjv_updateScene adds.
+    n_trail = n_drones * (window // stride + 2) if options.trails else 0
+    n_guides = (4 * n_drones + CIRCLE_SEGMENTS + 2 * n_drones
+                + int(options.path_ahead / PATH_AHEAD_STEP) + 2
+                + (0 if annotation.waypoints is None else len(annotation.waypoints)))
+    max_geom = model.ngeom + n_trail + n_guides + 100
+    opt = mujoco.MjvOption()
+    cat = mujoco.mjtCatBit.mjCAT_ALL
+    scenes = [mujoco.MjvScene(model, maxgeom=max_geom)]
+    if composite:
+        scenes.append(mujoco.MjvScene(model, maxgeom=model.ngeom + 2 * CIRCLE_SEGMENTS
+                                      + 4 * n_drones + 100))
+    for scn in scenes:
+        scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = options.shadows
+    cameras = []
+    for path, _ in cams:
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.azimuth = path.azimuth
+        cam.elevation = path.elevation
+        cameras.append(cam)
+
+    canvas = _Canvas(model, options.width, options.height)
+    try:
+        for f in range(n_frames):
+            data.qpos[qidx] = qpos[samples[f]].ravel()
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_camlight(model, data)
+            for k, ((path, rect), cam, scn) in enumerate(zip(cams, cameras, scenes)):
+                cam.lookat[:] = path.lookat[f]
+                cam.distance = path.distance[f]
+                mujoco.mjv_updateScene(model, data, opt, None, cam, cat, scn)
+                if rect is None:
+                    decoration.add(scn, f)
+                    mujoco.mjr_render(canvas.rect, scn, canvas.con)
+                else:
+                    decoration.add_inset(scn, f)
+                    edge = max(1, int(round(2 * options.height / 720)))
+                    mujoco.mjr_rectangle(mujoco.MjrRect(rect.left - edge, rect.bottom - edge,
+                                                        rect.width + 2 * edge,
+                                                        rect.height + 2 * edge),
+                                         1.0, 1.0, 1.0, 1.0)
+                    mujoco.mjr_render(rect, scn, canvas.con)
+                    if options.hud:
+                        mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL,
+                                           mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, rect,
+                                           "top view, target polygon", "", canvas.con)
+            _draw_hud(canvas, options, annotation, hud, f, colours)
+            yield canvas.read()
+    finally:
+        canvas.close()

@@ -1,0 +1,99 @@
+"""Re-rendering a saved run from its output folder, without flying it."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quadformation.errors import RenderError
+from quadformation.rendering.annotation import Annotation, annotation_for
+from quadformation.rendering.options import CAMERAS
+from quadformation.rendering.video import VideoInfo, render_video
+from quadformation.scene import Scene
+
+
+@dataclass(frozen=True)
+class SavedRun:
+    """A run read back from its output folder, everything a re-render needs.
+
+    Attributes
+    ----------
+    scenario : the resolved scenario (``scenario.toml``).
+    scene : Scene rebuilt from it (visual only: no physics is stepped).
+    times : (T,) s.
+    qpos : (T, N, 7) free-joint qpos of every drone.
+    annotation : Annotation of the run (status, names, the leader's reference, wind).
+    """
+
+    scenario: object
+    scene: Scene
+    times: np.ndarray
+    qpos: np.ndarray
+    annotation: Annotation
+
+
+def load_saved_run(run_dir: str | os.PathLike) -> SavedRun:
+    """Read a saved run back (:meth:`SimResult.load`: ``trajectory.npz`` and
+    ``scenario.toml``, or the log a killed run streamed into ``log/``): the one place a
+    saved log is turned into what the renderer needs.
+
+    Raises
+    ------
+    RenderError
+        The folder holds no readable run.
+    """
+    from quadformation.disturbances import plant_params
+    from quadformation.errors import QuadformationError
+    from quadformation.layout import POS
+    from quadformation.results import SimResult
+    from quadformation.scene import build_scene
+
+    run_dir = Path(run_dir)
+    try:
+        res = SimResult.load(run_dir)
+    except QuadformationError as err:
+        raise RenderError(f"{err}; give the output folder of a run (`quadformation run ...` "
+                          "writes trajectory.npz and scenario.toml into it)") from None
+    except Exception as err:  # noqa: BLE001 - a truncated or foreign file
+        raise RenderError(f"{run_dir}: not a readable run ({type(err).__name__}: {err})"
+                          ) from None
+    sc = res.scenario
+    annotation = annotation_for(sc, status=res.status, names=res.drone_names,
+                                leader_ref=np.asarray(res.ref[:, 0, POS], float), wind=res.wind)
+    v = sc.video
+    scene = build_scene(plant_params(sc.quadrotor, sc.plant), sc.initial_positions,
+                        initial_yaw=np.full(1 + sc.n_followers, np.deg2rad(sc.leader.yaw_deg)),
+                        render_size=(v.width, v.height), actuation="wrench")
+    return SavedRun(scenario=sc, scene=scene, times=np.asarray(res.t, float),
+                    qpos=np.asarray(res.qpos, float), annotation=annotation)
+
+
+def render_saved_run(run_dir: str | os.PathLike, *, camera: str | None = None,
+                     out: str | os.PathLike | None = None,
+                     progress: bool = True) -> VideoInfo:
+    """Re-render a saved run without flying it (``quadformation render RUN_DIR``).
+
+    Parameters
+    ----------
+    run_dir : output folder of a run.
+    camera : one of :data:`CAMERAS`; default the scenario's ``[video] camera``.
+    out : the MP4 to write; default ``<run_dir>/<name>.mp4``, or
+        ``<run_dir>/<name>-<camera>.mp4`` when ``camera`` is given.
+    progress : show a progress bar.
+    """
+    run = load_saved_run(run_dir)
+    options = run.scenario.video
+    if camera is not None:
+        if camera not in CAMERAS:
+            raise RenderError(f"--camera {camera!r}: accepted values are "
+                              f"{', '.join(map(repr, CAMERAS))}")
+        options = dataclasses.replace(options, camera=camera)
+    name = run.scenario.name
+    if out is None:
+        out = Path(run_dir) / (f"{name}.mp4" if camera is None else f"{name}-{camera}.mp4")
+    return render_video(run.scene, run.times, run.qpos, out, options=options,
+                        annotation=run.annotation, progress=progress)
