@@ -244,8 +244,9 @@ def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):
     from quadformation.layout import POS
     from quadformation.render import annotation_for, render_video
 
-    annotation = annotation_for(res.scenario, status=res.status, names=res.drone_names,
-                                leader_ref=res.ref[:, 0, POS], wind=res.wind)
+    annotation = annotation_for(res.scenario, status=res.status, message=res.message,
+                                names=res.drone_names, leader_ref=res.ref[:, 0, POS],
+                                wind=res.wind)
     path = Path(path)
     prepare_dir(path.parent, flag="--video")
     with atomic_path(path) as tmp:

@@ -17,8 +17,9 @@ from quadformation.rendering.colours import (  # noqa: F401
     DROP_ALPHA, LINK_ALPHA, MARKER_ALPHA, PATH_AHEAD_RGBA, TARGET_RGBA, TRAIL_MIN_ALPHA,
     WAYPOINT_RGBA)
 from quadformation.rendering.decoration import (  # noqa: F401
-    CIRCLE_SEGMENTS, FLOOR_Z, GUIDE_WIDTH_720, LINK_WIDTH_720, MARKER_HALF_HEIGHT,
+    CIRCLE_SEGMENTS, GUIDE_WIDTH_720, LINK_WIDTH_720, MARKER_HALF_HEIGHT,
     MARKER_RADIUS, PATH_AHEAD_STEP, TRAIL_SEGMENT_BUDGET, TRAIL_WIDTH_720, WAYPOINT_RADIUS,
     _Decoration)
 from quadformation.rendering.canvas import FONT_SCALE_720  # noqa: F401
+from quadformation.rendering.geometry import FLOOR_Z  # noqa: F401
 from quadformation.rendering.timebase import _lag, _running_max, _smooth  # noqa: F401

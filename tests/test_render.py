@@ -239,7 +239,8 @@ def test_drones_are_drawn_where_logged(flight):
 
 def test_trails_and_links_are_drawn(flight):
     scene, _, times, qpos = flight
-    opts = dict(width=160, height=120, fps=5.0, camera="overview")
+    # no HUD: at 160x120 its (near-opaque) panel covers most of the picture
+    opts = dict(width=160, height=120, fps=5.0, camera="overview", hud=False)
     last_with = list(iter_frames(scene, times, qpos, options=VideoOptions(**opts)))[-1]
     last_without = list(iter_frames(scene, times, qpos,
                                     options=VideoOptions(**opts, trails=False,

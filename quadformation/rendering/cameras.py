@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadformation.errors import RenderError
+from quadformation.rendering.geometry import FLOOR_Z
 from quadformation.rendering.options import CAMERAS
 from quadformation.rendering.timebase import _lag, _running_max, _smooth
 
@@ -38,6 +39,12 @@ CAMERA_SMOOTHING = 0.5
 #: farthest follower times INSET_MARGIN, if farther).
 INSET_RADII = 2.0
 INSET_MARGIN = 1.25
+#: The chase camera aims this fraction of the formation's height above the floor below its
+#: centroid (between the drones and their ground markers).
+LOOKAT_DROP = 0.35
+#: The bottom band of the picture that the legend and the caption cover, as a fraction of
+#: its height: the moving cameras keep the drones and their ground markers above it (the legend is 30 px + 8 px gap at 720 px, a caption wrapped onto two lines ~75 px).
+BOTTOM_BAND = 0.11
 
 
 @dataclass(frozen=True)
@@ -57,7 +64,6 @@ class CameraPath:
     elevation: float
 
 
-
 def camera_axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Forward, right and up unit vectors (world frame) of MuJoCo's free camera.
 
@@ -71,8 +77,38 @@ def camera_axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarra
     return fwd, np.cross(fwd, up), up
 
 
+def project(points: np.ndarray, *, lookat: np.ndarray, distance: float, azimuth: float,
+            elevation: float, fovy: float, width: int, height: int) -> np.ndarray:
+    """Where world points land in a picture of MuJoCo's free camera, px.
+
+    Parameters
+    ----------
+    points : (P, 3) m, world frame.
+    lookat, distance, azimuth, elevation : the free camera (m, m, deg, deg).
+    fovy : deg, vertical field of view (the horizontal follows from width / height).
+    width, height : px, the viewport.
+
+    Returns
+    -------
+    (P, 2) px from the viewport's bottom-left corner (x right, y up; OpenGL's convention,
+    as ``mjr_rectangle`` takes them); nan for points behind the camera.
+    """
+    fwd, right, up = camera_axes(azimuth, elevation)
+    rel = np.asarray(points, float).reshape(-1, 3) - (np.asarray(lookat, float)
+                                                      - distance * fwd)
+    z = rel @ fwd
+    tan_half = math.tan(math.radians(fovy) / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ndc_x = (rel @ right) / (z * tan_half * width / height)
+        ndc_y = (rel @ up) / (z * tan_half)
+    out = np.stack([(ndc_x + 1) / 2 * width, (ndc_y + 1) / 2 * height], axis=1)
+    out[z <= 0] = np.nan
+    return out
+
+
 def fit_distance(points: np.ndarray, lookat: np.ndarray, *, azimuth: float, elevation: float,
-                 fovy: float, aspect: float, fill: float = FIT_FILL) -> float:
+                 fovy: float, aspect: float, fill: float = FIT_FILL,
+                 bottom_fill: float | None = None) -> float:
     """Smallest camera distance at which every point projects inside the picture.
 
     Parameters
@@ -83,6 +119,8 @@ def fit_distance(points: np.ndarray, lookat: np.ndarray, *, azimuth: float, elev
     fovy : deg, vertical field of view; the horizontal one follows from ``aspect``.
     aspect : width / height of the picture.
     fill : each point lands within this fraction of the half-width and half-height.
+    bottom_fill : the same fraction for points below the view axis (default ``fill``):
+        smaller keeps a band at the bottom of the picture clear.
 
     Returns
     -------
@@ -92,8 +130,9 @@ def fit_distance(points: np.ndarray, lookat: np.ndarray, *, azimuth: float, elev
     fwd, right, up = camera_axes(azimuth, elevation)
     rel = np.asarray(points, dtype=float).reshape(-1, 3) - np.asarray(lookat, dtype=float)
     z, x, y = rel @ fwd, rel @ right, rel @ up
-    tan_v = fill * math.tan(math.radians(fovy) / 2)
-    tan_h = tan_v * aspect
+    tan_half = math.tan(math.radians(fovy) / 2)
+    tan_h = fill * tan_half * aspect
+    tan_v = np.where(y < 0, fill if bottom_fill is None else bottom_fill, fill) * tan_half
     need = np.maximum(np.abs(x) / tan_h, np.abs(y) / tan_v) - z
     return float(max(need.max(initial=0.0), MIN_CAMERA_DISTANCE))
 
@@ -140,10 +179,25 @@ def camera_path(pos_frames: np.ndarray, pos_all: np.ndarray, *, fps: float, came
         lookat, elevation, behind = _smooth(centroid, fps, CAMERA_SMOOTHING), \
             TRACKING_ELEVATION, 0.0
     else:  # chase, composite: the group runs ahead of a lagging camera, so motion reads
-        lookat = _smooth(_lag(centroid, fps, lag), fps, CAMERA_SMOOTHING / 2)
+        # Aim below the formation, toward its ground markers: a high flight then fits the
+        # drones and their markers from a shorter distance (the drones stay larger).
+        aim = centroid.copy()
+        aim[:, 2] -= LOOKAT_DROP * np.maximum(aim[:, 2] - FLOOR_Z, 0.0)
+        lookat = _smooth(_lag(aim, fps, lag), fps, CAMERA_SMOOTHING / 2)
         elevation = CHASE_ELEVATION
-        behind = np.linalg.norm(centroid - lookat, axis=-1)
+        behind = np.linalg.norm(aim - lookat, axis=-1)
     need = FRAME_MARGIN * (spread + behind) / math.tan(half_fov) + MIN_CAMERA_DISTANCE
+    # ... and far enough that every drone and its ground marker land in the picture above
+    # the legend's band (a high flight, e.g. the xyz case at 8 m, needs the larger).
+    bottom = 1.0 - 2 * BOTTOM_BAND  # the band's top edge, from the centre (NDC)
+    ground = pos_frames.copy()
+    ground[..., 2] = FLOOR_Z
+    pts = np.concatenate([pos_frames, ground], axis=1)
+    need_ground = np.array([fit_distance(pts[f], lookat[f], azimuth=CAMERA_AZIMUTH,
+                                         elevation=elevation, fovy=fovy, aspect=aspect,
+                                         bottom_fill=min(FIT_FILL, bottom))
+                            for f in range(n_frames)])
+    need = np.maximum(need, need_ground)
     # Hold the largest need over the smoothing window first, so smoothing does not dip
     # below what a frame needs when the group spreads quickly.
     need = _running_max(need, int(round(2 * CAMERA_SMOOTHING * fps)))

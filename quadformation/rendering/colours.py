@@ -13,11 +13,11 @@ LINK_ALPHA = 0.6
 DROP_ALPHA = 0.45
 TRAIL_MIN_ALPHA = 0.1
 #: Opacity of the ground marker under each drone.
-MARKER_ALPHA = 0.55
+MARKER_ALPHA = 0.8
 #: The leader's path ahead, RGBA (faint dark red).
 PATH_AHEAD_RGBA = (0.55, 0.1, 0.1, 0.45)
 #: Waypoints of the leader's path, RGBA.
-WAYPOINT_RGBA = (0.55, 0.1, 0.1, 0.3)
+WAYPOINT_RGBA = (0.55, 0.1, 0.1, 0.5)
 #: Target circle of radius R around the leader (and the inset's target polygon), RGBA.
 TARGET_RGBA = (0.15, 0.15, 0.15, 0.55)
 
@@ -27,3 +27,20 @@ def hull_colours(scene: Scene) -> np.ndarray:
     m = scene.model
     return np.array([m.geom_rgba[m.geom(f"{name}/hull").id] for name in scene.names],
                     dtype=np.float32)
+
+
+#: The failing drone's mark (a ring and a tag, from the moment it diverged): magenta, a
+#: colour no drone has.
+FAIL_RGB = (1.0, 0.0, 1.0)
+#: The wind arrow of the inset map, RGBA (dark blue).
+WIND_RGBA = (0.1, 0.2, 0.65, 0.95)
+#: Each follower's tick at the leader's height on its drop-line, RGBA (near black).
+PLANE_TICK_RGBA = (0.05, 0.05, 0.05, 0.9)
+#: The legend's entry for the waypoints: the waypoints' colour, opaque.
+WAYPOINT_LEGEND_RGB = WAYPOINT_RGBA[:3]
+
+
+def drone_rgb(colours: np.ndarray) -> list[tuple[float, float, float]]:
+    """Each drone's RGB (0..1) from its (N, 4) RGBA: what the legend, the inset map and
+    the top view paint it with."""
+    return [tuple(float(v) for v in c[:3]) for c in np.asarray(colours)]

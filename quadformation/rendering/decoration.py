@@ -10,9 +10,9 @@ import numpy as np
 
 from quadformation.rendering.annotation import Annotation
 from quadformation.rendering.colours import (DROP_ALPHA, LINK_ALPHA, MARKER_ALPHA,
-                                             PATH_AHEAD_RGBA, TARGET_RGBA, TRAIL_MIN_ALPHA,
-                                             WAYPOINT_RGBA)
-from quadformation.rendering.geometry import target_polygon
+                                             PATH_AHEAD_RGBA, PLANE_TICK_RGBA, TARGET_RGBA,
+                                             TRAIL_MIN_ALPHA, WAYPOINT_RGBA, WIND_RGBA)
+from quadformation.rendering.geometry import FLOOR_Z, target_polygon
 from quadformation.rendering.options import VideoOptions
 from quadformation.rendering.timebase import nearest_samples
 
@@ -32,8 +32,16 @@ CIRCLE_SEGMENTS = 48
 #: Ground marker under each drone: a flat disc, radius and half-height m.
 MARKER_RADIUS = 0.14
 MARKER_HALF_HEIGHT = 0.002
-#: Height of the floor, m (the scene's floor plane is z = 0).
-FLOOR_Z = 0.0
+#: Tick at the leader's height on each follower's drop-line: a flat disc, radius m; drawn
+#: with a connecting line when the follower is farther than PLANE_TICK_MIN from that plane.
+PLANE_TICK_RADIUS = 0.09
+PLANE_TICK_MIN = 0.02
+#: Wind arrow of the inset map: its length and shaft width as fractions of the map's
+#: half-height, and its tail's place (fractions of the half-height left of and above the
+#: leader, in the map's top-left quarter).
+WIND_ARROW_LENGTH = 0.5
+WIND_ARROW_WIDTH = 0.06
+WIND_ARROW_TAIL = (-0.7, 0.6)
 
 
 def trail_stride(n_frames: int, n_drones: int, requested: int) -> int:
@@ -61,6 +69,7 @@ def _add_line(scn: mujoco.MjvScene, p0: np.ndarray, p1: np.ndarray, rgba: np.nda
     mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, _EYE3, rgba)
     mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, p0, p1)
     g.castshadow = 0
+    g.specular = 0.0  # no highlight: the drone's colour reads as it is
     scn.ngeom += 1
     return True
 
@@ -73,6 +82,7 @@ def _add_shape(scn: mujoco.MjvScene, kind: int, size: np.ndarray, pos: np.ndarra
     g = scn.geoms[scn.ngeom]
     mujoco.mjv_initGeom(g, kind, size, pos, _EYE3, rgba)
     g.castshadow = 0
+    g.specular = 0.0  # no highlight: the drone's colour reads as it is
     scn.ngeom += 1
     return True
 
@@ -193,6 +203,15 @@ class _Decoration:
                 _add_line(scn, now[i], ground, self.drop_colours[i], self.guide_width)
                 _add_shape(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, size, ground,
                            self.marker_colours[i])
+            # the leader's height on each follower's line: a follower off the leader's
+            # plane (e.g. sagging under a steady vertical force) reads at a glance
+            tick = np.array([PLANE_TICK_RADIUS, MARKER_HALF_HEIGHT, 0.0])
+            for i in range(1, n):
+                level = np.array([now[i, 0], now[i, 1], now[0, 2]])
+                if abs(now[i, 2] - now[0, 2]) > PLANE_TICK_MIN:
+                    _add_line(scn, now[i], level, np.array(PLANE_TICK_RGBA), self.guide_width)
+                _add_shape(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, tick, level,
+                           np.array(PLANE_TICK_RGBA))
         if self.ahead is not None:
             lo, hi = self.ahead_lo[frame], self.ahead_hi[frame]
             pts = np.vstack([now[:1], self.ahead[lo:hi]])
@@ -206,10 +225,26 @@ class _Decoration:
             _add_polyline(scn, _circle(now[0], self.radius), np.array(TARGET_RGBA),
                           self.guide_width, closed=True)
 
-    def add_inset(self, scn: mujoco.MjvScene, frame: int) -> None:
-        """The inset map's guides: target circle and polygon, links, short trails."""
+    def add_inset(self, scn: mujoco.MjvScene, frame: int, *, half: float = math.nan,
+                  wind: np.ndarray | None = None) -> None:
+        """The inset map's guides: target circle and polygon, links, and an arrow along
+        the horizontal ``wind`` (m/s, world frame) when given, sized by the map's
+        half-height ``half`` (m)."""
         now = self.pos[frame]
         n = self.pos.shape[1]
+        if wind is not None and math.isfinite(half) and np.hypot(wind[0], wind[1]) > 1e-6:
+            heading = np.array([wind[0], wind[1], 0.0]) / np.hypot(wind[0], wind[1])
+            tail = now[0] + half * np.array([WIND_ARROW_TAIL[0], WIND_ARROW_TAIL[1], 0.0])
+            tail = tail - 0.5 * WIND_ARROW_LENGTH * half * heading  # centred on its place
+            head = tail + WIND_ARROW_LENGTH * half * heading
+            if scn.ngeom < scn.maxgeom:
+                g = scn.geoms[scn.ngeom]
+                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, _EYE3,
+                                    np.array(WIND_RGBA))
+                mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_ARROW,
+                                     WIND_ARROW_WIDTH * half, tail, head)
+                g.castshadow = 0
+                scn.ngeom += 1
         if n > 1 and math.isfinite(self.radius):
             _add_polyline(scn, _circle(now[0], self.radius), np.array(TARGET_RGBA),
                           self.guide_width, closed=True)

@@ -3,19 +3,22 @@ put together (:func:`iter_frames`)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 
 import mujoco
 import numpy as np
 
 from quadformation.errors import RenderError
-from quadformation.rendering.annotation import Annotation
-from quadformation.rendering.cameras import camera_path, inset_camera_path
+from quadformation.rendering.annotation import Annotation, stopped_at
+from quadformation.rendering.cameras import (BOTTOM_BAND, camera_axes, camera_path,
+                                             inset_camera_path, project)
 from quadformation.rendering.canvas import _Canvas, render_model
-from quadformation.rendering.colours import hull_colours
+from quadformation.rendering.colours import drone_rgb, hull_colours
 from quadformation.rendering.decoration import (CIRCLE_SEGMENTS, PATH_AHEAD_STEP, _Decoration,
                                                 trail_stride)
 from quadformation.rendering.hud import _draw_hud, _inset_rect, hud_frames
+from quadformation.rendering.markers import drone_markers, failure_mark, scale_bar
 from quadformation.rendering.options import VideoOptions
 from quadformation.rendering.timebase import frame_times, nearest_samples
 from quadformation.scene import Scene
@@ -70,7 +73,8 @@ def iter_frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, *,
     Returns
     -------
     Iterator of (height, width, 3) uint8 RGB images, one per frame at
-    ``frame_times(times[-1], fps)``. Inputs are checked at once; OpenGL starts at the first
+    :func:`video_frame_times` (``frame_times(times[-1], fps)``, and a run that stopped early
+    holds its last frame for STOP_HOLD_SECONDS). Inputs are checked at once; OpenGL starts at the first
     frame and is released when the iterator is exhausted or closed.
     """
     times = np.asarray(times, dtype=float)
@@ -82,13 +86,39 @@ def iter_frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, *,
     return _frames(scene, times, qpos, options, annotation)
 
 
+#: A run that stopped early (diverged, interrupted) holds its last frame this long, s, so
+#: the failing drone's mark and the HUD's reason can be read.
+STOP_HOLD_SECONDS = 2.0
+
+
+def video_frame_times(times: np.ndarray, fps: float, annotation: Annotation) -> np.ndarray:
+    """Times of a video's frames, s: :func:`frame_times` to the log's end, then, for a run
+    that stopped early, STOP_HOLD_SECONDS of frames held at the last logged time."""
+    t_frames = frame_times(float(times[-1]), float(fps))
+    if math.isfinite(stopped_at(annotation, float(times[-1]))):
+        hold = int(round(STOP_HOLD_SECONDS * fps))
+        t_frames = np.concatenate([t_frames, np.full(hold, float(times[-1]))])
+    return t_frames
+
+
+def _px_per_m(path, f: int, at: np.ndarray, fovy: float, rect: mujoco.MjrRect) -> float:
+    """px per metre across the view at world point ``at`` (frame ``f`` of a camera path)."""
+    _, right, _ = camera_axes(path.azimuth, path.elevation)
+    two = project(np.stack([at, at + right]), lookat=path.lookat[f], distance=path.distance[f],
+                  azimuth=path.azimuth, elevation=path.elevation, fovy=fovy,
+                  width=rect.width, height=rect.height)
+    return float(np.linalg.norm(two[1] - two[0]))
+
+
 def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptions,
             annotation: Annotation) -> Iterator[np.ndarray]:
-    t_frames = frame_times(float(times[-1]), float(options.fps))
+    fps = float(options.fps)
+    t_frames = video_frame_times(times, fps, annotation)
     samples = nearest_samples(times, t_frames)
     pos_frames = qpos[samples, :, :3]
     n_frames, n_drones = pos_frames.shape[:2]
-    fps = float(options.fps)
+    stop = stopped_at(annotation, float(times[-1]))
+    failed = annotation.failed_drone if 0 <= annotation.failed_drone < n_drones else -1
 
     # Render-only settings go on a copy: the scene's model stays as the physics built it.
     model = render_model(scene.model, options)
@@ -103,13 +133,15 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
                            aspect=options.width / options.height, lag=options.chase_lag)
     cams = [(cam_path, None)]
     if composite:
-        cams.append((inset_camera_path(pos_frames, fps=fps, fovy=fovy,
-                                       radius=annotation.radius), _inset_rect(options)))
+        inset_path = inset_camera_path(pos_frames, fps=fps, fovy=fovy, radius=annotation.radius)
+        cams.append((inset_path, _inset_rect(options)))
+    wind = None if annotation.wind is None else annotation.wind[samples].mean(axis=1)
 
     window = (int(round(options.trail_seconds * fps)) if options.trail_seconds > 0
               else n_frames)
     stride = trail_stride(window, n_drones, options.trail_stride)
     colours = hull_colours(scene)
+    rgb = drone_rgb(colours)
     decoration = _Decoration(pos_frames, t_frames, stride, colours, options, annotation,
                              times)
     hud = hud_frames(times, qpos, samples, t_frames, annotation)
@@ -117,12 +149,13 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
     # The model's own geoms (every geom is drawn once with the default visual options) plus
     # the decoration, with headroom for anything mjv_updateScene adds.
     n_trail = n_drones * (window // stride + 2) if options.trails else 0
-    n_guides = (4 * n_drones + CIRCLE_SEGMENTS + 2 * n_drones
+    n_guides = (6 * n_drones + CIRCLE_SEGMENTS + 2 * n_drones
                 + int(options.path_ahead / PATH_AHEAD_STEP) + 2
                 + (0 if annotation.waypoints is None else len(annotation.waypoints)))
     max_geom = model.ngeom + n_trail + n_guides + 100
     opt = mujoco.MjvOption()
     cat = mujoco.mjtCatBit.mjCAT_ALL
+    font = mujoco.mjtFont.mjFONT_NORMAL
     scenes = [mujoco.MjvScene(model, maxgeom=max_geom)]
     if composite:
         scenes.append(mujoco.MjvScene(model, maxgeom=model.ngeom + 2 * CIRCLE_SEGMENTS
@@ -143,25 +176,48 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
             data.qpos[qidx] = qpos[samples[f]].ravel()
             mujoco.mj_kinematics(model, data)
             mujoco.mj_camlight(model, data)
+            now = pos_frames[f]
+            stopped = t_frames[f] >= stop - 1e-9
             for k, ((path, rect), cam, scn) in enumerate(zip(cams, cameras, scenes)):
                 cam.lookat[:] = path.lookat[f]
                 cam.distance = path.distance[f]
                 mujoco.mjv_updateScene(model, data, opt, None, cam, cat, scn)
+                view = canvas.rect if rect is None else rect
                 if rect is None:
                     decoration.add(scn, f)
                     mujoco.mjr_render(canvas.rect, scn, canvas.con)
                 else:
-                    decoration.add_inset(scn, f)
+                    half = path.distance[f] * math.tan(math.radians(fovy) / 2)
+                    decoration.add_inset(scn, f, half=half,
+                                         wind=None if wind is None else wind[f])
                     edge = max(1, int(round(2 * options.height / 720)))
                     mujoco.mjr_rectangle(mujoco.MjrRect(rect.left - edge, rect.bottom - edge,
                                                         rect.width + 2 * edge,
                                                         rect.height + 2 * edge),
                                          1.0, 1.0, 1.0, 1.0)
                     mujoco.mjr_render(rect, scn, canvas.con)
-                    if options.hud:
-                        mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL,
-                                           mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, rect,
-                                           "top view, target polygon", "", canvas.con)
+                # where the drones land in this view, px from its bottom-left corner
+                px = project(now, lookat=path.lookat[f], distance=path.distance[f],
+                             azimuth=path.azimuth, elevation=path.elevation, fovy=fovy,
+                             width=view.width, height=view.height) + [view.left, view.bottom]
+                top_down = rect is not None or options.camera == "top"
+                if top_down:  # a map: each drone in its exact colour, and a scale
+                    drone_markers(px, rgb, view, options.height)
+                    note = "" if rect is not None else "at the leader's height"
+                    bottom = None if rect is not None else int(
+                        round(BOTTOM_BAND * options.height)) + view.bottom
+                    scale_bar(_px_per_m(path, f, now[0], fovy, view), view, options.height,
+                              font, canvas.con, bottom=bottom, note=note)
+                if stopped and failed >= 0:
+                    failure_mark(px[failed], view, options.height, font, canvas.con,
+                                 tag=None if rect is not None else "DIVERGED",
+                                 scale=0.5 if rect is not None else 1.0)
+                if rect is not None and options.hud:
+                    mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, rect,
+                                       "top view, target polygon", "", canvas.con)
+                    if wind is not None and np.hypot(*wind[f, :2]) > 1e-6:
+                        mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, rect,
+                                           "wind", "", canvas.con)
             _draw_hud(canvas, options, annotation, hud, f, colours)
             yield canvas.read()
     finally:

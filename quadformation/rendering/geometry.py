@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Height of the floor, m (the scene's floor plane is z = 0).
+FLOOR_Z = 0.0
+
 
 def formation_errors(pos: np.ndarray, radius: float,
                      neighbour_distance: float) -> tuple[np.ndarray, np.ndarray]:
@@ -67,3 +70,21 @@ def target_polygon(pos: np.ndarray, radius: float) -> np.ndarray:
     out[:, 1] = pos[0, 1] + radius * np.sin(angles)
     out[:, 2] = pos[0, 2]
     return out
+
+
+def plane_heights(pos: np.ndarray) -> np.ndarray:
+    """Each follower's height above the leader's horizontal plane, m (negative: below it).
+
+    The paper's formation keeps every follower in the leader's plane; a steady vertical
+    force (a heavier plant, drag on tilted bodies) settles the followers off it.
+
+    Parameters
+    ----------
+    pos : (F, N, 3) m, drone positions, leader first.
+
+    Returns
+    -------
+    (F, N - 1) m, ``z_i - z_0``.
+    """
+    pos = np.asarray(pos, dtype=float)
+    return pos[:, 1:, 2] - pos[:, :1, 2]

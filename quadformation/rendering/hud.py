@@ -3,17 +3,28 @@
 from __future__ import annotations
 
 import math
+import textwrap
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from quadformation.rendering.annotation import Annotation
+from quadformation.rendering.annotation import Annotation, status_at
 from quadformation.rendering.canvas import _Canvas
-from quadformation.rendering.decoration import FLOOR_Z
-from quadformation.rendering.geometry import formation_errors
+from quadformation.rendering.colours import WAYPOINT_LEGEND_RGB, drone_rgb
+from quadformation.rendering.geometry import FLOOR_Z, formation_errors, plane_heights
 from quadformation.rendering.options import VideoOptions
 
+#: ``mjr_overlay`` backs its text with black at 50 % opacity; the HUD draws it this many
+#: times over, so its panel is 1 - 0.5**3 = 87.5 % opaque and the trails and guides
+#: beneath it do not show through the text.
+HUD_LAYERS = 3
+#: Followers whose heights against the leader's plane the HUD lists (one row); with more,
+#: the row gives the one farthest from it.
+HEIGHT_ROWS_MAX = 4
+#: Characters per line of the HUD's reason for a stop (wrapped onto more rows), so the
+#: HUD stays narrow.
+DETAIL_WIDTH = 24
 
 
 @dataclass(frozen=True)
@@ -27,6 +38,12 @@ class HudFrames:
     altitude : (F,) m, the leader's z above the floor.
     radius_error, neighbour_error : (F,) m, :func:`formation_errors` (nan where undefined).
     wind_speed : (F,) m/s, the largest wind speed over the drones, or None (no wind logged).
+    heights : (F, N - 1) m, each follower's height above the leader's plane
+        (:func:`geometry.plane_heights`; negative below it).
+    wind_heading : (F,) deg, where the mean wind over the drones blows toward, from +x
+        counter-clockwise in the x-y plane (nan in still air), or None (no wind logged).
+    status, detail : (F,) str, the run's status at each frame's time and, once it stopped
+        early, which drone and why (:func:`annotation.status_at`).
     """
 
     t: np.ndarray
@@ -35,6 +52,10 @@ class HudFrames:
     radius_error: np.ndarray
     neighbour_error: np.ndarray
     wind_speed: np.ndarray | None
+    heights: np.ndarray | None = None
+    wind_heading: np.ndarray | None = None
+    status: tuple[str, ...] = ()
+    detail: tuple[str, ...] = ()
 
 
 def hud_frames(times: np.ndarray, qpos: np.ndarray, samples: np.ndarray, t_frames: np.ndarray,
@@ -47,17 +68,44 @@ def hud_frames(times: np.ndarray, qpos: np.ndarray, samples: np.ndarray, t_frame
         vel = np.zeros((1, 3))
     radius_error, neighbour_error = formation_errors(pos[samples], annotation.radius,
                                                      annotation.neighbour_distance)
-    wind = None
+    wind = heading = None
     if annotation.wind is not None:
-        wind = np.linalg.norm(annotation.wind[samples], axis=-1).max(axis=-1)
+        w = annotation.wind[samples]
+        wind = np.linalg.norm(w, axis=-1).max(axis=-1)
+        mean = w.mean(axis=1)
+        still = np.hypot(mean[:, 0], mean[:, 1]) < 1e-6
+        heading = np.where(still, np.nan,
+                           np.degrees(np.arctan2(mean[:, 1], mean[:, 0])) % 360.0)
+    t_end = float(times[-1])
+    statuses = [status_at(annotation, float(t), t_end) for t in t_frames]
     return HudFrames(t=np.asarray(t_frames, float),
                      leader_speed=np.linalg.norm(vel[samples], axis=-1),
                      altitude=pos[samples, 0, 2] - FLOOR_Z, radius_error=radius_error,
-                     neighbour_error=neighbour_error, wind_speed=wind)
+                     neighbour_error=neighbour_error, wind_speed=wind,
+                     heights=plane_heights(pos[samples]), wind_heading=heading,
+                     status=tuple(s for s, _ in statuses),
+                     detail=tuple(d for _, d in statuses))
 
 
 def _cm(v: float) -> str:
     return "n/a" if not math.isfinite(v) else f"{100 * v:.1f} cm"
+
+
+def _signed_cm(v: float) -> str:
+    return "n/a" if not math.isfinite(v) else f"{100 * v:+.1f} cm"
+
+
+def height_row(dz: np.ndarray, names) -> tuple[str, str]:
+    """The HUD row of the followers' heights against the leader's plane (cm, signed):
+    ``f1 +0.3  f2 -44.8 ...`` in follower order (the legend's), or, with more than
+    HEIGHT_ROWS_MAX followers, the one farthest from that plane."""
+    if len(dz) <= HEIGHT_ROWS_MAX:
+        return ("height vs leader (cm)",
+                "  ".join("n/a" if not math.isfinite(v) else f"f{i + 1} {100 * v:+.1f}"
+                          for i, v in enumerate(dz)))
+    i = int(np.nanargmax(np.abs(dz))) if np.isfinite(dz).any() else 0
+    name = names[i] if i < len(names) else f"follower{i + 1}"
+    return "farthest from leader height", f"{_signed_cm(dz[i])} ({name})"
 
 
 def hud_text(hud: HudFrames, frame: int, annotation: Annotation) -> tuple[str, str]:
@@ -73,12 +121,32 @@ def hud_text(hud: HudFrames, frame: int, annotation: Annotation) -> tuple[str, s
             hud.neighbour_error[frame]):
         rows.append((f"neighbour error (d {annotation.neighbour_distance:.2f} m)",
                      _cm(hud.neighbour_error[frame])))
+    if hud.heights is not None and hud.heights.shape[1] > 0:
+        rows.append(height_row(hud.heights[frame], annotation.names[1:]))
     if hud.wind_speed is not None:
-        rows.append(("wind", f"{hud.wind_speed[frame]:.2f} m/s"))
+        heading = math.nan if hud.wind_heading is None else hud.wind_heading[frame]
+        toward = "" if not math.isfinite(heading) else f" toward {heading:.0f} deg"
+        rows.append(("wind (deg from +x, ccw)", f"{hud.wind_speed[frame]:.2f} m/s{toward}"))
     if annotation.status:
-        rows.append(("run status", annotation.status))
+        status = hud.status[frame] if hud.status else annotation.status
+        rows.append(("run status", status))
+        if hud.detail and hud.detail[frame]:
+            who, _, why = hud.detail[frame].partition(" ")
+            if 0 <= annotation.failed_drone < len(annotation.names):
+                rows.append(("drone", who))
+            else:
+                why = hud.detail[frame]
+            for k, line in enumerate(textwrap.wrap(why, DETAIL_WIDTH) or [""]):
+                rows.append(("why" if k == 0 else "", line))
     return "\n".join(r[0] for r in rows), "\n".join(r[1] for r in rows)
 
+
+def legend_entries(annotation: Annotation, colours: np.ndarray) -> list[tuple[str, tuple]]:
+    """(text, RGB) of each legend entry: every drone in its colour, then the waypoints."""
+    entries = list(zip(annotation.names, drone_rgb(colours)))
+    if annotation.waypoints is not None and len(annotation.waypoints):
+        entries.append(("waypoints", WAYPOINT_LEGEND_RGB))
+    return entries
 
 
 def _draw_hud(canvas: _Canvas, options: VideoOptions, annotation: Annotation, hud: HudFrames,
@@ -87,22 +155,49 @@ def _draw_hud(canvas: _Canvas, options: VideoOptions, annotation: Annotation, hu
     font = mujoco.mjtFont.mjFONT_NORMAL
     if options.hud:
         labels, values = hud_text(hud, frame, annotation)
-        mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, rect, labels, values, con)
-        if annotation.case:
-            mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT, rect,
-                               annotation.case, "", con)
+        for _ in range(HUD_LAYERS):
+            mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, rect, labels, values,
+                               con)
+    legend_end = 0
     if options.legend and annotation.names:
         scale = options.height / 720.0
+        entries = legend_entries(annotation, colours)
         h = max(12, int(round(30 * scale)))
         gap = max(2, int(round(8 * scale)))
-        width = max(40, int(round((16 + 11 * max(len(n) for n in annotation.names)) * scale)))
+        width = max(40, int(round((16 + 11 * max(len(n) for n, _ in entries)) * scale)))
         x = gap
-        for name, c in zip(annotation.names, colours):
+        for name, c in entries:
             if x + width > options.width:
                 break
             mujoco.mjr_label(mujoco.MjrRect(x, gap, width, h), font, name, float(c[0]),
                              float(c[1]), float(c[2]), 1.0, 1.0, 1.0, 1.0, con)
             x += width + gap
+        legend_end = x
+    if options.hud and annotation.case:
+        # right of the legend, wrapped onto more lines where one would run into it
+        room = options.width - legend_end - CAPTION_PAD_PX * options.height / 720
+        text = wrap_text(annotation.case, room, np.asarray(con.charWidth))
+        mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT, rect, text, "", con)
+
+
+#: Room mjr_overlay adds around its text, px at 720 px (measured: 24 px at font 150).
+CAPTION_PAD_PX = 32
+
+
+def wrap_text(text: str, max_px: float, char_width: np.ndarray) -> str:
+    """``text`` broken at spaces into lines at most ``max_px`` wide in MuJoCo's font
+    (``char_width``: the render context's width of each ASCII character, px); a single
+    word wider than that keeps its own line."""
+    def width(s: str) -> int:
+        return int(sum(char_width[ord(c)] if ord(c) < len(char_width) else 0 for c in s))
+
+    lines: list[str] = []
+    for word in text.split():
+        if lines and width(lines[-1] + " " + word) <= max_px:
+            lines[-1] += " " + word
+        else:
+            lines.append(word)
+    return "\n".join(lines)
 
 
 def _inset_rect(options: VideoOptions) -> mujoco.MjrRect:

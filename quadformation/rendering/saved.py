@@ -62,8 +62,9 @@ def load_saved_run(run_dir: str | os.PathLike) -> SavedRun:
         raise RenderError(f"{run_dir}: not a readable run ({type(err).__name__}: {err})"
                           ) from None
     sc = res.scenario
-    annotation = annotation_for(sc, status=res.status, names=res.drone_names,
-                                leader_ref=np.asarray(res.ref[:, 0, POS], float), wind=res.wind)
+    annotation = annotation_for(sc, status=res.status, message=res.message,
+                                names=res.drone_names, wind=res.wind,
+                                leader_ref=np.asarray(res.ref[:, 0, POS], float))
     v = sc.video
     scene = build_scene(plant_params(sc.quadrotor, sc.plant), sc.initial_positions,
                         initial_yaw=np.full(1 + sc.n_followers, np.deg2rad(sc.leader.yaw_deg)),

@@ -12,9 +12,8 @@ import numpy as np
 
 from quadformation.errors import RenderError
 from quadformation.rendering.annotation import Annotation
-from quadformation.rendering.frames import iter_frames
+from quadformation.rendering.frames import iter_frames, video_frame_times
 from quadformation.rendering.options import VideoOptions
-from quadformation.rendering.timebase import frame_times
 from quadformation.scene import Scene
 
 #: Largest macroblock tried when the size allows (no rescaling is ever done).
@@ -91,7 +90,8 @@ def render_video(scene: Scene, times: np.ndarray, qpos: np.ndarray, path: str | 
     times = np.asarray(times, dtype=float)
     qpos = np.asarray(qpos, dtype=float)
     frames = iter_frames(scene, times, qpos, options=options, annotation=annotation)
-    n_frames = len(frame_times(float(times[-1]), float(options.fps)))
+    n_frames = len(video_frame_times(times, float(options.fps),
+                                     annotation if annotation is not None else Annotation()))
 
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.stem + ".partial.mp4")
