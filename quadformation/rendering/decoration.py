@@ -41,7 +41,7 @@ PLANE_TICK_MIN = 0.02
 #: leader, in the map's top-left quarter).
 WIND_ARROW_LENGTH = 0.5
 WIND_ARROW_WIDTH = 0.06
-WIND_ARROW_TAIL = (-0.7, 0.6)
+WIND_ARROW_TAIL = (-0.68, 0.42)
 
 
 def trail_stride(n_frames: int, n_drones: int, requested: int) -> int:
