@@ -10,6 +10,8 @@ The public API is importable from the package itself; each name is loaded on fir
 
     res = qf.simulate(qf.load_scenario("x"))
     qf.compute_metrics(res).formation_radius_error_m
+    qf.write_figures(res, "out", fmt="svg")      # trajectories.svg, distances.svg, ...
+    qf.render_result(res, "out/x.mp4")           # the video (off-screen OpenGL)
 """
 
 import importlib as _importlib
@@ -37,6 +39,25 @@ _API = {
     "compute_metrics": "quadformation.metrics",
     "Metrics": "quadformation.metrics",
     "QuadrotorParams": "quadformation.params",
+    # figures of a run (matplotlib Figures, no pyplot) and of a sweep's results table
+    "run_figures": "quadformation.plots",
+    "write_figures": "quadformation.plots",
+    "save_figure": "quadformation.plots",
+    "trajectories_figure": "quadformation.plots",
+    "distances_figure": "quadformation.plots",
+    "inputs_figure": "quadformation.plots",
+    "disturbances_figure": "quadformation.plots",
+    "FIGURE_FORMATS": "quadformation.plots",
+    "sweep_figures": "quadformation.sweep_plots",
+    "write_sweep_figures": "quadformation.sweep_plots",
+    # video
+    "render_result": "quadformation.rendering",
+    "render_saved_run": "quadformation.rendering",
+    "render_video": "quadformation.rendering",
+    "iter_frames": "quadformation.rendering",
+    "load_saved_run": "quadformation.rendering",
+    "VideoOptions": "quadformation.rendering",
+    "Annotation": "quadformation.rendering",
 }
 
 __all__ = sorted(_API) + ["__version__"]

@@ -37,6 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
     run.add_argument("--force", action="store_true", help="write into an output folder even "
                      "if it holds the results of a different scenario")
+    run.add_argument("--figure-format", choices=sweep_cli.FIGURE_FORMATS, default="png",
+                     help="file format of the run's figures (default png)")
     ren = sub.add_parser("render", help="re-render a saved run's video from its "
                          "trajectory.npz and scenario.toml, without flying it")
     ren.add_argument("run_dir", metavar="RUN_DIR", help="output folder of a run")
@@ -122,7 +124,7 @@ def cmd_run(args) -> int:
     res = simulate(sc, progress=progress, loop=loop, log_dir=log_dir)
     metrics = compute_metrics(res)
     written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
-                                figures=sc.output.figures)
+                                figures=sc.output.figures, figure_format=args.figure_format)
     if "npz" in written.files:  # trajectory.npz holds it all now
         shutil.rmtree(log_dir, ignore_errors=True)
     video_info = None

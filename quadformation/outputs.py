@@ -7,9 +7,11 @@ Layout of an output folder (default ``renders/<scenario>/``)::
     scenario.toml      the resolved scenario: every default written out, re-runnable
     metrics.json       Metrics, plus status and message
     trajectories.png   3-D, x-y, y-z, x-z views (paper Figs. 6-12)
-    distances.png      distances to the leader and between followers, with R and d
+    distances.png      distances to the leader and between followers, with R and d, and
+                       each follower's height against the leader's plane
     inputs.png         rotor speeds and tilt
     disturbances.png   wind, measurement error, motor lag (when any of them is on)
+                       (the figures are .svg or .pdf instead with ``--figure-format``)
     <scenario>.mp4     the video (when rendering is on)
 
 Every file is written under a temporary name in the same folder and renamed into place
@@ -199,9 +201,10 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 
 def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = True,
-              figures: bool = True) -> Written:
-    """Write logs, scenario, metrics and figures. Each file is attempted even if another
-    fails, so a problem with one (e.g. a figure) never loses the others."""
+              figures: bool = True, figure_format: str = "png") -> Written:
+    """Write logs, scenario, metrics and figures (as ``figure_format``: png, svg or pdf).
+    Each file is attempted even if another fails, so a problem with one (e.g. a figure)
+    never loses the others."""
     w = Written()
     try:
         prepare_dir(out_dir)
@@ -216,13 +219,14 @@ def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = Tr
     if figures:
         from quadformation import plots
 
+        fmt = plots.figure_format(figure_format)
         figures_of_run = [("trajectories", plots.plot_trajectories),
                           ("distances", plots.plot_distances), ("inputs", plots.plot_inputs)]
         if plots.has_disturbances(res):
             figures_of_run.append(("disturbances", plots.plot_disturbances))
         for kind, plot in figures_of_run:
             jobs.append((kind, lambda plot=plot, kind=kind: write_atomic(
-                out_dir / f"{kind}.png", lambda tmp: plot(res, tmp))))
+                out_dir / f"{kind}.{fmt}", lambda tmp: plot(res, tmp, fmt=fmt))))
     for kind, job in jobs:
         try:
             w.files[kind] = job()

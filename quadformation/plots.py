@@ -4,17 +4,21 @@ PRBS model validation (Fig. 4).
 Every figure is a :class:`matplotlib.figure.Figure` built without pyplot and without
 ``matplotlib.use``: importing this module or drawing with it never changes the backend a
 notebook or application has chosen. ``*_figure`` functions return the figure;
-``plot_*`` functions also write it to a PNG file.
+``plot_*`` functions also write it to a file (PNG, SVG or PDF: :data:`FIGURE_FORMATS`);
+:func:`run_figures` and :func:`write_figures` do every figure of a run at once.
 """
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from quadformation.layout import (DRONE_COLOURS, INPUT_NAMES, INPUT_UNITS, POS, STATE_NAMES,
                                   STATE_UNITS)
@@ -27,6 +31,15 @@ if TYPE_CHECKING:  # the figures only read a result's arrays
 MIN_SPAN_M = 1.0
 #: Resolution of the PNG files, dots per inch.
 DPI = 110
+#: File formats the figures are written in (``--figure-format``): matplotlib's writers.
+FIGURE_FORMATS = ("png", "svg", "pdf")
+#: The 3-D view's box keeps x and y to scale (the formation's shape) and gives z at least
+#: this fraction of their larger span, so a level flight is not drawn as a flat sheet.
+MIN_BOX_Z = 0.45
+#: Ticks per axis of the 3-D view (matplotlib's MaxNLocator bins), and the zoom of its box
+#: in the panel (below 1 keeps the tick and axis labels inside the panel).
+TICKS_3D = 5
+BOX_ZOOM = 0.85
 #: What inputs.png calls each input (Eq. 3): total thrust and the three moments.
 INPUT_MEANING = ("total thrust", "roll force difference", "pitch force difference",
                  "yaw torque")
@@ -38,6 +51,9 @@ VALIDATION_NOTE = (
     "Eq. (2) holds (docs/control.md \u00a72). MuJoCo's yaw differs because Eq. (2) integrates "
     "body rates as Euler rates (small-angle) while MuJoCo is the exact rigid body; the yaw "
     "signal is tiny, so the gap is a large fraction of it.")
+#: The note's line length, characters (8 pt on a 13 in wide figure), and its line height, in.
+NOTE_WRAP = 175
+NOTE_LINE_IN = 0.16
 
 
 def _colour(i: int):
@@ -48,9 +64,33 @@ def _label(i: int) -> str:
     return "leader" if i == 0 else f"follower {i}"
 
 
-def _save(fig: Figure, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI)
+def figure_format(fmt: str | None, path=None) -> str:
+    """The format to write a figure in: ``fmt`` when given (one of :data:`FIGURE_FORMATS`),
+    else the suffix of ``path``, else ``png``.
+
+    Raises
+    ------
+    ValueError
+        An unknown format, naming the accepted ones.
+    """
+    if fmt is None:
+        suffix = Path(path).suffix.lower().lstrip(".") if path is not None else ""
+        fmt = suffix if suffix in FIGURE_FORMATS else "png"
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"figure format {fmt!r}: accepted values are "
+                         f"{', '.join(FIGURE_FORMATS)}")
+    return fmt
+
+
+def save_figure(fig: Figure, path: str | Path, *, fmt: str | None = None) -> Path:
+    """Write ``fig`` to ``path`` in ``fmt`` (default: the path's suffix, else PNG) at
+    :data:`DPI`; returns the path."""
+    fig.savefig(path, dpi=DPI, format=figure_format(fmt, path))
     return Path(path)
+
+
+def _save(fig: Figure, path: Path, fmt: str | None = None) -> Path:
+    return save_figure(fig, path, fmt=fmt)
 
 
 def padded_limits(values: np.ndarray, *, min_span: float = MIN_SPAN_M,
@@ -94,11 +134,24 @@ def _marker_handles() -> list[Line2D]:
             Line2D([], [], ls=":", color="0.5", lw=0.7, label="leader-follower links")]
 
 
+def box_aspect(limits) -> list[float]:
+    """The 3-D view's box: x and y in proportion to their spans (true to scale), z its
+    span or :data:`MIN_BOX_Z` of the larger horizontal span, whichever is larger.
+
+    Parameters
+    ----------
+    limits : three (lo, hi) pairs, m, of x, y and z.
+    """
+    sx, sy, sz = (hi - lo for lo, hi in limits)
+    return [sx, sy, max(sz, MIN_BOX_Z * max(sx, sy))]
+
+
 def trajectories_figure(res: SimResult) -> Figure:
     """3-D view plus x-y, y-z and x-z views, start (o) and end (s) markers (Figs. 6-12).
 
     Every position axis spans at least :data:`MIN_SPAN_M`; the x-y view (the formation's
-    shape) has equal aspect, and the 3-D box has the proportions of its spans.
+    shape) has equal aspect, and so has the 3-D box in x and y (:func:`box_aspect`; its
+    title says when z is stretched).
     """
     pos = res.positions
     names = ("x", "y", "z")
@@ -131,30 +184,39 @@ def trajectories_figure(res: SimResult) -> Figure:
             ax.set_aspect("equal", adjustable="box")
         ax.grid(True, alpha=0.3)
     ax3.set_xlim(*limits[0]); ax3.set_ylim(*limits[1]); ax3.set_zlim(*limits[2])
-    ax3.set_box_aspect([hi - lo for lo, hi in limits])
-    ax3.set_xlabel("x (m)"); ax3.set_ylabel("y (m)"); ax3.set_zlabel("z (m)")
-    ax3.set_title("3-D view")
+    aspect = box_aspect(limits)
+    ax3.set_box_aspect(aspect, zoom=BOX_ZOOM)
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        axis.set_major_locator(MaxNLocator(TICKS_3D))
+    ax3.tick_params(labelsize=8, pad=1)
+    ax3.set_xlabel("x (m)", labelpad=2); ax3.set_ylabel("y (m)", labelpad=2)
+    ax3.set_zlabel("z (m)", labelpad=2)
+    stretch = aspect[2] / (limits[2][1] - limits[2][0]) * (limits[0][1] - limits[0][0]) \
+        / aspect[0]
+    ax3.set_title("3-D view" + (f" (z stretched {stretch:.1f}x)" if stretch > 1.05 else ""))
     handles = ax3.get_legend_handles_labels()[0] + _marker_handles()
+    # beside the box, left of the axes (the 3-D tick labels stay inside it at this zoom)
     ax3.legend(handles=handles, loc="center right", bbox_to_anchor=(0.0, 0.5), fontsize=8)
     sc = res.scenario
     fig.suptitle(f"{sc.name}: {sc.description}  [{res.status}, t = {res.sim_time_s:.1f} s]")
     return fig
 
 
-def plot_trajectories(res: SimResult, path: Path) -> Path:
-    """Write :func:`trajectories_figure` to ``path`` (PNG)."""
-    return _save(trajectories_figure(res), path)
+def plot_trajectories(res: SimResult, path: Path, *, fmt: str | None = None) -> Path:
+    """Write :func:`trajectories_figure` to ``path`` (``fmt``, default the path's suffix or PNG)."""
+    return _save(trajectories_figure(res), path, fmt)
 
 
 def distances_figure(res: SimResult) -> Figure:
-    """Leader-follower and nearest-neighbour distances over time, with R and d drawn."""
+    """Leader-follower and nearest-neighbour distances over time, with R and d drawn, each
+    follower's height against the leader's plane, and the leader's tracking error."""
     from quadformation.metrics import leader_distances, nearest_follower_distances
 
     sc = res.scenario
     pos = res.positions
     t = res.t
-    fig = Figure(figsize=(11, 9), layout="constrained")
-    a1, a2, a3 = fig.subplots(3, 1, sharex=True)
+    fig = Figure(figsize=(11, 11.5), layout="constrained")
+    a1, a2, a_h, a3 = fig.subplots(4, 1, sharex=True)
     r0 = leader_distances(pos)
     for i in range(r0.shape[1]):
         a1.plot(t, r0[:, i], color=_colour(i + 1), label=_label(i + 1))
@@ -167,12 +229,19 @@ def distances_figure(res: SimResult) -> Figure:
             a2.plot(t, nn[:, i], color=_colour(i + 1), label=_label(i + 1))
     a2.axhline(sc.d, color="k", ls="--", lw=1, label=f"d = {sc.d:.3f} m")
     a2.set_ylabel("to nearest follower (m)")
+    # the paper's formation keeps the leader's plane; a steady vertical force does not
+    dz = pos[:, 1:, 2] - pos[:, :1, 2]
+    for i in range(dz.shape[1]):
+        a_h.plot(t, 100 * dz[:, i], color=_colour(i + 1), label=_label(i + 1))
+    a_h.axhline(0.0, color="k", ls="--", lw=1, label="leader's plane")
+    a_h.set_ylabel("height vs leader (cm)")
+    a_h.set_title("each follower's height above the leader's horizontal plane", fontsize=10)
     err = np.linalg.norm(pos[:, 0] - res.ref[:, 0, POS], axis=-1)
     a3.plot(t, err * 100, color=_colour(0), label="leader tracking error")
     a3.set_ylabel("leader error (cm)")
     a3.set_xlabel("time (s)")
     w0 = t[-1] - min(sc.sim.final_window, t[-1])
-    for ax in (a1, a2, a3):
+    for ax in (a1, a2, a_h, a3):
         ax.axvspan(w0, t[-1], color="0.9", zorder=0, label="final window of the metrics")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
@@ -180,9 +249,9 @@ def distances_figure(res: SimResult) -> Figure:
     return fig
 
 
-def plot_distances(res: SimResult, path: Path) -> Path:
-    """Write :func:`distances_figure` to ``path`` (PNG)."""
-    return _save(distances_figure(res), path)
+def plot_distances(res: SimResult, path: Path, *, fmt: str | None = None) -> Path:
+    """Write :func:`distances_figure` to ``path`` (``fmt``, default the path's suffix or PNG)."""
+    return _save(distances_figure(res), path, fmt)
 
 
 def inputs_figure(res: SimResult) -> Figure:
@@ -232,9 +301,9 @@ def inputs_figure(res: SimResult) -> Figure:
     return fig
 
 
-def plot_inputs(res: SimResult, path: Path) -> Path:
-    """Write :func:`inputs_figure` to ``path`` (PNG)."""
-    return _save(inputs_figure(res), path)
+def plot_inputs(res: SimResult, path: Path, *, fmt: str | None = None) -> Path:
+    """Write :func:`inputs_figure` to ``path`` (``fmt``, default the path's suffix or PNG)."""
+    return _save(inputs_figure(res), path, fmt)
 
 
 def has_disturbances(res: SimResult) -> bool:
@@ -294,9 +363,31 @@ def disturbances_figure(res: SimResult) -> Figure:
     return fig
 
 
-def plot_disturbances(res: SimResult, path: Path) -> Path:
-    """Write :func:`disturbances_figure` to ``path`` (PNG)."""
-    return _save(disturbances_figure(res), path)
+def plot_disturbances(res: SimResult, path: Path, *, fmt: str | None = None) -> Path:
+    """Write :func:`disturbances_figure` to ``path`` (``fmt``, default the path's suffix or PNG)."""
+    return _save(disturbances_figure(res), path, fmt)
+
+
+def run_figures(res: SimResult) -> dict[str, Figure]:
+    """Every figure of a run: name (file stem) -> Figure; ``disturbances`` only when the run
+    logged a wind, a measured state or lagging rotors (:func:`has_disturbances`)."""
+    makers = {"trajectories": trajectories_figure, "distances": distances_figure,
+              "inputs": inputs_figure}
+    if has_disturbances(res):
+        makers["disturbances"] = disturbances_figure
+    return {name: make(res) for name, make in makers.items()}
+
+
+def write_figures(res: SimResult, out_dir: str | Path, *, fmt: str = "png") -> dict[str, Path]:
+    """Write every figure of a run into ``out_dir`` as ``<name>.<fmt>`` (png, svg, pdf),
+    each atomically (``outputs.atomic_path``); returns name -> path."""
+    from quadformation.outputs import write_atomic
+
+    fmt = figure_format(fmt)
+    out_dir = Path(out_dir)
+    return {name: write_atomic(out_dir / f"{name}.{fmt}",
+                               lambda tmp, f=fig: save_figure(f, tmp, fmt=fmt))
+            for name, fig in run_figures(res).items()}
 
 
 def validation_figure(t: np.ndarray, x_nl: np.ndarray, x_ts: np.ndarray, x_mj: np.ndarray, *,
@@ -311,7 +402,11 @@ def validation_figure(t: np.ndarray, x_nl: np.ndarray, x_ts: np.ndarray, x_mj: n
     agreement : optional sequence of ``validation.StateAgreement`` in state order: each
         panel then names its measured NRMSE of the T-S model and of MuJoCo.
     """
-    fig = Figure(figsize=(13, 11.5), layout="constrained")
+    # the panels are laid out above a band kept for the note, so it never overprints them
+    note = textwrap.fill(VALIDATION_NOTE, NOTE_WRAP)
+    band = NOTE_LINE_IN * (note.count("\n") + 1.6) / 11.5
+    fig = Figure(figsize=(13, 11.5),
+                 layout=ConstrainedLayoutEngine(rect=(0.0, band, 1.0, 1.0 - band)))
     axes = fig.subplots(4, 3, sharex=True)
     for k, ax in enumerate(axes.T.ravel()):
         ax.plot(t, x_nl[:, k], color="black", lw=1.6, label="nonlinear Eq. (2)")
@@ -333,7 +428,7 @@ def validation_figure(t: np.ndarray, x_nl: np.ndarray, x_ts: np.ndarray, x_mj: n
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="lower left", fontsize=8)
     fig.suptitle(title)
-    fig.text(0.5, 0.002, VALIDATION_NOTE, ha="center", va="bottom", fontsize=8, wrap=True)
+    fig.text(0.5, 0.004, note, ha="center", va="bottom", fontsize=8)
     return fig
 
 

@@ -14,6 +14,9 @@ from pathlib import Path
 from quadformation.errors import QuadformationError
 
 EXIT_OK, EXIT_INPUT, EXIT_INTERRUPTED = 0, 2, 130
+#: ``--figure-format`` choices of ``run``, ``sweep`` and ``sweep-plot`` (kept equal to
+#: ``plots.FIGURE_FORMATS``, which imports matplotlib; the CLI imports nothing heavy).
+FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
 def _positive_int(text: str) -> int:
@@ -54,6 +57,9 @@ def add_parsers(sub) -> None:
     pl = sub.add_parser("sweep-plot", help="rewrite a sweep folder's summary.md and figures "
                         "from its results; fly nothing")
     pl.add_argument("dir", help="the results folder of a sweep")
+    for parser in (sw, pl):
+        parser.add_argument("--figure-format", choices=FIGURE_FORMATS, default="png",
+                            help="file format of the sweep's figures (default png)")
 
 
 def _default_out(spec) -> Path:
@@ -68,7 +74,7 @@ def cmd_sweep(args) -> int:
         spec = dataclasses.replace(spec, batch=args.batch)
     out = Path(args.out) if args.out else _default_out(spec)
     if args.replot:
-        return _replot(out)
+        return _replot(out, args.figure_format)
     if args.workers and (args.scheduler or args.dask_local):
         raise QuadformationError("--workers is for the local pool; with Dask the cluster's "
                                  "workers run the samples (--dask-local N sets their number)")
@@ -81,8 +87,14 @@ def cmd_sweep(args) -> int:
     else:
         def factory():
             return sweep.local_executor(args.workers, base=spec.base, overrides=fixed)
+    png = args.figure_format == "png"
     outcome = sweep.run_sweep(spec, out, factory, resume=args.resume, keep_logs=keep,
-                              progress=not args.no_progress)
+                              progress=not args.no_progress, figures=png)
+    if not png:  # the sweep writes PNG figures; another format is drawn from its table
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(outcome.out_dir / "results.parquet")
+        outcome.files.update(_figures(table, outcome.out_dir, spec.axes, args.figure_format))
     n_new = outcome.n_done - outcome.n_skipped
     print(f"sweep {spec.name}: {outcome.n_done} of {outcome.n_samples} samples done "
           f"({n_new} flown now on {outcome.executor}"
@@ -102,16 +114,56 @@ def cmd_sweep(args) -> int:
     return EXIT_OK
 
 
-def _replot(out: Path) -> int:
+def _figures(table, out: Path, axes, fmt: str) -> dict:
+    from quadformation import outputs, sweep_plots
+
+    return sweep_plots.write_sweep_figures(table, out, axes=list(axes), fmt=fmt,
+                                           write=outputs.write_atomic)
+
+
+def _replot(out: Path, fmt: str = "png") -> int:
     from quadformation import sweep
 
-    files = sweep.replot(out)
+    if fmt == "png":
+        files = sweep.replot(out)
+    else:  # sweep.replot's steps, with the figures in ``fmt``
+        spec, rd, table, n = _replot_table(Path(out))
+        files = sweep.write_results(spec, rd, table, tables=False, figures=False,
+                                    n_samples=n)
+        files.update(_figures(table, rd.path, spec.axes, fmt))
     print(f"re-plotted {out}/: " + ", ".join(Path(p).name for p in files.values()))
     return EXIT_OK
 
 
+def _replot_table(out: Path):
+    """(spec, results folder, table, sample count) of a sweep folder, as sweep.replot
+    reads them."""
+    import json
+    import tomllib
+
+    from quadformation import sweep
+    from quadformation.sweep import SweepError
+
+    src = out / "sweep.toml"
+    if not src.is_file():
+        raise SweepError(f"{out}: not a sweep folder (no sweep.toml); give the --out folder "
+                         "of a sweep")
+    raw = tomllib.loads(src.read_text(encoding="utf-8"))
+    try:
+        raw["base"] = json.loads((out / "sweep.json").read_text(encoding="utf-8"))["base"]
+    except (OSError, ValueError, KeyError):
+        pass
+    spec = sweep.sweep_from_dict(raw, source=str(src), default_name=out.name)
+    samples = sweep.generate_samples(spec)
+    rd = sweep.ResultsDir(out, sweep.row_schema(spec, samples))
+    table = rd.read_rows()
+    if table.num_rows == 0:
+        raise SweepError(f"{out}: no finished samples to plot yet")
+    return spec, rd, table, len(samples)
+
+
 def cmd_sweep_plot(args) -> int:
-    return _replot(Path(args.dir))
+    return _replot(Path(args.dir), args.figure_format)
 
 
 #: Command name -> handler, merged into the CLI's table.

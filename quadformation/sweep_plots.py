@@ -1,12 +1,22 @@
 """Figures of a sweep, computed from its results table alone (so any study re-plots without
-flying). Each function returns a matplotlib :class:`~matplotlib.figure.Figure` (no pyplot)."""
+flying). Each function returns a matplotlib :class:`~matplotlib.figure.Figure` (no pyplot).
+
+Scales follow the data: a metric axis (and the heatmap's colour scale) is logarithmic only
+when every value is positive and they span at least :data:`LOG_MIN_RATIO`; a metric whose
+values agree to a few parts in 1e5 is drawn on an axis at least :data:`MIN_RELATIVE_SPAN` of
+its size wide, so rounding-level differences do not look like gaps; tick labels carry the
+full number (no offset label to collide with a title).
+"""
 
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
+from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
+from matplotlib.ticker import ScalarFormatter
 
 #: Metrics drawn against the axes, with their axis labels (value scale, unit).
 KEY_METRICS = {"formation_radius_error_m": ("formation radius error", 100.0, "cm"),
@@ -14,6 +24,53 @@ KEY_METRICS = {"formation_radius_error_m": ("formation radius error", 100.0, "cm
                "leader_tracking_rmse_m": ("leader tracking RMSE", 100.0, "cm"),
                "min_separation_m": ("min separation", 1.0, "m")}
 GROUP_KEY = "control.law"
+#: A metric axis is logarithmic only if its positive values span at least this ratio.
+LOG_MIN_RATIO = 20.0
+#: A linear metric axis spans at least this fraction of its largest |value| (a metric
+#: equal in every sample to 7e-5 cm is drawn flat, not as a gap).
+MIN_RELATIVE_SPAN = 0.1
+#: Resolution of the PNG files, dots per inch.
+DPI = 110
+
+
+def use_log_scale(values) -> bool:
+    """True when ``values`` (finite ones) are all positive and span >= LOG_MIN_RATIO."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    return bool(v.size and v.min() > 0 and v.max() / v.min() >= LOG_MIN_RATIO)
+
+
+def linear_limits(values, *, pad: float = 0.05) -> tuple[float, float] | None:
+    """Limits of a linear axis over ``values``: their range plus ``pad`` of it each side,
+    and at least MIN_RELATIVE_SPAN of the largest |value| wide (None: no finite values)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return None
+    lo, hi = float(v.min()), float(v.max())
+    span = max((hi - lo) * (1 + 2 * pad), MIN_RELATIVE_SPAN * max(abs(lo), abs(hi)))
+    if span == 0:
+        span = 1.0
+    mid = 0.5 * (lo + hi)
+    return mid - span / 2, mid + span / 2
+
+
+def _plain_ticks(axis) -> None:
+    """Full numbers on the ticks: no offset or exponent label beside the axis."""
+    fmt = ScalarFormatter(useOffset=False)
+    fmt.set_scientific(False)
+    axis.set_major_formatter(fmt)
+
+
+def _metric_axis(ax, values) -> None:
+    """The y scale and limits of a metric panel from its values (module docstring)."""
+    if use_log_scale(values):
+        ax.set_yscale("log")
+        return
+    lim = linear_limits(values)
+    if lim is not None:
+        ax.set_ylim(*lim)
+    _plain_ticks(ax.yaxis)
 
 
 def _columns(table) -> dict[str, list]:
@@ -48,7 +105,11 @@ def distributions(table, *, axes: list[str]) -> Figure:
         label, scale, unit = KEY_METRICS[m]
         vals = _metric(cols, m) * scale
         finite = vals[done & np.isfinite(vals)]
-        bins = np.histogram_bin_edges(finite, bins=30) if finite.size else 10
+        lim = linear_limits(finite, pad=0.0)
+        bins = np.linspace(*lim, 31) if lim is not None else 10
+        if lim is not None:
+            ax.set_xlim(*linear_limits(finite))
+        _plain_ticks(ax.xaxis)
         for glabel, mask in _groups(cols, axes):
             v = vals[mask & done & np.isfinite(vals)]
             if v.size:
@@ -70,6 +131,7 @@ def metric_vs_axis(table, axis: str, *, axes: list[str]) -> Figure:
     names = [m for m in KEY_METRICS if m in cols]
     fig = Figure(figsize=(3.6 * (1 + len(names)), 3.4), layout="constrained")
     axs = fig.subplots(1, 1 + len(names), squeeze=False)[0]
+    drawn: dict[str, list] = {m: [] for m in names}
     for glabel, mask in _groups(cols, axes):
         xs = np.unique(x[mask])
         rate = [success[mask & (x == v)].mean() * 100 for v in xs]
@@ -81,15 +143,17 @@ def metric_vs_axis(table, axis: str, *, axes: list[str]) -> Figure:
             line = ax.plot(x[ok], vals[ok], ".", alpha=0.3)[0]
             med = [np.median(vals[ok & (x == v)]) if (ok & (x == v)).any() else np.nan for v in xs]
             ax.plot(xs, med, "o-", color=line.get_color(), label=glabel or None)
+            drawn[m] += list(vals[ok])
     axs[0].set_ylabel("success (%)")
     axs[0].set_ylim(-5, 105)
     for ax, m in zip(axs[1:], names):
         label, _, unit = KEY_METRICS[m]
         ax.set_ylabel(f"{label} ({unit}), completed")
-        if m != "min_separation_m":
-            ax.set_yscale("log")
+        _metric_axis(ax, drawn[m])
     for ax in axs:
         ax.set_xlabel(axis)
+        if ax.get_xscale() == "linear":
+            _plain_ticks(ax.xaxis)
         ax.grid(alpha=0.3)
         if any(g for g, _ in _groups(cols, axes)):
             ax.legend(fontsize=8)
@@ -124,14 +188,16 @@ def heatmap(table, x_axis: str, y_axis: str, *, metric: str = "formation_radius_
     a0, a1 = fig.subplots(1, 2)
     im0 = a0.imshow(rate, origin="lower", cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
     fig.colorbar(im0, ax=a0, label="success (%)")
-    with np.errstate(divide="ignore", invalid="ignore"):
-        im1 = a1.imshow(np.log10(med), origin="lower", cmap="viridis", aspect="auto")
-    fig.colorbar(im1, ax=a1, label=f"log10 median {label} ({unit}), completed")
-    with np.errstate(divide="ignore", invalid="ignore"):
-        shade = np.log10(med)
-    lo, hi = np.nanmin(shade, initial=0.0), np.nanmax(shade, initial=1.0)
+    norm = cell_norm(med)
+    im1 = a1.imshow(np.ma.masked_invalid(med), origin="lower", cmap="viridis", aspect="auto",
+                    norm=norm)
+    bar = fig.colorbar(im1, ax=a1, label=f"median {label} ({unit}), completed")
+    if not isinstance(norm, LogNorm):
+        _plain_ticks(bar.ax.yaxis)
+    with np.errstate(invalid="ignore"):
+        shade = np.asarray(norm(np.ma.masked_invalid(med)).filled(np.nan), float)
     dark = {id(a0): np.zeros_like(rate, bool),
-            id(a1): (shade - lo) < 0.4 * (hi - lo)}  # viridis is dark at the bottom
+            id(a1): shade < 0.4}  # viridis is dark at the bottom
     for ax, data, fmt in ((a0, rate, "{:.0f}"), (a1, med, "{:.2g}")):
         ax.set_xticks(range(len(xs)), [f"{v:g}" if isinstance(v, float) else str(v) for v in xs],
                       rotation=45)
@@ -146,6 +212,17 @@ def heatmap(table, x_axis: str, y_axis: str, *, metric: str = "formation_radius_
     a0.set_title("success rate")
     a1.set_title(f"median {label}")
     return fig
+
+
+def cell_norm(values) -> Normalize:
+    """The heatmap's colour scale over its cells' values, in their own unit: logarithmic
+    when :func:`use_log_scale` says so, else linear over :func:`linear_limits`."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if use_log_scale(v):
+        return LogNorm(vmin=float(v.min()), vmax=float(v.max()))
+    lim = linear_limits(v, pad=0.0)
+    return Normalize(*(lim if lim is not None else (0.0, 1.0)))
 
 
 def _sort_key(v):
@@ -180,3 +257,27 @@ def sweep_figures(table, *, axes: list[str]) -> dict[str, Figure]:
             x = next(c for c in cells if c != GROUP_KEY)
         figs[f"heatmap_{_safe(x)}_{_safe(y)}"] = heatmap(table, x, y)
     return figs
+
+
+def write_sweep_figures(table, out_dir: str | Path, *, axes: list[str], fmt: str = "png",
+                        write=None) -> dict[str, Path]:
+    """Write every figure of :func:`sweep_figures` into ``out_dir`` as ``<name>.<fmt>``
+    (png, svg or pdf); returns name -> path. ``write(path, writer)`` writes one file (the
+    sweep's atomic writer; default: straight to the path)."""
+    from quadformation.plots import figure_format
+
+    fmt = figure_format(fmt)
+    out_dir = Path(out_dir)
+    files = {}
+    for name, fig in sweep_figures(table, axes=axes).items():
+        path = out_dir / f"{name}.{fmt}"
+
+        def writer(tmp, f=fig):
+            f.savefig(tmp, format=fmt, dpi=DPI)
+
+        if write is None:
+            writer(path)
+        else:
+            write(path, writer)
+        files[name] = path
+    return files

@@ -132,3 +132,140 @@ def test_validation_figure_names_nrmse_and_the_known_differences():
     assert sum("NRMSE T-S 1.2e-02, MuJoCo flat" in s for s in texts) == 12
     note = " ".join(t.get_text() for t in fig.texts)
     assert "altitude" in note and "yaw" in note
+
+
+# --- layout: the 3-D panel, labels that do not collide, the validation note --------------
+def _drawn(fig):
+    """Lay out and draw ``fig`` off-screen (Agg), so text extents are final."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def _overlap(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_3d_box_is_true_to_scale_in_x_y_and_not_flat():
+    res = fake_result()
+    fig = plots.trajectories_figure(res)
+    ax3 = fig.axes[0]
+    limits = [ax3.get_xlim(), ax3.get_ylim(), ax3.get_zlim()]
+    spans = [hi - lo for lo, hi in limits]
+    box = ax3.get_box_aspect()
+    # x and y in proportion (a regular polygon looks regular), z not squashed flat
+    assert box[0] / box[1] == pytest.approx(spans[0] / spans[1], rel=1e-6)
+    assert box[2] / max(box[:2]) >= plots.MIN_BOX_Z - 1e-9
+    assert "stretched" in ax3.get_title()  # and the title says z is stretched
+    xy = fig.axes[1]
+    assert xy.get_title() == "x-y view" and xy.get_aspect() == 1.0
+    # a tall flight keeps its own proportions and says nothing of stretching
+    assert plots.box_aspect([(0, 4), (0, 4), (0, 6)]) == [4, 4, 6]
+
+
+def test_3d_tick_labels_axis_labels_and_legend_do_not_collide():
+    fig = plots.trajectories_figure(fake_result())
+    renderer = _drawn(fig)
+    ax3 = fig.axes[0]
+    legend = ax3.get_legend().get_window_extent(renderer)
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        ticks = [t.get_window_extent(renderer) for t in axis.get_ticklabels()
+                 if t.get_visible() and t.get_text()]
+        assert 3 <= len(ticks) <= plots.TICKS_3D + 2
+        for i, a in enumerate(ticks):
+            assert not _overlap(a, legend)
+            for b in ticks[i + 1:]:
+                assert not _overlap(a, b), axis.get_label_text()
+        label = axis.label.get_window_extent(renderer)
+        assert not any(_overlap(label, t) for t in ticks), axis.get_label_text()
+        assert not _overlap(label, legend)
+
+
+def test_validation_note_does_not_overprint_the_axes():
+    from types import SimpleNamespace
+
+    t = np.linspace(0, 2, 50)
+    x = np.tile(np.sin(t)[:, None], (1, 12))
+    agree = [SimpleNamespace(nrmse_ts=0.01, nrmse_mujoco=0.02) for _ in range(12)]
+    fig = plots.validation_figure(t, x, x, x, title="v", agreement=agree)
+    renderer = _drawn(fig)
+    note = fig.texts[0].get_window_extent(renderer)
+    assert note.y0 >= 0 and note.x0 >= 0 and note.x1 <= fig.bbox.width
+    for ax in fig.axes:
+        assert not _overlap(note, ax.get_tightbbox(renderer)), ax.get_ylabel()
+
+
+def test_distances_figure_shows_heights_against_the_leaders_plane():
+    res = fake_result(z_ripple=0.0)
+    state = res.state.copy()
+    state[:, 2, POS[2]] -= 0.45  # follower 2 sits 45 cm below the leader's plane
+    import dataclasses
+
+    fig = plots.distances_figure(dataclasses.replace(res, state=state))
+    ax = next(a for a in fig.axes if a.get_ylabel() == "height vs leader (cm)")
+    lines = {line.get_label(): line.get_ydata() for line in ax.get_lines()}
+    np.testing.assert_allclose(lines["follower 2"], -45.0, atol=1e-9)
+    np.testing.assert_allclose(lines["follower 1"], 0.0, atol=1e-9)
+
+
+# --- formats -----------------------------------------------------------------------------
+MAGIC = {"png": b"\x89PNG", "pdf": b"%PDF"}
+
+
+def _is_format(path, fmt) -> bool:
+    head = path.read_bytes()[:200]
+    return head.startswith(MAGIC[fmt]) if fmt in MAGIC else b"<svg" in head
+
+
+def test_run_figures_are_written_as_svg(tmp_path):
+    # (PDF: test_write_run_takes_the_figure_format; PNG: every run and the tests above)
+    files = plots.write_figures(fake_result(), tmp_path, fmt="svg")
+    assert set(files) == {"trajectories", "distances", "inputs"}
+    for path in files.values():
+        assert path.suffix == ".svg" and _is_format(path, "svg"), path
+    assert not list(tmp_path.glob(".*"))  # no temporary file left behind
+    one = plots.save_figure(plots.inputs_figure(fake_result()), tmp_path / "u.png", fmt="pdf")
+    assert _is_format(one, "pdf")  # an explicit format wins over the suffix
+
+
+def test_write_run_takes_the_figure_format(tmp_path):
+    from quadformation import outputs
+    from quadformation.metrics import compute_metrics
+
+    res = fake_result()
+    w = outputs.write_run(res, compute_metrics(res), tmp_path, csv=False, figure_format="pdf")
+    assert not w.errors
+    assert _is_format(w.files["trajectories"], "pdf")
+    assert not (tmp_path / "trajectories.png").exists()
+
+
+def test_unknown_figure_format_names_the_accepted_ones():
+    with pytest.raises(ValueError, match="png, svg, pdf"):
+        plots.figure_format("jpeg")
+    assert plots.figure_format(None, "a/b.svg") == "svg"
+    assert plots.figure_format(None, "a/b.tmp") == "png"
+
+
+def test_cli_figure_format_options_match_the_plots():
+    from quadformation import cli, sweep_cli
+
+    assert sweep_cli.FIGURE_FORMATS == plots.FIGURE_FORMATS
+    parser = cli._parser()
+    assert parser.parse_args(["run", "x", "--figure-format", "svg"]).figure_format == "svg"
+    assert parser.parse_args(["run", "x"]).figure_format == "png"
+    assert parser.parse_args(["sweep", "gains", "--figure-format", "pdf"]).figure_format == "pdf"
+    assert parser.parse_args(["sweep-plot", "d", "--figure-format", "svg"]).figure_format == "svg"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["run", "x", "--figure-format", "gif"])
+
+
+def test_public_api_has_figures_and_video():
+    import quadformation as qf
+
+    for name in ("run_figures", "write_figures", "trajectories_figure", "sweep_figures",
+                 "write_sweep_figures", "render_result", "render_video", "render_saved_run",
+                 "iter_frames", "VideoOptions", "FIGURE_FORMATS"):
+        assert name in qf.__all__ and getattr(qf, name) is not None, name
+    assert qf.write_figures is plots.write_figures

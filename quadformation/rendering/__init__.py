@@ -59,7 +59,7 @@ saved run.
 
 from quadformation.rendering.annotation import Annotation, annotation_for
 from quadformation.rendering.cameras import (CameraPath, camera_axes, camera_path, fit_distance,
-                                             inset_camera_path)
+                                             inset_camera_path, project)
 from quadformation.rendering.canvas import check_gl, font_scale, render_model
 from quadformation.rendering.colours import hull_colours
 from quadformation.rendering.decoration import trail_stride
@@ -67,7 +67,8 @@ from quadformation.rendering.frames import iter_frames
 from quadformation.rendering.geometry import formation_errors, target_polygon
 from quadformation.rendering.hud import HudFrames, hud_frames, hud_text
 from quadformation.rendering.options import CAMERAS, X264_PRESETS, VideoOptions
-from quadformation.rendering.saved import SavedRun, load_saved_run, render_saved_run
+from quadformation.rendering.saved import (SavedRun, load_saved_run, render_result,
+                                           render_saved_run, saved_run_of)
 from quadformation.rendering.timebase import frame_times, nearest_samples
 from quadformation.rendering.video import VideoInfo, render_video
 
@@ -75,5 +76,5 @@ __all__ = ["Annotation", "CAMERAS", "CameraPath", "HudFrames", "SavedRun", "Vide
            "VideoOptions", "X264_PRESETS", "annotation_for", "camera_axes", "camera_path",
            "check_gl", "fit_distance", "font_scale", "formation_errors", "frame_times",
            "hud_frames", "hud_text", "hull_colours", "inset_camera_path", "iter_frames",
-           "load_saved_run", "nearest_samples", "render_model", "render_saved_run",
-           "render_video", "target_polygon", "trail_stride"]
+           "load_saved_run", "nearest_samples", "project", "render_model", "render_result",
+           "render_saved_run", "render_video", "saved_run_of", "target_polygon", "trail_stride"]

@@ -11,7 +11,7 @@ import numpy as np
 
 from quadformation.errors import RenderError
 from quadformation.rendering.annotation import Annotation, annotation_for
-from quadformation.rendering.options import CAMERAS
+from quadformation.rendering.options import CAMERAS, VideoOptions
 from quadformation.rendering.video import VideoInfo, render_video
 from quadformation.scene import Scene
 
@@ -46,11 +46,8 @@ def load_saved_run(run_dir: str | os.PathLike) -> SavedRun:
     RenderError
         The folder holds no readable run.
     """
-    from quadformation.disturbances import plant_params
     from quadformation.errors import QuadformationError
-    from quadformation.layout import POS
     from quadformation.results import SimResult
-    from quadformation.scene import build_scene
 
     run_dir = Path(run_dir)
     try:
@@ -61,6 +58,16 @@ def load_saved_run(run_dir: str | os.PathLike) -> SavedRun:
     except Exception as err:  # noqa: BLE001 - a truncated or foreign file
         raise RenderError(f"{run_dir}: not a readable run ({type(err).__name__}: {err})"
                           ) from None
+    return saved_run_of(res)
+
+
+def saved_run_of(res) -> SavedRun:
+    """What the renderer needs of a :class:`~quadformation.results.SimResult` (flown now or
+    read back): its scenario, a visual scene rebuilt from it, the log and the annotation."""
+    from quadformation.disturbances import plant_params
+    from quadformation.layout import POS
+    from quadformation.scene import build_scene
+
     sc = res.scenario
     annotation = annotation_for(sc, status=res.status, message=res.message,
                                 names=res.drone_names, wind=res.wind,
@@ -71,6 +78,34 @@ def load_saved_run(run_dir: str | os.PathLike) -> SavedRun:
                         render_size=(v.width, v.height), actuation="wrench")
     return SavedRun(scenario=sc, scene=scene, times=np.asarray(res.t, float),
                     qpos=np.asarray(res.qpos, float), annotation=annotation)
+
+
+def render_result(res, path: str | os.PathLike, *, camera: str | None = None,
+                  options: VideoOptions | None = None, progress: bool = False) -> VideoInfo:
+    """Render a run's video from its :class:`~quadformation.results.SimResult` (the Python
+    API's ``qf.render_result(qf.simulate(sc), "x.mp4")``).
+
+    Parameters
+    ----------
+    res : the run (``qf.simulate``'s result, or ``SimResult.load(run_dir)``).
+    path : the MP4 to write.
+    camera : one of :data:`CAMERAS`; default the options' camera.
+    options : VideoOptions; default the scenario's ``[video]`` section.
+    progress : show a progress bar.
+    """
+    run = saved_run_of(res)
+    options = run.scenario.video if options is None else options
+    if camera is not None:
+        options = dataclasses.replace(options, camera=_camera(camera))
+    return render_video(run.scene, run.times, run.qpos, path, options=options,
+                        annotation=run.annotation, progress=progress)
+
+
+def _camera(camera: str) -> str:
+    if camera not in CAMERAS:
+        raise RenderError(f"--camera {camera!r}: accepted values are "
+                          f"{', '.join(map(repr, CAMERAS))}")
+    return camera
 
 
 def render_saved_run(run_dir: str | os.PathLike, *, camera: str | None = None,
@@ -89,10 +124,7 @@ def render_saved_run(run_dir: str | os.PathLike, *, camera: str | None = None,
     run = load_saved_run(run_dir)
     options = run.scenario.video
     if camera is not None:
-        if camera not in CAMERAS:
-            raise RenderError(f"--camera {camera!r}: accepted values are "
-                              f"{', '.join(map(repr, CAMERAS))}")
-        options = dataclasses.replace(options, camera=camera)
+        options = dataclasses.replace(options, camera=_camera(camera))
     name = run.scenario.name
     if out is None:
         out = Path(run_dir) / (f"{name}.mp4" if camera is None else f"{name}-{camera}.mp4")

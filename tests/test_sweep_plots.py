@@ -1,0 +1,100 @@
+"""Sweep figures from a results table: scales from the data (no log axis over a range of a
+few parts in 1e5, no "cannot be log-scaled" warning), a colour bar in the cells' unit, no
+offset labels, and every figure written in each format."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from matplotlib.colors import LogNorm
+
+from quadformation import sweep_plots
+from quadformation.plots import FIGURE_FORMATS
+
+
+def table(*, rmse_m, radius_m, k_att=(0.5, 1.0, 2.0), k_rep=(1.0, 2.0)):
+    """A results table of a k_att x k_rep grid (a dict of columns, as sweep_plots reads)."""
+    rows = [(a, r) for a in k_att for r in k_rep]
+    n = len(rows)
+    return {"sample_id": list(range(n)), "status": ["completed"] * n, "success": [True] * n,
+            "formation.k_att": [a for a, _ in rows], "formation.k_rep": [r for _, r in rows],
+            "leader_tracking_rmse_m": list(rmse_m(n)), "formation_radius_error_m":
+            list(radius_m(n)), "max_tilt_deg": [8.0 + i for i in range(n)],
+            "min_separation_m": [1.45 + 0.001 * i for i in range(n)]}
+
+
+def nearly_equal(n):
+    """1.0880 cm in every sample, apart by 7e-5 cm: the leader flies alone."""
+    return 0.010880 + 7e-7 * np.arange(n) / max(n - 1, 1)
+
+
+def wide(n):
+    return 10.0 ** np.linspace(-4, -1, n)
+
+
+def _figures(tab):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "cannot be log-scaled" and any other warning
+        return sweep_plots.sweep_figures(tab, axes=["formation.k_att", "formation.k_rep"])
+
+
+def _panel(fig, ylabel_start):
+    return next(ax for ax in fig.axes if ax.get_ylabel().startswith(ylabel_start))
+
+
+def test_a_few_parts_in_1e5_are_drawn_flat_on_a_linear_axis():
+    figs = _figures(table(rmse_m=nearly_equal, radius_m=wide))
+    ax = _panel(figs["vs_formation_k_att"], "leader tracking RMSE")
+    assert ax.get_yscale() == "linear"
+    lo, hi = ax.get_ylim()
+    assert hi - lo >= sweep_plots.MIN_RELATIVE_SPAN * 1.0880 * 0.999  # cm
+    # a metric spanning three decades keeps its log axis
+    assert _panel(figs["vs_formation_k_att"], "formation radius error").get_yscale() == "log"
+
+
+def test_no_log_axis_and_no_warning_for_zeros():
+    figs = _figures(table(rmse_m=lambda n: np.zeros(n), radius_m=lambda n: np.zeros(n)))
+    for name in ("leader tracking RMSE", "formation radius error"):
+        assert _panel(figs["vs_formation_k_att"], name).get_yscale() == "linear"
+
+
+def test_no_offset_labels():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    figs = _figures(table(rmse_m=nearly_equal, radius_m=nearly_equal))
+    for name, fig in figs.items():
+        FigureCanvasAgg(fig).draw()
+        for ax in fig.axes:
+            for axis in (ax.xaxis, ax.yaxis):
+                assert axis.get_offset_text().get_text() == "", (name, ax.get_ylabel())
+
+
+def test_heatmap_colour_bar_is_in_the_cells_unit():
+    fig = _figures(table(rmse_m=nearly_equal, radius_m=wide))["heatmap_formation_k_rep_formation_k_att"]
+    image = fig.axes[1].images[0]
+    assert isinstance(image.norm, LogNorm)  # three decades: a log colour scale ...
+    bar_label = fig.axes[-1].get_ylabel()
+    assert "(cm)" in bar_label and "log10" not in bar_label  # ... labelled in cm
+    # the colour scale spans the cells' values in cm, as the cells are labelled
+    cells = np.asarray(image.get_array()).ravel()
+    assert image.norm.vmin == pytest.approx(np.nanmin(cells))
+    assert image.norm.vmax == pytest.approx(np.nanmax(cells))
+    flat = _figures(table(rmse_m=nearly_equal, radius_m=nearly_equal))
+    norm = flat["heatmap_formation_k_rep_formation_k_att"].axes[1].images[0].norm
+    assert not isinstance(norm, LogNorm)
+    assert norm.vmax - norm.vmin >= sweep_plots.MIN_RELATIVE_SPAN * 1.088 * 0.999
+
+
+@pytest.mark.parametrize("fmt", [f for f in FIGURE_FORMATS if f != "png"])  # png: test_sweep
+def test_sweep_figures_are_written_in_each_format(tmp_path, fmt):
+    files = sweep_plots.write_sweep_figures(table(rmse_m=nearly_equal, radius_m=wide),
+                                            tmp_path, axes=["formation.k_att",
+                                                            "formation.k_rep"], fmt=fmt)
+    assert len(files) == 4
+    for path in files.values():
+        head = path.read_bytes()[:200]
+        assert path.suffix == f".{fmt}"
+        assert {"png": head.startswith(b"\x89PNG"), "pdf": head.startswith(b"%PDF"),
+                "svg": b"<svg" in head}[fmt]
