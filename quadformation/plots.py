@@ -379,12 +379,12 @@ def run_figures(res: SimResult) -> dict[str, Figure]:
 
 
 def write_figures(res: SimResult, out_dir: str | Path, *, fmt: str = "png") -> dict[str, Path]:
-    """Write every figure of a run into ``out_dir`` as ``<name>.<fmt>`` (png, svg, pdf),
-    each atomically (``outputs.atomic_path``); returns name -> path."""
-    from quadformation.outputs import write_atomic
+    """Write every figure of a run into ``out_dir`` (created) as ``<name>.<fmt>`` (png,
+    svg, pdf), each atomically (``outputs.atomic_path``); returns name -> path."""
+    from quadformation.outputs import prepare_dir, write_atomic
 
     fmt = figure_format(fmt)
-    out_dir = Path(out_dir)
+    out_dir = prepare_dir(Path(out_dir))
     return {name: write_atomic(out_dir / f"{name}.{fmt}",
                                lambda tmp, f=fig: save_figure(f, tmp, fmt=fmt))
             for name, fig in run_figures(res).items()}

@@ -261,13 +261,14 @@ def sweep_figures(table, *, axes: list[str]) -> dict[str, Figure]:
 
 def write_sweep_figures(table, out_dir: str | Path, *, axes: list[str], fmt: str = "png",
                         write=None) -> dict[str, Path]:
-    """Write every figure of :func:`sweep_figures` into ``out_dir`` as ``<name>.<fmt>``
+    """Write every figure of :func:`sweep_figures` into ``out_dir`` (created) as ``<name>.<fmt>``
     (png, svg or pdf); returns name -> path. ``write(path, writer)`` writes one file (the
     sweep's atomic writer; default: straight to the path)."""
     from quadformation.plots import figure_format
 
     fmt = figure_format(fmt)
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     files = {}
     for name, fig in sweep_figures(table, axes=axes).items():
         path = out_dir / f"{name}.{fmt}"

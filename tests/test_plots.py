@@ -221,11 +221,12 @@ def _is_format(path, fmt) -> bool:
 
 def test_run_figures_are_written_as_svg(tmp_path):
     # (PDF: test_write_run_takes_the_figure_format; PNG: every run and the tests above)
-    files = plots.write_figures(fake_result(), tmp_path, fmt="svg")
+    out = tmp_path / "new"  # created
+    files = plots.write_figures(fake_result(), out, fmt="svg")
     assert set(files) == {"trajectories", "distances", "inputs"}
     for path in files.values():
         assert path.suffix == ".svg" and _is_format(path, "svg"), path
-    assert not list(tmp_path.glob(".*"))  # no temporary file left behind
+    assert not list(out.glob(".*"))  # no temporary file left behind
     one = plots.save_figure(plots.inputs_figure(fake_result()), tmp_path / "u.png", fmt="pdf")
     assert _is_format(one, "pdf")  # an explicit format wins over the suffix
 

@@ -98,3 +98,38 @@ def test_sweep_figures_are_written_in_each_format(tmp_path, fmt):
         assert path.suffix == f".{fmt}"
         assert {"png": head.startswith(b"\x89PNG"), "pdf": head.startswith(b"%PDF"),
                 "svg": b"<svg" in head}[fmt]
+
+
+TWO = """
+base = "x"
+seed = 3
+[set]
+"sim.duration" = 0.5
+"sim.final_window" = 0.25
+[grid]
+"formation.k_att" = [1.0, 2.0]
+"""
+
+
+def test_sweep_and_sweep_plot_write_the_chosen_format(tmp_path, monkeypatch, capsys):
+    """`sweep --figure-format svg` and `sweep-plot --figure-format pdf` end to end (the
+    sweep on in-process threads instead of worker processes)."""
+    import concurrent.futures as cf
+
+    from quadformation import cli, sweep
+
+    def threads(workers=None, **_):
+        ex = cf.ThreadPoolExecutor(max_workers=1)
+        return sweep.ExecutorHandle(ex, "threads", 1, ex.shutdown)
+
+    monkeypatch.setattr(sweep, "local_executor", threads)
+    src = tmp_path / "two.toml"
+    src.write_text(TWO, encoding="utf-8")
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(src), "--out", str(out), "--no-progress",
+                     "--figure-format", "svg"]) == 0
+    assert (out / "vs_formation_k_att.svg").is_file() and not list(out.glob("*.png"))
+    assert "vs_formation_k_att.svg" in capsys.readouterr().out
+    assert cli.main(["sweep-plot", str(out), "--figure-format", "pdf"]) == 0
+    assert (out / "vs_formation_k_att.pdf").read_bytes().startswith(b"%PDF")
+    assert (out / "summary.md").is_file() and not list(out.glob("*.png"))

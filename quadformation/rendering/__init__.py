@@ -11,12 +11,21 @@ What a frame shows (every part a :class:`VideoOptions` field, i.e. a ``[video]``
 ------------------------------------------------------------------------------------
 * The drones in their hull colours, each trail fading over its last ``trail_seconds``,
   leader-to-follower links, a drop-line from each drone to the floor with a ground marker
-  (altitude reads without shadows), the leader's reference path for the next
-  ``path_ahead`` seconds drawn faintly, and the target circle of radius R around the leader.
-* A HUD drawn with MuJoCo's own overlay (``mjr_overlay``, ``mjr_label``): scenario name and
-  case, simulated time, the leader's speed and altitude, the live formation radius and
-  neighbour errors, the run's status, and the wind speed when the log carries a wind array;
-  a legend of the drones' colours and names.
+  (altitude reads without shadows) and, on each follower's line, a dark tick at the
+  leader's height (a follower off the leader's plane reads at a glance), the leader's
+  reference path for the next ``path_ahead`` seconds and its waypoints drawn faintly, and
+  the target circle of radius R around the leader.
+* A HUD drawn with MuJoCo's own overlay (``mjr_overlay``, ``mjr_label``) on a near-opaque
+  panel: scenario name and case, simulated time, the leader's speed and altitude, the live
+  formation radius and neighbour errors, each follower's height against the leader's
+  plane, the wind's speed and heading when the log carries a wind array, and the run's
+  status at that frame's time (``flying`` until the run stopped; then which drone
+  diverged and why, with a magenta ring and tag on that drone, and the last frame held
+  for :data:`frames.STOP_HOLD_SECONDS`); a legend of the drones' colours and names and of
+  the waypoints; the case's caption beside it.
+* One colour per drone everywhere (:mod:`colours`): the legend, and flat markers in the
+  inset map and the ``top`` view, paint each drone exactly in its hull colour; both maps
+  have a scale bar, the inset a wind arrow.
 * Cameras: ``chase`` follows the formation with a first-order lag (motion reads against the
   floor grid), ``tracking`` follows it without lag, ``overview`` is fixed and fitted to the
   whole flight's bounding box, ``top`` looks straight down on that box, and ``composite``
