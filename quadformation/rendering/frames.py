@@ -178,6 +178,7 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
             mujoco.mj_camlight(model, data)
             now = pos_frames[f]
             stopped = t_frames[f] >= stop - 1e-9
+            main_mark = None
             for k, ((path, rect), cam, scn) in enumerate(zip(cams, cameras, scenes)):
                 cam.lookat[:] = path.lookat[f]
                 cam.distance = path.distance[f]
@@ -209,9 +210,11 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
                     scale_bar(_px_per_m(path, f, now[0], fovy, view), view, options.height,
                               font, canvas.con, bottom=bottom, note=note)
                 if stopped and failed >= 0:
-                    failure_mark(px[failed], view, options.height, font, canvas.con,
-                                 tag=None if rect is not None else "DIVERGED",
-                                 scale=0.5 if rect is not None else 1.0)
+                    if rect is None:  # drawn over the HUD, below: the mark must be seen
+                        main_mark = px[failed]
+                    else:
+                        failure_mark(px[failed], view, options.height, font, canvas.con,
+                                     tag=None, scale=0.5)
                 if rect is not None and options.hud:
                     mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, rect,
                                        "top view, target polygon", "", canvas.con)
@@ -219,6 +222,9 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
                         mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, rect,
                                            "wind", "", canvas.con)
             _draw_hud(canvas, options, annotation, hud, f, colours)
+            if main_mark is not None:
+                failure_mark(main_mark, canvas.rect, options.height, font, canvas.con,
+                             tag="DIVERGED")
             yield canvas.read()
     finally:
         canvas.close()
