@@ -219,6 +219,7 @@ def _is_format(path, fmt) -> bool:
     return head.startswith(MAGIC[fmt]) if fmt in MAGIC else b"<svg" in head
 
 
+@pytest.mark.slow  # draws and writes the three run figures (~3 s)
 def test_run_figures_are_written_as_svg(tmp_path):
     # (PDF: test_write_run_takes_the_figure_format; PNG: every run and the tests above)
     out = tmp_path / "new"  # created
@@ -231,10 +232,19 @@ def test_run_figures_are_written_as_svg(tmp_path):
     assert _is_format(one, "pdf")  # an explicit format wins over the suffix
 
 
-def test_write_run_takes_the_figure_format(tmp_path):
+def test_write_run_takes_the_figure_format(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
     from quadformation import outputs
     from quadformation.metrics import compute_metrics
 
+    def small(res):  # the plumbing, not the drawing (that is the slow test above)
+        fig = Figure(figsize=(2, 2))
+        fig.add_subplot().plot([0, 1])
+        return fig
+
+    for name in ("trajectories", "distances", "inputs"):
+        monkeypatch.setattr(plots, f"{name}_figure", small)
     res = fake_result()
     w = outputs.write_run(res, compute_metrics(res), tmp_path, csv=False, figure_format="pdf")
     assert not w.errors

@@ -66,6 +66,13 @@ def _annotation(scene, **kw):
     return Annotation(**base)
 
 
+@pytest.fixture(scope="module")
+def composite_done(scene, log):
+    """The last frame of the composite view of a completed run (no wind)."""
+    return _frames(scene, log, _annotation(scene, status="completed", stop_time=math.nan,
+                                           failed_drone=-1), camera="composite")[-1]
+
+
 def _frames(scene, log, annotation, **opts):
     times, qpos = log
     options = VideoOptions(width=W, height=H, fps=FPS, **opts)
@@ -135,9 +142,10 @@ def test_failing_drone_is_marked_after_the_stop_and_not_before(scene, log):
 
 
 # --- one colour per drone -------------------------------------------------------------
-def test_each_drone_has_its_table_colour_in_legend_inset_and_top_view(scene, log):
+def test_each_drone_has_its_table_colour_in_legend_inset_and_top_view(scene, log,
+                                                                         composite_done):
     ann = _annotation(scene, status="completed", stop_time=math.nan, failed_drone=-1)
-    composite = _frames(scene, log, ann, camera="composite")[-1]
+    composite = composite_done
     top = _frames(scene, log, ann, camera="top")[-1]
     options = VideoOptions(width=W, height=H, fps=FPS)
     r = _inset_rect(options)
@@ -152,12 +160,11 @@ def test_each_drone_has_its_table_colour_in_legend_inset_and_top_view(scene, log
     assert _count(inset, (1.0, 0.85, 0.2), tol=12) < _count(inset, DRONE_COLOURS[3])
 
 
-def test_legend_lists_the_waypoints(scene, log):
+def test_legend_lists_the_waypoints(scene, composite_done):
     ann = _annotation(scene, status="completed")
     names = [n for n, _ in legend_entries(ann, np.array(DRONE_COLOURS[:4]))]
     assert names == list(scene.names) + ["waypoints"]
-    frame = _frames(scene, log, ann, camera="chase")[0]
-    assert _count(frame[H - 40:], WAYPOINT_LEGEND_RGB) > 200
+    assert _count(composite_done[H - 40:], WAYPOINT_LEGEND_RGB) > 200
     no_wp = dataclasses.replace(ann, waypoints=None)
     assert "waypoints" not in [n for n, _ in legend_entries(no_wp, np.array(DRONE_COLOURS))]
 
@@ -201,12 +208,12 @@ def test_wind_direction_in_the_hud(scene, log):
     assert "toward 225 deg" in hud_text(hud, 0, ann)[1]
 
 
-def test_wind_arrow_is_drawn_in_the_inset(scene, log):
+def test_wind_arrow_is_drawn_in_the_inset(scene, log, composite_done):
     times, _ = log
     wind = np.zeros((len(times), 4, 3))
     wind[..., 0] = 6.0
-    calm = _annotation(scene, status="completed")
-    still = _frames(scene, log, calm)[-1]
+    calm = _annotation(scene, status="completed", stop_time=math.nan, failed_drone=-1)
+    still = composite_done
     windy = _frames(scene, log, dataclasses.replace(calm, wind=wind))[-1]
     r = _inset_rect(VideoOptions(width=W, height=H, fps=FPS))
     rows = slice(H - (r.bottom + r.height), H - r.bottom)

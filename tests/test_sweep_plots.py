@@ -65,6 +65,8 @@ def test_no_offset_labels():
 
     figs = _figures(table(rmse_m=nearly_equal, radius_m=nearly_equal))
     for name, fig in figs.items():
+        if name == "distributions":  # x axes only, as the vs_ figure's metric axes
+            continue
         FigureCanvasAgg(fig).draw()
         for ax in fig.axes:
             for axis in (ax.xaxis, ax.yaxis):
@@ -87,6 +89,21 @@ def test_heatmap_colour_bar_is_in_the_cells_unit():
     assert norm.vmax - norm.vmin >= sweep_plots.MIN_RELATIVE_SPAN * 1.088 * 0.999
 
 
+def test_write_sweep_figures_writes_the_format_asked(tmp_path, monkeypatch):
+    """The writer's plumbing, on one small figure (the real figures: the slow test below)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(2, 2))
+    fig.add_subplot().plot([0, 1])
+    monkeypatch.setattr(sweep_plots, "sweep_figures", lambda table, axes: {"one": fig})
+    for fmt, magic in (("pdf", b"%PDF"), ("svg", b"<svg"), ("png", b"\x89PNG")):
+        files = sweep_plots.write_sweep_figures({}, tmp_path / "new", axes=[], fmt=fmt)
+        assert files["one"].name == f"one.{fmt}" and magic in files["one"].read_bytes()[:200]
+    with pytest.raises(ValueError, match="png, svg, pdf"):
+        sweep_plots.write_sweep_figures({}, tmp_path, axes=[], fmt="eps")
+
+
+@pytest.mark.slow  # draws and writes every sweep figure twice (~5 s)
 @pytest.mark.parametrize("fmt", [f for f in FIGURE_FORMATS if f != "png"])  # png: test_sweep
 def test_sweep_figures_are_written_in_each_format(tmp_path, fmt):
     files = sweep_plots.write_sweep_figures(table(rmse_m=nearly_equal, radius_m=wide),
@@ -111,6 +128,7 @@ seed = 3
 """
 
 
+@pytest.mark.slow  # flies two short samples and draws every figure twice (~8 s)
 def test_sweep_and_sweep_plot_write_the_chosen_format(tmp_path, monkeypatch, capsys):
     """`sweep --figure-format svg` and `sweep-plot --figure-format pdf` end to end (the
     sweep on in-process threads instead of worker processes)."""
