@@ -99,6 +99,8 @@ def test_status_is_flying_until_the_stop_then_says_who_and_why(scene):
     done = dataclasses.replace(ann, status="completed", stop_time=math.nan, failed_drone=-1)
     assert status_at(done, 0.5, T_END)[0] == FLYING
     assert status_at(done, T_END, T_END)[0] == "completed"
+    killed = dataclasses.replace(ann, status="flying", stop_time=math.nan)  # a streamed log
+    assert status_at(killed, T_END, T_END) == (FLYING, "")
 
 
 def test_hud_text_changes_at_the_stop_frame(scene, log):
@@ -123,6 +125,8 @@ def test_a_stopped_run_holds_its_last_frame(scene, log):
     assert np.all(t[n_plain:] == times[-1])
     done = dataclasses.replace(ann, status="completed")
     assert len(video_frame_times(times, FPS, done)) == n_plain
+    killed = dataclasses.replace(ann, status="flying")
+    assert len(video_frame_times(times, FPS, killed)) == n_plain
 
 
 def test_failing_drone_is_marked_after_the_stop_and_not_before(scene, log):

@@ -70,7 +70,7 @@ FLYING = "flying"
 def stopped_at(annotation: Annotation, t_end: float) -> float:
     """When the run stopped, s: its stop time, at most the last logged time ``t_end``
     (the log ends at or just before the stop); inf for a completed run."""
-    if annotation.status in ("", "completed"):
+    if annotation.status in ("", "completed", FLYING):  # flying: a killed run's streamed log
         return math.inf
     if math.isfinite(annotation.stop_time):
         return min(annotation.stop_time, t_end)
@@ -89,6 +89,8 @@ def status_at(annotation: Annotation, t: float, t_end: float) -> tuple[str, str]
     eps = 1e-9
     if annotation.status == "completed":
         return ("completed" if t >= t_end - eps else FLYING), ""
+    if annotation.status == FLYING:  # the log of a killed run: it was flying to its end
+        return FLYING, ""
     stop = stopped_at(annotation, t_end)
     if t < stop - eps:
         return FLYING, ""
