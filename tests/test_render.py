@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from quadformation import render
+from quadformation.rendering import decoration
 from quadformation.errors import ParameterError, RenderError
 from quadformation.config.vehicle import QuadrotorParams
 from quadformation.plant import MujocoPlant, record_open_loop
@@ -238,7 +239,8 @@ def test_drones_are_drawn_where_logged(flight):
 
 def test_trails_and_links_are_drawn(flight):
     scene, _, times, qpos = flight
-    opts = dict(width=160, height=120, fps=5.0, camera="overview")
+    # no HUD: at 160x120 its (near-opaque) panel covers most of the picture
+    opts = dict(width=160, height=120, fps=5.0, camera="overview", hud=False)
     last_with = list(iter_frames(scene, times, qpos, options=VideoOptions(**opts)))[-1]
     last_without = list(iter_frames(scene, times, qpos,
                                     options=VideoOptions(**opts, trails=False,
@@ -258,7 +260,7 @@ def test_reused_trail_geoms_draw_the_same_frames(flight, monkeypatch):
     options = VideoOptions(width=160, height=120, fps=15.0, camera="overview",
                            trail_seconds=0.0, trail_fade=False)
     reused = list(iter_frames(scene, times, qpos, options=options))
-    monkeypatch.setattr(render, "_REUSE_TRAIL_GEOMS", False)
+    monkeypatch.setattr(decoration, "_REUSE_TRAIL_GEOMS", False)
     fresh = list(iter_frames(scene, times, qpos, options=options))
     assert len(reused) == len(fresh) == 31
     for a, b in zip(reused, fresh):
