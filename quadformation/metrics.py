@@ -87,6 +87,9 @@ class Metrics:
     final_window_s, sim_time_s, wall_time_s, realtime_factor : as named
         (realtime_factor = sim_time_s / wall_time_s).
     radius_m, neighbour_distance_m, n_followers : the formation's targets.
+    preflight_max_eig : 1/s, with control.preflight = "warn" (pdc, lqr): the largest real
+        part of the design's blend linearized at hover at the leader's heading (> -0.1: the
+        pre-flight check would have refused it); absent from :meth:`as_dict` otherwise.
     """
 
     status: str
@@ -113,9 +116,14 @@ class Metrics:
     radius_m: float
     neighbour_distance_m: float
     n_followers: int
+    preflight_max_eig: float | None = None
 
     def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The metrics by name; ``preflight_max_eig`` only when it was recorded."""
+        out = dataclasses.asdict(self)
+        if out["preflight_max_eig"] is None:
+            del out["preflight_max_eig"]
+        return out
 
 
 def bounding_radius(arm_length: float) -> float:
@@ -628,4 +636,15 @@ def _compute_metrics(res: SimResult) -> Metrics:
         radius_m=float(R),
         neighbour_distance_m=float(d),
         n_followers=int(n),
+        preflight_max_eig=_preflight_max_eig(sc),
     )
+
+
+def _preflight_max_eig(sc) -> float | None:
+    """1/s, the pre-flight check's value for a pdc / lqr run flown with
+    control.preflight = 'warn' (None otherwise)."""
+    if sc.control.preflight != "warn":
+        return None
+    from quadformation.laws.pdc.design import preflight_max_eig
+
+    return preflight_max_eig(sc)

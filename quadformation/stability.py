@@ -284,10 +284,19 @@ def check_pdc_stability(A: np.ndarray, B: np.ndarray, K: np.ndarray, *, eps: flo
 def check_design(model, gains, **kwargs) -> PDCStabilityResult:
     """:func:`check_pdc_stability` of a T-S model and its LQR gains.
 
+    With integral action (``gains.K`` of 15 columns, ``design_lqr(..., integral=True)``)
+    the test is of the augmented loop: A_i, B_i with the three position-error integrators
+    (:func:`quadformation.laws.pdc.law.augment`), G_ij = A_aug,i - B_aug,i K_j.
+
     Parameters
     ----------
     model : quadformation.fuzzy.TSModel
     gains : quadformation.laws.pdc.law.Gains
     **kwargs : passed on to :func:`check_pdc_stability`.
     """
-    return check_pdc_stability(model.local.A, model.local.B, gains.K, **kwargs)
+    A, B = model.local.A, model.local.B
+    if gains.K.shape[2] != A.shape[2]:
+        from quadformation.laws.pdc.law import augment
+
+        A, B = augment(A, B)
+    return check_pdc_stability(A, B, gains.K, **kwargs)

@@ -22,6 +22,10 @@ PATHS = ("steps", "waypoints", "sine")
 MODES = ("potential", "offsets")
 #: Trim of the PDC's thrust: the rules' own trims, or the attitude's exact hover thrust.
 TRIMS = ("rules", "attitude")
+#: What the pre-flight check of the PDC / LQR design does with a predicted-unstable blend.
+PREFLIGHTS = ("refuse", "warn")
+#: Frame of the PDC / LQR's position and velocity errors: the world's, or the leader's heading.
+FRAMES = ("world", "heading")
 #: Largest formation, and largest custom rule base.
 MAX_FOLLOWERS = 1000
 MAX_RULES = 200
@@ -132,6 +136,31 @@ class ControlSection(Section):
     trim: str = key("attitude", "-", "rules: blend the rules' trims u_i (paper's form, ~1.4 cm "
                    "altitude bias); attitude: exact m g / (cos phi cos theta)", kind="str",
                    choices=TRIMS)
+    preflight: str = key("refuse", "-", "pdc / lqr: what the pre-flight check does when the "
+                        "blend linearized at hover at the leader's heading is unstable or slow "
+                        "(max Re eig > -0.1 1/s): refuse to fly (an error), or warn: fly "
+                        "anyway and record the value as the metric preflight_max_eig",
+                        kind="str", choices=PREFLIGHTS)
+    integral: bool = key(False, "-", "pdc / lqr: integral action (LQI): the T-S model "
+                        "augmented with the three position-error integrals, one LQR gain per "
+                        "rule on the 15-state model, integrators clamped ([lqr] pos_int_*, "
+                        "int_limit_*); the PID has its own ([pid] pos_i_*)", kind="bool")
+    frame: str = key("world", "-", "pdc / lqr: frame of the horizontal position and velocity "
+                    "errors the gains act on: world (the paper's), or heading (rotated into the "
+                    "leader's heading, a yaw-equivariant single model; lqr only)", kind="str",
+                    choices=FRAMES)
+
+    def check(self) -> None:
+        if self.law == "pid" and self.integral:
+            self.fail(("integral", "law"), "[control] integral = true is the LQI of the pdc and "
+                      "lqr laws; the pid law has its own position integrators ([pid] pos_i_xy, "
+                      "pos_i_z): set integral = false, or law = 'pdc' or 'lqr'")
+        if self.frame == "heading" and self.law != "lqr":
+            self.fail(("frame", "law"), f"[control] frame = 'heading' rotates the errors of the "
+                      f"single hover LQR (law = 'lqr'); law = {self.law!r} "
+                      + ("has yaw rules of its own, whose gains assume world-frame errors"
+                         if self.law == "pdc" else "does not read it")
+                      + ": set frame = 'world', or law = 'lqr'")
 
 
 @dataclass(frozen=True)

@@ -42,10 +42,11 @@ class Gains:
 
     Attributes
     ----------
-    K : (r, 4, 12) state-feedback gains.
-    P : (r, 12, 12) Riccati solutions.
-    closed_loop_eigs : (r, 12) eigenvalues of A_i - B_i K_i.
-    Q : (12, 12), R : (4, 4) the weights used.
+    K : (r, 4, n) state-feedback gains; n = 12, or 15 for the LQI (the last three columns
+        on the integrals of x, y, z).
+    P : (r, n, n) Riccati solutions.
+    closed_loop_eigs : (r, n) eigenvalues of A_i - B_i K_i (of the augmented model for n = 15).
+    Q : (n, n), R : (4, 4) the weights used.
     """
 
     K: np.ndarray
@@ -59,17 +60,59 @@ class Gains:
         return float(self.closed_loop_eigs.real.max())
 
 
-def design_lqr(model: TSModel, weights: LqrWeights = LqrWeights()) -> Gains:
+#: Position entries (x, y, z) of the paper state: what the LQI integrates.
+POS_ENTRIES = (6, 8, 10)
+#: States of the LQI's augmented model: the 12 of Eq. (5), then the integrals of x, y, z.
+N_AUG = 15
+
+
+def augment(A: np.ndarray, B: np.ndarray, C: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The model with position-error integrators, s_dot = C (x - x_ref).
+
+    Parameters
+    ----------
+    A : (..., 12, 12), B : (..., 12, 4).
+    C : (3, 12) what is integrated; default the positions x, y, z.
+
+    Returns
+    -------
+    A_aug (..., 15, 15) = [[A, 0], [C, 0]], B_aug (..., 15, 4) = [[B], [0]].
+    """
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    if C is None:
+        C = np.zeros((3, 12))
+        C[range(3), POS_ENTRIES] = 1.0
+    Aa = np.zeros(A.shape[:-2] + (N_AUG, N_AUG))
+    Aa[..., :12, :12] = A
+    Aa[..., 12:, :12] = C
+    Ba = np.zeros(B.shape[:-2] + (N_AUG, B.shape[-1]))
+    Ba[..., :12, :] = B
+    return Aa, Ba
+
+
+def design_lqr(model: TSModel, weights: LqrWeights = LqrWeights(), *,
+               integral: bool = False) -> Gains:
     """K_i = R^-1 B_i^T P_i with P_i from the Riccati equation of (A_i, B_i).
 
     Each rule's design is :func:`quadformation.riccati.lqr`: Laub's Schur method, checked,
     falling back to python-control's solver where the check fails; memoized within the
     process by the exact A_i, B_i, Q, R, so samples that share the controller's model
     share its gains. The returned arrays are the caller's own.
+
+    ``integral``: the LQI, each rule designed on its model augmented with the position-
+    error integrals (:func:`augment`), Q = diag(Q, Q_int); K_i is then (4, 15), its last
+    three columns the gains on the integrals.
     """
     Q, R = weights.Q, weights.R
+    local_A, local_B = model.local.A, model.local.B
+    if integral:
+        Qa = np.zeros((N_AUG, N_AUG))
+        Qa[:12, :12], Qa[12:, 12:] = Q, weights.Q_int
+        Q = Qa
+        local_A, local_B = augment(local_A, local_B)
     Ks, Ps, eigs = [], [], []
-    for i, (A, B) in enumerate(zip(model.local.A, model.local.B)):
+    for i, (A, B) in enumerate(zip(local_A, local_B)):
         try:
             sol = riccati.lqr(A, B, Q, R)
             K, P, E = sol.K, sol.P, sol.closed_loop_eigs
@@ -88,14 +131,24 @@ def design_lqr(model: TSModel, weights: LqrWeights = LqrWeights()) -> Gains:
     return Gains(K=np.array(Ks), P=np.array(Ps), closed_loop_eigs=np.array(eigs), Q=Q, R=R)
 
 
-def blended_hover_max_eig(model: TSModel, gains: Gains, yaw: float) -> float:
-    """Largest real part (1/s) of the PDC loop linearized at level hover with heading ``yaw``.
+def heading_transform(yaw: float) -> np.ndarray:
+    """(12, 12) the map from world-frame errors to errors in the heading frame ``yaw`` (rad):
+    the horizontal position (x, y) and velocity pairs rotated by -yaw, the rest unchanged."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    T = np.eye(12)
+    for jx, jy in ((6, 8), (7, 9)):
+        T[jx, jx], T[jx, jy], T[jy, jx], T[jy, jy] = c, s, -s, c
+    return T
+
+
+def hover_closed_loop(model: TSModel, gains: Gains, yaw: float, *,
+                      heading: bool = False) -> np.ndarray:
+    """The PDC loop linearized at level hover with heading ``yaw`` (rad): (n, n), n = 12
+    (15 with integral action: the augmented loop, integrals of the gains' own frame).
 
     A and B are the Jacobians at (0, 0, yaw); the gain is the memberships' blend
-    sum mu_i(0, 0, yaw) K_i that the PDC applies there. Negative: the blended loop is
-    locally stable at that heading. The paper's rule base has yaw rules at 0 and +-60 deg
-    only; beyond about +-100 deg the +-60 deg rules' gains, which assume their own heading,
-    dominate and the blend goes unstable (docs/control.md).
+    sum mu_i(0, 0, yaw) K_i that the PDC applies there, acting on errors rotated into the
+    heading frame when ``heading`` (:func:`heading_transform`).
     """
     from quadformation.linearize import jacobians, operating_state, trim_input
 
@@ -103,7 +156,27 @@ def blended_hover_max_eig(model: TSModel, gains: Gains, yaw: float) -> float:
     A, B = jacobians(operating_state(e), trim_input(e, model.params), model.params)
     mu = model.weights(operating_state(e))
     K = np.einsum("r,rij->ij", mu, gains.K)
-    return float(np.linalg.eigvals(A - B @ K).real.max())
+    T = heading_transform(yaw) if heading else np.eye(12)
+    if K.shape[1] == N_AUG:
+        S = np.zeros((3, 12))
+        S[range(3), POS_ENTRIES] = 1.0
+        A, B = augment(A, B, S @ T)
+        K = np.hstack([K[:, :12] @ T, K[:, 12:]])
+    else:
+        K = K @ T
+    return A - B @ K
+
+
+def blended_hover_max_eig(model: TSModel, gains: Gains, yaw: float, *,
+                          heading: bool = False) -> float:
+    """Largest real part (1/s) of :func:`hover_closed_loop`. Negative: the blended loop is
+    locally stable at that heading. The paper's rule base has yaw rules at 0 and +-60 deg
+    only; beyond about +-100 deg the +-60 deg rules' gains, which assume their own heading,
+    dominate and the blend goes unstable (docs/control.md); a world-frame single LQR is
+    unstable beyond about +-40 deg, the heading-frame one at none.
+    """
+    return float(np.linalg.eigvals(hover_closed_loop(model, gains, yaw, heading=heading)
+                                   ).real.max())
 
 
 class PDCParams(NamedTuple):
@@ -163,6 +236,87 @@ def pdc_update(p, state, x, ref, thrust_ff, u, mu):
     u[0] += thrust_ff / tilt
 
 
+class PDCExtParams(NamedTuple):
+    """Constants of the PDC with integral action and / or heading-frame errors."""
+
+    base: PDCParams  #: the law's gains (K: the (r, 4, 12) state part), trims and memberships
+    K_int: np.ndarray  #: (r, 4, 3) each rule's gains on the integrals of x, y, z (zeros: off)
+    integral: bool  #: integrate the position errors (state: the three integrals, m s)
+    heading: bool  #: rotate horizontal position and velocity errors into the reference's heading
+    dt: float  #: s, control period (the integrators' step)
+    int_limit: np.ndarray  #: (3,) m s, anti-windup clamps of the integrals
+
+
+@kernel
+def pdc_ext_update(p, state, x, ref, thrust_ff, u, mu):
+    """:func:`pdc_update` with integral action (LQI) and / or heading-frame errors, for
+    one drone.
+
+    The error e = x - ref (yaw wrapped) has its horizontal position and velocity pairs
+    rotated by -psi_ref with ``heading``; with ``integral`` the feedback adds
+    sum mu_m K_int,m s with s (3,) = ``state``, the integrals of e's x, y, z (m s), which
+    then take a forward-Euler step and are clamped to +-int_limit (anti-windup).
+    """
+    b = p.base
+    membership_of(x[0], x[2], x[4], b.centres, b.inv_sigma, mu)
+    K, r = b.K, b.K.shape[0]
+    yaw_err = wrap(x[4] - ref[4])
+    # horizontal errors (positions 6, 8; velocities 7, 9), in the heading frame if asked
+    ex, ey, evx, evy = x[6] - ref[6], x[8] - ref[8], x[7] - ref[7], x[9] - ref[9]
+    if p.heading:
+        c, s = math.cos(ref[4]), math.sin(ref[4])
+        ex, ey = c * ex + s * ey, -s * ex + c * ey
+        evx, evy = c * evx + s * evy, -s * evx + c * evy
+    ez = x[10] - ref[10]
+    u0 = u1 = u2 = u3 = 0.0
+    for m in range(r):
+        # the order of pdc_update's sums: yaw first, then the state in order
+        f0, f1, f2, f3 = (K[m, 0, 4] * yaw_err, K[m, 1, 4] * yaw_err, K[m, 2, 4] * yaw_err,
+                          K[m, 3, 4] * yaw_err)
+        for j in range(12):
+            if j == 4:
+                continue
+            if j == 6:
+                e = ex
+            elif j == 7:
+                e = evx
+            elif j == 8:
+                e = ey
+            elif j == 9:
+                e = evy
+            else:
+                e = x[j] - ref[j]
+            f0 += K[m, 0, j] * e
+            f1 += K[m, 1, j] * e
+            f2 += K[m, 2, j] * e
+            f3 += K[m, 3, j] * e
+        if p.integral:
+            for a in range(3):
+                f0 += p.K_int[m, 0, a] * state[a]
+                f1 += p.K_int[m, 1, a] * state[a]
+                f2 += p.K_int[m, 2, a] * state[a]
+                f3 += p.K_int[m, 3, a] * state[a]
+        if b.attitude_trim:
+            u0 -= mu[m] * f0
+            u1 -= mu[m] * f1
+            u2 -= mu[m] * f2
+            u3 -= mu[m] * f3
+        else:
+            u0 += mu[m] * (b.u_op[m, 0] - f0)
+            u1 += mu[m] * (b.u_op[m, 1] - f1)
+            u2 += mu[m] * (b.u_op[m, 2] - f2)
+            u3 += mu[m] * (b.u_op[m, 3] - f3)
+    u[0], u[1], u[2], u[3] = u0, u1, u2, u3
+    tilt = math.cos(x[0]) * math.cos(x[2])
+    if b.attitude_trim:
+        u[0] += b.hover_thrust / tilt
+    u[0] += thrust_ff / tilt
+    if p.integral:
+        for a, ea in ((0, ex), (1, ey), (2, ez)):
+            v = state[a] + p.dt * ea
+            state[a] = min(max(v, -p.int_limit[a]), p.int_limit[a])
+
+
 class PDCController:
     """The PDC law for a batch of drones; all gains precomputed. A :class:`~quadformation.laws.base.Controller`.
 
@@ -173,26 +327,43 @@ class PDCController:
     trim : "rules" (blend the rules' trims u_i, the paper's form) or "attitude" (exact
         altitude-holding thrust at the current attitude; removes the ~1 cm altitude bias).
     name : what the law is called in logs ("pdc"; "lqr" for the one-rule baseline).
+    heading : act on errors in the reference's heading frame (:func:`pdc_ext_update`).
+    dt : s, control period; int_limit : (3,) m s, the integrals' clamps (integral action,
+        when ``gains.K`` is (r, 4, 15) from ``design_lqr(..., integral=True)``).
+    preflight_max_eig : 1/s, what the pre-flight check found (recorded, not used).
+
+    With neither integral action nor ``heading`` the law is :func:`pdc_update`, as before.
     """
 
     def __init__(self, model: TSModel, gains: Gains, *, trim: str = "attitude",
-                 name: str = "pdc"):
+                 name: str = "pdc", heading: bool = False, dt: float = 0.004,
+                 int_limit=(2.0, 2.0, 2.0), preflight_max_eig: float | None = None):
         if trim not in TRIMS:
             raise ParameterError(f"control.trim must be one of {TRIMS}, got {trim!r}")
         self.model = model
         self.gains = gains
         self.trim = trim
         self.name = name
+        self.preflight_max_eig = preflight_max_eig
         rules = model.rules
-        self._law = CompiledLaw(
-            name=name, update=pdc_update,
-            params=PDCParams(K=np.ascontiguousarray(gains.K, dtype=float),
-                             u_op=np.ascontiguousarray(model.local.u_op, dtype=float),
-                             centres=np.ascontiguousarray(rules.centres, dtype=float),
-                             inv_sigma=rules.inv_sigma,
-                             hover_thrust=float(model.params.hover_thrust),
-                             attitude_trim=trim == "attitude"),
-            state_size=0, log_name="mu", log_size=rules.size)
+        integral = gains.K.shape[2] == N_AUG
+        base = PDCParams(K=np.ascontiguousarray(gains.K[:, :, :12], dtype=float),
+                         u_op=np.ascontiguousarray(model.local.u_op, dtype=float),
+                         centres=np.ascontiguousarray(rules.centres, dtype=float),
+                         inv_sigma=rules.inv_sigma,
+                         hover_thrust=float(model.params.hover_thrust),
+                         attitude_trim=trim == "attitude")
+        if not (integral or heading):
+            self._law = CompiledLaw(name=name, update=pdc_update, params=base,
+                                    state_size=0, log_name="mu", log_size=rules.size)
+            return
+        K_int = (gains.K[:, :, 12:] if integral else np.zeros((rules.size, 4, 3)))
+        params = PDCExtParams(base=base, K_int=np.ascontiguousarray(K_int, dtype=float),
+                              integral=integral, heading=bool(heading), dt=float(dt),
+                              int_limit=np.ascontiguousarray(int_limit, dtype=float))
+        self._law = CompiledLaw(name=name, update=pdc_ext_update, params=params,
+                                state_size=3 if integral else 0, log_name="mu",
+                                log_size=rules.size)
 
     def law(self) -> CompiledLaw:
         return self._law

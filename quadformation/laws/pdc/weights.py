@@ -38,6 +38,14 @@ class LqrWeights(Section):
     thrust: float = _w(1.0, "1/N^2", "total thrust u1")
     torque: float = _w(100.0, "1/N^2", "roll and pitch force differences u2, u3")
     yaw_torque: float = _w(2000.0, "1/(N m)^2", "yaw torque u4")
+    pos_int_xy: float = key(1.0, "1/(m s)^2", "control.integral: x and y position-error "
+                            "integrals", gt=0)
+    pos_int_z: float = key(4.0, "1/(m s)^2", "control.integral: z position-error integral",
+                           gt=0)
+    int_limit_xy: float = key(2.0, "m s", "control.integral: anti-windup clamp of the x and y "
+                              "integrals (each held within +-this)", gt=0, le=1e4)
+    int_limit_z: float = key(2.0, "m s", "control.integral: anti-windup clamp of the z "
+                             "integral", gt=0, le=1e4)
 
     def check(self) -> None:
         for f in fields(self):
@@ -64,6 +72,16 @@ class LqrWeights(Section):
         return np.diag([self.angle, self.angle_rate, self.angle, self.angle_rate,
                         self.yaw, self.yaw_rate, self.pos_xy, self.vel_xy,
                         self.pos_xy, self.vel_xy, self.pos_z, self.vel_z])
+
+    @property
+    def Q_int(self) -> np.ndarray:
+        """(3, 3) weights of the position-error integrals (x, y, z) of the LQI design."""
+        return np.diag([self.pos_int_xy, self.pos_int_xy, self.pos_int_z])
+
+    @property
+    def int_limit(self) -> np.ndarray:
+        """(3,) m s, anti-windup clamps of the x, y, z integrals."""
+        return np.array([self.int_limit_xy, self.int_limit_xy, self.int_limit_z])
 
     @property
     def R(self) -> np.ndarray:
