@@ -9,6 +9,11 @@ Potential fields (Eq. 30-36), P = (x, y, z) only (an angle is not a distance)::
     F_ij = -k_rep (r_ij - d) (P_i - P_j) / r_ij   for r_ij < d, else 0  (gradient of Eq. 31)
     F    = F_0 + sum_j F_ij + D_a,   D_a = k_damp (v_0 - v_i)          (Eq. 32)
 
+and, not in the paper (``plane_gain`` k_pl, 0 = off), a vertical attraction to the leader's
+altitude plus the offset's vertical component (0 with potential fields)::
+
+    F_z += k_pl (z_0 + off_z - z_i)
+
 entering the loop as in Fig. 5: the follower's position reference is its own position
 displaced by F; as in Eq. (27), every other entry of its reference (attitude, rates,
 velocity) is the leader's current state. Eq. (36) as printed doubles
@@ -110,6 +115,7 @@ class FormationParams(NamedTuple):
     k_rep: float  #: repulsion gain, m per m
     k_damp: float  #: s, velocity-matching gain
     offsets: np.ndarray  #: (n, 3) m, offsets of followers 1..n from the leader
+    plane_gain: float = 0.0  #: m per m, vertical attraction to the leader's plane (0: off)
 
 
 @kernel
@@ -119,13 +125,16 @@ def follower_ref_of(i, x, p, ref):
 
     Eq. (27): every non-position entry is the leader's state (attitude, rates, velocity);
     the position is the leader's plus the offset, or (potential fields) the follower's own
-    position displaced by F = F_0 + sum_j F_ij + k_damp (v_0 - v_i).
+    position displaced by F = F_0 + sum_j F_ij + k_damp (v_0 - v_i); either plus
+    plane_gain times the out-of-plane error in z (the offsets' z taken as the plane's).
     """
     for j in range(12):
         ref[j] = x[0, j]
     if p.offsets_mode:
         for a in range(3):
             ref[6 + 2 * a] = x[0, 6 + 2 * a] + p.offsets[i - 1, a]
+        if p.plane_gain != 0.0:
+            ref[10] += p.plane_gain * (ref[10] - x[i, 10])
         return
     ax, ay, az, rx, ry, rz = potential_force_of(i, x, p.radius, p.d, p.k_att, p.k_rep)
     fx, fy, fz = ax + rx, ay + ry, az + rz
@@ -133,6 +142,8 @@ def follower_ref_of(i, x, p, ref):
         fx += p.k_damp * (x[0, 7] - x[i, 7])
         fy += p.k_damp * (x[0, 9] - x[i, 9])
         fz += p.k_damp * (x[0, 11] - x[i, 11])
+    if p.plane_gain != 0.0:
+        fz += p.plane_gain * (x[0, 10] - x[i, 10])
     ref[6] = x[i, 6] + fx
     ref[8] = x[i, 8] + fy
     ref[10] = x[i, 10] + fz
@@ -158,6 +169,8 @@ class FormationConfig:
     k_rep : repulsion gain (dimensionless, as k_att).
     k_damp : s, D_a gain on the velocity difference to the leader (0 = off).
     offsets : (n, 3) m, follower offsets from the leader (offsets mode).
+    plane_gain : m per m, vertical attraction to the leader's altitude plus the offset's
+        vertical component (0 = off, the paper's law).
     """
 
     mode: str
@@ -167,6 +180,7 @@ class FormationConfig:
     k_rep: float
     k_damp: float
     offsets: np.ndarray
+    plane_gain: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -174,7 +188,7 @@ class FormationConfig:
         for name in ("radius", "neighbour_distance"):
             if not getattr(self, name) > 0:
                 raise ParameterError(f"formation.{name} must be > 0 m")
-        for name in ("k_att", "k_rep", "k_damp"):
+        for name in ("k_att", "k_rep", "k_damp", "plane_gain"):
             if not getattr(self, name) >= 0:
                 raise ParameterError(f"formation.{name} must be >= 0")
 
@@ -199,7 +213,8 @@ class FollowerReferences:
         self.constants = FormationParams(
             offsets_mode=config.mode == "offsets", radius=float(config.radius),
             d=float(config.neighbour_distance), k_att=float(config.k_att),
-            k_rep=float(config.k_rep), k_damp=float(config.k_damp), offsets=offsets)
+            k_rep=float(config.k_rep), k_damp=float(config.k_damp), offsets=offsets,
+            plane_gain=float(config.plane_gain))
 
     def __call__(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """References (n, 12) of followers given all states x (1 + n, 12), leader first."""
@@ -231,6 +246,44 @@ def position_gain_limit(A: np.ndarray, B: np.ndarray, K: np.ndarray, *, upper: f
         return 0.0
     if stable(hi):
         return float("inf")
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+def plane_gain_limit(A: np.ndarray, B: np.ndarray, K: np.ndarray, *, dt: float,
+                     offsets_mode: bool = False, upper: float = 1e4,
+                     tol: float = 1e-2) -> float:
+    """Largest ``plane_gain`` for which a follower's sampled loop stays stable.
+
+    Near its place in a horizontal formation a follower's altitude error reaches the LQR
+    only through the plane term: its z-position feedback is the designed one times
+    k_pl (potential fields; the follower's own position cancels) or 1 + k_pl (offsets).
+    The continuous loop A - B K_k is Hurwitz for every k (the z channel is a double
+    integrator with positive position and velocity gains), so the limit is that of the
+    sampled loop: zero-order hold at the control period ``dt`` (s), spectral radius < 1.
+    Found by bisection; ``upper`` if stable up to there.
+
+    Parameters
+    ----------
+    A : (12, 12), B : (12, 4), K : (4, 12) a rule's model and gain (hover in practice).
+    """
+    from scipy.linalg import expm
+
+    n, m = B.shape
+    M = expm(np.block([[A, B], [np.zeros((m, n + m))]]) * dt)
+    Ad, Bd = M[:n, :n], M[:n, n:]
+    z = int(POS[2])  # the z-position column
+
+    def stable(k: float) -> bool:
+        Kk = np.array(K, dtype=float)
+        Kk[:, z] *= (1.0 + k) if offsets_mode else k
+        return np.abs(np.linalg.eigvals(Ad - Bd @ Kk)).max() < 1.0
+
+    lo, hi = 1e-6, upper
+    if stable(hi):
+        return float(upper)
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)

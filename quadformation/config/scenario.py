@@ -145,7 +145,8 @@ class Scenario:
             offsets[order] = polygon_offsets(f.radius, self.n_followers,
                                              phase=float(bearing[order[0]]))
         return FormationConfig(mode=f.mode, radius=f.radius, neighbour_distance=self.d,
-                               k_att=f.k_att, k_rep=f.k_rep, k_damp=f.k_damp, offsets=offsets)
+                               k_att=f.k_att, k_rep=f.k_rep, k_damp=f.k_damp, offsets=offsets,
+                               plane_gain=f.plane_gain)
 
     def rule_base(self):
         """The ``[fuzzy]`` rule base (:class:`~quadformation.fuzzy.RuleBase`)."""

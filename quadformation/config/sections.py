@@ -219,6 +219,10 @@ class FormationSection(Section):
     k_rep: float = key(1.0, "-", "repulsion gain (m per m)", ge=0, le=1000.0)
     k_damp: float = key(0.0, "s", "D_a: velocity-matching gain on v_leader - v_follower", ge=0,
                        le=1000.0)
+    plane_gain: float = key(0.0, "-", "not in the paper: a vertical attraction to the leader's "
+                           "altitude plus the offset's vertical component (m of reference "
+                           "shift per m of out-of-plane error), both modes; 0 = off; stable "
+                           "range in docs/formation.md", ge=0, le=1000.0)
     followers: list = key([], "m", "initial follower positions [x, y, z] (default: polygon of "
                          "radius R around the leader start)", kind="matrix3")
     offsets: list = key([], "m", "offsets mode: follower offsets from the leader (default: "
