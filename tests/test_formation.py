@@ -159,3 +159,58 @@ def test_k_att_limit_predicts_the_flights(params):
 @pytest.mark.parametrize("n,d", [(1, 3.0), (2, 3.0), (3, 2.598), (4, 2.121)])
 def test_neighbour_distance_for_small_formations(n, d):
     assert neighbour_distance(1.5, n) == pytest.approx(d, abs=5e-4)
+
+
+# --- formation.plane_gain: the followers hold the leader's plane ---------------------------
+
+@pytest.mark.parametrize("mode", ["potential", "offsets"])
+def test_plane_gain_adds_the_out_of_plane_error_to_the_vertical_reference(rng, mode):
+    """ref_z(k_pl) - ref_z(0) = k_pl (z_0 + off_z - z_i), every other entry unchanged."""
+    n, k = 3, 2.5
+    off = polygon_offsets(1.5, n)
+    off[:, 2] = [0.3, -0.2, 0.0]
+    x = make_states(rng, n)
+
+    def refs(plane_gain):
+        cfg = FormationConfig(mode=mode, radius=1.5, neighbour_distance=2.598, k_att=1,
+                              k_rep=1, k_damp=0.2, offsets=off, plane_gain=plane_gain)
+        return FollowerReferences(cfg, n)(x)
+
+    base, plane = refs(0.0), refs(k)
+    target = x[0, frames.Z] + (off[:, 2] if mode == "offsets" else 0.0)
+    np.testing.assert_allclose(plane[:, frames.Z] - base[:, frames.Z],
+                               k * (target - x[1:, frames.Z]), atol=1e-14)
+    keep = np.arange(12) != frames.Z
+    np.testing.assert_array_equal(plane[:, keep], base[:, keep])
+
+
+def test_plane_gain_limit_is_the_sampled_loops(params):
+    """No limit in continuous time (the z channel is a double integrator); the sampled
+    loop's at 250 Hz is ~351 (docs/formation.md); offsets mode has the same z gain at
+    k_pl + 1; a tenfold faster control rate moves it tenfold."""
+    from quadformation.formation import plane_gain_limit
+    from quadformation.fuzzy import RuleBase, TSModel
+    from quadformation.laws.pdc.law import design_lqr
+
+    ts = TSModel.build(RuleBase.make("paper"), params)
+    gains = design_lqr(ts)
+    A, B, K = ts.local.A[1], ts.local.B[1], gains.K[1]
+    lim = plane_gain_limit(A, B, K, dt=0.004)
+    assert 300 < lim < 400
+    assert plane_gain_limit(A, B, K, dt=0.004, offsets_mode=True) == pytest.approx(lim - 1,
+                                                                                   abs=0.05)
+    assert plane_gain_limit(A, B, K, dt=0.0004) > 8 * lim
+
+
+@pytest.mark.slow
+def test_plane_gain_holds_gusty_in_the_leaders_plane():
+    """Acceptance: gusty's shape residual 45 cm -> < 5 cm with plane_gain = 4."""
+    from quadformation.metrics import compute_metrics
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    off = compute_metrics(simulate(load_scenario("gusty"), progress=False))
+    on = compute_metrics(simulate(load_scenario("gusty", ["formation.plane_gain=4"]),
+                                  progress=False))
+    assert off.shape_residual_max_m > 0.40
+    assert on.status == "completed" and on.shape_residual_max_m < 0.05

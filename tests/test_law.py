@@ -94,12 +94,13 @@ def test_pdc(x, ref, ff, rules_trim):
 
 
 @FAST
-@given(arrays(np.float64, (4, 12), elements=WILD), st.booleans())
-def test_follower_references(x, offsets_mode):
+@given(arrays(np.float64, (4, 12), elements=WILD), st.booleans(), st.sampled_from([0.0, 4.0]))
+def test_follower_references(x, offsets_mode, plane_gain):
     cfg = formation.FormationConfig(mode="offsets" if offsets_mode else "potential",
                                     radius=1.5, neighbour_distance=2.6, k_att=1.0,
                                     k_rep=1.2, k_damp=0.3,
-                                    offsets=formation.polygon_offsets(1.5, 3))
+                                    offsets=formation.polygon_offsets(1.5, 3),
+                                    plane_gain=plane_gain)
     p = formation.FollowerReferences(cfg, 3).constants
     for i in range(1, 4):
         a, b = np.zeros(12), np.zeros(12)
@@ -270,6 +271,8 @@ def test_result_save_and_load_round_trip(tmp_path):
     ["formation.mode=offsets", "control.trim=rules"],
     ["aero.gyroscopic=false", "sim.aero_update=physics", "fuzzy.rule_base=grid"],
     ["control.law=lqr"],
+    ["control.integral=true", "formation.plane_gain=4"],
+    ["control.law=lqr", "control.frame=heading", "leader.yaw_deg=45"],
 ])
 def test_compiled_loop_equals_the_uncompiled_loop(overrides):
     base = ["sim.duration=4", "sim.final_window=2", "leader.goal=[3, 1, 2.5]",
