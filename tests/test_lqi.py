@@ -212,10 +212,23 @@ def test_bad_settings_name_key_and_fix(bad, match):
 
 
 def test_augmented_lmi_is_built_on_fifteen_states():
+    """The certificate of the augmented loop (docs/control.md section 8): not found for the
+    paper's rules, as without the integrators."""
+    pytest.importorskip("cvxpy")
     from quadformation.stability import check_design
 
     res = check_design(MODEL, GAINS_I, decay_rate=False)
     assert res.n_rules == 7 and "n = 15" in res.message
+    assert res.feasible is False
+
+
+@pytest.mark.slow
+def test_augmented_lmi_misses_by_a_decay_rate_of_0_65():
+    pytest.importorskip("cvxpy")
+    from quadformation.stability import check_design
+
+    res = check_design(MODEL, GAINS_I, decay_tol=1e-2)
+    assert res.feasible is False and -0.7 < res.decay_rate < -0.6  # measured -0.654 1/s
 
 
 # --- the acceptance flights ---------------------------------------------------------------
