@@ -60,13 +60,16 @@ def build_pdc(sc, *, single_rule: bool = False) -> PDCController:
     rules = model.rules
     if eig > -PREFLIGHT_MARGIN:
         what = (f"[leader] yaw_deg = {sc.leader.yaw_deg:g} with these [lqr] weights, [fuzzy] "
-            f"rules and [quadrotor] values: at this heading the PDC blend of the "
-            f"{rules.name!r} rule base is unstable or too slow even in hover "
-            f"(max Re eig {eig:+.2f} 1/s; needs < -{PREFLIGHT_MARGIN:g}). Near 0 deg the "
-            "cause is the weights or the model (e.g. tiny position or huge angle or thrust "
-            "weights); the paper's rule base (yaw rules at 0 and +-60 deg) holds headings "
-            "within about +-95 deg: fly another heading, or use a rule base whose yaw "
-            "centres cover it (fuzzy.rule_base = 'custom', centres_deg every 60 deg)")
+                f"rules and [quadrotor] values: at this heading the PDC blend of the "
+                f"{rules.name!r} rule base is unstable or too slow even in hover "
+                f"(max Re eig {eig:+.2f} 1/s; needs < -{PREFLIGHT_MARGIN:g}). Near 0 deg the "
+                "cause is the weights or the model (e.g. tiny position or huge angle or thrust "
+                "weights); the paper's rule base (yaw rules at 0 and +-60 deg) holds headings "
+                "within about +-95 deg: fly another heading, or use a rule base whose yaw "
+                "centres cover it (fuzzy.rule_base = 'custom', centres_deg every 60 deg)")
+        if single_rule and sc.control.frame == "world":
+            what += ("; the single hover LQR acts on world-frame errors, which hold only near "
+                     "0 deg: control.frame = 'heading' rotates them into the leader's heading")
         if sc.control.preflight == "refuse":
             raise ParameterError(what + "; or set control.preflight = 'warn' to fly it and "
                                  "record the value (metric preflight_max_eig)")
