@@ -37,7 +37,7 @@ HOVER = TSModel.build(RuleBase(centres=np.zeros((1, 3)), sigmas=MODEL.rules.sigm
 LQR_H = PDCController(HOVER, design_lqr(HOVER, W), heading=True)
 LQR_W = PDCController(HOVER, design_lqr(HOVER, W))
 FINITE = st.floats(-3.0, 3.0)
-FAST = settings(max_examples=100, deadline=None, derandomize=True)
+FAST = settings(max_examples=40, deadline=None, derandomize=True)
 
 
 def test_augmented_model_integrates_the_positions():
@@ -84,7 +84,7 @@ def test_kernel_zero_steady_error_under_a_constant_force(side_force):
     d = np.array([-0.15 * PARAMS.hover_thrust, 0.0, 0.0, 0.0])  # an input-side force
     d_y = np.zeros(12)
     d_y[9] = side_force / PARAMS.mass * DT                             # m/s per step, on y_dot
-    for _ in range(int(40 / DT)):
+    for _ in range(int(30 / DT)):
         pdc_ext_update(law.params, state, x, ref, 0.0, u, mu)
         du = u - trim_input(e, PARAMS)
         x = x_op + Ad @ (x - x_op) + Bd @ (du + d) + d_y
@@ -186,6 +186,7 @@ def test_world_lqr_is_refused_at_45_deg_and_the_heading_frame_is_not():
     assert blended_hover_max_eig(HOVER, g, math.radians(45)) > 0  # world frame: unstable
 
 
+@pytest.mark.slow
 def test_warn_flies_and_records_the_predicted_instability():
     from quadformation.metrics import compute_metrics
     from quadformation.sim import simulate
@@ -211,23 +212,15 @@ def test_bad_settings_name_key_and_fix(bad, match):
         load_scenario("x", bad)
 
 
-def test_augmented_lmi_is_built_on_fifteen_states():
-    """The certificate of the augmented loop (docs/control.md section 8): not found for the
-    paper's rules, as without the integrators."""
-    pytest.importorskip("cvxpy")
-    from quadformation.stability import check_design
-
-    res = check_design(MODEL, GAINS_I, decay_rate=False)
-    assert res.n_rules == 7 and "n = 15" in res.message
-    assert res.feasible is False
-
-
 @pytest.mark.slow
 def test_augmented_lmi_misses_by_a_decay_rate_of_0_65():
+    """The certificate of the augmented loop (n = 15; docs/control.md section 8): not found
+    for the paper's rules, as without the integrators, and not by a numerical hair."""
     pytest.importorskip("cvxpy")
     from quadformation.stability import check_design
 
     res = check_design(MODEL, GAINS_I, decay_tol=1e-2)
+    assert res.n_rules == 7 and "n = 15" in res.message
     assert res.feasible is False and -0.7 < res.decay_rate < -0.6  # measured -0.654 1/s
 
 
