@@ -26,6 +26,8 @@ class FormationConfig:
     k_rep : repulsion gain (dimensionless, as k_att).
     k_damp : s, D_a gain on the velocity difference to the leader (0 = off).
     offsets : (n, 3) m, follower offsets from the leader (offsets mode).
+    plane_gain : m per m, vertical attraction to the leader's altitude plus the offset's
+        vertical component (0 = off, the paper's law).
     """
 
     mode: str
@@ -35,6 +37,7 @@ class FormationConfig:
     k_rep: float
     k_damp: float
     offsets: np.ndarray
+    plane_gain: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -42,6 +45,6 @@ class FormationConfig:
         for name in ("radius", "neighbour_distance"):
             if not getattr(self, name) > 0:
                 raise ParameterError(f"formation.{name} must be > 0 m")
-        for name in ("k_att", "k_rep", "k_damp"):
+        for name in ("k_att", "k_rep", "k_damp", "plane_gain"):
             if not getattr(self, name) >= 0:
                 raise ParameterError(f"formation.{name} must be >= 0")
