@@ -9,10 +9,11 @@ import shutil
 import sys
 from pathlib import Path
 
-from quadformation import __version__, sweep_cli
+from quadformation import __version__, signals, sweep_cli
 from quadformation.errors import DivergenceError, QuadformationError
 
-EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
+EXIT_INTERRUPTED, EXIT_TERMINATED = signals.EXIT_INTERRUPTED, signals.EXIT_TERMINATED  # 130, 143
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -192,7 +193,17 @@ def _import_mujoco() -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns its exit code (docs/reliability.md). SIGTERM is handled like
+    Ctrl-C (partial results kept) and exits 143 instead of 130."""
     args = _parser().parse_args(argv)
+    with signals.sigterm_as_interrupt() as received:
+        code = _dispatch(args)
+    if code == EXIT_INTERRUPTED and received.terminated:
+        return EXIT_TERMINATED
+    return code
+
+
+def _dispatch(args) -> int:
     problem = _import_mujoco()
     if problem:
         print(f"error: {problem}", file=sys.stderr)
@@ -207,13 +218,12 @@ def main(argv: list[str] | None = None) -> int:
     except QuadformationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        print(str(exc) or "interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED  # main() makes it EXIT_TERMINATED after a SIGTERM
     except BrokenPipeError:  # output piped into e.g. `head`
         sys.stderr.close()
         return EXIT_OK
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -269,11 +269,12 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     try:
         keep, code, drone, problem = _fly(run, n_steps=n_steps, dt=dt_c, bar=bar)
         keep, status, message = outcome(loop.scene.names, t, keep, code, drone, problem)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (quadformation.signals.Terminated)
         # the row being written may be partial: keep the ones before it
         done = int(np.searchsorted(t, loop.plant.time - 1e-9))
         keep = max(done, 1)
-        status, message = "interrupted", f"interrupted by the user at t = {loop.plant.time:.3f} s"
+        status, message = "interrupted", (f"{str(exc) or 'interrupted by the user'} at "
+                                          f"t = {loop.plant.time:.3f} s")
     finally:
         bar.close()
     wall = time.perf_counter() - wall0

@@ -586,10 +586,14 @@ class ExecutorHandle:
 
 
 def _pool_worker_start(base: str, overrides: Sequence[str]) -> None:
-    """Initializer of a local pool's workers: ignore SIGINT, so that Ctrl-C stops the sweep in
-    the parent only (which keeps every finished row) instead of interrupting flights; then
-    :func:`warm_up`. (Dask's workers keep their own signal handling.)"""
+    """Initializer of a local pool's workers: ignore SIGINT and SIGTERM, so that Ctrl-C, or a
+    SIGTERM sent to the whole process group (``timeout``, a batch scheduler), stops the sweep
+    in the parent only, which keeps every finished row and collects the flights under way,
+    instead of killing workers mid-flight (a pool whose worker dies breaks, and its manager
+    thread prints a traceback for each cancelled task); then :func:`warm_up`. (Dask's
+    workers keep their own signal handling.)"""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     warm_up(base, overrides)
 
 

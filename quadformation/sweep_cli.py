@@ -12,8 +12,9 @@ import sys
 from pathlib import Path
 
 from quadformation.errors import QuadformationError
+from quadformation.signals import EXIT_INTERRUPTED
 
-EXIT_OK, EXIT_INPUT, EXIT_INTERRUPTED = 0, 2, 130
+EXIT_OK, EXIT_INPUT = 0, 2
 
 
 def _positive_int(text: str) -> int:

@@ -384,7 +384,7 @@ def sweep_cmd(*args, **kw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT, signal.SIGTERM])
 def test_resume_after_a_kill_skips_finished_samples(tmp_path, sig):
     text = TINY.replace('"formation.radius" = [2.0, -1.0]', '"formation.radius" = [1.5, 1.6]')
     # one flight per task (batched tasks finish too fast for a kill to land mid-sweep)
@@ -400,9 +400,10 @@ def test_resume_after_a_kill_skips_finished_samples(tmp_path, sig):
         time.sleep(0.2)
     os.killpg(proc.pid, sig)  # the whole group, as Ctrl-C in a terminal does
     _, err = proc.communicate(timeout=300)
-    if sig == signal.SIGINT:
-        assert proc.returncode == 130 and "--resume" in err, err
-        assert (out / "results.parquet").exists() and "Traceback" not in err
+    if sig in (signal.SIGINT, signal.SIGTERM):  # SIGTERM as Ctrl-C, its own exit code
+        assert proc.returncode == (130 if sig == signal.SIGINT else 143), err
+        assert "--resume" in err and (out / "results.parquet").exists()
+        assert "Traceback" not in err, err  # neither the parent's nor a worker's
     spec = load_sweep(tmp_path / "s.toml")
     rd = sweep.ResultsDir(out, sweep.row_schema(spec, generate_samples(spec)))
     before = rd.read_rows()
@@ -413,6 +414,8 @@ def test_resume_after_a_kill_skips_finished_samples(tmp_path, sig):
     assert set(flown).isdisjoint(before.column("sample_id").to_pylist())
     assert res.n_done == spec.n_samples == res.n_skipped + len(flown)
     after = pq.read_table(out / "results.parquet")
+    # no row missing, none twice
+    assert after.column("sample_id").to_pylist() == list(range(spec.n_samples))
     # the rows from before the kill are kept as they were (not flown again)
     old = {r["sample_id"]: r for r in before.to_pylist()}
     for r in after.to_pylist():
