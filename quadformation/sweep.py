@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import difflib
 import json
 import math
 import os
@@ -212,7 +213,8 @@ def _check_dist(src: str, key: str, spec: Any) -> Distribution:
                          f"high = 1.5}}; accepted dist values: {', '.join(DISTRIBUTIONS)}")
     dist = spec["dist"]
     if dist not in DISTRIBUTIONS:
-        raise SweepError(f"{where}: dist = {dist!r}; accepted values: {', '.join(DISTRIBUTIONS)}")
+        raise SweepError(f"{where}: dist = {dist!r}{did_you_mean(dist, DISTRIBUTIONS)}; "
+                         f"accepted values: {', '.join(DISTRIBUTIONS)}")
     required, optional = DISTRIBUTIONS[dist]
     params = {k: v for k, v in spec.items() if k != "dist"}
     missing = [k for k in required if k not in params]
@@ -221,7 +223,8 @@ def _check_dist(src: str, key: str, spec: Any) -> Distribution:
         raise SweepError(f"{where}: dist = {dist!r} takes {', '.join(required)}"
                          + (f" and optionally {', '.join(optional)}" if optional else "")
                          + (f"; missing {', '.join(missing)}" if missing else "")
-                         + (f"; unknown {', '.join(unknown)}" if unknown else ""))
+                         + (f"; unknown {', '.join(unknown)}" if unknown else "")
+                         + "".join(did_you_mean(u, required + optional) for u in unknown))
     if dist == "choice":
         values, weights = params["values"], params.get("weights")
         if not isinstance(values, list) or not values:
@@ -259,6 +262,16 @@ def _check_dist(src: str, key: str, spec: Any) -> Distribution:
     return Distribution(dist, params)
 
 
+def did_you_mean(word: Any, accepted: Sequence[str]) -> str:
+    """" (did you mean 'x'?)" for the accepted names closest to ``word`` (difflib), or ""."""
+    if not isinstance(word, str):
+        return ""
+    close = difflib.get_close_matches(word, list(accepted), n=3, cutoff=0.6)
+    if not close:
+        return ""
+    return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
+
+
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -272,8 +285,10 @@ def sweep_from_dict(raw: dict, *, source: str = "<sweep>", default_name: str = "
     src = source
     unknown = sorted(set(raw) - set(TOP_KEYS))
     if unknown:
-        raise SweepError(f"{src}: unknown key(s) or table(s) {', '.join(unknown)}; accepted: "
-                         f"{', '.join(TOP_KEYS)}")
+        hints = "".join(f"; {u!r}{did_you_mean(u, TOP_KEYS)}" for u in unknown
+                        if did_you_mean(u, TOP_KEYS))
+        raise SweepError(f"{src}: unknown key(s) or table(s) {', '.join(unknown)}{hints}; "
+                         f"accepted: {', '.join(TOP_KEYS)}")
     name = raw.get("name", default_name)
     description = raw.get("description", "")
     if not isinstance(name, str) or not name or not isinstance(description, str):
@@ -329,7 +344,8 @@ def sweep_from_dict(raw: dict, *, source: str = "<sweep>", default_name: str = "
     success = table("success")
     for k, v in success.items():
         if k not in metric_names:
-            raise SweepError(f"{src}: [success] {k!r}: not a metric; accepted: "
+            raise SweepError(f"{src}: [success] {k!r}: not a metric"
+                             f"{did_you_mean(k, metric_names)}; accepted: "
                              f"{', '.join(metric_names)}")
         if not _is_number(v):
             raise SweepError(f"{src}: [success] {k} = {v!r}: expected a number (upper bound)")
