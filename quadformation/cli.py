@@ -11,6 +11,7 @@ from pathlib import Path
 
 from quadformation import __version__, signals, sweep_cli
 from quadformation.errors import DivergenceError, QuadformationError
+from quadformation.resources import names_for_help
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
 EXIT_INTERRUPTED, EXIT_TERMINATED = signals.EXIT_INTERRUPTED, signals.EXIT_TERMINATED  # 130, 143
@@ -24,7 +25,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="fly a scenario; write logs, metrics, figures and video")
-    run.add_argument("scenario", help="a scenario TOML file, or a bundled name (x, xy, xyz, sine)")
+    run.add_argument("scenario", help="a scenario TOML file, or a bundled name ("
+                     f"{names_for_help('scenarios')})")
     run.add_argument("--out", metavar="DIR", help="output folder (default renders/<name>/)")
     run.add_argument("--duration", type=float, metavar="S", help="simulated seconds (sets "
                      "sim.duration, and shortens sim.final_window to fit)")

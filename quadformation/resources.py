@@ -1,8 +1,8 @@
-"""Where the bundled data lives: the quadrotor model and the paper's scenarios.
+"""Where the bundled data lives: the quadrotor model, the scenarios and the sweep studies.
 
-``models/`` and ``scenarios/`` sit at the top of the repository, the one copy that is edited.
-A built wheel carries them inside the package as ``quadformation/_data/models`` and
-``quadformation/_data/scenarios`` (the ``package-dir`` mapping in ``pyproject.toml``). Both
+``models/``, ``scenarios/`` and ``sweeps/`` sit at the top of the repository, the one copy
+that is edited. A built wheel carries them inside the package as
+``quadformation/_data/<kind>`` (the ``package-dir`` mapping in ``pyproject.toml``). Both
 layouts are found through :mod:`importlib.resources`, from the package's own location:
 
 * installed from a wheel (``pip install .``): ``<package>/_data/<kind>``;
@@ -20,7 +20,7 @@ from pathlib import Path
 from quadformation.errors import ParameterError
 
 #: The data folders shipped with the package.
-DATA_KINDS = ("models", "scenarios")
+DATA_KINDS = ("models", "scenarios", "sweeps")
 
 
 def data_dir(kind: str) -> Path:
@@ -78,5 +78,31 @@ def scenario_dir() -> Path:
 
 
 def bundled_scenarios() -> list[Path]:
-    """The bundled scenario files, sorted by name (the paper's ``sine``, ``x``, ``xy``, ``xyz``)."""
+    """The bundled scenario files (every ``scenarios/*.toml``), sorted by name."""
     return sorted(scenario_dir().glob("*.toml"))
+
+
+def sweep_dir() -> Path:
+    """The folder of the bundled sweep studies (``sweeps/``)."""
+    return data_dir("sweeps")
+
+
+def bundled_sweeps() -> list[Path]:
+    """The bundled sweep files (every ``sweeps/*.toml``), sorted by name."""
+    return sorted(sweep_dir().glob("*.toml"))
+
+
+def bundled_names(kind: str) -> list[str]:
+    """The names of the bundled scenarios (``kind = "scenarios"``) or sweeps (``"sweeps"``)."""
+    if kind not in ("scenarios", "sweeps"):
+        raise ParameterError(f"unknown kind {kind!r}; accepted: scenarios, sweeps")
+    return [p.stem for p in sorted(data_dir(kind).glob("*.toml"))]
+
+
+def names_for_help(kind: str) -> str:
+    """The bundled names of ``kind`` as a comma list for ``--help``, read from the data; "none
+    found" where its folder is missing (the command then says so when it needs one)."""
+    try:
+        return ", ".join(bundled_names(kind)) or "none"
+    except ParameterError:
+        return "none found"

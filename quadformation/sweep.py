@@ -52,6 +52,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import tomli_w
 
+from quadformation import resources
 from quadformation.errors import OutputError, QuadformationError
 
 #: Distributions accepted in ``[random]`` and their parameters (required, optional).
@@ -70,7 +71,8 @@ TIMING_COLUMNS = ("wall_time_s", "realtime_factor", "sample_wall_time_s")
 STATUSES = ("completed", "diverged", "interrupted", "error")
 #: Statuses that are final: a resumed sweep does not fly these samples again.
 DONE_STATUSES = ("completed", "diverged", "error")
-SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
+#: The bundled studies (the checkout's sweeps/, or the wheel's copy: quadformation.resources).
+SWEEP_DIR = resources.sweep_dir()
 
 
 class SweepError(QuadformationError, ValueError):
@@ -364,8 +366,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
     if not p.exists() and (SWEEP_DIR / f"{path}.toml").exists():
         p = SWEEP_DIR / f"{path}.toml"
     if not p.is_file():
-        bundled = ", ".join(sorted(q.stem for q in SWEEP_DIR.glob("*.toml")))
-        raise SweepError(f"{path}: no such sweep file (bundled: {bundled})")
+        bundled = resources.bundled_names("sweeps")
+        raise SweepError(f"{path}: no such sweep file{did_you_mean(p.stem, bundled)} "
+                         f"(bundled: {', '.join(bundled)})")
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:

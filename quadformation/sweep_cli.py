@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from quadformation.errors import QuadformationError
+from quadformation.resources import names_for_help
 from quadformation.signals import EXIT_INTERRUPTED
 
 EXIT_OK, EXIT_INPUT = 0, 2
@@ -31,8 +32,8 @@ def add_parsers(sub) -> None:
     """Add ``sweep`` and ``sweep-plot`` to the CLI's subparsers."""
     sw = sub.add_parser("sweep", help="fly a sweep of many samples (local cores or Dask); "
                         "write a results table, summary and figures")
-    sw.add_argument("sweep", help="a sweep TOML file, or a bundled study (aggressiveness, "
-                    "gains, scatter, robustness)")
+    sw.add_argument("sweep", help="a sweep TOML file, or a bundled study "
+                    f"({names_for_help('sweeps')})")
     sw.add_argument("--out", metavar="DIR", help="results folder (default renders/sweeps/<name>/)")
     sw.add_argument("--workers", type=_positive_int, metavar="N",
                     help="local worker processes (default: every core)")

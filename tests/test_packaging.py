@@ -39,10 +39,27 @@ def test_resources_resolve_to_the_checkouts_top_level_folders():
     assert QUADROTOR_XML == resources.model_path() and SCENARIO_DIR == resources.scenario_dir()
 
 
+def test_bundled_sweeps_resolve_to_the_checkouts_folder_and_the_help_lists_the_data(capsys):
+    from quadformation import cli, sweep
+
+    assert resources.sweep_dir() == REPO / "sweeps" == sweep.SWEEP_DIR
+    names = sorted(p.stem for p in (REPO / "sweeps").glob("*.toml"))
+    assert resources.bundled_names("sweeps") == names and "gains" in names
+    assert [p.name for p in resources.bundled_sweeps()] == [f"{n}.toml" for n in names]
+    # --help lists what the data holds, every scenario (gusty too) and every study
+    for argv, kind in ((["run", "--help"], "scenarios"), (["sweep", "--help"], "sweeps")):
+        with pytest.raises(SystemExit):
+            cli.main(argv)
+        text = " ".join(capsys.readouterr().out.split())
+        expected = resources.bundled_names(kind)
+        assert ", ".join(expected) in text, (kind, text)
+    assert "gusty" in resources.bundled_names("scenarios")
+
+
 def test_unknown_resources_name_the_accepted_ones():
     with pytest.raises(ParameterError, match=r"no bundled model 'drone'.*bundled: quadrotor"):
         resources.model_path("drone")
-    with pytest.raises(ParameterError, match="accepted: models, scenarios"):
+    with pytest.raises(ParameterError, match="accepted: models, scenarios, sweeps"):
         resources.data_dir("textures")
 
 
@@ -133,7 +150,7 @@ def _source_copy(dest: Path) -> Path:
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy2(REPO / name, dest / name)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for name in ("quadformation", "models", "scenarios"):
+    for name in ("quadformation", "models", "scenarios", "sweeps"):
         shutil.copytree(REPO / name, dest / name, ignore=ignore)
     return dest
 
@@ -190,3 +207,25 @@ def test_wheel_installs_into_a_fresh_venv_and_flies_from_elsewhere(tmp_path):
     assert flown.returncode == 0, flown.stderr
     assert json.loads((out / "metrics.json").read_text())["status"] == "completed"
     assert not (elsewhere / "renders").exists()  # --out was honoured
+
+    # the bundled studies travel too: found by name, from the wheel's copy
+    gains = run(str(py), "-c", "from quadformation import sweep; s = sweep.load_sweep('gains'); "
+                "print(s.source); print(s.n_samples)")
+    assert gains.returncode == 0, gains.stderr
+    source, n = gains.stdout.split()
+    assert Path(source).resolve().is_relative_to(venv.resolve()) and int(n) == 66
+    helped = run(exe, "sweep", "gains", "--help")
+    assert helped.returncode == 0 and "aggressiveness, gains, robustness, scatter" in " ".join(
+        helped.stdout.split())
+    assert "gusty, sine, x, xy, xyz" in " ".join(run(exe, "run", "--help").stdout.split())
+    # a tiny sweep on a local pool, from the folder outside the checkout
+    (elsewhere / "tiny.toml").write_text('base = "x"\n[set]\n"sim.duration" = 0.5\n'
+                                         '"sim.final_window" = 0.5\n[grid]\n'
+                                         '"formation.k_att" = [1.0]\n')
+    swept = run(exe, "sweep", "tiny.toml", "--workers", "1", "--no-progress", "--out",
+                str(tmp_path / "swept"))
+    assert swept.returncode == 0, swept.stderr
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(tmp_path / "swept" / "results.parquet")
+    assert table.column("status").to_pylist() == ["completed"]

@@ -185,6 +185,14 @@ def test_override_values_read_back_exactly(value):
     ('base = "x"\n[success]\nradius_error = 0.05\n', ["[success]", "radius_error",
                                                       "formation_radius_error_m"]),
     ('base = "x"\ngrids = 1\n', ["unknown", "grids", "accepted"]),
+    # "did you mean": difflib over the accepted names
+    ('base = "x"\nsed = 3\n', ["'sed' (did you mean 'seed' or 'set'?)", "accepted"]),
+    ('base = "x"\n[random]\nsamples = 2\n"quadrotor.mass" = {dist = "unifrom", low = 0.4, '
+     'high = 0.5}\n', ["'unifrom' (did you mean 'uniform'?)"]),
+    ('base = "x"\n[random]\nsamples = 2\n"quadrotor.mass" = {dist = "uniform", low = 0.4, '
+     'hihg = 0.5}\n', ["unknown hihg", "(did you mean 'high'?)"]),
+    ('base = "x"\n[success]\nformation_radius_error = 0.05\n',
+     ["(did you mean 'formation_radius_error_m' or"]),
 ])
 def test_bad_sweep_files_name_the_file_and_key(tmp_path, text, words):
     with pytest.raises(SweepError) as exc:
@@ -364,6 +372,7 @@ def test_keep_logs_writes_the_chosen_samples(tmp_path):
 
 @pytest.mark.parametrize("args, words", [
     (["sweep", "no-such-sweep.toml"], ["no-such-sweep.toml", "no such sweep file", "gains"]),
+    (["sweep", "gain"], ["no such sweep file (did you mean 'gains'?)", "bundled: "]),
     (["sweep", "gains", "--workers", "2", "--dask-local", "2"], ["--workers", "Dask"]),
     (["sweep-plot", "."], ["not a sweep folder"]),
 ])
