@@ -459,3 +459,90 @@ def test_sweep_on_a_dask_scheduler_started_from_the_command_line(tmp_path):
         for p in procs[::-1]:
             os.killpg(p.pid, signal.SIGTERM)
             p.wait(timeout=60)
+
+
+@pytest.mark.slow
+def test_dask_gets_batches_of_samples_and_flies_them_as_worlds(tmp_path):
+    """On Dask as on the local pool, the unit of work is a batch of samples
+    (:func:`sweep.batch_size`), flown as worlds of one MuJoCo model (their wall time is
+    their share of the batch), and the table equals one flown on threads."""
+    text = ('base = "x"\nseed = 3\n[set]\n"sim.duration" = 0.5\n"sim.final_window" = 0.5\n'
+            '[random]\nsamples = 8\n"quadrotor.mass" = {dist = "uniform", low = 0.48, '
+            'high = 0.49}\n')
+    spec = spec_of(text, tmp_path)
+    sizes: list[int] = []
+
+    def factory():
+        handle = sweep.dask_executor(local_workers=1, processes=False, base=spec.base,
+                                     overrides=sweep.fixed_overrides(spec))
+
+        class Counting:
+            def submit(self, fn, tasks, *a, **kw):
+                sizes.append(len(tasks))
+                return handle.executor.submit(fn, tasks, *a, **kw)
+
+        return ExecutorHandle(Counting(), handle.description, handle.workers, handle.close)
+
+    run_sweep(spec, tmp_path / "dask", factory, progress=False, figures=False)
+    expected = sweep.batch_size(spec, spec.n_samples, 1)
+    assert expected > 1 and sizes == [expected] * (spec.n_samples // expected)
+    dask = pq.read_table(tmp_path / "dask" / "results.parquet")
+    walls = dask.column("sample_wall_time_s").to_pylist()
+    assert all(len(set(walls[i:i + expected])) == 1 for i in range(0, len(walls), expected))
+    run_sweep(spec, tmp_path / "threads", thread_handle(), progress=False, figures=False)
+    threads = pq.read_table(tmp_path / "threads" / "results.parquet")
+    assert without_timing(dask).equals(without_timing(threads))
+
+
+def _dask_cli(*args, **kw):
+    dask = Path(sys.executable).with_name("dask")
+    return subprocess.Popen([str(dask), *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True, **kw)
+
+
+@pytest.mark.slow
+def test_a_dask_worker_killed_mid_sweep_loses_no_row_and_duplicates_none(tmp_path):
+    """A scheduler and two `dask worker` processes started from the command line (loopback
+    only); one worker is SIGKILLed once rows are coming in: Dask gives its tasks to the other,
+    and every sample has exactly one row, in the chunks as written, not only in the table."""
+    port = 19786 + os.getpid() % 1000
+    addr = f"tcp://127.0.0.1:{port}"
+    procs = [_dask_cli("scheduler", "--host", "127.0.0.1", "--port", str(port),
+                       "--no-dashboard")]
+    try:
+        time.sleep(3)
+        workers = [_dask_cli("worker", addr, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                             "--host", "127.0.0.1", cwd=REPO) for _ in range(2)]
+        procs += workers
+        text = ('base = "x"\nseed = 5\nbatch = 1\n[set]\n"sim.duration" = 20.0\n'
+                '"sim.final_window" = 5.0\n[random]\nsamples = 40\n"quadrotor.mass" = '
+                '{dist = "uniform", low = 0.48, high = 0.49}\n')
+        (tmp_path / "s.toml").write_text(text)
+        out = tmp_path / "o"
+        proc = sweep_cmd(str(tmp_path / "s.toml"), "--out", str(out), "--scheduler", addr,
+                         "--no-progress")
+        deadline = time.monotonic() + 300
+        while not list((out / "rows").glob("*.arrow")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert proc.poll() is None, "the sweep ended before a worker could be killed"
+        os.killpg(workers[0].pid, signal.SIGKILL)
+        workers[0].wait(timeout=30)
+        stdout, err = proc.communicate(timeout=600)
+        assert proc.returncode == 0, err
+        assert "lost" not in err and "40 of 40 samples done" in stdout, (stdout, err)
+        spec = load_sweep(tmp_path / "s.toml")
+        import pyarrow as pa
+
+        raw = []
+        for chunk in sorted((out / "rows").glob("*.arrow")):
+            with pa.memory_map(str(chunk)) as src:
+                raw += pa.ipc.open_file(src).read_all().column("sample_id").to_pylist()
+        assert sorted(raw) == list(range(spec.n_samples))  # none missing, none twice
+        table = pq.read_table(out / "results.parquet")
+        assert table.column("sample_id").to_pylist() == list(range(spec.n_samples))
+        assert set(table.column("status").to_pylist()) == {"completed"}
+    finally:
+        for p in procs[::-1]:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+                p.wait(timeout=60)
