@@ -89,6 +89,47 @@ def _summary(sc, metrics, written, video_path, video_info=None) -> str:
     return "\n".join(lines)
 
 
+#: Bytes per control update that a flight holds in memory ahead of the loop besides the
+#: disturbance tables (sim.flight_inputs): the time t (8), the leader's 12-state reference and
+#: thrust feedforward (12 x 8 + 8), twice (sim's per-process cache of the table and the
+#: flight's own copy).
+HELD_BYTES_PER_UPDATE = 8 + 2 * (12 * 8 + 8)
+
+
+def held_bytes(sc) -> int:
+    """Memory a flight of ``sc`` holds ahead of the loop (time, leader and disturbance
+    tables), bytes; the log itself streams to disk."""
+    from quadformation.scenario import control_updates, input_table_bytes
+
+    return control_updates(sc) * HELD_BYTES_PER_UPDATE + input_table_bytes(sc)
+
+
+def _out_of_memory(sc, exc: BaseException) -> str:
+    """One line for a flight whose arrays cannot be allocated: what it needed, what to do."""
+    detail = str(exc).strip() or type(exc).__name__
+    return (f"{sc.source}: not enough memory for the flight of {sc.sim.duration:g} s at "
+            f"{sc.sim.control_rate:g} Hz for {1 + sc.n_followers} drones: its time, leader "
+            f"and disturbance tables take {held_bytes(sc) / 2**30:.1f} GiB in memory (plus "
+            "temporaries while they are computed, and address space for the log mapped from "
+            f"disk, {_log_gib(sc):.1f} GiB) and the allocation failed ({detail}). Shorten "
+            "--duration ([sim] duration), lower [sim] control_rate, or raise the memory "
+            "limit (`ulimit -v`, the job's memory request)")
+
+
+def _log_gib(sc) -> float:
+    from quadformation.scenario import log_bytes
+
+    return log_bytes(sc) / 2**30
+
+
+def _is_out_of_memory(exc: BaseException) -> bool:
+    """MemoryError, or an mmap / allocation the system refused (ENOMEM)."""
+    import errno
+
+    return isinstance(exc, MemoryError) or (isinstance(exc, OSError)
+                                            and exc.errno == errno.ENOMEM)
+
+
 def cmd_run(args) -> int:
     from quadformation import outputs
     from quadformation.metrics import compute_metrics
@@ -117,12 +158,17 @@ def cmd_run(args) -> int:
         outputs.prepare_dir(video_path.parent, flag="--video")
         check_gl()  # EGL missing: say so now, not after the flight
     progress = not args.no_progress
-    loop = Loop.build(sc)
-    for warning in preflight_warnings(sc):
-        print(f"warning: {warning}", file=sys.stderr)
-    # the log streams to disk as it is flown: a killed run keeps what it flew
-    log_dir = out_dir / STREAMED
-    res = simulate(sc, progress=progress, loop=loop, log_dir=log_dir)
+    try:
+        loop = Loop.build(sc)
+        for warning in preflight_warnings(sc):
+            print(f"warning: {warning}", file=sys.stderr)
+        # the log streams to disk as it is flown: a killed run keeps what it flew
+        log_dir = out_dir / STREAMED
+        res = simulate(sc, progress=progress, loop=loop, log_dir=log_dir)
+    except (MemoryError, OSError) as exc:
+        if not _is_out_of_memory(exc):
+            raise
+        raise QuadformationError(_out_of_memory(sc, exc)) from None
     metrics = compute_metrics(res)
     written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
                                 figures=sc.output.figures)

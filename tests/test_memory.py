@@ -1,0 +1,56 @@
+"""A flight whose arrays cannot be allocated ends with one line naming the size and what to do."""
+
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from quadformation import cli, sim
+from quadformation.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize("name", ["x", "gusty"])
+def test_the_memory_a_flight_holds_ahead_of_the_loop_is_what_the_error_names(name):
+    """cli.held_bytes counts exactly the arrays prepare_run holds: the time vector, the
+    leader's table and its cached copy, and the disturbance tables that are on."""
+    sc = load_scenario(name, duration=0.5)
+    sim._LEADER_TABLES.clear()
+    run, t = sim.prepare_run(sc, sim.Loop.build(sc))
+    tables = run.tables
+    held = t.nbytes + tables.leader_ref.nbytes + tables.thrust_ff.nbytes
+    held += sum(a.nbytes for hit in sim._LEADER_TABLES.values() for a in hit)
+    for feature, table in ((sc.sensors, tables.sensor_error), (sc.links, tables.links),
+                           (sc.wind, tables.wind)):
+        held += table.nbytes if feature.active else 0
+    assert cli.held_bytes(sc) == held
+    assert (name == "gusty") == (held > 2 * len(t) * cli.HELD_BYTES_PER_UPDATE)
+
+
+def _limit_address_space():
+    six_gib = 6 * 2**30
+    resource.setrlimit(resource.RLIMIT_AS, (six_gib, six_gib))
+
+
+@pytest.mark.slow
+def test_a_day_long_flight_under_a_6_gib_limit_is_one_line_not_a_traceback(tmp_path):
+    """`--duration 86400` under a 6 GiB address-space limit (as `ulimit -v`): its 4.3 GiB of
+    tables and the temporaries that compute them do not fit; exit 2, one line naming the
+    sizes and what to change."""
+    proc = subprocess.run([sys.executable, "-m", "quadformation", "run", "x", "--no-video",
+                           "--no-progress", "--duration", "86400", "--out",
+                           str(tmp_path / "day")], capture_output=True, text=True, cwd=REPO,
+                          preexec_fn=_limit_address_space, timeout=600)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    (line,) = lines
+    assert line.startswith("error: ") and "not enough memory" in line
+    sc = load_scenario("x", duration=86400)
+    assert f"{cli.held_bytes(sc) / 2**30:.1f} GiB in memory" in line
+    for advice in ("--duration", "control_rate", "ulimit -v"):
+        assert advice in line, advice
+    assert not (tmp_path / "day" / "metrics.json").exists()
