@@ -114,8 +114,20 @@ class Metrics:
     neighbour_distance_m: float
     n_followers: int
 
+    def __post_init__(self):
+        # numpy scalars (np.float64, np.bool_, np.int64) become the Python floats, bools and
+        # ints the fields are declared as: the same values, plain in JSON, rows and prints
+        for f in dataclasses.fields(self):
+            plain = _PLAIN_TYPES.get(f.type)
+            if plain is not None:
+                object.__setattr__(self, f.name, plain(getattr(self, f.name)))
+
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+#: Declared field type (a string under ``from __future__ import annotations``) -> its type.
+_PLAIN_TYPES = {"float": float, "bool": bool, "int": int, float: float, bool: bool, int: int}
 
 
 def bounding_radius(arm_length: float) -> float:

@@ -348,3 +348,25 @@ def test_a_hundred_followers_on_their_polygon():
     assert m.shape_residual_max_m == pytest.approx(0.0, abs=1e-9)
     assert m.neighbour_spread_m == pytest.approx(0.0, abs=1e-9)
     assert m.min_separation_m == pytest.approx(2 * R * 10 * math.sin(math.pi / n), rel=1e-12)
+
+
+def test_metrics_fields_are_plain_python_scalars():
+    """Every field is the declared Python type, not a numpy scalar (np.float64 prints as
+    np.float64(...), np.bool_ is not JSON), from a flight and from numpy inputs alike."""
+    import dataclasses
+
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    declared = {"float": float, "bool": bool, "int": int, "str": str}
+    m = compute_metrics(simulate(load_scenario("x", duration=0.3), progress=False))
+    for f in dataclasses.fields(m):
+        assert type(getattr(m, f.name)) is declared[f.type], f.name
+    numpy_valued = {f.name: ("completed" if f.type == "str" else
+                             np.bool_(True) if f.type == "bool" else
+                             np.int64(3) if f.type == "int" else np.float64(0.25))
+                    for f in dataclasses.fields(m)}
+    plain = metrics.Metrics(**numpy_valued)
+    for f in dataclasses.fields(plain):
+        assert type(getattr(plain, f.name)) is declared[f.type], f.name
+    assert plain.rotor_saturation_fraction == 0.25 and plain.contact_possible is True
