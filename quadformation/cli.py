@@ -7,6 +7,7 @@ import math
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
 
 from quadformation import __version__, signals, sweep_cli
@@ -57,13 +58,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _summary(sc, metrics, written, video_path, video_info=None) -> str:
+def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=None) -> str:
+    """The run's one-screen summary; ``total_wall_s``: s from the command's start to the
+    summary (scenario, gains, compiled kernels, flight, outputs, video)."""
     m = metrics
     video_txt = (f"; video {video_info.frames} frames in {video_info.seconds_wall:.1f} s"
                  if video_info is not None else "")
+    total_txt = (f"; {total_wall_s:.1f} s in all with set-up and outputs"
+                 if total_wall_s is not None else "")
     lines = [
         f"scenario {sc.name}: {m.status}  ({m.sim_time_s:.1f} s simulated in "
-        f"{m.wall_time_s:.1f} s, {m.realtime_factor:.1f}x real time{video_txt})",
+        f"{m.wall_time_s:.1f} s, {m.realtime_factor:.1f}x real time{video_txt}{total_txt})",
         f"  leader final error        {m.leader_final_error_m * 100:8.2f} cm",
         f"  leader tracking RMSE      {m.leader_tracking_rmse_m * 100:8.2f} cm",
         f"  formation radius error    {m.formation_radius_error_m * 100:8.2f} cm   "
@@ -137,6 +142,7 @@ def cmd_run(args) -> int:
     from quadformation.results import STREAMED
     from quadformation.sim import Loop, simulate
 
+    started = time.perf_counter()
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise QuadformationError(f"--duration must be a finite number > 0 s, got "
                                  f"{args.duration}")
@@ -158,6 +164,10 @@ def cmd_run(args) -> int:
         outputs.prepare_dir(video_path.parent, flag="--video")
         check_gl()  # EGL missing: say so now, not after the flight
     progress = not args.no_progress
+    if sc.sim.final_window >= sc.sim.duration:
+        print(f"note: the final window ({sc.sim.final_window:g} s) is the whole "
+              f"{sc.sim.duration:g} s flight: its metrics (radius, neighbour and shape "
+              "errors) include the transient from the start", file=sys.stderr)
     try:
         loop = Loop.build(sc)
         for warning in preflight_warnings(sc):
@@ -185,7 +195,8 @@ def cmd_run(args) -> int:
         if video:
             written.errors["video"] = "the run stopped before a second sample; nothing to render"
         video_path = None
-    print(_summary(sc, metrics, written, video_path, video_info))
+    print(_summary(sc, metrics, written, video_path, video_info,
+                   total_wall_s=time.perf_counter() - started))
     if res.status == "diverged":
         print(f"error: the simulation diverged: {res.message}", file=sys.stderr)
         return EXIT_DIVERGED

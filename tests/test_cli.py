@@ -203,3 +203,19 @@ def test_broken_gl_backend_at_import_is_a_clear_error():
     assert out.returncode == 2
     assert "MUJOCO_GL='osmesa'" in out.stderr and "libosmesa6" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("duration, whole", [(2.0, True), (6.0, False)])
+def test_summary_gives_the_wall_time_in_all_and_a_short_flight_says_its_window(
+        cli_main, tmp_path, duration, whole):
+    """The first line gives the flight's wall time and the command's, set-up and outputs
+    included; a --duration within sim.final_window (5 s) says the window is the whole flight."""
+    out = cli_main("run", "x", "--no-video", "--no-progress", "--duration", str(duration),
+                   "--set", "output.figures=false", "--set", "output.csv=false",
+                   "--out", str(tmp_path / "run"))
+    assert out.returncode == 0, out.stderr
+    first = out.stdout.splitlines()[0]
+    flight = float(first.split(" simulated in ")[1].split(" s,")[0])
+    total = float(first.split("; ")[1].split(" s in all with set-up and outputs")[0])
+    assert total >= flight
+    assert ("the whole 2 s flight" in out.stderr and "transient" in out.stderr) == whole, out.stderr
