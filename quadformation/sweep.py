@@ -26,7 +26,8 @@ generic: it becomes a ``--set KEY=VALUE`` override of the base scenario, so any 
 (``control.law``, ``wind.turbulence``, ...) can be an axis.
 
 Work goes to any :class:`concurrent.futures.Executor` (a local process pool or Dask's); the
-unit of work is a *list* of samples (:func:`run_samples`), one per task today. Finished rows go
+unit of work is a *list* of samples (:func:`run_samples`, :func:`batch_size` of them per
+task), flown as worlds of one MuJoCo model where they share a structure. Finished rows go
 to ``DIR/rows/`` as atomic Arrow IPC chunks as they complete; :func:`run_sweep` resumes from
 them, and writes ``results.parquet``, ``results.csv``, ``summary.md`` and figures at the end.
 """

@@ -546,3 +546,36 @@ def test_a_dask_worker_killed_mid_sweep_loses_no_row_and_duplicates_none(tmp_pat
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGTERM)
                 p.wait(timeout=60)
+
+
+def test_the_docs_name_only_scenario_keys_that_exist():
+    """Every dotted name of a scenario section quoted in docs/sweeps.md, the README and
+    docs/reliability.md is a key of the schema (`quadformation keys`) or a Python object of
+    the package (e.g. `fuzzy.memberships`, `sim.Loop.build`)."""
+    import importlib
+    import re
+
+    from quadformation.scenario import SECTIONS, describe_schema
+
+    keys = set(re.findall(r"^\| `([^`]+)` \|", describe_schema(), re.M))
+    assert "plant.mass" in keys and "formation.k_att" in keys
+
+    def python_object(name: str) -> bool:
+        module, *attrs = name.split(".")
+        try:
+            obj = importlib.import_module(f"quadformation.{module}")
+            for a in attrs:
+                obj = getattr(obj, a)
+        except (ImportError, AttributeError):
+            return False
+        return True
+
+    unknown = []
+    for doc in ("docs/sweeps.md", "README.md", "docs/reliability.md"):
+        text = (REPO / doc).read_text(encoding="utf-8")
+        for name in set(re.findall(r"[\"`']([a-z_]+(?:\.[A-Za-z_0-9]+)+)", text)):
+            if (name.split(".")[0] in SECTIONS and name not in keys
+                    and not re.search(r"\.(py|md|toml|png|json|npz|csv)$", name)
+                    and not python_object(name)):
+                unknown.append(f"{doc}: {name}")
+    assert unknown == []
