@@ -43,9 +43,11 @@ class Received:
 def sigterm_as_interrupt() -> Iterator[Received]:
     """Raise :class:`Terminated` on SIGTERM while inside; restore the previous handler after.
 
-    A no-op outside the main thread (only it may set signal handlers). Every SIGTERM raises
-    again: a second one during the writing of partial results abandons that file (its
-    temporary is removed; files already renamed are complete), as a second Ctrl-C does.
+    A no-op outside the main thread (only it may set signal handlers). Only the first
+    SIGTERM raises: later ones are ignored, so that the partial results get written. That
+    matters because ``timeout`` sends SIGTERM to its child and then to the child's whole
+    process group, so the main process often receives it twice; SIGKILL still ends the
+    process at once (what schedulers send after their grace period).
     """
     seen = Received()
     if threading.current_thread() is not threading.main_thread():
@@ -53,6 +55,8 @@ def sigterm_as_interrupt() -> Iterator[Received]:
         return
 
     def handler(signum, frame):
+        if seen.terminated:
+            return
         seen.terminated = True
         raise Terminated()
 

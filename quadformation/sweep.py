@@ -35,6 +35,7 @@ them, and writes ``results.parquet``, ``results.csv``, ``summary.md`` and figure
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import difflib
 import json
@@ -43,6 +44,7 @@ import os
 import queue
 import shlex
 import signal
+import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -632,6 +634,22 @@ def local_executor(workers: int | None, *, base: str, overrides: Sequence[str]) 
                           lambda: ex.shutdown(wait=False, cancel_futures=True))
 
 
+@contextlib.contextmanager
+def _children_ignore_sigterm(processes: bool):
+    """While a LocalCluster starts its worker processes: SIGTERM ignored, which they inherit,
+    so that a SIGTERM to the whole process group (``timeout``, a batch scheduler) stops the
+    sweep in the parent only, as with the local pool, instead of killing the workers under
+    their nannies. The parent's own handler comes back at once."""
+    if not processes or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def dask_executor(*, address: str | None = None, local_workers: int | None = None,
                   base: str, overrides: Sequence[str], processes: bool = True) -> ExecutorHandle:
     """Dask's executor on the scheduler at ``address``, or on a new ``LocalCluster``.
@@ -651,8 +669,10 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
         else:
             # loopback only; in-process workers (processes=False) talk over inproc://
             where_to = {"host": "127.0.0.1"} if processes else {}
-            cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
-                                   processes=processes, dashboard_address=None, **where_to)
+            with _children_ignore_sigterm(processes):
+                cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
+                                       processes=processes, dashboard_address=None,
+                                       **where_to)
             client = Client(cluster)
             where = f"Dask LocalCluster, {local_workers} workers"
     except (OSError, TimeoutError) as exc:

@@ -30,6 +30,21 @@ def test_sigterm_raises_terminated_inside_and_the_old_handler_comes_back():
     assert (signals.EXIT_INTERRUPTED, signals.EXIT_TERMINATED) == (130, 143)
 
 
+def test_only_the_first_sigterm_raises():
+    """`timeout` signals its child and then the child's process group: the second SIGTERM
+    must not interrupt the writing of what the first one kept."""
+    kept = []
+    with signals.sigterm_as_interrupt() as received:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+        except signals.Terminated:
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives while the results are written
+            time.sleep(0.2)
+            kept.append("written")
+    assert kept == ["written"] and received.terminated
+
+
 def test_outside_the_main_thread_nothing_is_installed():
     seen = {}
 
