@@ -2,7 +2,8 @@
 
 ``models/``, ``scenarios/`` and ``sweeps/`` sit at the top of the repository, the one copy
 that is edited. A built wheel carries them inside the package as
-``quadformation/_data/<kind>`` (the ``package-dir`` mapping in ``pyproject.toml``). Both
+``quadformation/_data/<kind>`` (``[tool.quadformation.wheel-data]`` in ``pyproject.toml``,
+copied in by ``setup.py``). Both
 layouts are found through :mod:`importlib.resources`, from the package's own location:
 
 * installed from a wheel (``pip install .``): ``<package>/_data/<kind>``;

@@ -64,17 +64,30 @@ def test_unknown_resources_name_the_accepted_ones():
 
 
 def test_packaged_data_mapping_covers_every_data_file():
-    """The wheel's package-data patterns match every file of models/ and scenarios/."""
+    """The wheel's data patterns ([tool.quadformation.wheel-data], copied in by setup.py)
+    match every file of models/, scenarios/ and sweeps/, every data kind has them, and
+    MANIFEST.in puts each folder in an sdist."""
     import fnmatch
 
-    tool = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
-    for package, folder in tool["package-dir"].items():
-        assert package in tool["packages"]
-        patterns = tool["package-data"][package]
+    data = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["quadformation"][
+        "wheel-data"]
+    assert set(data) == set(resources.DATA_KINDS)
+    manifest = (REPO / "MANIFEST.in").read_text().splitlines()
+    for folder, patterns in data.items():
         tracked = [p.name for p in (REPO / folder).iterdir() if p.is_file()]
         assert tracked, folder
         for name in tracked:
             assert any(fnmatch.fnmatch(name, pat) for pat in patterns), (folder, name)
+        assert f"graft {folder}" in manifest, folder
+
+
+def test_one_package_from_the_checkouts_root():
+    """package-dir {"": "."} and one package: setuptools installs it editable as a plain
+    path entry, which prints no warning (any other layout gets a meta-path finder and 'Please
+    be careful with folders in your working directory...'; the slow wheel test installs it
+    editable and reads pip's output)."""
+    tool = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert tool["packages"] == ["quadformation"] and tool["package-dir"] == {"": "."}
 
 
 # --- self-contained repository -------------------------------------------------------------
@@ -147,7 +160,7 @@ def _source_copy(dest: Path) -> Path:
     """The files a build reads, copied so the build leaves the checkout untouched (no
     build/ folder whose stale files could leak into the wheel)."""
     dest.mkdir()
-    for name in ("pyproject.toml", "README.md", "LICENSE"):
+    for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "LICENSE"):
         shutil.copy2(REPO / name, dest / name)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
     for name in ("quadformation", "models", "scenarios", "sweeps"):
@@ -229,3 +242,13 @@ def test_wheel_installs_into_a_fresh_venv_and_flies_from_elsewhere(tmp_path):
 
     table = pq.read_table(tmp_path / "swept" / "results.parquet")
     assert table.column("status").to_pylist() == ["completed"]
+
+    # an editable install of the same source prints no setuptools warning
+    editable = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install",
+                               "--no-deps", "-e", str(src)], capture_output=True, text=True)
+    assert editable.returncode == 0, editable.stderr
+    said = editable.stdout + editable.stderr
+    for warning in ("BuildBackendWarning", "SetuptoolsDeprecationWarning", "careful"):
+        assert warning not in said, said
+    where = run(str(py), "-c", "import quadformation; print(quadformation.__file__)")
+    assert Path(where.stdout.strip()).resolve() == (src / "quadformation" / "__init__.py").resolve()
