@@ -76,10 +76,10 @@ def test_cli_exit_code_tells_sigterm_from_ctrl_c(monkeypatch, capsys, terminated
     assert ("SIGTERM" in err) == terminated and "Traceback" not in err
 
     def returning(_args):
-        if terminated:
-            os.kill(os.getpid(), signal.SIGTERM)
         try:
-            time.sleep(5)
+            if terminated:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(5)
         except KeyboardInterrupt:
             return cli.EXIT_INTERRUPTED  # what cmd_run does once the partial run is written
         return cli.EXIT_OK
