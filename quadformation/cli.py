@@ -179,7 +179,14 @@ def cmd_run(args) -> int:
         if not _is_out_of_memory(exc):
             raise
         raise QuadformationError(_out_of_memory(sc, exc)) from None
-    metrics = compute_metrics(res)
+    try:
+        metrics = compute_metrics(res)
+    except MemoryError as exc:  # the metrics read the whole log; the flight itself is on disk
+        print(f"error: {sc.source}: the flight ({res.status}, {len(res.t)} control updates) is "
+              f"kept in {log_dir}/ (SimResult.load reads it), but its metrics need more memory "
+              f"than there is ({str(exc) or 'MemoryError'}); raise the memory limit or fly a "
+              "shorter --duration", file=sys.stderr)
+        return EXIT_ERROR
     written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
                                 figures=sc.output.figures)
     if "npz" in written.files:  # trajectory.npz holds it all now

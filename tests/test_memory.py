@@ -54,3 +54,23 @@ def test_a_day_long_flight_under_a_6_gib_limit_is_one_line_not_a_traceback(tmp_p
     for advice in ("--duration", "control_rate", "ulimit -v"):
         assert advice in line, advice
     assert not (tmp_path / "day" / "metrics.json").exists()
+
+
+def test_metrics_that_do_not_fit_keep_the_flight_on_disk_and_say_so(tmp_path, monkeypatch,
+                                                                    capsys):
+    from quadformation import metrics
+    from quadformation.results import STREAMED, SimResult
+
+    def no_memory(_res):
+        raise MemoryError("Unable to allocate 40.2 GiB")
+
+    monkeypatch.setattr(metrics, "compute_metrics", no_memory)
+    out = tmp_path / "run"
+    code = cli.main(["run", "x", "--no-video", "--no-progress", "--duration", "1", "--out",
+                     str(out)])
+    err = capsys.readouterr().err
+    assert code == 1 and "Traceback" not in err
+    (line,) = [x for x in err.splitlines() if not x.startswith("note:")]
+    assert line.startswith("error: ") and "40.2 GiB" in line and str(out / STREAMED) in line
+    back = SimResult.load(out)  # what flew is on disk, complete
+    assert back.status == "completed" and len(back.t) == 251
