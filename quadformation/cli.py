@@ -94,37 +94,56 @@ def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=Non
     return "\n".join(lines)
 
 
-#: Bytes per control update that a flight holds in memory ahead of the loop besides the
-#: disturbance tables (sim.flight_inputs): the time t (8), the leader's 12-state reference and
-#: thrust feedforward (12 x 8 + 8), twice (sim's per-process cache of the table and the
-#: flight's own copy).
-HELD_BYTES_PER_UPDATE = 8 + 2 * (12 * 8 + 8)
+#: Bytes per control update of the leader's table: its 12-state reference and thrust
+#: feedforward (sim.flight_inputs).
+LEADER_BYTES_PER_UPDATE = 12 * 8 + 8
+#: Bytes per control update held in memory ahead of the loop, besides the disturbance
+#: tables: the time t and the leader's table twice (sim's per-process cache of the table and
+#: the flight's own copy).
+HELD_BYTES_PER_UPDATE = 8 + 2 * LEADER_BYTES_PER_UPDATE
+#: The same as files beside a streamed log (sim.INPUTS): the time and the table, once.
+STREAMED_BYTES_PER_UPDATE = 8 + LEADER_BYTES_PER_UPDATE
 
 
-def held_bytes(sc) -> int:
-    """Memory a flight of ``sc`` holds ahead of the loop (time, leader and disturbance
-    tables), bytes; the log itself streams to disk."""
+def _streams_inputs(sc, streamed: bool) -> bool:
+    from quadformation.scenario import control_updates
+    from quadformation.sim import INPUT_CHUNK
+
+    return streamed and control_updates(sc) > INPUT_CHUNK
+
+
+def held_bytes(sc, *, streamed: bool = False) -> int:
+    """Memory a flight of ``sc`` holds ahead of the loop, bytes: the disturbance tables, and
+    the time and leader tables unless ``streamed`` and longer than ``sim.INPUT_CHUNK``
+    updates (then they are files beside the streamed log, as the log itself is)."""
     from quadformation.scenario import control_updates, input_table_bytes
 
-    return control_updates(sc) * HELD_BYTES_PER_UPDATE + input_table_bytes(sc)
+    inputs = 0 if _streams_inputs(sc, streamed) else control_updates(sc) * HELD_BYTES_PER_UPDATE
+    return inputs + input_table_bytes(sc)
+
+
+def mapped_bytes(sc) -> int:
+    """Address space of a streamed flight's files, bytes: the log, and the time and leader
+    tables when they are files too."""
+    from quadformation.scenario import control_updates, log_bytes
+
+    inputs = control_updates(sc) * STREAMED_BYTES_PER_UPDATE if _streams_inputs(sc, True) else 0
+    return log_bytes(sc) + inputs
+
+
+def _size(n_bytes: int) -> str:
+    return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
 
 
 def _out_of_memory(sc, exc: BaseException) -> str:
     """One line for a flight whose arrays cannot be allocated: what it needed, what to do."""
     detail = str(exc).strip() or type(exc).__name__
     return (f"{sc.source}: not enough memory for the flight of {sc.sim.duration:g} s at "
-            f"{sc.sim.control_rate:g} Hz for {1 + sc.n_followers} drones: its time, leader "
-            f"and disturbance tables take {held_bytes(sc) / 2**30:.1f} GiB in memory (plus "
-            "temporaries while they are computed, and address space for the log mapped from "
-            f"disk, {_log_gib(sc):.1f} GiB) and the allocation failed ({detail}). Shorten "
-            "--duration ([sim] duration), lower [sim] control_rate, or raise the memory "
-            "limit (`ulimit -v`, the job's memory request)")
-
-
-def _log_gib(sc) -> float:
-    from quadformation.scenario import log_bytes
-
-    return log_bytes(sc) / 2**30
+            f"{sc.sim.control_rate:g} Hz for {1 + sc.n_followers} drones: it holds "
+            f"{_size(held_bytes(sc, streamed=True))} of tables in memory and maps "
+            f"{_size(mapped_bytes(sc))} of files from disk (its log, streamed), and an "
+            f"allocation failed ({detail}). Shorten --duration ([sim] duration), lower [sim] "
+            "control_rate, or raise the memory limit (`ulimit -v`, the job's memory request)")
 
 
 def _is_out_of_memory(exc: BaseException) -> bool:

@@ -314,7 +314,8 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     n = 1 + sc.n_followers
     t, tables, consts = flight_inputs(sc, mixer=loop.mixer.constants,
                                       formation=loop.followers.constants,
-                                      plant=loop.plant.constants)
+                                      plant=loop.plant.constants,
+                                      directory=None if log_dir is None else log_dir / INPUTS)
     law = loop.controller.law()
     log = allocate_log(len(t), n, law.log_size, measured=consts.sensors_on,
                        directory=log_dir)
@@ -385,18 +386,54 @@ def _leader_table(sc: Scenario, t: np.ndarray, dt: float) -> tuple[np.ndarray, n
     return hit[0].copy(), sc.quadrotor.mass * hit[1]
 
 
-def flight_inputs(sc: Scenario, *, mixer, formation, plant
+#: Sub-folder of a streamed log that holds the time and the leader's table (not log arrays).
+INPUTS = "inputs"
+#: Control updates per piece of a streamed flight's time and leader table (4 MB of
+#: temporaries; every entry depends on its own time only, so pieces give the same bits).
+INPUT_CHUNK = 1 << 16
+
+
+def _streamed_leader_table(sc: Scenario, T: int, dt: float, directory: Path
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The control times t (T,), the leader's reference (T, 12) and thrust feedforward (T,)
+    of :func:`_leader_table`, computed piece by piece into memory-mapped files of
+    ``directory``: a long flight holds them on disk, not in memory."""
+    directory.mkdir(parents=True, exist_ok=True)
+
+    def mapped(name: str, shape: tuple) -> np.ndarray:
+        return np.lib.format.open_memmap(directory / f"{name}.npy", mode="w+", dtype=float,
+                                         shape=shape).view(np.ndarray)
+
+    t, refs, thrust_ff = (mapped("t", (T,)), mapped("leader_ref", (T, NX)),
+                          mapped("thrust_ff", (T,)))
+    path = sc.leader_path()
+    for k0 in range(0, T, INPUT_CHUNK):
+        k1 = min(k0 + INPUT_CHUNK, T)
+        t[k0:k1] = np.arange(k0, k1) * dt
+        refs[k0:k1], ff = leader_reference_table(
+            path, t[k0:k1], yaw=np.deg2rad(sc.leader.yaw_deg), gravity=sc.quadrotor.gravity,
+            mass=1.0, feedforward=sc.leader.feedforward, dt=dt)
+        thrust_ff[k0:k1] = sc.quadrotor.mass * ff
+    return t, refs, thrust_ff
+
+
+def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | None = None
                   ) -> tuple[np.ndarray, loop_kernel.Tables, loop_kernel.LoopConstants]:
     """What a flight reads at every update, computed ahead of it: the control times t (T,),
     the tables (the leader's reference and thrust feedforward; the disturbance tables drawn
     from the scenario seed's generators, one per feature) and the loop's constants, from the
     mixer's, formation's and plant's constants. A feature that is off gets no table and its
-    switch off."""
+    switch off. With ``directory`` (a streamed flight longer than :data:`INPUT_CHUNK`
+    updates) the time and the leader's table are files there, the same values."""
     dt = 1.0 / sc.sim.control_rate
-    t = np.arange(int(round(sc.sim.duration / dt)) + 1) * dt
+    T = int(round(sc.sim.duration / dt)) + 1
     # thrust_ff goes to every drone: the followers track the leader's velocity, so they
     # share its vertical acceleration
-    leader_refs, thrust_ff = _leader_table(sc, t, dt)
+    if directory is not None and T > INPUT_CHUNK:
+        t, leader_refs, thrust_ff = _streamed_leader_table(sc, T, dt, directory)
+    else:
+        t = np.arange(T) * dt
+        leader_refs, thrust_ff = _leader_table(sc, t, dt)
     n, T = 1 + sc.n_followers, len(t)
     rng = disturbances.feature_generators(sc.seed)
     sensors_on, links_on = sc.sensors.active, sc.links.active

@@ -37,9 +37,9 @@ def _limit_address_space():
 
 @pytest.mark.slow
 def test_a_day_long_flight_under_a_6_gib_limit_is_one_line_not_a_traceback(tmp_path):
-    """`--duration 86400` under a 6 GiB address-space limit (as `ulimit -v`): its 4.3 GiB of
-    tables and the temporaries that compute them do not fit; exit 2, one line naming the
-    sizes and what to change."""
+    """`--duration 86400` under a 6 GiB address-space limit (as `ulimit -v`): its 42 GiB of
+    files (the log, the time and the leader's table) cannot be mapped; exit 2, one line
+    naming the sizes and what to change."""
     proc = subprocess.run([sys.executable, "-m", "quadformation", "run", "x", "--no-video",
                            "--no-progress", "--duration", "86400", "--out",
                            str(tmp_path / "day")], capture_output=True, text=True, cwd=REPO,
@@ -50,7 +50,9 @@ def test_a_day_long_flight_under_a_6_gib_limit_is_one_line_not_a_traceback(tmp_p
     (line,) = lines
     assert line.startswith("error: ") and "not enough memory" in line
     sc = load_scenario("x", duration=86400)
-    assert f"{cli.held_bytes(sc) / 2**30:.1f} GiB in memory" in line
+    assert cli.held_bytes(sc, streamed=True) == 0  # the x case has no disturbance tables
+    assert "holds 0 MiB of tables in memory" in line
+    assert f"maps {cli.mapped_bytes(sc) / 2**30:.1f} GiB of files" in line
     for advice in ("--duration", "control_rate", "ulimit -v"):
         assert advice in line, advice
     assert not (tmp_path / "day" / "metrics.json").exists()
@@ -74,3 +76,26 @@ def test_metrics_that_do_not_fit_keep_the_flight_on_disk_and_say_so(tmp_path, mo
     assert line.startswith("error: ") and "40.2 GiB" in line and str(out / STREAMED) in line
     back = SimResult.load(out)  # what flew is on disk, complete
     assert back.status == "completed" and len(back.t) == 251
+
+
+def test_a_long_streamed_flight_keeps_its_time_and_leader_table_on_disk(tmp_path):
+    """Longer than sim.INPUT_CHUNK updates, a streamed flight's time and leader table are
+    files beside its log, computed piece by piece: the same bits as in memory."""
+    import numpy as np
+
+    from quadformation.results import STREAMED
+
+    sc = load_scenario("x", duration=1.2 * sim.INPUT_CHUNK / 250)
+    loop = sim.Loop.build(sc)
+    streamed, t_disk = sim.prepare_run(sc, loop, log_dir=tmp_path / STREAMED)
+    memory, t_mem = sim.prepare_run(sc, loop)
+    files = {p.name for p in (tmp_path / STREAMED / sim.INPUTS).iterdir()}
+    assert files == {"t.npy", "leader_ref.npy", "thrust_ff.npy"}
+    for disk, mem in ((t_disk, t_mem), (streamed.tables.leader_ref, memory.tables.leader_ref),
+                      (streamed.tables.thrust_ff, memory.tables.thrust_ff)):
+        assert isinstance(disk.base, np.memmap) and not isinstance(mem.base, np.memmap)
+        assert disk.tobytes() == mem.tobytes()
+    assert len(t_disk) > sim.INPUT_CHUNK
+    assert cli.held_bytes(sc, streamed=True) == 0 < cli.held_bytes(sc)
+    assert cli.mapped_bytes(sc) == sum(
+        p.stat().st_size - 128 for p in (tmp_path / STREAMED).rglob("*.npy"))
