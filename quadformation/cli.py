@@ -310,5 +310,6 @@ def _dispatch(args) -> int:
         sys.stderr.close()
         return EXIT_OK
 
+
 if __name__ == "__main__":
     sys.exit(main())

@@ -388,7 +388,7 @@ def _leader_table(sc: Scenario, t: np.ndarray, dt: float) -> tuple[np.ndarray, n
 
 #: Sub-folder of a streamed log that holds the time and the leader's table (not log arrays).
 INPUTS = "inputs"
-#: Control updates per piece of a streamed flight's time and leader table (4 MB of
+#: Control updates per piece of a streamed flight's time and leader table (about 30 MB of
 #: temporaries; every entry depends on its own time only, so pieces give the same bits).
 INPUT_CHUNK = 1 << 16
 
