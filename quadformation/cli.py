@@ -7,12 +7,15 @@ import math
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
 
-from quadformation import __version__, sweep_cli
+from quadformation import __version__, signals, sweep_cli
 from quadformation.errors import DivergenceError, QuadformationError
+from quadformation.resources import names_for_help
 
-EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
+EXIT_INTERRUPTED, EXIT_TERMINATED = signals.EXIT_INTERRUPTED, signals.EXIT_TERMINATED  # 130, 143
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -23,7 +26,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="fly a scenario; write logs, metrics, figures and video")
-    run.add_argument("scenario", help="a scenario TOML file, or a bundled name (x, xy, xyz, sine)")
+    run.add_argument("scenario", help="a scenario TOML file, or a bundled name ("
+                     f"{names_for_help('scenarios')})")
     run.add_argument("--out", metavar="DIR", help="output folder (default renders/<name>/)")
     run.add_argument("--duration", type=float, metavar="S", help="simulated seconds (sets "
                      "sim.duration, and shortens sim.final_window to fit)")
@@ -58,13 +62,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _summary(sc, metrics, written, video_path, video_info=None) -> str:
+def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=None) -> str:
+    """The run's one-screen summary; ``total_wall_s``: s from the command's start to the
+    summary (scenario, gains, compiled kernels, flight, outputs, video)."""
     m = metrics
     video_txt = (f"; video {video_info.frames} frames in {video_info.seconds_wall:.1f} s"
                  if video_info is not None else "")
+    total_txt = (f"; {total_wall_s:.1f} s in all with set-up and outputs"
+                 if total_wall_s is not None else "")
     lines = [
         f"scenario {sc.name}: {m.status}  ({m.sim_time_s:.1f} s simulated in "
-        f"{m.wall_time_s:.1f} s, {m.realtime_factor:.1f}x real time{video_txt})",
+        f"{m.wall_time_s:.1f} s, {m.realtime_factor:.1f}x real time{video_txt}{total_txt})",
         f"  leader final error        {m.leader_final_error_m * 100:8.2f} cm",
         f"  leader tracking RMSE      {m.leader_tracking_rmse_m * 100:8.2f} cm",
         f"  formation radius error    {m.formation_radius_error_m * 100:8.2f} cm   "
@@ -90,6 +98,66 @@ def _summary(sc, metrics, written, video_path, video_info=None) -> str:
     return "\n".join(lines)
 
 
+#: Bytes per control update of the leader's table: its 12-state reference and thrust
+#: feedforward (sim.flight_inputs).
+LEADER_BYTES_PER_UPDATE = 12 * 8 + 8
+#: Bytes per control update held in memory ahead of the loop, besides the disturbance
+#: tables: the time t and the leader's table twice (sim's per-process cache of the table and
+#: the flight's own copy).
+HELD_BYTES_PER_UPDATE = 8 + 2 * LEADER_BYTES_PER_UPDATE
+#: The same as files beside a streamed log (sim.INPUTS): the time and the table, once.
+STREAMED_BYTES_PER_UPDATE = 8 + LEADER_BYTES_PER_UPDATE
+
+
+def _streams_inputs(sc, streamed: bool) -> bool:
+    from quadformation.scenario import control_updates
+    from quadformation.sim import INPUT_CHUNK
+
+    return streamed and control_updates(sc) > INPUT_CHUNK
+
+
+def held_bytes(sc, *, streamed: bool = False) -> int:
+    """Memory a flight of ``sc`` holds ahead of the loop, bytes: the disturbance tables, and
+    the time and leader tables unless ``streamed`` and longer than ``sim.INPUT_CHUNK``
+    updates (then they are files beside the streamed log, as the log itself is)."""
+    from quadformation.scenario import control_updates, input_table_bytes
+
+    inputs = 0 if _streams_inputs(sc, streamed) else control_updates(sc) * HELD_BYTES_PER_UPDATE
+    return inputs + input_table_bytes(sc)
+
+
+def mapped_bytes(sc) -> int:
+    """Address space of a streamed flight's files, bytes: the log, and the time and leader
+    tables when they are files too."""
+    from quadformation.scenario import control_updates, log_bytes
+
+    inputs = control_updates(sc) * STREAMED_BYTES_PER_UPDATE if _streams_inputs(sc, True) else 0
+    return log_bytes(sc) + inputs
+
+
+def _size(n_bytes: int) -> str:
+    return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
+
+
+def _out_of_memory(sc, exc: BaseException) -> str:
+    """One line for a flight whose arrays cannot be allocated: what it needed, what to do."""
+    detail = str(exc).strip() or type(exc).__name__
+    return (f"{sc.source}: not enough memory for the flight of {sc.sim.duration:g} s at "
+            f"{sc.sim.control_rate:g} Hz for {1 + sc.n_followers} drones: it holds "
+            f"{_size(held_bytes(sc, streamed=True))} of tables in memory and maps "
+            f"{_size(mapped_bytes(sc))} of files from disk (its log, streamed), and an "
+            f"allocation failed ({detail}). Shorten --duration ([sim] duration), lower [sim] "
+            "control_rate, or raise the memory limit (`ulimit -v`, the job's memory request)")
+
+
+def _is_out_of_memory(exc: BaseException) -> bool:
+    """MemoryError, or an mmap / allocation the system refused (ENOMEM)."""
+    import errno
+
+    return isinstance(exc, MemoryError) or (isinstance(exc, OSError)
+                                            and exc.errno == errno.ENOMEM)
+
+
 def cmd_run(args) -> int:
     from quadformation import outputs
     from quadformation.metrics import compute_metrics
@@ -97,6 +165,7 @@ def cmd_run(args) -> int:
     from quadformation.results import STREAMED
     from quadformation.sim import Loop, simulate
 
+    started = time.perf_counter()
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise QuadformationError(f"--duration must be a finite number > 0 s, got "
                                  f"{args.duration}")
@@ -118,13 +187,29 @@ def cmd_run(args) -> int:
         outputs.prepare_dir(video_path.parent, flag="--video")
         check_gl()  # EGL missing: say so now, not after the flight
     progress = not args.no_progress
-    loop = Loop.build(sc)
-    for warning in preflight_warnings(sc):
-        print(f"warning: {warning}", file=sys.stderr)
-    # the log streams to disk as it is flown: a killed run keeps what it flew
-    log_dir = out_dir / STREAMED
-    res = simulate(sc, progress=progress, loop=loop, log_dir=log_dir)
-    metrics = compute_metrics(res)
+    if sc.sim.final_window >= sc.sim.duration:
+        print(f"note: the final window ({sc.sim.final_window:g} s) is the whole "
+              f"{sc.sim.duration:g} s flight: its metrics (radius, neighbour and shape "
+              "errors) include the transient from the start", file=sys.stderr)
+    try:
+        loop = Loop.build(sc)
+        for warning in preflight_warnings(sc):
+            print(f"warning: {warning}", file=sys.stderr)
+        # the log streams to disk as it is flown: a killed run keeps what it flew
+        log_dir = out_dir / STREAMED
+        res = simulate(sc, progress=progress, loop=loop, log_dir=log_dir)
+    except (MemoryError, OSError) as exc:
+        if not _is_out_of_memory(exc):
+            raise
+        raise QuadformationError(_out_of_memory(sc, exc)) from None
+    try:
+        metrics = compute_metrics(res)
+    except MemoryError as exc:  # the metrics read the whole log; the flight itself is on disk
+        print(f"error: {sc.source}: the flight ({res.status}, {len(res.t)} control updates) is "
+              f"kept in {log_dir}/ (SimResult.load reads it), but its metrics need more memory "
+              f"than there is ({str(exc) or 'MemoryError'}); raise the memory limit or fly a "
+              "shorter --duration", file=sys.stderr)
+        return EXIT_ERROR
     written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
                                 figures=sc.output.figures, figure_format=args.figure_format)
     if "npz" in written.files:  # trajectory.npz holds it all now
@@ -140,7 +225,8 @@ def cmd_run(args) -> int:
         if video:
             written.errors["video"] = "the run stopped before a second sample; nothing to render"
         video_path = None
-    print(_summary(sc, metrics, written, video_path, video_info))
+    print(_summary(sc, metrics, written, video_path, video_info,
+                   total_wall_s=time.perf_counter() - started))
     if res.status == "diverged":
         print(f"error: the simulation diverged: {res.message}", file=sys.stderr)
         return EXIT_DIVERGED
@@ -207,7 +293,17 @@ def _import_mujoco() -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns its exit code (docs/reliability.md). SIGTERM is handled like
+    Ctrl-C (partial results kept) and exits 143 instead of 130."""
     args = _parser().parse_args(argv)
+    with signals.sigterm_as_interrupt() as received:
+        code = _dispatch(args)
+    if code == EXIT_INTERRUPTED and received.terminated:
+        return EXIT_TERMINATED
+    return code
+
+
+def _dispatch(args) -> int:
     problem = _import_mujoco()
     if problem:
         print(f"error: {problem}", file=sys.stderr)
@@ -222,9 +318,9 @@ def main(argv: list[str] | None = None) -> int:
     except QuadformationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        print(str(exc) or "interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED  # main() makes it EXIT_TERMINATED after a SIGTERM
     except BrokenPipeError:  # output piped into e.g. `head`
         sys.stderr.close()
         return EXIT_OK

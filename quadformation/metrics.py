@@ -92,12 +92,26 @@ class Metrics:
     n_followers: int
     preflight_max_eig: float | None = None
 
+    def __post_init__(self):
+        # numpy scalars (np.float64, np.bool_, np.int64) become the Python floats, bools and
+        # ints the fields are declared as: the same values, plain in JSON, rows and prints
+        for f in dataclasses.fields(self):
+            plain = _PLAIN_TYPES.get(f.type)
+            value = getattr(self, f.name)
+            if plain is not None and value is not None:  # "float | None": None stays None
+                object.__setattr__(self, f.name, plain(value))
+
     def as_dict(self) -> dict:
         """The metrics by name; ``preflight_max_eig`` only when it was recorded."""
         out = dataclasses.asdict(self)
         if out["preflight_max_eig"] is None:
             del out["preflight_max_eig"]
         return out
+
+
+#: Declared field type (a string under ``from __future__ import annotations``) -> its type.
+_PLAIN_TYPES = {"float": float, "bool": bool, "int": int, float: float, bool: bool, int: int,
+                "float | None": float}
 
 
 def bounding_radius(arm_length: float) -> float:

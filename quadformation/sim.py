@@ -322,11 +322,12 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     try:
         keep, code, drone, problem = _fly(run, n_steps=n_steps, dt=dt_c, bar=bar)
         keep, status, message = outcome(loop.scene.names, t, keep, code, drone, problem)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (quadformation.signals.Terminated)
         # the row being written may be partial: keep the ones before it
         done = int(np.searchsorted(t, loop.plant.time - 1e-9))
         keep = max(done, 1)
-        status, message = "interrupted", f"interrupted by the user at t = {loop.plant.time:.3f} s"
+        status, message = "interrupted", (f"{str(exc) or 'interrupted by the user'} at "
+                                          f"t = {loop.plant.time:.3f} s")
     finally:
         bar.close()
     wall = time.perf_counter() - wall0
@@ -373,7 +374,8 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     _check_log_room(sc, log_dir, law.log_size)
     t, tables, consts = flight_inputs(sc, mixer=loop.mixer.constants,
                                       formation=loop.followers.constants,
-                                      plant=loop.plant.constants)
+                                      plant=loop.plant.constants,
+                                      directory=None if log_dir is None else log_dir / INPUTS)
     log = allocate_log(len(t), n, law.log_size, measured=consts.sensors_on,
                        directory=log_dir)
     if log_dir is not None:
@@ -480,20 +482,56 @@ def _leader_table(sc: Scenario, t: np.ndarray, dt: float) -> tuple[np.ndarray, n
     return hit[0].copy(), sc.quadrotor.mass * hit[1]
 
 
-def flight_inputs(sc: Scenario, *, mixer, formation, plant
+#: Sub-folder of a streamed log that holds the time and the leader's table (not log arrays).
+INPUTS = "inputs"
+#: Control updates per piece of a streamed flight's time and leader table (about 30 MB of
+#: temporaries; every entry depends on its own time only, so pieces give the same bits).
+INPUT_CHUNK = 1 << 16
+
+
+def _streamed_leader_table(sc: Scenario, T: int, dt: float, directory: Path
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The control times t (T,), the leader's reference (T, 12) and thrust feedforward (T,)
+    of :func:`_leader_table`, computed piece by piece into memory-mapped files of
+    ``directory``: a long flight holds them on disk, not in memory."""
+    directory.mkdir(parents=True, exist_ok=True)
+
+    def mapped(name: str, shape: tuple) -> np.ndarray:
+        return np.lib.format.open_memmap(directory / f"{name}.npy", mode="w+", dtype=float,
+                                         shape=shape).view(np.ndarray)
+
+    t, refs, thrust_ff = (mapped("t", (T,)), mapped("leader_ref", (T, NX)),
+                          mapped("thrust_ff", (T,)))
+    path = sc.leader_path()
+    for k0 in range(0, T, INPUT_CHUNK):
+        k1 = min(k0 + INPUT_CHUNK, T)
+        t[k0:k1] = np.arange(k0, k1) * dt
+        refs[k0:k1], ff = leader_reference_table(
+            path, t[k0:k1], yaw=np.deg2rad(sc.leader.yaw_deg), gravity=sc.quadrotor.gravity,
+            mass=1.0, feedforward=sc.leader.feedforward, dt=dt)
+        thrust_ff[k0:k1] = sc.quadrotor.mass * ff
+    return t, refs, thrust_ff
+
+
+def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | None = None
                   ) -> tuple[np.ndarray, loop_kernel.Tables, loop_kernel.LoopConstants]:
     """What a flight reads at every update, computed ahead of it: the control times t (T,),
     the tables (the leader's reference and thrust feedforward; the disturbance tables drawn
     from the scenario seed's generators, one per feature) and the loop's constants, from the
     mixer's, formation's and plant's constants. A feature that is off gets no table and its
-    switch off."""
+    switch off. With ``directory`` (a streamed flight longer than :data:`INPUT_CHUNK`
+    updates) the time and the leader's table are files there, the same values."""
     from quadformation.scenario import control_updates
 
     dt = 1.0 / sc.sim.control_rate
-    t = np.arange(control_updates(sc)) * dt  # the rows the log is sized for
+    T = control_updates(sc)  # the rows the log is sized for
     # thrust_ff goes to every drone: the followers track the leader's velocity, so they
     # share its vertical acceleration
-    leader_refs, thrust_ff = _leader_table(sc, t, dt)
+    if directory is not None and T > INPUT_CHUNK:
+        t, leader_refs, thrust_ff = _streamed_leader_table(sc, T, dt, directory)
+    else:
+        t = np.arange(T) * dt
+        leader_refs, thrust_ff = _leader_table(sc, t, dt)
     n, T = 1 + sc.n_followers, len(t)
     rng = disturbances.feature_generators(sc.seed)
     sensors_on, links_on = sc.sensors.active, sc.links.active

@@ -26,7 +26,8 @@ generic: it becomes a ``--set KEY=VALUE`` override of the base scenario, so any 
 (``control.law``, ``wind.turbulence``, ...) can be an axis.
 
 Work goes to any :class:`concurrent.futures.Executor` (a local process pool or Dask's); the
-unit of work is a *list* of samples (:func:`run_samples`), one per task today. Finished rows go
+unit of work is a *list* of samples (:func:`run_samples`, :func:`batch_size` of them per
+task), flown as worlds of one MuJoCo model where they share a structure. Finished rows go
 to ``DIR/rows/`` as atomic Arrow IPC chunks as they complete; :func:`run_sweep` resumes from
 them, and writes ``results.parquet``, ``results.csv``, ``summary.md`` and figures at the end.
 """
@@ -34,13 +35,16 @@ them, and writes ``results.parquet``, ``results.csv``, ``summary.md`` and figure
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
+import difflib
 import json
 import math
 import os
 import queue
 import shlex
 import signal
+import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -51,7 +55,9 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import tomli_w
 
+from quadformation import resources
 from quadformation.errors import OutputError, QuadformationError
+from quadformation.files import write_atomic
 
 #: Distributions accepted in ``[random]`` and their parameters (required, optional).
 DISTRIBUTIONS = {"uniform": (("low", "high"), ()),
@@ -69,7 +75,8 @@ TIMING_COLUMNS = ("wall_time_s", "realtime_factor", "sample_wall_time_s")
 STATUSES = ("completed", "diverged", "interrupted", "error")
 #: Statuses that are final: a resumed sweep does not fly these samples again.
 DONE_STATUSES = ("completed", "diverged", "error")
-SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
+#: The bundled studies (the checkout's sweeps/, or the wheel's copy: quadformation.resources).
+SWEEP_DIR = resources.sweep_dir()
 
 
 class SweepError(QuadformationError, ValueError):
@@ -212,7 +219,8 @@ def _check_dist(src: str, key: str, spec: Any) -> Distribution:
                          f"high = 1.5}}; accepted dist values: {', '.join(DISTRIBUTIONS)}")
     dist = spec["dist"]
     if dist not in DISTRIBUTIONS:
-        raise SweepError(f"{where}: dist = {dist!r}; accepted values: {', '.join(DISTRIBUTIONS)}")
+        raise SweepError(f"{where}: dist = {dist!r}{did_you_mean(dist, DISTRIBUTIONS)}; "
+                         f"accepted values: {', '.join(DISTRIBUTIONS)}")
     required, optional = DISTRIBUTIONS[dist]
     params = {k: v for k, v in spec.items() if k != "dist"}
     missing = [k for k in required if k not in params]
@@ -221,7 +229,8 @@ def _check_dist(src: str, key: str, spec: Any) -> Distribution:
         raise SweepError(f"{where}: dist = {dist!r} takes {', '.join(required)}"
                          + (f" and optionally {', '.join(optional)}" if optional else "")
                          + (f"; missing {', '.join(missing)}" if missing else "")
-                         + (f"; unknown {', '.join(unknown)}" if unknown else ""))
+                         + (f"; unknown {', '.join(unknown)}" if unknown else "")
+                         + "".join(did_you_mean(u, required + optional) for u in unknown))
     if dist == "choice":
         values, weights = params["values"], params.get("weights")
         if not isinstance(values, list) or not values:
@@ -259,6 +268,16 @@ def _check_dist(src: str, key: str, spec: Any) -> Distribution:
     return Distribution(dist, params)
 
 
+def did_you_mean(word: Any, accepted: Sequence[str]) -> str:
+    """" (did you mean 'x'?)" for the accepted names closest to ``word`` (difflib), or ""."""
+    if not isinstance(word, str):
+        return ""
+    close = difflib.get_close_matches(word, list(accepted), n=3, cutoff=0.6)
+    if not close:
+        return ""
+    return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
+
+
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -272,8 +291,10 @@ def sweep_from_dict(raw: dict, *, source: str = "<sweep>", default_name: str = "
     src = source
     unknown = sorted(set(raw) - set(TOP_KEYS))
     if unknown:
-        raise SweepError(f"{src}: unknown key(s) or table(s) {', '.join(unknown)}; accepted: "
-                         f"{', '.join(TOP_KEYS)}")
+        hints = "".join(f"; {u!r}{did_you_mean(u, TOP_KEYS)}" for u in unknown
+                        if did_you_mean(u, TOP_KEYS))
+        raise SweepError(f"{src}: unknown key(s) or table(s) {', '.join(unknown)}{hints}; "
+                         f"accepted: {', '.join(TOP_KEYS)}")
     name = raw.get("name", default_name)
     description = raw.get("description", "")
     if not isinstance(name, str) or not name or not isinstance(description, str):
@@ -329,7 +350,8 @@ def sweep_from_dict(raw: dict, *, source: str = "<sweep>", default_name: str = "
     success = table("success")
     for k, v in success.items():
         if k not in metric_names:
-            raise SweepError(f"{src}: [success] {k!r}: not a metric; accepted: "
+            raise SweepError(f"{src}: [success] {k!r}: not a metric"
+                             f"{did_you_mean(k, metric_names)}; accepted: "
                              f"{', '.join(metric_names)}")
         if not _is_number(v):
             raise SweepError(f"{src}: [success] {k} = {v!r}: expected a number (upper bound)")
@@ -348,8 +370,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
     if not p.exists() and (SWEEP_DIR / f"{path}.toml").exists():
         p = SWEEP_DIR / f"{path}.toml"
     if not p.is_file():
-        bundled = ", ".join(sorted(q.stem for q in SWEEP_DIR.glob("*.toml")))
-        raise SweepError(f"{path}: no such sweep file (bundled: {bundled})")
+        bundled = resources.bundled_names("sweeps")
+        raise SweepError(f"{path}: no such sweep file{did_you_mean(p.stem, bundled)} "
+                         f"(bundled: {', '.join(bundled)})")
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
@@ -586,10 +609,14 @@ class ExecutorHandle:
 
 
 def _pool_worker_start(base: str, overrides: Sequence[str]) -> None:
-    """Initializer of a local pool's workers: ignore SIGINT, so that Ctrl-C stops the sweep in
-    the parent only (which keeps every finished row) instead of interrupting flights; then
-    :func:`warm_up`. (Dask's workers keep their own signal handling.)"""
+    """Initializer of a local pool's workers: ignore SIGINT and SIGTERM, so that Ctrl-C, or a
+    SIGTERM sent to the whole process group (``timeout``, a batch scheduler), stops the sweep
+    in the parent only, which keeps every finished row and collects the flights under way,
+    instead of killing workers mid-flight (a pool whose worker dies breaks, and its manager
+    thread prints a traceback for each cancelled task); then :func:`warm_up`. (Dask's
+    workers keep their own signal handling.)"""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     warm_up(base, overrides)
 
 
@@ -606,6 +633,22 @@ def local_executor(workers: int | None, *, base: str, overrides: Sequence[str]) 
     # result is in by then, and they leave while the parent writes the tables
     return ExecutorHandle(ex, f"local process pool, {n} workers", n,
                           lambda: ex.shutdown(wait=False, cancel_futures=True))
+
+
+@contextlib.contextmanager
+def _children_ignore_sigterm(processes: bool):
+    """While a LocalCluster starts its worker processes: SIGTERM ignored, which they inherit,
+    so that a SIGTERM to the whole process group (``timeout``, a batch scheduler) stops the
+    sweep in the parent only, as with the local pool, instead of killing the workers under
+    their nannies. The parent's own handler comes back at once."""
+    if not processes or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def dask_executor(*, address: str | None = None, local_workers: int | None = None,
@@ -627,8 +670,10 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
         else:
             # loopback only; in-process workers (processes=False) talk over inproc://
             where_to = {"host": "127.0.0.1"} if processes else {}
-            cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
-                                   processes=processes, dashboard_address=None, **where_to)
+            with _children_ignore_sigterm(processes):
+                cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
+                                       processes=processes, dashboard_address=None,
+                                       **where_to)
             client = Client(cluster)
             where = f"Dask LocalCluster, {local_workers} workers"
     except (OSError, TimeoutError) as exc:
@@ -648,13 +693,6 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
 
 
 # --- the results folder ------------------------------------------------------------------
-
-def _atomic_write(path: Path, write: Callable[[Path], Any]) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    write(tmp)
-    os.replace(tmp, path)
-    return path
-
 
 def _column_type(values: list):
     import pyarrow as pa
@@ -725,7 +763,9 @@ class ResultsDir:
         self._next: int | None = None  # index of the next chunk
 
     def chunk_paths(self) -> list[Path]:
-        return sorted(self.rows_dir.glob("*.arrow"))
+        """The finished chunks; a temporary one left by a killed write (hidden, named by
+        :func:`quadformation.files.atomic_path`) is not one of them."""
+        return sorted(p for p in self.rows_dir.glob("*.arrow") if not p.name.startswith("."))
 
     def write_chunk(self, rows: list[dict]) -> Path | None:
         """Write rows as one new chunk (atomically: temp file, then os.replace)."""
@@ -743,7 +783,7 @@ class ResultsDir:
         def write(tmp: Path):
             with pa.OSFile(str(tmp), "wb") as sink, pa.ipc.new_file(sink, self.schema) as w:
                 w.write_table(table)
-        return _atomic_write(self.rows_dir / f"{index:06d}.arrow", write)
+        return write_atomic(self.rows_dir / f"{index:06d}.arrow", write)
 
     def read_rows(self):
         """Every chunk's rows as one table (the last row of a sample wins)."""
@@ -765,7 +805,7 @@ class ResultsDir:
 def _write_manifest(path: Path, spec: SweepSpec, samples: Sequence[Sample]) -> None:
     lines = [json.dumps({"sample_id": s.sample_id, "seed": s.seed,
                          "overrides": list(s.overrides)}) for s in samples]
-    _atomic_write(path / "samples.jsonl",
+    write_atomic(path / "samples.jsonl",
                   lambda tmp: tmp.write_text("\n".join(lines) + "\n", encoding="utf-8"))
 
 
@@ -857,9 +897,9 @@ def start_out_dir(spec: SweepSpec, samples: Sequence[Sample], rd: ResultsDir) ->
         src = Path(spec.source)
         text = src.read_text(encoding="utf-8") if src.is_file() else tomli_w.dumps(
             {"base": spec.base})
-        _atomic_write(out_dir / "sweep.toml", lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        write_atomic(out_dir / "sweep.toml", lambda tmp: tmp.write_text(text, encoding="utf-8"))
         info = json.dumps({"source": spec.source, "base": spec.base}) + "\n"
-        _atomic_write(out_dir / "sweep.json", lambda tmp: tmp.write_text(info, encoding="utf-8"))
+        write_atomic(out_dir / "sweep.json", lambda tmp: tmp.write_text(info, encoding="utf-8"))
         _write_manifest(out_dir, spec, samples)
 
 
@@ -982,16 +1022,16 @@ def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
 
     files = {}
     if tables:
-        files["parquet"] = _atomic_write(rd.path / "results.parquet",
+        files["parquet"] = write_atomic(rd.path / "results.parquet",
                                          lambda tmp: pq.write_table(table, str(tmp)))
-        files["csv"] = _atomic_write(rd.path / "results.csv",
+        files["csv"] = write_atomic(rd.path / "results.csv",
                                      lambda tmp: pacsv.write_csv(table, str(tmp)))
     text = summary_markdown(spec, table, executor=executor, n_samples=n_samples)
-    files["summary"] = _atomic_write(rd.path / "summary.md",
+    files["summary"] = write_atomic(rd.path / "summary.md",
                                      lambda tmp: tmp.write_text(text, encoding="utf-8"))
     if figures:
         for name, fig in sweep_plots.sweep_figures(table, axes=spec.axes).items():
-            files[name] = _atomic_write(rd.path / f"{name}.png",
+            files[name] = write_atomic(rd.path / f"{name}.png",
                                         lambda tmp, f=fig: f.savefig(tmp, format="png", dpi=110))
     return files
 

@@ -12,8 +12,10 @@ import sys
 from pathlib import Path
 
 from quadformation.errors import QuadformationError
+from quadformation.resources import names_for_help
+from quadformation.signals import EXIT_INTERRUPTED
 
-EXIT_OK, EXIT_INPUT, EXIT_INTERRUPTED = 0, 2, 130
+EXIT_OK, EXIT_INPUT = 0, 2
 #: ``--figure-format`` choices of ``run``, ``sweep`` and ``sweep-plot`` (kept equal to
 #: ``plots.FIGURE_FORMATS``, which imports matplotlib; the CLI imports nothing heavy).
 FIGURE_FORMATS = ("png", "svg", "pdf")
@@ -33,8 +35,8 @@ def add_parsers(sub) -> None:
     """Add ``sweep`` and ``sweep-plot`` to the CLI's subparsers."""
     sw = sub.add_parser("sweep", help="fly a sweep of many samples (local cores or Dask); "
                         "write a results table, summary and figures")
-    sw.add_argument("sweep", help="a sweep TOML file, or a bundled study (aggressiveness, "
-                    "gains, scatter, robustness)")
+    sw.add_argument("sweep", help="a sweep TOML file, or a bundled study "
+                    f"({names_for_help('sweeps')})")
     sw.add_argument("--out", metavar="DIR", help="results folder (default renders/sweeps/<name>/)")
     sw.add_argument("--workers", type=_positive_int, metavar="N",
                     help="local worker processes (default: every core)")

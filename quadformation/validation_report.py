@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -20,6 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from quadformation.errors import OutputError
+from quadformation.files import write_atomic
 from quadformation.validation import ValidationResult, run_validation, within_bounds
 
 #: Default output directory of ``quadformation validate``.
@@ -83,19 +82,6 @@ def validation_document(result: ValidationResult) -> dict:
     }
 
 
-def _atomic_write(path: Path, write) -> Path:
-    """Call ``write(tmp_path)``, then rename the temporary file onto ``path``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def write_report(result: ValidationResult, out_dir: str | Path) -> ValidationFiles:
     """Write ``validation.png`` and ``validation.json`` into ``out_dir`` (created).
 
@@ -108,10 +94,10 @@ def write_report(result: ValidationResult, out_dir: str | Path) -> ValidationFil
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         fig = validation_figure(result)
-        figure_path = _atomic_write(out_dir / FIGURE_NAME,
+        figure_path = write_atomic(out_dir / FIGURE_NAME,
                                     lambda p: fig.savefig(p, dpi=110, format="png"))
         text = json.dumps(validation_document(result), indent=2, allow_nan=False)
-        json_path = _atomic_write(out_dir / JSON_NAME,
+        json_path = write_atomic(out_dir / JSON_NAME,
                                   lambda p: p.write_text(text, encoding="utf-8"))
     except OSError as exc:
         raise OutputError(f"--out {out_dir}: cannot write the validation report ({exc}); "

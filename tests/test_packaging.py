@@ -39,25 +39,58 @@ def test_resources_resolve_to_the_checkouts_top_level_folders():
     assert QUADROTOR_XML == resources.model_path() and SCENARIO_DIR == resources.scenario_dir()
 
 
+def test_bundled_sweeps_resolve_to_the_checkouts_folder_and_the_help_lists_the_data(capsys):
+    from quadformation import cli, sweep
+
+    assert resources.sweep_dir() == REPO / "sweeps" == sweep.SWEEP_DIR
+    names = sorted(p.stem for p in (REPO / "sweeps").glob("*.toml"))
+    assert resources.bundled_names("sweeps") == names and "gains" in names
+    assert [p.name for p in resources.bundled_sweeps()] == [f"{n}.toml" for n in names]
+    # --help lists what the data holds, every scenario (gusty too) and every study
+    for argv, kind in ((["run", "--help"], "scenarios"), (["sweep", "--help"], "sweeps")):
+        with pytest.raises(SystemExit):
+            cli.main(argv)
+        text = " ".join(capsys.readouterr().out.split())
+        expected = resources.bundled_names(kind)
+        assert ", ".join(expected) in text, (kind, text)
+    assert "gusty" in resources.bundled_names("scenarios")
+
+
 def test_unknown_resources_name_the_accepted_ones():
     with pytest.raises(ParameterError, match=r"no bundled model 'drone'.*bundled: quadrotor"):
         resources.model_path("drone")
-    with pytest.raises(ParameterError, match="accepted: models, scenarios"):
+    with pytest.raises(ParameterError, match="accepted: models, scenarios, sweeps"):
         resources.data_dir("textures")
 
 
 def test_packaged_data_mapping_covers_every_data_file():
-    """The wheel's package-data patterns match every file of models/ and scenarios/."""
+    """The wheel's data patterns ([tool.quadformation.wheel-data], copied in by setup.py)
+    match every file of models/, scenarios/ and sweeps/, every data kind has them, and
+    MANIFEST.in puts each folder in an sdist."""
     import fnmatch
 
-    tool = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
-    for package, folder in tool["package-dir"].items():
-        assert package in tool["packages"]
-        patterns = tool["package-data"][package]
+    data = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["quadformation"][
+        "wheel-data"]
+    assert set(data) == set(resources.DATA_KINDS)
+    manifest = (REPO / "MANIFEST.in").read_text().splitlines()
+    for folder, patterns in data.items():
         tracked = [p.name for p in (REPO / folder).iterdir() if p.is_file()]
         assert tracked, folder
         for name in tracked:
             assert any(fnmatch.fnmatch(name, pat) for pat in patterns), (folder, name)
+        assert f"graft {folder}" in manifest, folder
+
+
+def test_one_package_from_the_checkouts_root():
+    """package-dir {"": "."} and the quadformation package with its subpackages found in
+    place: setuptools installs it editable as a plain path entry, which prints no warning
+    (a package mapped to another folder gets a meta-path finder and 'Please be careful with
+    folders in your working directory...'; the slow wheel test installs it editable and
+    reads pip's output, and flies the wheel, every subpackage included)."""
+    tool = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert tool["package-dir"] == {"": "."}
+    assert tool["packages"]["find"] == {"where": ["."],
+                                        "include": ["quadformation", "quadformation.*"]}
 
 
 # --- self-contained repository -------------------------------------------------------------
@@ -127,14 +160,20 @@ def test_mujoco_gl_default_is_kept_and_a_users_choice_wins():
 
 # --- a wheel in a fresh environment ---------------------------------------------------------
 
+#: The bundled scenarios as run --help lists them (every scenarios/*.toml of the checkout).
+SCENARIOS = ", ".join(sorted(p.stem for p in (REPO / "scenarios").glob("*.toml")))
+#: The bundled studies as sweep --help lists them (every sweeps/*.toml of the checkout).
+STUDIES = ", ".join(sorted(p.stem for p in (REPO / "sweeps").glob("*.toml")))
+
+
 def _source_copy(dest: Path) -> Path:
     """The files a build reads, copied so the build leaves the checkout untouched (no
     build/ folder whose stale files could leak into the wheel)."""
     dest.mkdir()
-    for name in ("pyproject.toml", "README.md", "LICENSE"):
+    for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "LICENSE"):
         shutil.copy2(REPO / name, dest / name)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for name in ("quadformation", "models", "scenarios", "vehicles"):
+    for name in ("quadformation", "models", "scenarios", "sweeps", "vehicles"):
         shutil.copytree(REPO / name, dest / name, ignore=ignore)
     return dest
 
@@ -191,3 +230,35 @@ def test_wheel_installs_into_a_fresh_venv_and_flies_from_elsewhere(tmp_path):
     assert flown.returncode == 0, flown.stderr
     assert json.loads((out / "metrics.json").read_text())["status"] == "completed"
     assert not (elsewhere / "renders").exists()  # --out was honoured
+
+    # the bundled studies travel too: found by name, from the wheel's copy
+    gains = run(str(py), "-c", "from quadformation import sweep; s = sweep.load_sweep('gains'); "
+                "print(s.source); print(s.n_samples)")
+    assert gains.returncode == 0, gains.stderr
+    source, n = gains.stdout.split()
+    assert Path(source).resolve().is_relative_to(venv.resolve()) and int(n) == 66
+    helped = run(exe, "sweep", "gains", "--help")
+    assert helped.returncode == 0 and STUDIES in " ".join(
+        helped.stdout.split())
+    assert SCENARIOS in " ".join(run(exe, "run", "--help").stdout.split())
+    # a tiny sweep on a local pool, from the folder outside the checkout
+    (elsewhere / "tiny.toml").write_text('base = "x"\n[set]\n"sim.duration" = 0.5\n'
+                                         '"sim.final_window" = 0.5\n[grid]\n'
+                                         '"formation.k_att" = [1.0]\n')
+    swept = run(exe, "sweep", "tiny.toml", "--workers", "1", "--no-progress", "--out",
+                str(tmp_path / "swept"))
+    assert swept.returncode == 0, swept.stderr
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(tmp_path / "swept" / "results.parquet")
+    assert table.column("status").to_pylist() == ["completed"]
+
+    # an editable install of the same source prints no setuptools warning
+    editable = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install",
+                               "--no-deps", "-e", str(src)], capture_output=True, text=True)
+    assert editable.returncode == 0, editable.stderr
+    said = editable.stdout + editable.stderr
+    for warning in ("BuildBackendWarning", "SetuptoolsDeprecationWarning", "careful"):
+        assert warning not in said, said
+    where = run(str(py), "-c", "import quadformation; print(quadformation.__file__)")
+    assert Path(where.stdout.strip()).resolve() == (src / "quadformation" / "__init__.py").resolve()

@@ -185,6 +185,14 @@ def test_override_values_read_back_exactly(value):
     ('base = "x"\n[success]\nradius_error = 0.05\n', ["[success]", "radius_error",
                                                       "formation_radius_error_m"]),
     ('base = "x"\ngrids = 1\n', ["unknown", "grids", "accepted"]),
+    # "did you mean": difflib over the accepted names
+    ('base = "x"\nsed = 3\n', ["'sed' (did you mean 'seed' or 'set'?)", "accepted"]),
+    ('base = "x"\n[random]\nsamples = 2\n"quadrotor.mass" = {dist = "unifrom", low = 0.4, '
+     'high = 0.5}\n', ["'unifrom' (did you mean 'uniform'?)"]),
+    ('base = "x"\n[random]\nsamples = 2\n"quadrotor.mass" = {dist = "uniform", low = 0.4, '
+     'hihg = 0.5}\n', ["unknown hihg", "(did you mean 'high'?)"]),
+    ('base = "x"\n[success]\nformation_radius_error = 0.05\n',
+     ["(did you mean 'formation_radius_error_m' or"]),
 ])
 def test_bad_sweep_files_name_the_file_and_key(tmp_path, text, words):
     with pytest.raises(SweepError) as exc:
@@ -282,7 +290,9 @@ def test_resume_flies_only_the_missing_samples(tiny_run, tmp_path):
     assert len(chunks) >= 2  # flush_s = 0: a chunk as each row finishes
     gone = set(sweep.ResultsDir(out, sweep.row_schema(spec, generate_samples(spec)))
                .read_rows().column("sample_id").to_pylist())
-    chunks[-1].unlink()  # as if killed before the last chunk was written
+    # as if killed while the last chunk was written: its temporary is left, not renamed
+    chunks[-1].rename(chunks[-1].with_name(f".{chunks[-1].stem}.tmp-0bad.arrow"))
+    (out / "rows" / ".000999.tmp-dead.arrow").write_bytes(b"half a chunk")
     kept = set(sweep.ResultsDir(out, sweep.row_schema(spec, generate_samples(spec)))
                .read_rows().column("sample_id").to_pylist())
     with pytest.raises(SweepError, match="--resume"):
@@ -364,6 +374,7 @@ def test_keep_logs_writes_the_chosen_samples(tmp_path):
 
 @pytest.mark.parametrize("args, words", [
     (["sweep", "no-such-sweep.toml"], ["no-such-sweep.toml", "no such sweep file", "gains"]),
+    (["sweep", "gain"], ["no such sweep file (did you mean 'gains'?)", "bundled: "]),
     (["sweep", "gains", "--workers", "2", "--dask-local", "2"], ["--workers", "Dask"]),
     (["sweep-plot", "."], ["not a sweep folder"]),
 ])
@@ -384,7 +395,7 @@ def sweep_cmd(*args, **kw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT, signal.SIGTERM])
 def test_resume_after_a_kill_skips_finished_samples(tmp_path, sig):
     text = TINY.replace('"formation.radius" = [2.0, -1.0]', '"formation.radius" = [1.5, 1.6]')
     # one flight per task (batched tasks finish too fast for a kill to land mid-sweep)
@@ -400,9 +411,10 @@ def test_resume_after_a_kill_skips_finished_samples(tmp_path, sig):
         time.sleep(0.2)
     os.killpg(proc.pid, sig)  # the whole group, as Ctrl-C in a terminal does
     _, err = proc.communicate(timeout=300)
-    if sig == signal.SIGINT:
-        assert proc.returncode == 130 and "--resume" in err, err
-        assert (out / "results.parquet").exists() and "Traceback" not in err
+    if sig in (signal.SIGINT, signal.SIGTERM):  # SIGTERM as Ctrl-C, its own exit code
+        assert proc.returncode == (130 if sig == signal.SIGINT else 143), err
+        assert "--resume" in err and (out / "results.parquet").exists()
+        assert "Traceback" not in err, err  # neither the parent's nor a worker's
     spec = load_sweep(tmp_path / "s.toml")
     rd = sweep.ResultsDir(out, sweep.row_schema(spec, generate_samples(spec)))
     before = rd.read_rows()
@@ -413,6 +425,8 @@ def test_resume_after_a_kill_skips_finished_samples(tmp_path, sig):
     assert set(flown).isdisjoint(before.column("sample_id").to_pylist())
     assert res.n_done == spec.n_samples == res.n_skipped + len(flown)
     after = pq.read_table(out / "results.parquet")
+    # no row missing, none twice
+    assert after.column("sample_id").to_pylist() == list(range(spec.n_samples))
     # the rows from before the kill are kept as they were (not flown again)
     old = {r["sample_id"]: r for r in before.to_pylist()}
     for r in after.to_pylist():
@@ -447,3 +461,123 @@ def test_sweep_on_a_dask_scheduler_started_from_the_command_line(tmp_path):
         for p in procs[::-1]:
             os.killpg(p.pid, signal.SIGTERM)
             p.wait(timeout=60)
+
+
+@pytest.mark.slow
+def test_dask_gets_batches_of_samples_and_flies_them_as_worlds(tmp_path):
+    """On Dask as on the local pool, the unit of work is a batch of samples
+    (:func:`sweep.batch_size`), flown as worlds of one MuJoCo model (their wall time is
+    their share of the batch), and the table equals one flown on threads."""
+    text = ('base = "x"\nseed = 3\n[set]\n"sim.duration" = 0.5\n"sim.final_window" = 0.5\n'
+            '[random]\nsamples = 8\n"quadrotor.mass" = {dist = "uniform", low = 0.48, '
+            'high = 0.49}\n')
+    spec = spec_of(text, tmp_path)
+    sizes: list[int] = []
+
+    def factory():
+        handle = sweep.dask_executor(local_workers=1, processes=False, base=spec.base,
+                                     overrides=sweep.fixed_overrides(spec))
+
+        class Counting:
+            def submit(self, fn, tasks, *a, **kw):
+                sizes.append(len(tasks))
+                return handle.executor.submit(fn, tasks, *a, **kw)
+
+        return ExecutorHandle(Counting(), handle.description, handle.workers, handle.close)
+
+    run_sweep(spec, tmp_path / "dask", factory, progress=False, figures=False)
+    expected = sweep.batch_size(spec, spec.n_samples, 1)
+    assert expected > 1 and sizes == [expected] * (spec.n_samples // expected)
+    dask = pq.read_table(tmp_path / "dask" / "results.parquet")
+    walls = dask.column("sample_wall_time_s").to_pylist()
+    assert all(len(set(walls[i:i + expected])) == 1 for i in range(0, len(walls), expected))
+    run_sweep(spec, tmp_path / "threads", thread_handle(), progress=False, figures=False)
+    threads = pq.read_table(tmp_path / "threads" / "results.parquet")
+    assert without_timing(dask).equals(without_timing(threads))
+
+
+def _dask_cli(*args, **kw):
+    dask = Path(sys.executable).with_name("dask")
+    return subprocess.Popen([str(dask), *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True, **kw)
+
+
+@pytest.mark.slow
+def test_a_dask_worker_killed_mid_sweep_loses_no_row_and_duplicates_none(tmp_path):
+    """A scheduler and two `dask worker` processes started from the command line (loopback
+    only); one worker is SIGKILLed once rows are coming in: Dask gives its tasks to the other,
+    and every sample has exactly one row, in the chunks as written, not only in the table."""
+    port = 19786 + os.getpid() % 1000
+    addr = f"tcp://127.0.0.1:{port}"
+    procs = [_dask_cli("scheduler", "--host", "127.0.0.1", "--port", str(port),
+                       "--no-dashboard")]
+    try:
+        time.sleep(3)
+        workers = [_dask_cli("worker", addr, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                             "--host", "127.0.0.1", cwd=REPO) for _ in range(2)]
+        procs += workers
+        text = ('base = "x"\nseed = 5\nbatch = 1\n[set]\n"sim.duration" = 20.0\n'
+                '"sim.final_window" = 5.0\n[random]\nsamples = 40\n"quadrotor.mass" = '
+                '{dist = "uniform", low = 0.48, high = 0.49}\n')
+        (tmp_path / "s.toml").write_text(text)
+        out = tmp_path / "o"
+        proc = sweep_cmd(str(tmp_path / "s.toml"), "--out", str(out), "--scheduler", addr,
+                         "--no-progress")
+        deadline = time.monotonic() + 300
+        while not list((out / "rows").glob("*.arrow")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert proc.poll() is None, "the sweep ended before a worker could be killed"
+        os.killpg(workers[0].pid, signal.SIGKILL)
+        workers[0].wait(timeout=30)
+        stdout, err = proc.communicate(timeout=600)
+        assert proc.returncode == 0, err
+        assert "lost" not in err and "40 of 40 samples done" in stdout, (stdout, err)
+        spec = load_sweep(tmp_path / "s.toml")
+        import pyarrow as pa
+
+        raw = []
+        for chunk in sorted((out / "rows").glob("*.arrow")):
+            with pa.memory_map(str(chunk)) as src:
+                raw += pa.ipc.open_file(src).read_all().column("sample_id").to_pylist()
+        assert sorted(raw) == list(range(spec.n_samples))  # none missing, none twice
+        table = pq.read_table(out / "results.parquet")
+        assert table.column("sample_id").to_pylist() == list(range(spec.n_samples))
+        assert set(table.column("status").to_pylist()) == {"completed"}
+    finally:
+        for p in procs[::-1]:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+                p.wait(timeout=60)
+
+
+def test_the_docs_name_only_scenario_keys_that_exist():
+    """Every dotted name of a scenario section quoted in docs/sweeps.md, the README and
+    docs/reliability.md is a key of the schema (`quadformation keys`) or a Python object of
+    the package (e.g. `fuzzy.memberships`, `sim.Loop.build`)."""
+    import importlib
+    import re
+
+    from quadformation.scenario import SECTIONS, describe_schema
+
+    keys = set(re.findall(r"^\| `([^`]+)` \|", describe_schema(), re.M))
+    assert "plant.mass" in keys and "formation.k_att" in keys
+
+    def python_object(name: str) -> bool:
+        module, *attrs = name.split(".")
+        try:
+            obj = importlib.import_module(f"quadformation.{module}")
+            for a in attrs:
+                obj = getattr(obj, a)
+        except (ImportError, AttributeError):
+            return False
+        return True
+
+    unknown = []
+    for doc in ("docs/sweeps.md", "README.md", "docs/reliability.md"):
+        text = (REPO / doc).read_text(encoding="utf-8")
+        for name in set(re.findall(r"[\"`']([a-z_]+(?:\.[A-Za-z_0-9]+)+)", text)):
+            if (name.split(".")[0] in SECTIONS and name not in keys
+                    and not re.search(r"\.(py|md|toml|png|json|npz|csv)$", name)
+                    and not python_object(name)):
+                unknown.append(f"{doc}: {name}")
+    assert unknown == []
