@@ -44,7 +44,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from quadformation import sweep  # noqa: E402
+from quadformation import sweeps as sweep  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
 
 TARGETS = {"efficiency_2": 0.85, "overhead": 0.25, "dask_vs_pool": 1.15, "batched_rtf": 600.0,

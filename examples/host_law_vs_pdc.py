@@ -79,7 +79,7 @@ def main(argv=None) -> dict:
     from quadformation.metrics import compute_metrics
     from quadformation.scenario import load_scenario
     from quadformation.sim import simulate
-    from quadformation.sweep import ExecutorHandle, run_sweep, sweep_from_dict
+    from quadformation.sweeps import ExecutorHandle, run_sweep, sweep_from_dict
 
     window = min(5.0, args.duration)
     # 1. one flight, the law object given directly, in the gusty scenario's disturbances

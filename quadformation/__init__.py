@@ -51,8 +51,8 @@ _API = {
     "inputs_figure": "quadformation.plots",
     "disturbances_figure": "quadformation.plots",
     "FIGURE_FORMATS": "quadformation.plots",
-    "sweep_figures": "quadformation.sweep_plots",
-    "write_sweep_figures": "quadformation.sweep_plots",
+    "sweep_figures": "quadformation.sweeps.plots",
+    "write_sweep_figures": "quadformation.sweeps.plots",
     # video
     "render_result": "quadformation.rendering",
     "render_saved_run": "quadformation.rendering",

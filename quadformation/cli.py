@@ -10,7 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from quadformation import __version__, signals, sweep_cli
+from quadformation import __version__, signals
+from quadformation.sweeps import cli as sweep_cli
 from quadformation.errors import DivergenceError, QuadformationError
 from quadformation.resources import names_for_help
 

@@ -3,7 +3,7 @@ first, before SIGKILL.
 
 Within :func:`sigterm_as_interrupt` a SIGTERM raises :class:`Terminated` in the main thread.
 It is a :class:`KeyboardInterrupt`, so every path that keeps partial results on Ctrl-C (the
-flight loop of :func:`quadformation.sim.simulate`, a sweep's :func:`quadformation.sweep.run_sweep`,
+flight loop of :func:`quadformation.sim.simulate`, a sweep's :func:`quadformation.sweeps.run_sweep`,
 the atomic writers) keeps them on SIGTERM too, unchanged; the command line then exits with
 :data:`EXIT_TERMINATED` (128 + SIGTERM) instead of Ctrl-C's :data:`EXIT_INTERRUPTED`.
 

@@ -61,7 +61,7 @@ def scenario_fingerprints(names=SCENARIOS) -> dict:
 
 
 def sweep_fingerprints(names=SWEEPS, *, everything: bool = False) -> dict:
-    from quadformation.sweep import Task, generate_samples, load_sweep, run_samples
+    from quadformation.sweeps import Task, generate_samples, load_sweep, run_samples
 
     out = {}
     for name in names:

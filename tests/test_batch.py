@@ -113,7 +113,7 @@ def test_a_batched_sweep_gives_the_table_of_the_same_samples_flown_alone(tmp_pat
 
     import pyarrow.parquet as pq
 
-    from quadformation import sweep
+    from quadformation import sweeps as sweep
 
     text = """
 base = "x"

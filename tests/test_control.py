@@ -1,4 +1,4 @@
-"""LQR per rule (Eq. 22-24) and the PDC law (Eq. 18, read as in control.py) against
+"""LQR per rule (Eq. 22-24) and the PDC law (Eq. 18, read as in laws/pdc/law.py) against
 closed forms and an independent Riccati solver; the fast Riccati path (riccati.py) against
 python-control's."""
 

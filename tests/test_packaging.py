@@ -40,7 +40,8 @@ def test_resources_resolve_to_the_checkouts_top_level_folders():
 
 
 def test_bundled_sweeps_resolve_to_the_checkouts_folder_and_the_help_lists_the_data(capsys):
-    from quadformation import cli, sweep
+    from quadformation import cli
+    from quadformation import sweeps as sweep
 
     assert resources.sweep_dir() == REPO / "sweeps" == sweep.SWEEP_DIR
     names = sorted(p.stem for p in (REPO / "sweeps").glob("*.toml"))
@@ -232,7 +233,7 @@ def test_wheel_installs_into_a_fresh_venv_and_flies_from_elsewhere(tmp_path):
     assert not (elsewhere / "renders").exists()  # --out was honoured
 
     # the bundled studies travel too: found by name, from the wheel's copy
-    gains = run(str(py), "-c", "from quadformation import sweep; s = sweep.load_sweep('gains'); "
+    gains = run(str(py), "-c", "from quadformation import sweeps as sweep; s = sweep.load_sweep('gains'); "
                 "print(s.source); print(s.n_samples)")
     assert gains.returncode == 0, gains.stderr
     source, n = gains.stdout.split()

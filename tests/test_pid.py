@@ -1,4 +1,4 @@
-"""The cascaded PID baseline (quadformation/pid.py, control.law = "pid").
+"""The cascaded PID baseline (quadformation/laws/pid/, control.law = "pid").
 
 * the compiled kernel equals its un-compiled self on random inputs, NaN and inf included;
 * closed forms: exact hover command, the outer loop's desired tilt from a position error

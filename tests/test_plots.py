@@ -260,7 +260,8 @@ def test_unknown_figure_format_names_the_accepted_ones():
 
 
 def test_cli_figure_format_options_match_the_plots():
-    from quadformation import cli, sweep_cli
+    from quadformation import cli
+    from quadformation.sweeps import cli as sweep_cli
 
     assert sweep_cli.FIGURE_FORMATS == plots.FIGURE_FORMATS
     parser = cli._parser()

@@ -67,7 +67,7 @@ def test_plugin_kernel_flies_batched_worlds_bit_for_bit(pd_law):
     from quadformation.batch import BATCH_SETTINGS, simulate_batch
     from quadformation.scenario import load_scenario
     from quadformation.sim import simulate
-    from quadformation.sweep import toml_value
+    from quadformation.sweeps import toml_value
 
     fixed = [f"{k}={toml_value(v)}" for k, v in BATCH_SETTINGS.items()]
     scs = [load_scenario("x", fixed + ["control.law=pd", f"pd.kp_xy={kp}", "sim.duration=1.5",

@@ -18,8 +18,9 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.stats import truncnorm
 
-from quadformation import cli, sweep
-from quadformation.sweep import (Distribution, ExecutorHandle, SweepError, generate_samples,
+from quadformation import cli
+from quadformation import sweeps as sweep
+from quadformation.sweeps import (Distribution, ExecutorHandle, SweepError, generate_samples,
                                  load_sweep, run_sweep, toml_value)
 
 REPO = Path(__file__).resolve().parent.parent

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from matplotlib.colors import LogNorm
 
-from quadformation import sweep_plots
+from quadformation.sweeps import plots as sweep_plots
 from quadformation.plots import FIGURE_FORMATS
 
 
@@ -134,7 +134,8 @@ def test_sweep_and_sweep_plot_write_the_chosen_format(tmp_path, monkeypatch, cap
     sweep on in-process threads instead of worker processes)."""
     import concurrent.futures as cf
 
-    from quadformation import cli, sweep
+    from quadformation import cli
+    from quadformation import sweeps as sweep
 
     def threads(workers=None, **_):
         ex = cf.ThreadPoolExecutor(max_workers=1)

@@ -69,7 +69,7 @@ def _default_out(spec) -> Path:
 
 
 def cmd_sweep(args) -> int:
-    from quadformation import sweep
+    from quadformation import sweeps as sweep
 
     spec = sweep.load_sweep(args.sweep)
     if args.batch is not None:
@@ -117,14 +117,15 @@ def cmd_sweep(args) -> int:
 
 
 def _figures(table, out: Path, axes, fmt: str) -> dict:
-    from quadformation import outputs, sweep_plots
+    from quadformation import outputs
+    from quadformation.sweeps import plots as sweep_plots
 
     return sweep_plots.write_sweep_figures(table, out, axes=list(axes), fmt=fmt,
                                            write=outputs.write_atomic)
 
 
 def _replot(out: Path, fmt: str = "png") -> int:
-    from quadformation import sweep
+    from quadformation import sweeps as sweep
 
     if fmt == "png":
         files = sweep.replot(out)
@@ -143,8 +144,8 @@ def _replot_table(out: Path):
     import json
     import tomllib
 
-    from quadformation import sweep
-    from quadformation.sweep import SweepError
+    from quadformation import sweeps as sweep
+    from quadformation.sweeps import SweepError
 
     src = out / "sweep.toml"
     if not src.is_file():

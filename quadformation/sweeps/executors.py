@@ -1,0 +1,111 @@
+"""Where the work goes: a local process pool or Dask (a :class:`concurrent.futures.Executor`
+behind :class:`ExecutorHandle`), each worker warmed up once; a cluster the project starts
+listens on loopback only."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import os
+import signal
+import threading
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+
+from quadformation.sweeps.spec import SweepError
+from quadformation.sweeps.worker import warm_up
+
+
+@dataclass(frozen=True)
+class ExecutorHandle:
+    """An executor and how to close it (and what it is, for the summary)."""
+
+    executor: cf.Executor
+    description: str
+    workers: int
+    close: Callable[[], None]
+
+
+def _pool_worker_start(base: str, overrides: Sequence[str]) -> None:
+    """Initializer of a local pool's workers: ignore SIGINT and SIGTERM, so that Ctrl-C, or a
+    SIGTERM sent to the whole process group (``timeout``, a batch scheduler), stops the sweep
+    in the parent only, which keeps every finished row and collects the flights under way,
+    instead of killing workers mid-flight (a pool whose worker dies breaks, and its manager
+    thread prints a traceback for each cancelled task); then :func:`warm_up`. (Dask's
+    workers keep their own signal handling.)"""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    warm_up(base, overrides)
+
+
+def local_executor(workers: int | None, *, base: str, overrides: Sequence[str]) -> ExecutorHandle:
+    """A process pool with ``workers`` processes (default: every core)."""
+    import multiprocessing
+
+    n = workers or os.cpu_count() or 1
+    # spawn, not fork: forking a parent that runs threads (pyarrow's, tqdm's) can deadlock
+    ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                                initializer=_pool_worker_start,
+                                initargs=(base, tuple(overrides)))
+    # closing does not wait for the workers' exit (0.5 s of interpreter teardown): every
+    # result is in by then, and they leave while the parent writes the tables
+    return ExecutorHandle(ex, f"local process pool, {n} workers", n,
+                          lambda: ex.shutdown(wait=False, cancel_futures=True))
+
+
+@contextlib.contextmanager
+def _children_ignore_sigterm(processes: bool):
+    """While a LocalCluster starts its worker processes: SIGTERM ignored, which they inherit,
+    so that a SIGTERM to the whole process group (``timeout``, a batch scheduler) stops the
+    sweep in the parent only, as with the local pool, instead of killing the workers under
+    their nannies. The parent's own handler comes back at once."""
+    if not processes or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def dask_executor(*, address: str | None = None, local_workers: int | None = None,
+                  base: str, overrides: Sequence[str], processes: bool = True) -> ExecutorHandle:
+    """Dask's executor on the scheduler at ``address``, or on a new ``LocalCluster``.
+
+    Every worker present is warmed up once (:func:`warm_up`) before the first sample.
+    """
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise SweepError("Dask is not installed: pip install 'quadformation[dask]' (needed by "
+                         "--scheduler and --dask-local)") from None
+    cluster = None
+    try:
+        if address is not None:
+            client = Client(address, timeout="10s")
+            where = f"Dask scheduler {address}"
+        else:
+            # loopback only; in-process workers (processes=False) talk over inproc://
+            where_to = {"host": "127.0.0.1"} if processes else {}
+            with _children_ignore_sigterm(processes):
+                cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
+                                       processes=processes, dashboard_address=None,
+                                       **where_to)
+            client = Client(cluster)
+            where = f"Dask LocalCluster, {local_workers} workers"
+    except (OSError, TimeoutError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise SweepError(f"cannot reach the Dask scheduler {address!r}: {exc}; start one with "
+                         "`dask scheduler` and workers with `dask worker ADDRESS`") from None
+    client.run(warm_up, base, tuple(overrides))
+    n = len(client.scheduler_info()["workers"])
+
+    def close():
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+    return ExecutorHandle(client.get_executor(), where, n, close)

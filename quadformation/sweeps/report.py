@@ -1,0 +1,135 @@
+"""A sweep's report: the results table (Parquet, CSV), its summary and figures, and
+:func:`replot` to redraw them from the table without flying."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from quadformation.files import write_atomic
+from quadformation.sweeps.spec import SETUP_METRICS, STATUSES, SweepError, SweepSpec, generate_samples, sweep_from_dict
+from quadformation.sweeps.worker import _metric_fields
+from quadformation.sweeps.store import ResultsDir, row_schema
+
+
+def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
+                  figures: bool = True, tables: bool = True, n_samples: int | None = None
+                  ) -> dict:
+    """results.parquet and results.csv (unless not ``tables``), summary.md and the figures,
+    each written atomically."""
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    from quadformation.sweeps import plots as sweep_plots
+
+    files = {}
+    if tables:
+        files["parquet"] = write_atomic(rd.path / "results.parquet",
+                                         lambda tmp: pq.write_table(table, str(tmp)))
+        files["csv"] = write_atomic(rd.path / "results.csv",
+                                     lambda tmp: pacsv.write_csv(table, str(tmp)))
+    text = summary_markdown(spec, table, executor=executor, n_samples=n_samples)
+    files["summary"] = write_atomic(rd.path / "summary.md",
+                                     lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    if figures:
+        for name, fig in sweep_plots.sweep_figures(table, axes=spec.axes).items():
+            files[name] = write_atomic(rd.path / f"{name}.png",
+                                        lambda tmp, f=fig: f.savefig(tmp, format="png", dpi=110))
+    return files
+
+
+def outcome_metrics(table) -> list[str]:
+    """Metric columns that measure an outcome (not the set-up or the machine's speed)."""
+    import pyarrow.types as pat
+
+    return [name for name, _ in _metric_fields() if name not in SETUP_METRICS
+            and name in table.column_names
+            and (pat.is_floating(table.schema.field(name).type)
+                 or pat.is_integer(table.schema.field(name).type))]
+
+
+def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
+                     n_samples: int | None = None) -> str:
+    """summary.md: counts, success rate, quantiles of each metric (per controller where
+    ``control.law`` is an axis)."""
+    rows = table.to_pylist()
+    n = len(rows)
+    total = n_samples if n_samples is not None else spec.n_samples
+    counts = {s: sum(r["status"] == s for r in rows) for s in STATUSES}
+    succ = sum(bool(r["success"]) for r in rows)
+    lines = [f"# Sweep {spec.name}", ""]
+    if spec.description:
+        lines += [spec.description, ""]
+    crit = ("completed" + "".join(f", {k} <= {v:g}" for k, v in spec.success.items()))
+    lines += [f"- base scenario: `{spec.base}`, sweep seed {spec.seed}",
+              f"- samples: {n} of {total} done"
+              + ("" if n == total else " (incomplete: rerun with --resume)"),
+              "- status: " + ", ".join(f"{counts[s]} {s}" for s in STATUSES if counts[s]),
+              f"- success ({crit}): {succ} of {n} ({100 * succ / max(n, 1):.1f} %)"]
+    if executor:
+        lines.append(f"- ran on: {executor}")
+    walls = [r["sample_wall_time_s"] for r in rows if r["sample_wall_time_s"] is not None]
+    if walls:
+        lines.append(f"- wall time per sample: median {np.median(walls):.2f} s, total "
+                     f"{np.sum(walls):.1f} worker-s")
+    example = next((r for r in rows if r["status"] == "completed"), rows[0] if rows else None)
+    if example is not None:
+        lines += ["", f"Rerun one sample alone, e.g. sample {example['sample_id']}: "
+                  f"`quadformation run {shlex.quote(spec.base)} --no-video "
+                  f"{example['overrides']}` (any row: its `overrides` column).", ""]
+    groups = [("all samples", rows)]
+    if "control.law" in spec.axes:
+        laws = list(dict.fromkeys(r["control.law"] for r in rows))
+        groups += [(f"control.law = {law}", [r for r in rows if r["control.law"] == law])
+                   for law in laws]
+    qs = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
+    for title, group in groups:
+        ok = [r for r in group if r["status"] == "completed"]
+        gs = sum(bool(r["success"]) for r in group)
+        lines += [f"## {title}: {gs} of {len(group)} succeed "
+                  f"({100 * gs / max(len(group), 1):.1f} %)", "",
+                  f"Quantiles over the {len(ok)} completed samples:", "",
+                  "| metric | min | 5 % | 25 % | median | 75 % | 95 % | max |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for m in outcome_metrics(table):
+            vals = np.array([r[m] for r in ok if r[m] is not None and np.isfinite(r[m])], float)
+            if vals.size == 0:
+                lines.append(f"| {m} |" + " |" * len(qs))
+                continue
+            lines.append(f"| {m} | " + " | ".join(f"{q:.4g}" for q in np.quantile(vals, qs))
+                         + " |")
+        lines.append("")
+    errors = [r for r in rows if r["status"] in ("error", "diverged")]
+    if errors:
+        lines += ["## Failed samples (first 20)", "", "| sample | status | message |",
+                  "| --- | --- | --- |"]
+        for r in errors[:20]:
+            msg = (r["message"] or "").replace("|", "\\|").replace("\n", " ")
+            lines.append(f"| {r['sample_id']} | {r['status']} | {msg[:300]} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def replot(out_dir: Path) -> dict:
+    """Rewrite summary.md and the figures of a results folder from its table, flying nothing."""
+    out_dir = Path(out_dir)
+    src = out_dir / "sweep.toml"
+    if not src.is_file():
+        raise SweepError(f"{out_dir}: not a sweep folder (no sweep.toml); give the --out folder "
+                         "of a sweep")
+    raw = tomllib.loads(src.read_text(encoding="utf-8"))
+    try:  # the base as resolved when the sweep started (a relative path moved with its file)
+        raw["base"] = json.loads((out_dir / "sweep.json").read_text(encoding="utf-8"))["base"]
+    except (OSError, ValueError, KeyError):
+        pass
+    spec = sweep_from_dict(raw, source=str(src), default_name=out_dir.name)
+    samples = generate_samples(spec)
+    rd = ResultsDir(out_dir, row_schema(spec, samples))
+    table = rd.read_rows()
+    if table.num_rows == 0:
+        raise SweepError(f"{out_dir}: no finished samples to plot yet")
+    return write_results(spec, rd, table, tables=False, n_samples=len(samples))

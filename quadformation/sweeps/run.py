@@ -1,0 +1,153 @@
+"""Running a sweep: every sample not yet done, on the executor given, rows streamed to
+the results folder, Ctrl-C and SIGTERM keeping every finished row (:func:`run_sweep`)."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import queue
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+
+from quadformation.sweeps.spec import DONE_STATUSES, Sample, SweepSpec, batch_size, generate_samples
+from quadformation.sweeps.worker import Task, run_samples
+from quadformation.sweeps.executors import ExecutorHandle
+from quadformation.sweeps.store import make_row, prepare_out_dir, start_out_dir
+from quadformation.sweeps.report import write_results
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """What a sweep did.
+
+    Attributes
+    ----------
+    out_dir : the results folder.
+    n_samples : samples in the design.
+    n_done : samples with a final row (this run and earlier ones).
+    n_skipped : samples already done when this run started (--resume).
+    n_failed : rows whose status is not "completed".
+    interrupted : True if Ctrl-C stopped the sweep before every sample was flown.
+    executor : what ran the samples.
+    files : written result files by kind.
+    lost : (sample id, error) of samples whose worker failed (no row; --resume flies them).
+    """
+
+    out_dir: Path
+    n_samples: int
+    n_done: int
+    n_skipped: int
+    n_failed: int
+    interrupted: bool
+    executor: str
+    files: dict
+    lost: tuple = ()
+
+
+def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], ExecutorHandle], *,
+              resume: bool = False, keep_logs: set[int] = frozenset(), progress: bool = True,
+              flush_s: float = 1.0, figures: bool = True) -> SweepOutcome:
+    """Fly every sample not yet done on the executor that ``handle_factory`` makes.
+
+    Parameters
+    ----------
+    spec : the sweep.
+    out_dir : the results folder.
+    handle_factory : makes the :class:`ExecutorHandle` (called only if there is work).
+    resume : continue a folder that holds part of this sweep.
+    keep_logs : sample ids whose trajectory.npz to keep in ``out_dir/logs``.
+    progress : show a progress bar (done, failed, time left) on stderr.
+    flush_s : s; pending rows are written as a chunk at least this often.
+    figures : write the figures at the end.
+
+    A Ctrl-C stops submitting, waits for the flights under way, writes every finished row and
+    the result files, and returns with ``interrupted`` set.
+    """
+    from tqdm import tqdm
+
+    samples = generate_samples(spec)
+    rd = prepare_out_dir(spec, samples, out_dir, resume=resume)
+    done_table = rd.read_rows()
+    status = dict(zip(done_table.column("sample_id").to_pylist(),
+                      done_table.column("status").to_pylist()))
+    todo = [s for s in samples if status.get(s.sample_id) not in DONE_STATUSES]
+    n_skipped = len(samples) - len(todo)
+    if keep_logs:
+        rd.logs_dir.mkdir(exist_ok=True)
+    interrupted = False
+    description = "nothing to fly"
+    failed = sum(1 for v in status.values() if v in DONE_STATUSES and v != "completed")
+    lost: list[tuple[list[Sample], str]] = []
+    if todo:
+        handle = handle_factory()
+        start_out_dir(spec, samples, rd)
+        description = handle.description
+        pending: list[dict] = []
+        last_flush = time.monotonic()
+        bar = tqdm(total=len(samples), initial=n_skipped, desc=f"sweep {spec.name}",
+                   unit="flight", disable=not progress, smoothing=0.1, dynamic_ncols=True)
+        bar.set_postfix(failed=failed, lost=0)
+        by_future = {}
+        finished_q: queue.SimpleQueue = queue.SimpleQueue()
+        try:
+            k = batch_size(spec, len(todo), handle.workers)
+            for start in range(0, len(todo), k):
+                group = todo[start:start + k]
+                tasks = [Task(spec.base, s, str(rd.logs_dir / f"sample-{s.sample_id:06d}.npz")
+                              if s.sample_id in keep_logs else None) for s in group]
+                fut = handle.executor.submit(run_samples, tasks)
+                by_future[fut] = group
+                # a queue, not cf.wait: waiting on every pending future costs O(n) per call
+                fut.add_done_callback(finished_q.put)
+            while by_future:
+                try:
+                    finished = [finished_q.get(timeout=flush_s)]
+                except queue.Empty:
+                    finished = []
+                while not finished_q.empty():
+                    finished.append(finished_q.get())
+                for fut in finished:
+                    batch = by_future.pop(fut)
+                    try:
+                        results = fut.result()
+                    except Exception as exc:  # noqa: BLE001 - a worker died, not a sample
+                        # no row: these samples are not done, and --resume flies them again
+                        lost.append((batch, f"{type(exc).__name__}: {exc}"))
+                        results = []
+                    for s, result in zip(batch, results):
+                        row = make_row(spec, s, result)
+                        pending.append(row)
+                        failed += row["status"] != "completed"
+                    bar.update(len(batch))
+                bar.set_postfix(failed=failed, lost=sum(len(b) for b, _ in lost))
+                if pending and time.monotonic() - last_flush >= flush_s:
+                    rd.write_chunk(pending)
+                    pending, last_flush = [], time.monotonic()
+        except KeyboardInterrupt:
+            interrupted = True
+            for fut in by_future:
+                fut.cancel()
+            # flights under way finish (their workers ignore SIGINT); keep their rows
+            for fut in list(by_future):
+                if fut.cancelled():
+                    continue
+                try:
+                    for s, result in zip(by_future[fut], fut.result()):
+                        pending.append(make_row(spec, s, result))
+                except (cf.CancelledError, KeyboardInterrupt, Exception):  # noqa: BLE001
+                    pass
+        finally:
+            rd.write_chunk([r for r in pending if r["status"] in DONE_STATUSES])
+            bar.close()
+            handle.close()
+    table = rd.read_rows()
+    files = write_results(spec, rd, table, executor=description, figures=figures,
+                          n_samples=len(samples))
+    statuses = table.column("status").to_pylist()
+    return SweepOutcome(out_dir=rd.path, n_samples=len(samples), n_done=len(statuses),
+                        n_skipped=n_skipped,
+                        n_failed=sum(s != "completed" for s in statuses),
+                        interrupted=interrupted, executor=description, files=files,
+                        lost=tuple((s.sample_id, msg) for b, msg in lost for s in b))

@@ -1,0 +1,195 @@
+"""A sweep's results folder: rows as atomic Arrow IPC chunks while it runs
+(:class:`ResultsDir`), the manifest that lets a folder resume only its own sweep."""
+
+from __future__ import annotations
+
+import json
+import shlex
+from pathlib import Path
+from typing import Any, Sequence
+
+import tomli_w
+
+from quadformation.errors import OutputError
+from quadformation.files import write_atomic
+from quadformation.sweeps.spec import Sample, SweepError, SweepSpec, _is_number, toml_value
+from quadformation.sweeps.worker import _metric_fields
+
+
+def _column_type(values: list):
+    import pyarrow as pa
+
+    if all(isinstance(v, bool) for v in values):
+        return pa.bool_()
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return pa.int64()
+    if all(_is_number(v) or isinstance(v, float) for v in values):
+        return pa.float64()
+    return pa.string()
+
+
+def _cell(value: Any, kind) -> Any:
+    import pyarrow as pa
+
+    if kind == pa.string() and not isinstance(value, str):
+        return toml_value(value)
+    return value
+
+
+def row_schema(spec: SweepSpec, samples: Sequence[Sample]):
+    """The results table's schema: ids, swept values, overrides, outcome, metrics, times."""
+    import pyarrow as pa
+
+    cols = [("sample_id", pa.int64()), ("seed", pa.int64())]
+    cols += [(k, _column_type([s.values[k] for s in samples])) for k in spec.axes]
+    cols += [("overrides", pa.string()), ("status", pa.string()), ("message", pa.string()),
+             ("success", pa.bool_())]
+    kinds = {"int": pa.int64(), "bool": pa.bool_(), "str": pa.string()}
+    for name, typ in _metric_fields():
+        cols.append((name, kinds.get(getattr(typ, "__name__", typ), pa.float64())))
+    cols.append(("sample_wall_time_s", pa.float64()))
+    return pa.schema(cols)
+
+
+def _is_success(spec: SweepSpec, row: dict) -> bool:
+    if row["status"] != "completed":
+        return False
+    return all(row.get(k) is not None and row[k] <= bound for k, bound in spec.success.items())
+
+
+def make_row(spec: SweepSpec, sample: Sample, result: dict) -> dict:
+    """The table row of a sample from its worker's result."""
+    row = {"sample_id": sample.sample_id, "seed": sample.seed, **sample.values,
+           "overrides": shlex.join(x for o in sample.overrides for x in ("--set", o))}
+    row.update({k: v for k, v in result.items() if k != "sample_id"})
+    row["success"] = _is_success(spec, row)
+    return row
+
+
+class ResultsDir:
+    """The output folder of a sweep::
+
+        sweep.toml          the sweep file as run (for --resume and sweep-plot)
+        sweep.json          where it was read from, and its base scenario as resolved
+        samples.jsonl       the design: one line per sample (id, seed, values, overrides)
+        rows/NNNNNN.arrow   finished rows, Arrow IPC chunks, each written atomically
+        logs/               sample-NNNNNN.npz per kept sample (--keep-logs)
+        results.parquet / results.csv / summary.md / *.png   at the end
+    """
+
+    def __init__(self, path: Path, schema):
+        self.path = Path(path)
+        self.rows_dir = self.path / "rows"
+        self.logs_dir = self.path / "logs"
+        self.schema = schema
+        self._next: int | None = None  # index of the next chunk
+
+    def chunk_paths(self) -> list[Path]:
+        """The finished chunks; a temporary one left by a killed write (hidden, named by
+        :func:`quadformation.files.atomic_path`) is not one of them."""
+        return sorted(p for p in self.rows_dir.glob("*.arrow") if not p.name.startswith("."))
+
+    def write_chunk(self, rows: list[dict]) -> Path | None:
+        """Write rows as one new chunk (atomically: temp file, then os.replace)."""
+        import pyarrow as pa
+
+        if not rows:
+            return None
+        if self._next is None:
+            existing = self.chunk_paths()
+            self._next = int(existing[-1].stem) + 1 if existing else 0
+        index, self._next = self._next, self._next + 1
+        cols = {f.name: [_cell(r.get(f.name), f.type) for r in rows] for f in self.schema}
+        table = pa.table(cols, schema=self.schema)
+
+        def write(tmp: Path):
+            with pa.OSFile(str(tmp), "wb") as sink, pa.ipc.new_file(sink, self.schema) as w:
+                w.write_table(table)
+        return write_atomic(self.rows_dir / f"{index:06d}.arrow", write)
+
+    def read_rows(self):
+        """Every chunk's rows as one table (the last row of a sample wins)."""
+        import pyarrow as pa
+
+        tables = []
+        for p in self.chunk_paths():
+            with pa.memory_map(str(p)) as src:
+                tables.append(pa.ipc.open_file(src).read_all().cast(self.schema))
+        if not tables:
+            return self.schema.empty_table()
+        t = pa.concat_tables(tables)
+        ids = t.column("sample_id").to_pylist()
+        last = {sid: i for i, sid in enumerate(ids)}
+        keep = sorted(last.values(), key=lambda i: ids[i])
+        return t.take(keep)
+
+
+def _write_manifest(path: Path, spec: SweepSpec, samples: Sequence[Sample]) -> None:
+    lines = [json.dumps({"sample_id": s.sample_id, "seed": s.seed,
+                         "overrides": list(s.overrides)}) for s in samples]
+    write_atomic(path / "samples.jsonl",
+                  lambda tmp: tmp.write_text("\n".join(lines) + "\n", encoding="utf-8"))
+
+
+def _check_manifest(path: Path, samples: Sequence[Sample]) -> None:
+    try:
+        lines = (path / "samples.jsonl").read_text(encoding="utf-8").splitlines()
+        old = [(d["sample_id"], d["seed"], tuple(d["overrides"])) for d in map(json.loads, lines)]
+    except (OSError, ValueError, KeyError) as exc:
+        raise SweepError(f"{path}/samples.jsonl: cannot read the design of the sweep to resume "
+                         f"({exc}); start again with another --out") from None
+    new = [(s.sample_id, s.seed, s.overrides) for s in samples]
+    if old != new:
+        raise SweepError(f"{path}: the sweep file's samples differ from those this folder was "
+                         "started with (samples.jsonl); resume with the same file, or choose "
+                         "another --out")
+
+
+def keep_log_ids(option: str | None, n_samples: int) -> set[int]:
+    """Sample ids whose logs to keep: None -> none, "all" -> every one, "1,5,9" -> those."""
+    if option is None:
+        return set()
+    if option == "all":
+        return set(range(n_samples))
+    try:
+        ids = {int(x) for x in option.split(",") if x.strip()}
+    except ValueError:
+        raise SweepError(f"--keep-logs {option!r}: expected no value (every sample) or a comma "
+                         "list of sample ids, e.g. 0,5,12") from None
+    bad = sorted(i for i in ids if not 0 <= i < n_samples)
+    if bad:
+        raise SweepError(f"--keep-logs: sample ids {bad} are outside 0..{n_samples - 1}")
+    return ids
+
+
+def prepare_out_dir(spec: SweepSpec, samples: Sequence[Sample], out_dir: Path, *,
+                    resume: bool) -> ResultsDir:
+    """Create (or check, when resuming) a results folder for this sweep."""
+    out_dir = Path(out_dir)
+    rd = ResultsDir(out_dir, row_schema(spec, samples))
+    started = (out_dir / "samples.jsonl").exists()
+    if started and not resume:
+        raise SweepError(f"{out_dir} already holds a sweep; pass --resume to continue it, or "
+                         "choose another --out")
+    try:
+        rd.rows_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create the sweep folder {out_dir}: {exc.strerror or exc}; "
+                          "choose another with --out") from None
+    if started:
+        _check_manifest(out_dir, samples)
+    return rd
+
+
+def start_out_dir(spec: SweepSpec, samples: Sequence[Sample], rd: ResultsDir) -> None:
+    """Write the design into a new results folder (once the executor is up, so that a
+    scheduler that cannot be reached leaves no half-started sweep behind)."""
+    out_dir = rd.path
+    if not (out_dir / "samples.jsonl").exists():
+        src = Path(spec.source)
+        text = src.read_text(encoding="utf-8") if src.is_file() else tomli_w.dumps(
+            {"base": spec.base})
+        write_atomic(out_dir / "sweep.toml", lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        info = json.dumps({"source": spec.source, "base": spec.base}) + "\n"
+        write_atomic(out_dir / "sweep.json", lambda tmp: tmp.write_text(info, encoding="utf-8"))
+        _write_manifest(out_dir, spec, samples)
