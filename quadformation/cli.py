@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from quadformation import __version__, signals
+from quadformation import __version__, files, signals
 from quadformation.sweeps import cli as sweep_cli
 from quadformation.errors import DivergenceError, QuadformationError
 from quadformation.resources import names_for_help
@@ -180,12 +180,12 @@ def cmd_run(args) -> int:
         raise QuadformationError(f"--video {args.video}: the video is an H.264 MP4; give a "
                                  "path ending in .mp4")
     # Everything that can fail before the flight fails before it.
-    outputs.prepare_dir(out_dir)
+    files.prepare_dir(out_dir)
     outputs.check_overwrite(out_dir, sc, force=args.force)
     if video:
         from quadformation.render import check_gl
 
-        outputs.prepare_dir(video_path.parent, flag="--video")
+        files.prepare_dir(video_path.parent, flag="--video")
         check_gl()  # EGL missing: say so now, not after the flight
     progress = not args.no_progress
     if sc.sim.final_window >= sc.sim.duration:

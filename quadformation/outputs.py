@@ -33,9 +33,8 @@ import tomli_w
 from quadformation.errors import OutputError
 from quadformation.layout import INPUT_NAMES, STATE_NAMES, STATE_UNITS
 from quadformation.metrics import Metrics
-from quadformation.files import TEMP_MARK, atomic_path, prepare_dir, write_atomic  # noqa: F401
-from quadformation.results import (STREAMED, SimResult, jsonable, write_npz,  # noqa: F401
-                                   write_scenario)
+from quadformation.files import atomic_path, prepare_dir, write_atomic
+from quadformation.results import STREAMED, SimResult, jsonable, write_npz, write_scenario
 
 
 @dataclass

@@ -380,8 +380,8 @@ def run_figures(res: SimResult) -> dict[str, Figure]:
 
 def write_figures(res: SimResult, out_dir: str | Path, *, fmt: str = "png") -> dict[str, Path]:
     """Write every figure of a run into ``out_dir`` (created) as ``<name>.<fmt>`` (png,
-    svg, pdf), each atomically (``outputs.atomic_path``); returns name -> path."""
-    from quadformation.outputs import prepare_dir, write_atomic
+    svg, pdf), each atomically (``files.atomic_path``); returns name -> path."""
+    from quadformation.files import prepare_dir, write_atomic
 
     fmt = figure_format(fmt)
     out_dir = prepare_dir(Path(out_dir))

@@ -379,7 +379,7 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     log = allocate_log(len(t), n, law.log_size, measured=consts.sensors_on,
                        directory=log_dir)
     if log_dir is not None:
-        from quadformation.outputs import write_scenario
+        from quadformation.results import write_scenario
 
         log_dir.mkdir(parents=True, exist_ok=True)
         write_scenario(sc, log_dir / "scenario.toml")

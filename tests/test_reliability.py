@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadformation import cli, files, outputs
+from quadformation import cli, files, outputs, results
 from quadformation.errors import ScenarioError
 from quadformation.scenario import load_scenario
 
@@ -211,10 +211,10 @@ def test_a_writer_that_fails_half_way_leaves_the_previous_file(tmp_path):
         raise OSError(28, "No space left on device")
 
     with pytest.raises(OSError):
-        outputs.write_atomic(target, half)
+        files.write_atomic(target, half)
     assert target.read_bytes() == b"previous complete file"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["trajectory.npz"]  # no temp left
-    outputs.write_atomic(target, lambda tmp: tmp.write_bytes(b"new"))
+    files.write_atomic(target, lambda tmp: tmp.write_bytes(b"new"))
     assert target.read_bytes() == b"new"
 
 
@@ -244,7 +244,7 @@ def test_sigkill_mid_write_leaves_the_previous_file_or_none(tmp_path):
     script = textwrap.dedent(f"""
         import sys, time
         from pathlib import Path
-        from quadformation.outputs import write_atomic
+        from quadformation.files import write_atomic
 
         def slow(tmp):
             with open(tmp, "w") as fh:
@@ -294,6 +294,6 @@ def test_interrupted_npz_writer_leaves_no_truncated_file(tmp_path, monkeypatch):
 
     res = result(hold(np.eye(3) * 1.5), n=3)
     with pytest.raises(KeyboardInterrupt):
-        outputs.write_npz(res, target)
+        results.write_npz(res, target)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["trajectory.npz"]

@@ -117,11 +117,11 @@ def cmd_sweep(args) -> int:
 
 
 def _figures(table, out: Path, axes, fmt: str) -> dict:
-    from quadformation import outputs
+    from quadformation.files import write_atomic
     from quadformation.sweeps import plots as sweep_plots
 
     return sweep_plots.write_sweep_figures(table, out, axes=list(axes), fmt=fmt,
-                                           write=outputs.write_atomic)
+                                           write=write_atomic)
 
 
 def _replot(out: Path, fmt: str = "png") -> int:

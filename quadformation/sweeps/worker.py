@@ -45,7 +45,7 @@ def _row(task: Task, res, t0: float) -> dict:
     row = {"sample_id": task.sample.sample_id, "status": status, "message": res.message,
            **metrics}
     if task.log_path is not None:
-        from quadformation.outputs import write_npz
+        from quadformation.results import write_npz
 
         write_npz(res, Path(task.log_path))  # atomic: a temporary name, then renamed
     row["sample_wall_time_s"] = time.perf_counter() - t0
