@@ -241,6 +241,17 @@ class _Run:
                 return k + 1, status, drone
         return k1, loop_kernel.OK, -1
 
+    def sense_row(self, k: int) -> tuple[int, int]:
+        """Steps 1-4 of update k alone on the host path (state, checks, measurements,
+        references of row k) ahead of its law's call, as :meth:`chunk` would begin it;
+        (status, drone). For a caller that needs row k before choosing the commands (the
+        environments of :mod:`quadformation.envs`)."""
+        pl = self.loop.plant
+        status, drone = self.sense(k, pl.qpos, pl.qvel, self.consts, self.tables, self.log,
+                                   self.seen)
+        self.sensed = k
+        return status, drone
+
     def call(self, k: int) -> tuple[int, int]:
         """Control update k alone, no physics step (row k of the log)."""
         _, status, drone = self.chunk(k, k + 1, k)

@@ -1,0 +1,162 @@
+"""The Gymnasium and PettingZoo environments (quadformation.envs), checked by the
+ecosystem's own checkers and against the project's own flights, bit for bit."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import quadformation.envs  # noqa: E402,F401  (registers quadformation/Formation-v0)
+from quadformation.envs.single import FormationEnv  # noqa: E402
+from quadformation.errors import ScenarioError  # noqa: E402
+from quadformation.results import ARRAYS  # noqa: E402
+from quadformation.scenario import load_scenario  # noqa: E402
+from quadformation.sim import simulate  # noqa: E402
+
+SHORT = ["sim.duration=0.2", "sim.final_window=0.1"]  # 50 control updates
+
+
+def fly(env, actions=None, *, seed=None, options=None):
+    """Reset and step to the end; (observations, rewards, last info)."""
+    obs, _ = env.reset(seed=seed, options=options)
+    seen, rewards = [obs], []
+    k = 0
+    while True:
+        a = np.zeros(env.action_space.shape) if actions is None else actions[k]
+        obs, r, term, trunc, info = env.step(a)
+        seen.append(obs)
+        rewards.append(r)
+        k += 1
+        if term or trunc:
+            return np.array(seen), np.array(rewards), info
+
+
+def assert_same_flight(a, b):
+    for name in ARRAYS:
+        x, y = getattr(a, name), getattr(b, name)
+        if x is None or y is None:
+            assert x is None and y is None, name
+        else:
+            assert x.shape == y.shape and np.array_equal(x, y), name
+
+
+@pytest.mark.parametrize("mode", ["reference", "thrust_torque", "rotor_speeds", "attitude"])
+def test_check_env_passes(mode):
+    env = FormationEnv("gusty", overrides=SHORT, action_mode=mode)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")  # unbounded observations
+        check_env(env, skip_render_check=True)
+
+
+def test_registered_and_made_by_id():
+    env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == env.observation_space.shape == (3, 53)
+    assert env.action_space.shape == (3, 3)
+    assert info["seed"] == 3
+
+
+@pytest.mark.parametrize("name", ["x", "gusty"])
+def test_zero_reference_action_flies_the_run_bit_for_bit(name):
+    """Every array of the episode's result equals `simulate` of the same scenario, every
+    drone at every control update (gusty: wind, sensors, links, motors)."""
+    env = FormationEnv(name, overrides=SHORT)
+    _, _, info = fly(env)
+    assert info["status"] == "completed"
+    assert_same_flight(env.unwrapped.result(), simulate(load_scenario(name, SHORT),
+                                                        progress=False))
+
+
+def test_nonzero_reference_action_moves_the_followers():
+    env = FormationEnv("x", overrides=SHORT)
+    a = np.zeros((50,) + env.action_space.shape)
+    a[:, 0, 0] = 1.0  # follower 1's reference 0.5 m further along x
+    fly(env, a)
+    res = env.unwrapped.result()
+    base = simulate(load_scenario("x", SHORT), progress=False)
+    assert np.array_equal(res.state[:, 0], base.state[:, 0])  # the leader does not see it
+    assert res.state[-1, 1, 6] > base.state[-1, 1, 6] + 1e-3
+    assert np.allclose(res.ref[:-1, 1, 6] - base.ref[:-1, 1, 6], 0.5, atol=0.1)
+
+
+def test_seeded_episode_reruns_bit_for_bit_and_seeds_differ():
+    env = FormationEnv("gusty", overrides=SHORT, action_mode="attitude")
+    acts = np.random.default_rng(0).uniform(-0.2, 0.2, (50,) + env.action_space.shape)
+    o1, r1, _ = fly(env, acts, seed=11)
+    res1 = env.unwrapped.result()
+    o2, r2, _ = fly(env, acts, seed=11)
+    assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+    assert_same_flight(res1, env.unwrapped.result())
+    assert res1.scenario.seed == 11
+    o3, _, _ = fly(env, acts, seed=12)
+    assert not np.array_equal(o1, o3)  # another seed: other wind, noise, losses
+
+
+def test_options_override_scenario_keys_and_unknown_keys_are_refused():
+    env = FormationEnv("x", overrides=SHORT)
+    env.reset(options={"wind.mean": [3.0, 0.0, 0.0], "aero.body_drag": True})
+    assert env.unwrapped.scenario.wind.mean == [3.0, 0.0, 0.0]
+    with pytest.raises(ScenarioError, match=r"unknown key.*accepted:.*mean"):
+        env.reset(options={"wind.meen": [1.0, 0.0, 0.0]})
+    with pytest.raises(ScenarioError, match="quadrotor.mass"):
+        env.reset(options={"quadrotor.mass": -1.0})
+    with pytest.raises(ValueError, match="followers"):
+        env.reset(options={"formation.followers": [[0.5, -1.4, 2.0], [0.1, 1.2, 2.0]]})
+    with pytest.raises(TypeError, match="accepted: scenario, overrides"):
+        FormationEnv("x", overides=SHORT)
+    with pytest.raises(ValueError, match="accepted: thrust_torque"):
+        FormationEnv("x", action_mode="velocity")
+
+
+def test_bad_actions_raise_naming_the_space_and_clipping_is_counted():
+    env = FormationEnv("x", overrides=SHORT)
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(np.zeros((3, 3)))
+    env.reset()
+    for bad, what in [(np.zeros((3, 4)), "shape"), (np.zeros(9), "shape"),
+                      (np.full((3, 3), np.nan), "finite"), (np.full((3, 3), np.inf), "finite"),
+                      (np.array([["a"] * 3] * 3), "dtype"), (np.zeros((3, 3), bool), "dtype")]:
+        with pytest.raises(ValueError, match=rf"Box\(-1.0, 1.0, \(3, 3\).*|{what}") as err:
+            env.step(bad)
+        assert "Box" in str(err.value) and what in str(err.value)
+    a = np.zeros((3, 3))
+    a[0] = [2.0, -3.0, 0.5]
+    _, _, _, _, info = env.step(a)
+    assert info["clipped"] == 2 and info["clipped_total"] == 2
+    assert np.allclose(env.unwrapped.result().ref[0, 1, [6, 8]]
+                       - simulate(load_scenario("x", SHORT), progress=False).ref[0, 1, [6, 8]],
+                       [0.5, -0.5])
+
+
+def test_step_after_termination_raises_until_reset():
+    env = FormationEnv("x", overrides=SHORT, action_mode="thrust_torque")
+    env.reset()
+    full = np.ones(env.action_space.shape)
+    full[:, 1] = 1.0  # full thrust and roll: the followers tilt beyond the limit
+    for _ in range(50):
+        _, r, term, trunc, info = env.step(full)
+        if term:
+            break
+    assert term and not trunc and info["status"] == "diverged"
+    assert r < -env.unwrapped.reward_weights.crash  # the crash penalty
+    assert env.unwrapped.result().status == "diverged"
+    with pytest.raises(gym.error.ResetNeeded, match="ended"):
+        env.step(full)
+    env.reset()
+    env.step(np.zeros(env.action_space.shape))
+
+
+@pytest.mark.render
+def test_render_rgb_array_and_check_env_through_make():
+    env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT,
+                   render_mode="rgb_array")
+    env.reset()
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.std() > 0
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        check_env(env.unwrapped)
