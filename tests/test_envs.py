@@ -160,3 +160,40 @@ def test_render_rgb_array_and_check_env_through_make():
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*infinity.*")
         check_env(env.unwrapped)
+
+
+class _PlaceholderOptions:
+    """PettingZoo's checker resets with the placeholder ``options={"options": 1}``, which
+    the env refuses as an unknown scenario key (issue 19); this drops exactly that one."""
+
+    def reset(self, seed=None, options=None):
+        if options == {"options": 1}:
+            options = None
+        return super().reset(seed=seed, options=options)
+
+
+def test_parallel_api_test_passes_and_rewards_are_per_agent():
+    from pettingzoo.test import parallel_api_test
+
+    from quadformation.envs.parallel import FormationParallelEnv
+
+    checked = type("Checked", (_PlaceholderOptions, FormationParallelEnv), {})
+    env = checked("gusty", overrides=SHORT, action_mode="thrust_torque")
+    parallel_api_test(env, num_cycles=60)
+    env = FormationParallelEnv("x", overrides=SHORT)
+    with pytest.raises(ScenarioError, match="unknown"):
+        env.reset(options={"options": 1})
+    obs, infos = env.reset(seed=1)
+    assert env.agents == ["follower_1", "follower_2", "follower_3"]
+    assert obs["follower_2"].shape == env.observation_space("follower_2").shape == (53,)
+    zero = {a: np.zeros(3) for a in env.agents}
+    obs, rew, term, trunc, info = env.step(zero)
+    assert len(set(rew.values())) == 3 and not any(term.values())
+    # the agents' episode is the single env's, to the bit
+    single = FormationEnv("x", overrides=SHORT)
+    single.reset(seed=1)
+    o1, r1, *_ = single.step(np.zeros((3, 3)))
+    assert np.array_equal(np.stack(list(obs.values())), o1)
+    assert np.mean(list(rew.values())) == pytest.approx(r1, rel=1e-12)
+    with pytest.raises(ValueError, match="missing"):
+        env.step({"follower_1": np.zeros(3)})

@@ -140,6 +140,7 @@ class FormationEnv(gym.Env):
         terms = self.observer.terms(run.log.x[row][None], self._radius, self._d)
         reward = self.observer.rewards(terms, a[None], np.array([terminated]),
                                        self.reward_weights)[0]
+        self.last_rewards = reward  # (n,) per follower (the parallel env's rewards)
         info = {"t": float(self._t[row]), "clipped": outside,
                 "clipped_total": self._clipped_total,
                 **{name: v[0] for name, v in terms.items()}}
