@@ -218,6 +218,28 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, param
     return k1
 
 
+def batched_scene(scenarios: list[Scenario], flown: list[QuadrotorParams]):
+    """The one MuJoCo scene of batched worlds: every scenario's drones, each world's with
+    its flown parameters (``flown[w]``, ``[quadrotor]`` times ``[plant]``), wrench path,
+    contacts off, no visual geoms; the linear friction per world as it would be alone."""
+    n = 1 + scenarios[0].n_followers
+    sc0 = scenarios[0]
+    per_drone = [p for p in flown for _ in range(n)]
+    positions = np.vstack([sc.initial_positions for sc in scenarios])
+    yaw = np.concatenate([np.full(n, np.deg2rad(sc.leader.yaw_deg)) for sc in scenarios])
+    scene = build_scene(per_drone, positions, initial_yaw=yaw, timestep=sc0.sim.timestep,
+                        integrator=sc0.sim.integrator, damping=sc0.sim.damping,
+                        trans_friction=True,
+                        render_size=(64, 64), actuation="wrench", contacts=False,
+                        visual=False)
+    if not all(sc.aero.trans_friction for sc in scenarios):  # per-drone damping, as alone
+        for wi, sc in enumerate(scenarios):
+            if not sc.aero.trans_friction:
+                for a in scene.model.jnt_dofadr[wi * n:(wi + 1) * n]:
+                    scene.model.dof_damping[a:a + 3] = 0.0
+    return scene
+
+
 def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
                    buffers: LogBuffers | None = None, consume=None) -> list:
     """Fly scenarios of one :func:`structure_key` as worlds of one MuJoCo model.
@@ -254,19 +276,7 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     worlds = [_world(sc) for sc in scenarios]
     W, n = len(worlds), 1 + scenarios[0].n_followers
     sc0 = scenarios[0]
-    per_drone = [w.flown for w in worlds for _ in range(n)]
-    positions = np.vstack([w.sc.initial_positions for w in worlds])
-    yaw = np.concatenate([np.full(n, np.deg2rad(w.sc.leader.yaw_deg)) for w in worlds])
-    scene = build_scene(per_drone, positions, initial_yaw=yaw, timestep=sc0.sim.timestep,
-                        integrator=sc0.sim.integrator, damping=sc0.sim.damping,
-                        trans_friction=True,
-                        render_size=(64, 64), actuation="wrench", contacts=False,
-                        visual=False)
-    if not all(w.sc.aero.trans_friction for w in worlds):  # per-drone damping, as alone
-        for wi, w in enumerate(worlds):
-            if not w.sc.aero.trans_friction:
-                for a in scene.model.jnt_dofadr[wi * n:(wi + 1) * n]:
-                    scene.model.dof_damping[a:a + 3] = 0.0
+    scene = batched_scene([w.sc for w in worlds], [w.flown for w in worlds])
     model = scene.model
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)

@@ -197,3 +197,79 @@ def test_parallel_api_test_passes_and_rewards_are_per_agent():
     assert np.mean(list(rew.values())) == pytest.approx(r1, rel=1e-12)
     with pytest.raises(ValueError, match="missing"):
         env.step({"follower_1": np.zeros(3)})
+
+
+def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0.1):
+    """Step a vector env of K worlds and K single envs with the batch settings, the same
+    seeds, options and actions (next-step autoreset mirrored by hand); every
+    observation, reward and flag must be equal, bit for bit."""
+    from quadformation.envs.vector import BATCH_OVERRIDES
+
+    short = [f"sim.duration={duration}", f"sim.final_window={duration}"]  # 250 steps/s
+    venv = gym.make_vec("quadformation/Formation-v0", num_envs=K, scenario=name,
+                        overrides=short, action_mode=mode)
+    singles = [FormationEnv(name, overrides=short + list(BATCH_OVERRIDES), action_mode=mode)
+               for _ in range(K)]
+    obs, info = venv.reset(seed=seed, options=options)
+    assert np.array_equal(obs, np.stack([e.reset(seed=seed + i, options=options[i])[0]
+                                         for i, e in enumerate(singles)]))
+    done = [False] * K
+    ends = []
+    for step in range(steps):
+        a = actions_of(step, venv.action_space)
+        obs, r, term, trunc, _ = venv.step(a)
+        for i, e in enumerate(singles):
+            if done[i]:
+                o, ri, ti, tri = e.reset()[0], 0.0, False, False
+            else:
+                o, ri, ti, tri, _ = e.step(a[i])
+            done[i] = ti or tri
+            if done[i]:
+                ends.append((i, "terminated" if ti else "truncated"))
+            assert np.array_equal(o, obs[i]), (step, i)
+            assert (ri, ti, tri) == (r[i], term[i], trunc[i]), (step, i)
+    return venv, singles, ends
+
+
+def test_vector_env_worlds_equal_single_envs_bit_for_bit():
+    """Per-world options that change the drones (mass, inertia, arm, friction), the start,
+    wind and links; random actions; two episodes each (next-step autoreset, the second
+    episodes' seeds drawn from each world's generator)."""
+    rng = np.random.default_rng(0)
+    options = [{"plant.mass": 1.1, "plant.inertia": 1.3, "plant.arm_length": 0.9},
+               {"plant.friction": 2.0, "aero.trans_friction": False,
+                "leader.start": [0.0, 1.0, 2.5]},
+               {"wind.mean": [2.0, 0.0, 0.0], "links.neighbour_delay": 0.02,
+                "links.leader_loss": 0.2}]
+    venv, singles, ends = _lockstep("gusty", "reference", options, 55,
+                                    lambda k, space: rng.uniform(-0.3, 0.3, space.shape))
+    assert sorted(ends) == [(w, "truncated") for w in range(3) for _ in range(2)]
+    assert type(venv).__name__ == "FormationVectorEnv"
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    for w in range(3):
+        assert np.array_equal(venv.world_result(w).state, singles[w].result().state)
+
+
+def test_vector_env_world_that_crashes_resets_alone():
+    def actions(k, space):
+        a = np.zeros(space.shape)
+        a[1, :, 0] = a[1, :, 1] = 1.0  # world 1: full thrust and roll, it tilts over
+        return a
+    venv, singles, ends = _lockstep("x", "thrust_torque", [None] * 3, 55, actions,
+                                    duration=0.2)
+    assert (1, "terminated") in ends and (0, "truncated") in ends
+    assert (0, "terminated") not in ends and (2, "terminated") not in ends
+
+
+def test_vector_env_bad_input():
+    venv = gym.make_vec("quadformation/Formation-v0", num_envs=2, scenario="x",
+                        overrides=SHORT)
+    with pytest.raises(gym.error.ResetNeeded):
+        venv.step(np.zeros(venv.action_space.shape))
+    venv.reset(seed=1)
+    with pytest.raises(ValueError, match=r"shape \(3, 3\).*expected shape \(2, 3, 3\)"):
+        venv.step(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="structure"):
+        venv.reset(options=[None, {"sim.control_rate": 500.0}])
+    with pytest.raises(ValueError, match="list of 2"):
+        venv.reset(options=[None])

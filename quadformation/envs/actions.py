@@ -143,17 +143,23 @@ class Commander:
         u[0] = lead.u[0]
         log = np.zeros((self.n, self.law.log_size))
         log[0] = lead.log[0]
+        self.follower_commands(x, a, u[1:])
+        return u, log, ref
+
+    def follower_commands(self, x: np.ndarray, a: np.ndarray, u: np.ndarray) -> None:
+        """The followers' commands u (n, 4), written in place, for actions a (n, 4) in the
+        modes other than ``reference``; x (N, 12) the measured states, leader first."""
         if self.mode == "thrust_torque":
-            u[1:, 0] = self.hover + a[:, 0] * self.thrust_span
-            u[1:, 1:] = a[:, 1:] * self.torque_scale
+            u[:, 0] = self.hover + a[:, 0] * self.thrust_span
+            u[:, 1:] = a[:, 1:] * self.torque_scale
         elif self.mode == "rotor_speeds":
             w = self.speed_hover + a * self.speed_span
-            u[1:] = (self.b * w * w) @ self.thrust_to_input.T
-        else:  # attitude
+            u[:] = (self.b * w * w) @ self.thrust_to_input.T
+        elif self.mode == "attitude":
             _attitude_rows(self.pid_params, self.scales, self.pid_state,
-                           np.ascontiguousarray(x[1:]), np.ascontiguousarray(a, dtype=float),
-                           u[1:])
-        return u, log, ref
+                           np.ascontiguousarray(x[1:]), np.ascontiguousarray(a, dtype=float), u)
+        else:
+            raise ValueError("the reference mode's followers are flown by the law")
 
 
 def _thrust_to_input(p) -> np.ndarray:
