@@ -44,7 +44,9 @@ def assert_same_flight(a, b):
             assert x.shape == y.shape and np.array_equal(x, y), name
 
 
-@pytest.mark.parametrize("mode", ["reference", "thrust_torque", "rotor_speeds", "attitude"])
+@pytest.mark.parametrize("mode", ["reference",
+                                  *(pytest.param(m, marks=pytest.mark.slow)
+                                    for m in ("thrust_torque", "rotor_speeds", "attitude"))])
 def test_check_env_passes(mode):
     env = FormationEnv("gusty", overrides=SHORT, action_mode=mode)
     with warnings.catch_warnings():
@@ -60,7 +62,7 @@ def test_registered_and_made_by_id():
     assert info["seed"] == 3
 
 
-@pytest.mark.parametrize("name", ["x", "gusty"])
+@pytest.mark.parametrize("name", [pytest.param("x", marks=pytest.mark.slow), "gusty"])
 def test_zero_reference_action_flies_the_run_bit_for_bit(name):
     """Every array of the episode's result equals `simulate` of the same scenario, every
     drone at every control update (gusty: wind, sensors, links, motors)."""
@@ -150,6 +152,7 @@ def test_step_after_termination_raises_until_reset():
     env.step(np.zeros(env.action_space.shape))
 
 
+@pytest.mark.slow
 @pytest.mark.render
 def test_render_rgb_array_and_check_env_through_make():
     env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT,
@@ -231,6 +234,7 @@ def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0
     return venv, singles, ends
 
 
+@pytest.mark.slow
 def test_vector_env_worlds_equal_single_envs_bit_for_bit():
     """Per-world options that change the drones (mass, inertia, arm, friction), the start,
     wind and links; random actions; two episodes each (next-step autoreset, the second
@@ -250,6 +254,7 @@ def test_vector_env_worlds_equal_single_envs_bit_for_bit():
         assert np.array_equal(venv.world_result(w).state, singles[w].result().state)
 
 
+@pytest.mark.slow
 def test_vector_env_world_that_crashes_resets_alone():
     def actions(k, space):
         a = np.zeros(space.shape)

@@ -35,6 +35,14 @@ import numpy as np
 from quadformation.layout import NX, PHI, POS, THETA
 
 
+def finite_or_zero(obs: np.ndarray) -> np.ndarray:
+    """obs with NaN entries (a diverged state) set to 0, in place."""
+    nan = np.isnan(obs)
+    if nan.any():
+        obs[nan] = 0.0
+    return obs
+
+
 def obs_size(n_followers: int) -> int:
     """Entries of one follower's observation."""
     return NX * (n_followers + 1) + 5

@@ -20,7 +20,7 @@ from quadformation.envs.actions import ACTION_DIM
 from quadformation.envs.episode import (EpisodeLaw, build_commander, check_mode,
                                         check_same_structure, checked_action, episode_steps,
                                         load_episode)
-from quadformation.envs.observe import Observer, RewardWeights
+from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero
 
 #: Constructor arguments of the env (unknown ones are refused with these names).
 ARGS = ("scenario", "overrides", "action_mode", "reward_weights", "render_mode")
@@ -169,9 +169,9 @@ class FormationEnv(gym.Env):
         rows = tab.links[row][None, 1:] if c.links_on else None
         received = self.observer.received(measured[None] if rows is not None
                                           else measured[row][None], rows)
-        obs = self.observer.observe(measured[row][None, 1:], received, log.ref[row][None],
-                                    self._radius, self._d)[0]
-        return np.nan_to_num(obs, nan=0.0, posinf=np.inf, neginf=-np.inf)
+        return finite_or_zero(self.observer.observe(measured[row][None, 1:], received,
+                                                    log.ref[row][None], self._radius,
+                                                    self._d)[0])
 
     # --- results and rendering ------------------------------------------------------
     def result(self):

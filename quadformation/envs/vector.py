@@ -38,7 +38,7 @@ from quadformation.envs import batched
 from quadformation.envs.actions import ACTION_DIM, REFERENCE_SCALE
 from quadformation.envs.episode import (build_commander, check_mode, check_same_structure,
                                         checked_action, episode_steps, load_episode)
-from quadformation.envs.observe import Observer, RewardWeights
+from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero
 from quadformation.forces import plant_constants
 from quadformation.formation import FollowerReferences
 from quadformation.layout import NX, POS
@@ -352,8 +352,10 @@ class FormationVectorEnv(VectorEnv):
 
     def _measured_rows(self, rows: np.ndarray) -> np.ndarray:
         idx = np.arange(self.num_envs)
-        x, xm = self._log.x[idx, rows], self._log.xm[idx, rows]
-        return np.ascontiguousarray(np.where(self._sensors[:, None, None], xm, x))
+        x = self._log.x[idx, rows]
+        if self._sensors.any():
+            return np.where(self._sensors[:, None, None], self._log.xm[idx, rows], x)
+        return x
 
     def _observe(self, rows: np.ndarray) -> np.ndarray:
         K, idx = self.num_envs, np.arange(self.num_envs)
@@ -375,8 +377,8 @@ class FormationVectorEnv(VectorEnv):
                                 self._log.xm[w3, lk, s3], self._log.x[w3, lk, s3])
         else:
             received = self.observer.received(own_all, None)
-        obs = self.observer.observe(own_all[:, 1:], received, ref, self._radius, self._dist)
-        return np.nan_to_num(obs, nan=0.0, posinf=np.inf, neginf=-np.inf)
+        return finite_or_zero(self.observer.observe(own_all[:, 1:], received, ref,
+                                                    self._radius, self._dist))
 
     def world_result(self, w: int):
         """World w's current episode as a :class:`~quadformation.results.SimResult`."""
