@@ -5,9 +5,9 @@
 One process, one core (BLAS limited to one thread), the x case with the batch settings:
 
 (a) ``gymnasium.make_vec("quadformation/Formation-v0", num_envs=K)`` in ``reference`` mode
-    with uniform random actions: ``--steps`` steps timed after a warm-up (fewer than an
-    episode: no autoreset in them); the reset (K worlds' scenarios, gains, tables, the
-    model) timed apart, per world;
+    with uniform random actions: ``--steps`` steps timed after a warm-up, the default more
+    than an episode, so the next-step autoreset of every world is in the timing; the
+    explicit reset (K worlds' scenarios, gains, tables, the model) timed apart, per world;
 (b) the batched sweep's flight of the same K worlds (``batch.simulate_batch`` of K x-case
     scenarios of ``--duration`` s with the batch settings): its loop (the results'
     ``wall_time_s``), and the whole call with its set-up, per world;
@@ -91,7 +91,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worlds", type=int, nargs="+", default=[1, 16, 64, 256])
     ap.add_argument("--duration", type=float, default=2.0)
-    ap.add_argument("--steps", type=int, default=250)
+    ap.add_argument("--steps", type=int, default=600)
     args = ap.parse_args()
     threadpool_limits(1)
     dt = 1.0 / load_scenario("x").sim.control_rate

@@ -35,7 +35,7 @@ from quadformation.batch import (BATCH_SETTINGS, batched_scene, stack_records,
 from quadformation.disturbances import plant_params
 from quadformation.errors import DivergenceError
 from quadformation.envs import batched
-from quadformation.envs.actions import ACTION_DIM, REFERENCE_SCALE
+from quadformation.envs.actions import ACTION_DIM, REFERENCE_SCALE, Commander
 from quadformation.envs.episode import (build_commander, check_mode, check_same_structure,
                                         checked_action, episode_steps, load_episode)
 from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero
@@ -50,6 +50,13 @@ BATCH_OVERRIDES = tuple(f"{k}={v}" for k, v in BATCH_SETTINGS.items())
 _BODY_FIELDS = ("body_mass", "body_subtreemass", "body_inertia", "body_ipos", "body_iquat",
                 "body_invweight0")
 _DOF_FIELDS = ("dof_damping", "dof_armature", "dof_invweight0", "dof_frictionloss", "dof_M0")
+
+
+#: The stacked records of the worlds and where each world's comes from.
+_RECORDS = {"_params": lambda wi: wi.commander.law.params, "_consts": lambda wi: wi.consts,
+            "_tables": lambda wi: wi.tables}
+#: Scenarios (before their seed) and controllers kept per distinct options.
+_CACHE_SIZE = 16
 
 
 @dataclasses.dataclass
@@ -105,20 +112,29 @@ class FormationVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._rngs = [None] * num_envs
+        self._cache: dict = {}
         self._built = False
 
     # --- worlds -----------------------------------------------------------------------
     def _inputs(self, w: int, options, seed) -> _WorldInputs:
         from quadformation.sim import flight_inputs
 
-        sc = load_episode(self.scenario_name, self.overrides, options, seed)
-        where = f"world {w}"
-        check_same_structure(sc, self.n_followers, where)
-        if (structure_key(sc), sc.sim.duration) != self._structure:
-            raise ValueError(f"{where}: its options change the batch's structure (drones, "
-                             "sim.timestep, control_rate, integrator, law or duration), "
-                             "which every world of one model shares")
-        commander = build_commander(sc, self.action_mode)
+        key = repr(options)
+        hit = self._cache.get(key)
+        if hit is None:  # scenario and gains once per distinct options; seeds per episode
+            sc = load_episode(self.scenario_name, self.overrides, options, 0)
+            where = f"world {w}"
+            check_same_structure(sc, self.n_followers, where)
+            if (structure_key(sc), sc.sim.duration) != self._structure:
+                raise ValueError(f"{where}: its options change the batch's structure "
+                                 "(drones, sim.timestep, control_rate, integrator, law or "
+                                 "duration), which every world of one model shares")
+            hit = sc, build_commander(sc, self.action_mode).controller
+            if len(self._cache) >= _CACHE_SIZE:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = hit
+        sc = hit[0].replace(seed=int(seed))  # as loading it with --set seed=...
+        commander = Commander(self.action_mode, sc, hit[1])
         p = sc.quadrotor
         flown = plant_params(p, sc.plant)
         t, tables, consts = flight_inputs(
@@ -202,13 +218,9 @@ class FormationVectorEnv(VectorEnv):
         self._hold_at_start(w)
         self._qfrc[w, :, 2] = self._weights[w]  # held through this step's physics
         self._parked[w] = True
-        for name, rec in (("_params", wi.commander.law.params), ("_consts", wi.consts),
-                          ("_tables", wi.tables)):
-            stacked = getattr(self, name)
-            if not _write_record(stacked, w, rec):  # a table grew: stack them again
-                setattr(self, name, stack_records(
-                    [getattr(x.commander.law, "params") if name == "_params" else
-                     getattr(x, name[1:]) for x in self._worlds]))
+        for name, of in _RECORDS.items():
+            if not _write_record(getattr(self, name), w, of(wi)):  # a table grew: restack
+                setattr(self, name, stack_records([of(x) for x in self._worlds]))
         self._state[w] = wi.commander.law_state
         self._k[w] = 0
         self._radius[w], self._dist[w] = wi.sc.formation.radius, wi.sc.d
