@@ -31,7 +31,7 @@ import numpy as np
 from quadformation.jit import kernel
 from quadformation.laws.base import command
 from quadformation.laws.pid.law import PIDController, PIDParams, _rate_axis
-from quadformation.layout import NU, NX, POS
+from quadformation.layout import NU, POS
 
 MODES = ("thrust_torque", "rotor_speeds", "attitude", "reference")
 #: Entries of a follower's action in each mode.
@@ -168,4 +168,4 @@ def _thrust_to_input(p) -> np.ndarray:
     return Mixer(p).thrust_to_input
 
 
-__all__ = ["ACTION_DIM", "MODES", "REFERENCE_SCALE", "YAW_RATE_SCALE", "Commander", "NX"]
+__all__ = ["ACTION_DIM", "MODES", "REFERENCE_SCALE", "YAW_RATE_SCALE", "Commander"]

@@ -7,8 +7,6 @@ update per step) and the batched vector env (:mod:`quadformation.envs.vector`).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import tomli_w
 
@@ -130,7 +128,3 @@ def build_commander(sc: Scenario, action_mode: str) -> Commander:
 def episode_steps(sc: Scenario) -> int:
     """Env steps of an episode: control periods in ``sim.duration``."""
     return int(round(sc.sim.duration * sc.sim.control_rate))
-
-
-def is_finite_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)

@@ -83,7 +83,7 @@ class FormationParallelEnv(ParallelEnv):
                          f"{self._act_spaces[name].shape}")
 
     def result(self):
-        """The episode as a :class:`~quadformation.results.SimResult` (:meth:`FormationEnv.result`)."""
+        """The episode as a SimResult (:meth:`FormationEnv.result`)."""
         return self.env.result()
 
     def render(self):
