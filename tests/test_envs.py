@@ -278,3 +278,23 @@ def test_vector_env_bad_input():
         venv.reset(options=[None, {"sim.control_rate": 500.0}])
     with pytest.raises(ValueError, match="list of 2"):
         venv.reset(options=[None])
+
+
+@pytest.mark.parametrize("mode", ["thrust_torque", "rotor_speeds"])
+def test_the_scenario_law_as_a_policy_flies_close_to_its_run(mode):
+    """law_action() maps the law's commands into the mode's actions: flown through them, the
+    episode stays within rounding of the law's own flight."""
+    env = FormationEnv("x", overrides=SHORT, action_mode=mode)
+    env.reset()
+    while True:
+        *_, term, trunc, info = env.step(env.unwrapped.law_action())
+        if term or trunc:
+            break
+    res = env.unwrapped.result()
+    base = simulate(load_scenario("x", SHORT), progress=False)
+    assert info["clipped_total"] == 0
+    assert np.abs(res.state[:, 1:] - base.state[:, 1:]).max() < 1e-8  # measured: 1e-10
+    other = FormationEnv("x", overrides=SHORT)
+    other.reset()
+    with pytest.raises(ValueError, match="zero action is the law itself"):
+        other.law_action()

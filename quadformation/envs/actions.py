@@ -106,6 +106,7 @@ class Commander:
         self.controller = controller
         self.law = controller.law()
         self.n = 1 + sc.n_followers
+        self.params = p
         hover = self.hover = float(p.hover_thrust)
         self.thrust_span = min(hover, 4.0 * p.max_rotor_thrust - hover)
         self.torque_scale = np.array([hover / 2, hover / 2, p.yaw_torque_per_thrust * hover / 2])
@@ -124,6 +125,7 @@ class Commander:
     def reset(self) -> None:
         """Fresh law states (start of an episode)."""
         self.law_state = self.law.new_state(self.n)
+        self.baseline_state = self.law.new_state(self.n)
         if self.mode == "attitude":
             self.pid_state = np.zeros((self.n - 1, 10))
 
@@ -145,6 +147,29 @@ class Commander:
         log[0] = lead.log[0]
         self.follower_commands(x, a, u[1:])
         return u, log, ref
+
+    def law_actions(self, x: np.ndarray, ref: np.ndarray, thrust_ff: float) -> np.ndarray:
+        """The followers' actions (n, 4) in [-1, 1] that ask for what the scenario's own law
+        commands (``thrust_torque``: its u; ``rotor_speeds``: the mixer's saturated rotor
+        speeds of its u), clipped: the law as a policy of this mode, with a law state of
+        its own (call once per step)."""
+        if self.mode not in ("thrust_torque", "rotor_speeds"):
+            raise ValueError(f"the scenario's law is a policy of the thrust_torque and "
+                             f"rotor_speeds modes; in {self.mode!r} mode "
+                             + ("a zero action is the law itself" if self.mode == "reference"
+                                else "it has no attitude set-points to give"))
+        u = command(self.controller, x, ref, thrust_ff=thrust_ff,
+                    state=self.baseline_state).u[1:]
+        if self.mode == "thrust_torque":
+            a = np.empty_like(u)
+            a[:, 0] = (u[:, 0] - self.hover) / self.thrust_span
+            a[:, 1:] = u[:, 1:] / self.torque_scale
+        else:
+            from quadformation.mixer import Mixer
+
+            w = Mixer(self.params).mix(u).rotor_speed
+            a = (w - self.speed_hover) / self.speed_span
+        return np.clip(a, -1.0, 1.0)
 
     def follower_commands(self, x: np.ndarray, a: np.ndarray, u: np.ndarray) -> None:
         """The followers' commands u (n, 4), written in place, for actions a (n, 4) in the

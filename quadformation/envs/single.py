@@ -173,6 +173,18 @@ class FormationEnv(gym.Env):
                                                     log.ref[row][None], self._radius,
                                                     self._d)[0])
 
+    def law_action(self) -> np.ndarray:
+        """The action (n, 4) with which the scenario's own law would fly the followers now
+        (``thrust_torque`` and ``rotor_speeds`` modes; :meth:`Commander.law_actions`): the
+        baseline a learned policy is compared with, on the same metrics."""
+        if self._run is None:
+            raise gym.error.ResetNeeded("FormationEnv.law_action() before reset()")
+        log, c, k = self._run.log, self._run.consts, self._k
+        measured = log.xm if c.sensors_on else log.x
+        return self._law.commander.law_actions(measured[k], log.ref[k],
+                                               float(self._run.tables.thrust_ff[k])
+                                               ).astype(np.float32)
+
     # --- results and rendering ------------------------------------------------------
     def result(self):
         """The episode so far as the :class:`~quadformation.results.SimResult` that
