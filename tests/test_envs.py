@@ -298,3 +298,19 @@ def test_the_scenario_law_as_a_policy_flies_close_to_its_run(mode):
     other.reset()
     with pytest.raises(ValueError, match="zero action is the law itself"):
         other.law_action()
+
+
+def test_vector_env_episode_options_randomise_autoreset_worlds():
+    def heavier(w, rng):
+        return {"plant.mass": float(rng.uniform(1.0, 1.2))} if w == 1 else None
+
+    venv = gym.make_vec("quadformation/Formation-v0", num_envs=2, scenario="x",
+                        overrides=["sim.duration=0.02", "sim.final_window=0.02"],
+                        episode_options=heavier)
+    venv.reset(seed=3)
+    for _ in range(6):  # 5 steps an episode, then the autoreset
+        venv.step(np.zeros(venv.action_space.shape))
+    masses = [venv.unwrapped.world_result(w).scenario.plant.mass for w in range(2)]
+    assert masses[0] == 1.0 and 1.0 <= masses[1] <= 1.2 and masses[1] != 1.0
+    with pytest.raises(TypeError, match="episode_options"):
+        gym.make_vec("quadformation/Formation-v0", num_envs=2, episode_options={"a": 1})

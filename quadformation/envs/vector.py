@@ -12,7 +12,9 @@ Seeds: ``reset(seed=s)`` gives world w the seed s + w; a list gives one per worl
 a seed, the first episode of world w has the scenario's seed + w. Later episodes of a world
 draw their seed from that world's generator (seeded by its first seed), as the single env
 does. Options: a dict applies to every world, a list of K dicts (or None) one per world;
-autoreset episodes take none. Worlds must keep the batch's structure (drones, physics and
+autoreset episodes take those of ``episode_options(w, rng)`` (a constructor argument: a
+function of the world and its generator, drawn after the episode's seed; domain
+randomisation), or none. Worlds must keep the batch's structure (drones, physics and
 control rates, law, ``sim.duration``); each may change any other key, ``[plant]`` and
 ``[quadrotor]`` included (each world's drones carry their own mass and inertia).
 """
@@ -81,11 +83,16 @@ class FormationVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, scenario="x", overrides=(),
                  action_mode: str = "reference", reward_weights=None, render_mode=None,
-                 **unknown):
+                 episode_options=None, **unknown):
         if unknown:
             raise TypeError(f"FormationVectorEnv: unknown argument(s) "
                             f"{', '.join(sorted(unknown))}; accepted: num_envs, scenario, "
-                            "overrides, action_mode, reward_weights, render_mode")
+                            "overrides, action_mode, reward_weights, render_mode, "
+                            "episode_options")
+        if episode_options is not None and not callable(episode_options):
+            raise TypeError("episode_options must be a function (world, rng) -> options "
+                            "dict or None")
+        self.episode_options = episode_options
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r}: expected a whole number >= 1")
         if render_mode is not None:
@@ -279,7 +286,10 @@ class FormationVectorEnv(VectorEnv):
                                    axis=tuple(range(1, len(shape))))
         restart = self._done.copy()
         for w in np.flatnonzero(restart):  # next-step autoreset
-            self._replace_world(w, self._inputs(w, None, self._episode_seed(w, None)))
+            seed = self._episode_seed(w, None)
+            options = (self.episode_options(int(w), self._rngs[w])
+                       if self.episode_options is not None else None)
+            self._replace_world(w, self._inputs(w, options, seed))
             self._clipped_total[w] = 0
         if restart.any():
             batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
