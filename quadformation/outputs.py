@@ -7,9 +7,11 @@ Layout of an output folder (default ``renders/<scenario>/``)::
     scenario.toml      the resolved scenario: every default written out, re-runnable
     metrics.json       Metrics, plus status and message
     trajectories.png   3-D, x-y, y-z, x-z views (paper Figs. 6-12)
-    distances.png      distances to the leader and between followers, with R and d
+    distances.png      distances to the leader and between followers, with R and d, and
+                       each follower's height against the leader's plane
     inputs.png         rotor speeds and tilt
     disturbances.png   wind, measurement error, motor lag (when any of them is on)
+                       (the figures are .svg or .pdf instead with ``--figure-format``)
     <scenario>.mp4     the video (when rendering is on)
 
 Every file is written under a temporary name in the same folder and renamed into place
@@ -22,10 +24,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
-import secrets
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,9 +31,11 @@ import numpy as np
 import tomli_w
 
 from quadformation.errors import OutputError
-from quadformation.layout import INPUT_NAMES, INPUT_UNITS, STATE_NAMES, STATE_UNITS
+from quadformation.layout import INPUT_NAMES, STATE_NAMES, STATE_UNITS
 from quadformation.metrics import Metrics
-from quadformation.results import STREAMED, SimResult, jsonable
+from quadformation.files import TEMP_MARK, atomic_path, prepare_dir, write_atomic  # noqa: F401
+from quadformation.results import (STREAMED, SimResult, jsonable, write_npz,  # noqa: F401
+                                   write_scenario)
 
 
 @dataclass
@@ -44,57 +44,6 @@ class Written:
 
     files: dict[str, Path] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
-
-
-#: Marks the temporary files of :func:`atomic_path` (hidden, same folder, same suffix).
-TEMP_MARK = ".tmp-"
-
-
-@contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
-
-    The temporary name is hidden (``.<name>.tmp-<random><suffix>``) and keeps the suffix,
-    so writers that choose a format by extension (numpy, matplotlib, ffmpeg) still do.
-    ``os.replace`` is atomic within a folder: readers see the old file or the new one.
-    If the body raises (or is interrupted), the temporary file is removed and ``path`` is
-    left as it was.
-
-    Examples
-    --------
-    >>> with atomic_path(out / "metrics.json") as tmp:   # doctest: +SKIP
-    ...     tmp.write_text(text)
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}{TEMP_MARK}{secrets.token_hex(4)}{path.suffix}")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def write_atomic(path: Path, writer: Callable[[Path], object]) -> Path:
-    """Call ``writer(tmp)`` on a temporary path and rename it onto ``path``; return ``path``."""
-    with atomic_path(path) as tmp:
-        writer(tmp)
-    return Path(path)
-
-
-def write_npz(res: SimResult, path: Path) -> Path:
-    return write_atomic(path, lambda tmp: _savez(res, tmp))
-
-
-def _savez(res: SimResult, path: Path) -> None:
-    sc = res.scenario
-    np.savez_compressed(
-        path, **res.arrays(), drone_names=np.array(res.drone_names),
-        meta=np.array(json.dumps(jsonable(res.meta()))),
-        state_names=np.array(STATE_NAMES), state_units=np.array(STATE_UNITS),
-        input_names=np.array(INPUT_NAMES), input_units=np.array(INPUT_UNITS),
-        status=np.array(res.status), message=np.array(res.message),
-        scenario=np.array(json.dumps(jsonable(sc.resolved()))))
 
 
 def write_csv(res: SimResult, path: Path) -> Path:
@@ -117,34 +66,12 @@ def write_csv(res: SimResult, path: Path) -> Path:
                                                      fmt=fmt))
 
 
-def write_scenario(sc, path: Path) -> Path:
-    """The resolved Scenario ``sc`` as TOML (every default written out, re-runnable)."""
-    text = ("# Resolved scenario: every default written out. Re-run with\n"
-            f"#   quadformation run {path}\n" + tomli_w.dumps(sc.resolved()))
-    return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-
 def write_metrics(res: SimResult, metrics: Metrics, path: Path) -> Path:
     data = metrics.as_dict()
     data["message"] = res.message
     data["scenario"] = res.scenario.name
     text = json.dumps(jsonable(data), indent=2) + "\n"
     return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-
-def prepare_dir(path: Path, *, flag: str = "--out") -> Path:
-    """Create an output folder (and its parents), or say clearly why it cannot be."""
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise OutputError(f"output folder {path} exists and is not a folder; choose another "
-                          f"with {flag}") from None
-    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
-        raise OutputError(f"cannot create output folder {str(path)[:200]!r}: "
-                          f"{getattr(exc, 'strerror', None) or exc}; choose another with "
-                          f"{flag}") from None
-    return path
 
 
 RUN_FILES = ("scenario.toml", "metrics.json", "trajectory.npz", "trajectory.csv",
@@ -199,9 +126,10 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 
 def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = True,
-              figures: bool = True) -> Written:
-    """Write logs, scenario, metrics and figures. Each file is attempted even if another
-    fails, so a problem with one (e.g. a figure) never loses the others."""
+              figures: bool = True, figure_format: str = "png") -> Written:
+    """Write logs, scenario, metrics and figures (as ``figure_format``: png, svg or pdf).
+    Each file is attempted even if another fails, so a problem with one (e.g. a figure)
+    never loses the others."""
     w = Written()
     try:
         prepare_dir(out_dir)
@@ -216,25 +144,20 @@ def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = Tr
     if figures:
         from quadformation import plots
 
+        fmt = plots.figure_format(figure_format)
         figures_of_run = [("trajectories", plots.plot_trajectories),
                           ("distances", plots.plot_distances), ("inputs", plots.plot_inputs)]
         if plots.has_disturbances(res):
             figures_of_run.append(("disturbances", plots.plot_disturbances))
         for kind, plot in figures_of_run:
             jobs.append((kind, lambda plot=plot, kind=kind: write_atomic(
-                out_dir / f"{kind}.png", lambda tmp: plot(res, tmp))))
+                out_dir / f"{kind}.{fmt}", lambda tmp: plot(res, tmp, fmt=fmt))))
     for kind, job in jobs:
         try:
             w.files[kind] = job()
         except Exception as exc:  # noqa: BLE001 - report and keep writing the rest
             w.errors[kind] = f"{type(exc).__name__}: {exc}"
     return w
-
-
-def load_run(out_dir: Path) -> dict[str, np.ndarray]:
-    """Read a run's trajectory.npz back as a dict of arrays."""
-    with np.load(Path(out_dir) / "trajectory.npz") as z:
-        return {k: z[k] for k in z.files}
 
 
 def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):
@@ -244,8 +167,9 @@ def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):
     from quadformation.layout import POS
     from quadformation.render import annotation_for, render_video
 
-    annotation = annotation_for(res.scenario, status=res.status, names=res.drone_names,
-                                leader_ref=res.ref[:, 0, POS], wind=res.wind)
+    annotation = annotation_for(res.scenario, status=res.status, message=res.message,
+                                names=res.drone_names, leader_ref=res.ref[:, 0, POS],
+                                wind=res.wind)
     path = Path(path)
     prepare_dir(path.parent, flag="--video")
     with atomic_path(path) as tmp:

@@ -1,4 +1,5 @@
-"""A run's results as a named object: time-major logs, status, and save / load.
+"""A run's results as a named object: time-major logs, status, and its file format
+(save / load: the one place that writes and reads ``trajectory.npz`` and ``scenario.toml``).
 
 This module imports neither MuJoCo nor numba: metrics, figures and the renderer read a
 saved run through :meth:`SimResult.load` (loading the resolved scenario imports the
@@ -17,7 +18,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import tomli_w
 
+from quadformation.files import prepare_dir, write_atomic
 from quadformation.layout import INPUT_NAMES, INPUT_UNITS, POS, STATE_NAMES, STATE_UNITS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -27,11 +30,10 @@ if TYPE_CHECKING:  # pragma: no cover
 ARRAYS = ("t", "state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_speed",
           "rotor_speed_cmd", "saturated", "law_log", "wind")
 OPTIONAL = ("measured", "wind")
-#: The result field of each array of a flight's log (quadformation.loop.LogArrays and
-#: quadformation.logstore.LAYOUT name them alike).
-FROM_LOG = {"x": "state", "xm": "measured", "qpos": "qpos", "qvel": "qvel", "ref": "ref",
-            "u": "u", "thrust": "thrust", "speed_cmd": "rotor_speed_cmd",
-            "speed": "rotor_speed", "saturated": "saturated", "law": "law_log"}
+#: The arrays of a flight's log (quadformation.loop.LogArrays and quadformation.logstore.LAYOUT
+#: use these same names).
+FROM_LOG = ("state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_speed_cmd",
+            "rotor_speed", "saturated", "law_log")
 #: Folder of a run's output where ``quadformation run`` streams the log while flying.
 STREAMED = "log"
 
@@ -126,11 +128,9 @@ class SimResult:
 
     def save(self, out_dir: str | Path) -> Path:
         """Write ``trajectory.npz`` and ``scenario.toml`` into out_dir; returns out_dir."""
-        from quadformation import outputs
-
-        out_dir = outputs.prepare_dir(Path(out_dir))
-        outputs.write_npz(self, out_dir / "trajectory.npz")
-        outputs.write_scenario(self.scenario, out_dir / "scenario.toml")
+        out_dir = prepare_dir(Path(out_dir))
+        write_npz(self, out_dir / "trajectory.npz")
+        write_scenario(self.scenario, out_dir / "scenario.toml")
         return out_dir
 
     @classmethod
@@ -170,7 +170,7 @@ class SimResult:
         """A result from a flight's log arrays, named as the log names them
         (:data:`FROM_LOG`), cut to their first ``rows`` rows; ``facts`` are the other fields
         (status, message, wall_time_s, drone_names, law, law_log_name)."""
-        kw = {field: arrays[name][:rows] for name, field in FROM_LOG.items() if name in arrays}
+        kw = {name: arrays[name][:rows] for name in FROM_LOG if name in arrays}
         if not measured:
             kw["measured"] = None  # the measured-state array is the true state itself
         return cls(scenario=scenario, t=t[:rows], wind=None if wind is None else wind[:rows],
@@ -188,7 +188,7 @@ class SimResult:
         rows = int(progress["rows"])
         return cls.from_log_arrays(
             load_scenario(log_dir / "scenario.toml"), np.arange(rows) * float(progress["dt"]),
-            arrays, rows=rows, measured=bool(progress.get("measured", "xm" in arrays)),
+            arrays, rows=rows, measured=bool(progress.get("measured", "measured" in arrays)),
             wind=arrays.get("wind"), status=str(progress["status"]),
             message=str(progress.get("message", "")), wall_time_s=0.0,
             drone_names=tuple(progress.get("drone_names", ())),
@@ -203,3 +203,28 @@ class SimResult:
 
 __all__ = ["SimResult", "ARRAYS", "jsonable", "STATE_NAMES", "STATE_UNITS", "INPUT_NAMES",
            "INPUT_UNITS"]
+
+
+# --- the run's file format -----------------------------------------------------------------
+
+def write_npz(res: SimResult, path: Path) -> Path:
+    """The run's arrays, names, units, status and resolved scenario as ``trajectory.npz``."""
+    return write_atomic(path, lambda tmp: _savez(res, tmp))
+
+
+def _savez(res: SimResult, path: Path) -> None:
+    sc = res.scenario
+    np.savez_compressed(
+        path, **res.arrays(), drone_names=np.array(res.drone_names),
+        meta=np.array(json.dumps(jsonable(res.meta()))),
+        state_names=np.array(STATE_NAMES), state_units=np.array(STATE_UNITS),
+        input_names=np.array(INPUT_NAMES), input_units=np.array(INPUT_UNITS),
+        status=np.array(res.status), message=np.array(res.message),
+        scenario=np.array(json.dumps(jsonable(sc.resolved()))))
+
+
+def write_scenario(sc, path: Path) -> Path:
+    """The resolved Scenario ``sc`` as TOML (every default written out, re-runnable)."""
+    text = ("# Resolved scenario: every default written out. Re-run with\n"
+            f"#   quadformation run {path}\n" + tomli_w.dumps(sc.resolved()))
+    return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

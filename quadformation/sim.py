@@ -215,7 +215,7 @@ class _Run:
             self.sensed = k0
             if status != loop_kernel.OK:
                 return k0, status, drone
-        measured = log.xm if c.sensors_on else log.x
+        measured = log.measured if c.sensors_on else log.state
         n, size, name = pl.qpos.shape[0], self.law.log_size, self.law.name
         for k in range(k0, k1):
             x, ref = measured[k].view(), log.ref[k].view()
@@ -229,7 +229,7 @@ class _Run:
                 return k, loop_kernel.BADCOMMAND, exc.drone
             log.u[k] = u
             if size:
-                log.law[k] = extra
+                log.law_log[k] = extra
             status, drone = self.fly(k, k_last, model, data, self.loop.scenario.substeps,
                                      pl.per_step_forces, pl.aero_update == "physics",
                                      pl.actuation == "wrench", pl.qpos, pl.qvel, c, tab, log,
@@ -498,8 +498,10 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant
     from the scenario seed's generators, one per feature) and the loop's constants, from the
     mixer's, formation's and plant's constants. A feature that is off gets no table and its
     switch off."""
+    from quadformation.scenario import control_updates
+
     dt = 1.0 / sc.sim.control_rate
-    t = np.arange(int(round(sc.sim.duration / dt)) + 1) * dt
+    t = np.arange(control_updates(sc)) * dt  # the rows the log is sized for
     # thrust_ff goes to every drone: the followers track the leader's velocity, so they
     # share its vertical acceleration
     leader_refs, thrust_ff = _leader_table(sc, t, dt)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from wheels import build_wheel, fresh_venv
 
 REPO = Path(__file__).resolve().parent.parent
 PLUGIN = REPO / "examples" / "plugin_law"
@@ -27,14 +28,18 @@ def _env(**extra) -> dict:
 def pd_law():
     """The example plug-in's Law, registered from its source folder (as its entry point
     would after installation)."""
-    from quadformation.laws import laws, register
+    from quadformation.laws import laws, register, unregister
 
     sys.path.insert(0, str(PLUGIN))
     import quadformation_pd
 
-    if "pd" not in laws():
+    ours = "pd" not in laws()
+    if ours:
         register(quadformation_pd.LAW, package="quadformation-pd (source)")
-    return quadformation_pd.LAW
+    yield quadformation_pd.LAW
+    if ours:  # the other tests see the registry as installed
+        unregister("pd")
+    sys.path.remove(str(PLUGIN))
 
 
 def test_plugin_section_is_validated_and_named_like_ours(pd_law):
@@ -135,20 +140,15 @@ def test_plugin_package_installs_into_a_fresh_environment_and_flies(tmp_path):
     """Build examples/plugin_law as a wheel, install it into a new venv that sees this
     environment's packages (quadformation included) through a .pth file, and use it from
     the command line: listed, documented, flown, refused with our errors, swept batched."""
-    wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels),
-                    str(PLUGIN)], check=True, capture_output=True, text=True)
-    (wheel,) = wheels.glob("quadformation_pd-*.whl")
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    py = venv / "bin" / "python"
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q",
-                    "--no-deps", "--no-index", str(wheel)], check=True, capture_output=True,
-                   text=True)
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
-                           "['purelib'])"], capture_output=True, text=True, check=True)
+    import shutil
+
+    src = tmp_path / "src"  # built from a copy: no build/ or egg-info left in the checkout
+    shutil.copytree(PLUGIN, src, ignore=shutil.ignore_patterns("__pycache__", "build",
+                                                               "*.egg-info"))
+    wheel = build_wheel(src, tmp_path / "wheels", "quadformation_pd-*.whl")
+    py, site = fresh_venv(tmp_path / "venv", wheel)
     ours = sysconfig.get_paths()["purelib"]  # addsitedir: the editable install's hook too
-    Path(site.stdout.strip(), "_ours.pth").write_text(f"import site; site.addsitedir({ours!r})\n")
+    (site / "_ours.pth").write_text(f"import site; site.addsitedir({ours!r})\n")
     work = tmp_path / "work"
     work.mkdir()
 

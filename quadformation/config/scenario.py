@@ -129,7 +129,7 @@ class Scenario:
         """The formation layer's :class:`~quadformation.formation.FormationConfig`."""
         import numpy as np
 
-        from quadformation.formation import FormationConfig
+        from quadformation.config.formation import FormationConfig
         from quadformation.geometry import polygon_offsets
 
         f = self.formation
@@ -151,7 +151,7 @@ class Scenario:
         """The ``[fuzzy]`` rule base (:class:`~quadformation.fuzzy.RuleBase`)."""
         import numpy as np
 
-        from quadformation.fuzzy import RuleBase
+        from quadformation.config.rules import RuleBase
 
         z = self.fuzzy
         return RuleBase.make(
@@ -201,7 +201,7 @@ class Scenario:
         """The scenario as a plain dict with every computed default written out."""
         import numpy as np
 
-        from quadformation.disturbances import resolved_section
+        from quadformation.config.disturbances import resolved_section
 
         def plain(obj):
             if dataclasses.is_dataclass(obj):
@@ -231,8 +231,9 @@ class Scenario:
 # --- sizes of a flight ------------------------------------------------------------------
 
 def control_updates(sc: Scenario) -> int:
-    """Rows of the flight's log: control updates including t = 0."""
-    return int(round(sc.sim.duration * sc.sim.control_rate)) + 1
+    """Rows of the flight's log: control updates including t = 0, the one run-length
+    formula (the flight's times are ``arange(control_updates(sc)) / control_rate``)."""
+    return int(round(sc.sim.duration / (1.0 / sc.sim.control_rate))) + 1
 
 
 def input_table_bytes(sc: Scenario) -> int:
