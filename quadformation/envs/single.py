@@ -137,7 +137,7 @@ class FormationEnv(gym.Env):
                 truncated = True
                 self._finish(last + 1, loop_kernel.OK, -1, "")
         self._wall += time.perf_counter() - wall0
-        terms = self.observer.terms(run.log.x[row][None], self._radius, self._d)
+        terms = self.observer.terms(run.log.state[row][None], self._radius, self._d)
         reward = self.observer.rewards(terms, a[None], np.array([terminated]),
                                        self.reward_weights)[0]
         self.last_rewards = reward  # (n,) per follower (the parallel env's rewards)
@@ -165,7 +165,7 @@ class FormationEnv(gym.Env):
 
     def _observe(self, row: int) -> np.ndarray:
         log, c, tab = self._run.log, self._run.consts, self._run.tables
-        measured = log.xm if c.sensors_on else log.x
+        measured = log.measured if c.sensors_on else log.state
         rows = tab.links[row][None, 1:] if c.links_on else None
         received = self.observer.received(measured[None] if rows is not None
                                           else measured[row][None], rows)
@@ -180,7 +180,7 @@ class FormationEnv(gym.Env):
         if self._run is None:
             raise gym.error.ResetNeeded("FormationEnv.law_action() before reset()")
         log, c, k = self._run.log, self._run.consts, self._k
-        measured = log.xm if c.sensors_on else log.x
+        measured = log.measured if c.sensors_on else log.state
         return self._law.commander.law_actions(measured[k], log.ref[k],
                                                float(self._run.tables.thrust_ff[k])
                                                ).astype(np.float32)

@@ -333,7 +333,7 @@ class FormationVectorEnv(VectorEnv):
         rows = np.where(terminated, k_before, self._k)
         obs = self._observe(rows)
         idx = np.arange(K)
-        terms = self.observer.terms(self._log.x[idx, rows], self._radius, self._dist)
+        terms = self.observer.terms(self._log.state[idx, rows], self._radius, self._dist)
         rewards = self.observer.rewards(terms, a, terminated, self.reward_weights).mean(axis=1)
         rewards[restart] = 0.0
         self._done = terminated | truncated
@@ -369,14 +369,14 @@ class FormationVectorEnv(VectorEnv):
                 self._worlds[w].commander.follower_commands(x[w], a[w], u[w, 1:])
         ws = idx[active]
         log.u[ws, k[ws]] = u[ws]
-        log.law[ws, k[ws]] = lawlog[ws]
+        log.law_log[ws, k[ws]] = lawlog[ws]
         return active & ~np.isfinite(u).all(axis=(1, 2))
 
     def _measured_rows(self, rows: np.ndarray) -> np.ndarray:
         idx = np.arange(self.num_envs)
-        x = self._log.x[idx, rows]
+        x = self._log.state[idx, rows]
         if self._sensors.any():
-            return np.where(self._sensors[:, None, None], self._log.xm[idx, rows], x)
+            return np.where(self._sensors[:, None, None], self._log.measured[idx, rows], x)
         return x
 
     def _observe(self, rows: np.ndarray) -> np.ndarray:
@@ -396,7 +396,7 @@ class FormationVectorEnv(VectorEnv):
             w3 = idx[:, None, None]
             s3 = np.arange(N)[None, None, :]
             received = np.where(self._sensors[:, None, None, None],
-                                self._log.xm[w3, lk, s3], self._log.x[w3, lk, s3])
+                                self._log.measured[w3, lk, s3], self._log.state[w3, lk, s3])
         else:
             received = self.observer.received(own_all, None)
         return finite_or_zero(self.observer.observe(own_all[:, 1:], received, ref,
