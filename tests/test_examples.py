@@ -26,7 +26,23 @@ def test_host_law_vs_pdc_example_sweeps_both_laws(tmp_path):
     assert (tmp_path / "sweep" / "summary.md").is_file()
 
 
+@pytest.mark.slow
+def test_train_formation_example_trains_saves_and_compares(tmp_path):
+    pytest.importorskip("stable_baselines3")  # the optional rl extra
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    out = subprocess.run([sys.executable, str(REPO / "examples" / "train_formation.py"),
+                          "--timesteps", "2048", "--duration", "0.4", "--seeds", "1",
+                          "--envs", "2", "--out", str(tmp_path / "ppo")],
+                         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
+    assert out.returncode == 0, out.stderr
+    rows = [line for line in out.stdout.splitlines() if line.startswith("| x") or
+            line.startswith("| gusty")]
+    assert len(rows) == 4 and all("| completed |" in r for r in rows)
+    assert (tmp_path / "ppo" / "ppo_formation.zip").is_file()
+    assert (tmp_path / "ppo" / "learning_curve.csv").read_text().startswith("episode,step")
+
+
 def test_every_example_is_tested():
-    tested = {"host_law_vs_pdc.py", "plugin_law"}
+    tested = {"host_law_vs_pdc.py", "plugin_law", "train_formation.py"}
     here = {p.name for p in (REPO / "examples").iterdir() if not p.name.startswith((".", "_"))}
     assert here <= tested | {"README.md"}, f"untested examples: {here - tested}"
