@@ -1,7 +1,8 @@
 """Train a follower policy with PPO (stable-baselines3) and compare it with the PDC.
 
     pip install -e ".[envs,rl]"
-    python examples/train_formation.py [--minutes 8] [--envs 4] [--duration 10] [--out runs/ppo]
+    python examples/train_formation.py [--minutes 8] [--envs 4] [--duration 10] [--normalize]
+                                       [--out runs/ppo]
 
 The task: ``quadformation/Formation-v0`` on the x case (``--duration`` s episodes) in
 ``reference`` mode, so the policy learns corrections on top of the scenario's own PDC (its
@@ -9,7 +10,8 @@ zero action *is* the PDC). PPO (an MLP of 64 x 64, initial action std e^-2) trai
 ``--envs`` single envs through stable-baselines3's ``DummyVecEnv`` (stable-baselines3 expects
 same-step autoreset; the batched ``make_vec`` env autoresets on the next step), for at most
 ``--timesteps`` steps or ``--minutes`` of wall time, whichever comes first; torch on one
-thread. Then the policy (deterministic) and the PDC (zero action) fly seeds 0-2 of x and
+thread; ``--normalize`` puts stable-baselines3's ``VecNormalize`` (running mean and std of
+observations and returns) between them. Then the policy (deterministic) and the PDC (zero action) fly seeds 0-2 of x and
 gusty with the same duration, and a table of their metrics is printed. Writes the policy
 (``ppo_formation.zip``) and the learning curve (``learning_curve.csv``: episode, step,
 return) into ``--out``.
@@ -59,6 +61,8 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=4)
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--normalize", action=argparse.BooleanOptionalAction, default=False,
+                    help="VecNormalize observations and rewards (saved beside the policy)")
     ap.add_argument("--out", default="runs/ppo_formation")
     args = ap.parse_args()
 
@@ -66,7 +70,7 @@ def main() -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     torch.set_num_threads(1)
     out = Path(args.out)
@@ -88,12 +92,17 @@ def main() -> None:
 
     vec = DummyVecEnv([lambda: Monitor(make_env(args.duration)) for _ in range(args.envs)])
     vec.seed(0)
+    if args.normalize:  # running mean and std of observations and returns
+        vec = VecNormalize(vec, norm_obs=True, norm_reward=True, gamma=0.99)
     model = PPO("MlpPolicy", vec, n_steps=512, batch_size=256, learning_rate=3e-4,
                 policy_kwargs=dict(net_arch=[64, 64], log_std_init=-2.0), seed=0, verbose=0)
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=Budget())
     wall = time.perf_counter() - t0
     model.save(out / "ppo_formation.zip")
+    if args.normalize:
+        vec.save(str(out / "vec_normalize.pkl"))
+        vec.training = False
     with open(out / "learning_curve.csv", "w", newline="") as fh:
         csv.writer(fh).writerows([("episode", "step", "return"), *curve])
     print(f"trained {model.num_timesteps} steps ({len(curve)} episodes) in {wall / 60:.1f} min")
@@ -103,6 +112,8 @@ def main() -> None:
         print(f"episode return: first {args.envs} {first:.2f}, last {args.envs} {last:.2f}")
 
     def ppo(obs, env):
+        if args.normalize:
+            obs = vec.normalize_obs(obs)
         return model.predict(obs, deterministic=True)[0]
 
     def pdc(obs, env):
