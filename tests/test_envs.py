@@ -1,0 +1,316 @@
+"""The Gymnasium and PettingZoo environments (quadformation.envs), checked by the
+ecosystem's own checkers and against the project's own flights, bit for bit."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import quadformation.envs  # noqa: E402,F401  (registers quadformation/Formation-v0)
+from quadformation.envs.single import FormationEnv  # noqa: E402
+from quadformation.errors import ScenarioError  # noqa: E402
+from quadformation.results import ARRAYS  # noqa: E402
+from quadformation.scenario import load_scenario  # noqa: E402
+from quadformation.sim import simulate  # noqa: E402
+
+SHORT = ["sim.duration=0.2", "sim.final_window=0.1"]  # 50 control updates
+
+
+def fly(env, actions=None, *, seed=None, options=None):
+    """Reset and step to the end; (observations, rewards, last info)."""
+    obs, _ = env.reset(seed=seed, options=options)
+    seen, rewards = [obs], []
+    k = 0
+    while True:
+        a = np.zeros(env.action_space.shape) if actions is None else actions[k]
+        obs, r, term, trunc, info = env.step(a)
+        seen.append(obs)
+        rewards.append(r)
+        k += 1
+        if term or trunc:
+            return np.array(seen), np.array(rewards), info
+
+
+def assert_same_flight(a, b):
+    for name in ARRAYS:
+        x, y = getattr(a, name), getattr(b, name)
+        if x is None or y is None:
+            assert x is None and y is None, name
+        else:
+            assert x.shape == y.shape and np.array_equal(x, y), name
+
+
+@pytest.mark.parametrize("mode", ["reference",
+                                  *(pytest.param(m, marks=pytest.mark.slow)
+                                    for m in ("thrust_torque", "rotor_speeds", "attitude"))])
+def test_check_env_passes(mode):
+    env = FormationEnv("gusty", overrides=SHORT, action_mode=mode)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")  # unbounded observations
+        check_env(env, skip_render_check=True)
+
+
+def test_registered_and_made_by_id():
+    env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == env.observation_space.shape == (3, 53)
+    assert env.action_space.shape == (3, 3)
+    assert info["seed"] == 3
+
+
+@pytest.mark.parametrize("name", [pytest.param("x", marks=pytest.mark.slow), "gusty"])
+def test_zero_reference_action_flies_the_run_bit_for_bit(name):
+    """Every array of the episode's result equals `simulate` of the same scenario, every
+    drone at every control update (gusty: wind, sensors, links, motors)."""
+    env = FormationEnv(name, overrides=SHORT)
+    _, _, info = fly(env)
+    assert info["status"] == "completed"
+    assert_same_flight(env.unwrapped.result(), simulate(load_scenario(name, SHORT),
+                                                        progress=False))
+
+
+def test_nonzero_reference_action_moves_the_followers():
+    env = FormationEnv("x", overrides=SHORT)
+    a = np.zeros((50,) + env.action_space.shape)
+    a[:, 0, 0] = 1.0  # follower 1's reference 0.5 m further along x
+    fly(env, a)
+    res = env.unwrapped.result()
+    base = simulate(load_scenario("x", SHORT), progress=False)
+    assert np.array_equal(res.state[:, 0], base.state[:, 0])  # the leader does not see it
+    assert res.state[-1, 1, 6] > base.state[-1, 1, 6] + 1e-3
+    assert np.allclose(res.ref[:-1, 1, 6] - base.ref[:-1, 1, 6], 0.5, atol=0.1)
+
+
+def test_seeded_episode_reruns_bit_for_bit_and_seeds_differ():
+    env = FormationEnv("gusty", overrides=SHORT, action_mode="attitude")
+    acts = np.random.default_rng(0).uniform(-0.2, 0.2, (50,) + env.action_space.shape)
+    o1, r1, _ = fly(env, acts, seed=11)
+    res1 = env.unwrapped.result()
+    o2, r2, _ = fly(env, acts, seed=11)
+    assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+    assert_same_flight(res1, env.unwrapped.result())
+    assert res1.scenario.seed == 11
+    o3, _, _ = fly(env, acts, seed=12)
+    assert not np.array_equal(o1, o3)  # another seed: other wind, noise, losses
+
+
+def test_options_override_scenario_keys_and_unknown_keys_are_refused():
+    env = FormationEnv("x", overrides=SHORT)
+    env.reset(options={"wind.mean": [3.0, 0.0, 0.0], "aero.body_drag": True})
+    assert env.unwrapped.scenario.wind.mean == [3.0, 0.0, 0.0]
+    with pytest.raises(ScenarioError, match=r"unknown key.*accepted:.*mean"):
+        env.reset(options={"wind.meen": [1.0, 0.0, 0.0]})
+    with pytest.raises(ScenarioError, match="quadrotor.mass"):
+        env.reset(options={"quadrotor.mass": -1.0})
+    with pytest.raises(ValueError, match="followers"):
+        env.reset(options={"formation.followers": [[0.5, -1.4, 2.0], [0.1, 1.2, 2.0]]})
+    with pytest.raises(TypeError, match="accepted: scenario, overrides"):
+        FormationEnv("x", overides=SHORT)
+    with pytest.raises(ValueError, match="accepted: thrust_torque"):
+        FormationEnv("x", action_mode="velocity")
+
+
+def test_bad_actions_raise_naming_the_space_and_clipping_is_counted():
+    env = FormationEnv("x", overrides=SHORT)
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(np.zeros((3, 3)))
+    env.reset()
+    for bad, what in [(np.zeros((3, 4)), "shape"), (np.zeros(9), "shape"),
+                      (np.full((3, 3), np.nan), "finite"), (np.full((3, 3), np.inf), "finite"),
+                      (np.array([["a"] * 3] * 3), "dtype"), (np.zeros((3, 3), bool), "dtype")]:
+        with pytest.raises(ValueError, match=rf"Box\(-1.0, 1.0, \(3, 3\).*|{what}") as err:
+            env.step(bad)
+        assert "Box" in str(err.value) and what in str(err.value)
+    a = np.zeros((3, 3))
+    a[0] = [2.0, -3.0, 0.5]
+    _, _, _, _, info = env.step(a)
+    assert info["clipped"] == 2 and info["clipped_total"] == 2
+    assert np.allclose(env.unwrapped.result().ref[0, 1, [6, 8]]
+                       - simulate(load_scenario("x", SHORT), progress=False).ref[0, 1, [6, 8]],
+                       [0.5, -0.5])
+
+
+def test_step_after_termination_raises_until_reset():
+    env = FormationEnv("x", overrides=SHORT, action_mode="thrust_torque")
+    env.reset()
+    full = np.ones(env.action_space.shape)
+    full[:, 1] = 1.0  # full thrust and roll: the followers tilt beyond the limit
+    for _ in range(50):
+        _, r, term, trunc, info = env.step(full)
+        if term:
+            break
+    assert term and not trunc and info["status"] == "diverged"
+    assert r < -env.unwrapped.reward_weights.crash  # the crash penalty
+    assert env.unwrapped.result().status == "diverged"
+    with pytest.raises(gym.error.ResetNeeded, match="ended"):
+        env.step(full)
+    env.reset()
+    env.step(np.zeros(env.action_space.shape))
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_render_rgb_array_and_check_env_through_make():
+    env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT,
+                   render_mode="rgb_array")
+    env.reset()
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.std() > 0
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        check_env(env.unwrapped)
+
+
+class _PlaceholderOptions:
+    """PettingZoo's checker resets with the placeholder ``options={"options": 1}``, which
+    the env refuses as an unknown scenario key (issue 19); this drops exactly that one."""
+
+    def reset(self, seed=None, options=None):
+        if options == {"options": 1}:
+            options = None
+        return super().reset(seed=seed, options=options)
+
+
+def test_parallel_api_test_passes_and_rewards_are_per_agent():
+    from pettingzoo.test import parallel_api_test
+
+    from quadformation.envs.parallel import FormationParallelEnv
+
+    checked = type("Checked", (_PlaceholderOptions, FormationParallelEnv), {})
+    env = checked("gusty", overrides=SHORT, action_mode="thrust_torque")
+    parallel_api_test(env, num_cycles=60)
+    env = FormationParallelEnv("x", overrides=SHORT)
+    with pytest.raises(ScenarioError, match="unknown"):
+        env.reset(options={"options": 1})
+    obs, infos = env.reset(seed=1)
+    assert env.agents == ["follower_1", "follower_2", "follower_3"]
+    assert obs["follower_2"].shape == env.observation_space("follower_2").shape == (53,)
+    zero = {a: np.zeros(3) for a in env.agents}
+    obs, rew, term, trunc, info = env.step(zero)
+    assert len(set(rew.values())) == 3 and not any(term.values())
+    # the agents' episode is the single env's, to the bit
+    single = FormationEnv("x", overrides=SHORT)
+    single.reset(seed=1)
+    o1, r1, *_ = single.step(np.zeros((3, 3)))
+    assert np.array_equal(np.stack(list(obs.values())), o1)
+    assert np.mean(list(rew.values())) == pytest.approx(r1, rel=1e-12)
+    with pytest.raises(ValueError, match="missing"):
+        env.step({"follower_1": np.zeros(3)})
+
+
+def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0.1):
+    """Step a vector env of K worlds and K single envs with the batch settings, the same
+    seeds, options and actions (next-step autoreset mirrored by hand); every
+    observation, reward and flag must be equal, bit for bit."""
+    from quadformation.envs.vector import BATCH_OVERRIDES
+
+    short = [f"sim.duration={duration}", f"sim.final_window={duration}"]  # 250 steps/s
+    venv = gym.make_vec("quadformation/Formation-v0", num_envs=K, scenario=name,
+                        overrides=short, action_mode=mode)
+    singles = [FormationEnv(name, overrides=short + list(BATCH_OVERRIDES), action_mode=mode)
+               for _ in range(K)]
+    obs, info = venv.reset(seed=seed, options=options)
+    assert np.array_equal(obs, np.stack([e.reset(seed=seed + i, options=options[i])[0]
+                                         for i, e in enumerate(singles)]))
+    done = [False] * K
+    ends = []
+    for step in range(steps):
+        a = actions_of(step, venv.action_space)
+        obs, r, term, trunc, _ = venv.step(a)
+        for i, e in enumerate(singles):
+            if done[i]:
+                o, ri, ti, tri = e.reset()[0], 0.0, False, False
+            else:
+                o, ri, ti, tri, _ = e.step(a[i])
+            done[i] = ti or tri
+            if done[i]:
+                ends.append((i, "terminated" if ti else "truncated"))
+            assert np.array_equal(o, obs[i]), (step, i)
+            assert (ri, ti, tri) == (r[i], term[i], trunc[i]), (step, i)
+    return venv, singles, ends
+
+
+@pytest.mark.slow
+def test_vector_env_worlds_equal_single_envs_bit_for_bit():
+    """Per-world options that change the drones (mass, inertia, arm, friction), the start,
+    wind and links; random actions; two episodes each (next-step autoreset, the second
+    episodes' seeds drawn from each world's generator)."""
+    rng = np.random.default_rng(0)
+    options = [{"plant.mass": 1.1, "plant.inertia": 1.3, "plant.arm_length": 0.9},
+               {"plant.friction": 2.0, "aero.trans_friction": False,
+                "leader.start": [0.0, 1.0, 2.5]},
+               {"wind.mean": [2.0, 0.0, 0.0], "links.neighbour_delay": 0.02,
+                "links.leader_loss": 0.2}]
+    venv, singles, ends = _lockstep("gusty", "reference", options, 55,
+                                    lambda k, space: rng.uniform(-0.3, 0.3, space.shape))
+    assert sorted(ends) == [(w, "truncated") for w in range(3) for _ in range(2)]
+    assert type(venv).__name__ == "FormationVectorEnv"
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    for w in range(3):
+        assert np.array_equal(venv.world_result(w).state, singles[w].result().state)
+
+
+@pytest.mark.slow
+def test_vector_env_world_that_crashes_resets_alone():
+    def actions(k, space):
+        a = np.zeros(space.shape)
+        a[1, :, 0] = a[1, :, 1] = 1.0  # world 1: full thrust and roll, it tilts over
+        return a
+    venv, singles, ends = _lockstep("x", "thrust_torque", [None] * 3, 55, actions,
+                                    duration=0.2)
+    assert (1, "terminated") in ends and (0, "truncated") in ends
+    assert (0, "terminated") not in ends and (2, "terminated") not in ends
+
+
+def test_vector_env_bad_input():
+    venv = gym.make_vec("quadformation/Formation-v0", num_envs=2, scenario="x",
+                        overrides=SHORT)
+    with pytest.raises(gym.error.ResetNeeded):
+        venv.step(np.zeros(venv.action_space.shape))
+    venv.reset(seed=1)
+    with pytest.raises(ValueError, match=r"shape \(3, 3\).*expected shape \(2, 3, 3\)"):
+        venv.step(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="structure"):
+        venv.reset(options=[None, {"sim.control_rate": 500.0}])
+    with pytest.raises(ValueError, match="list of 2"):
+        venv.reset(options=[None])
+
+
+@pytest.mark.parametrize("mode", ["thrust_torque", "rotor_speeds"])
+def test_the_scenario_law_as_a_policy_flies_close_to_its_run(mode):
+    """law_action() maps the law's commands into the mode's actions: flown through them, the
+    episode stays within rounding of the law's own flight."""
+    env = FormationEnv("x", overrides=SHORT, action_mode=mode)
+    env.reset()
+    while True:
+        *_, term, trunc, info = env.step(env.unwrapped.law_action())
+        if term or trunc:
+            break
+    res = env.unwrapped.result()
+    base = simulate(load_scenario("x", SHORT), progress=False)
+    assert info["clipped_total"] == 0
+    assert np.abs(res.state[:, 1:] - base.state[:, 1:]).max() < 1e-8  # measured: 1e-10
+    other = FormationEnv("x", overrides=SHORT)
+    other.reset()
+    with pytest.raises(ValueError, match="zero action is the law itself"):
+        other.law_action()
+
+
+def test_vector_env_episode_options_randomise_autoreset_worlds():
+    def heavier(w, rng):
+        return {"plant.mass": float(rng.uniform(1.0, 1.2))} if w == 1 else None
+
+    venv = gym.make_vec("quadformation/Formation-v0", num_envs=2, scenario="x",
+                        overrides=["sim.duration=0.02", "sim.final_window=0.02"],
+                        episode_options=heavier)
+    venv.reset(seed=3)
+    for _ in range(6):  # 5 steps an episode, then the autoreset
+        venv.step(np.zeros(venv.action_space.shape))
+    masses = [venv.unwrapped.world_result(w).scenario.plant.mass for w in range(2)]
+    assert masses[0] == 1.0 and 1.0 <= masses[1] <= 1.2 and masses[1] != 1.0
+    with pytest.raises(TypeError, match="episode_options"):
+        gym.make_vec("quadformation/Formation-v0", num_envs=2, episode_options={"a": 1})
