@@ -30,7 +30,7 @@ import numpy as np
 
 from quadformation.jit import kernel
 from quadformation.laws.base import command
-from quadformation.laws.pid.law import PIDController, PIDParams, _rate_axis
+from quadformation.laws.pid.law import PIDController, PIDParams, body_rate_loop
 from quadformation.layout import NU, POS
 
 MODES = ("thrust_torque", "rotor_speeds", "attitude", "reference")
@@ -57,8 +57,9 @@ class AttitudeScales(NamedTuple):
 def attitude_command_of(p, s, state, x, a, u):
     """Commands u (4,) of one drone for attitude set-points ``a`` (4,) in [-1, 1]:
     collective thrust, roll, pitch (rad) and yaw rate (rad/s), through the PID baseline's
-    attitude P loop and body-rate PID (:func:`quadformation.laws.pid.law.pid_update`,
-    steps 3-4, with its ``_rate_axis``); ``state`` (10,) the PID's per-drone state.
+    attitude P loop and body-rate PID (:func:`quadformation.laws.pid.law.pid_update`, steps
+    3-4: its :func:`~quadformation.laws.pid.law.body_rate_loop`); ``state`` (10,) the PID's
+    per-drone state.
 
     Parameters
     ----------
@@ -69,19 +70,7 @@ def attitude_command_of(p, s, state, x, a, u):
     rd_phi = p.att_p[0] * (a[1] * s.max_tilt - phi)
     rd_theta = p.att_p[1] * (a[2] * s.max_tilt - theta)
     rd_psi = a[3] * s.max_yaw_rate
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    e_phi, e_theta, e_psi = rd_phi - x[1], rd_theta - x[3], rd_psi - x[5]
-    primed = state[9] > 0.5
-    tau_x = _rate_axis(p, state, 0, e_phi - st * e_psi, x[1] - st * x[5], primed)
-    tau_y = _rate_axis(p, state, 1, cf * e_theta + sf * ct * e_psi,
-                       cf * x[3] + sf * ct * x[5], primed)
-    tau_z = _rate_axis(p, state, 2, -sf * e_theta + cf * ct * e_psi,
-                       -sf * x[3] + cf * ct * x[5], primed)
-    state[9] = 1.0
-    u[1] = tau_x / p.arm_length
-    u[2] = tau_y / p.arm_length
-    u[3] = tau_z
+    body_rate_loop(p, state, x, rd_phi, rd_theta, rd_psi, u)
 
 
 @kernel

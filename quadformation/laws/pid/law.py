@@ -104,6 +104,28 @@ def _rate_axis(p, state, a, err, rate, primed):
 
 
 @kernel
+def body_rate_loop(p, state, x, rd_phi, rd_theta, rd_psi, u):
+    """Step 4 for one drone: desired Euler rates (rad/s) to torques u[1:4] through the
+    body-rate PID, with omega = W(phi, theta) eta_dot for the error and the measurement;
+    updates the rate integrators and the D term's memory in ``state``. Also the attitude
+    mode of :mod:`quadformation.envs`."""
+    phi, theta = x[0], x[2]
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    e_phi, e_theta, e_psi = rd_phi - x[1], rd_theta - x[3], rd_psi - x[5]
+    primed = state[9] > 0.5
+    tau_x = _rate_axis(p, state, 0, e_phi - st * e_psi, x[1] - st * x[5], primed)
+    tau_y = _rate_axis(p, state, 1, cf * e_theta + sf * ct * e_psi,
+                       cf * x[3] + sf * ct * x[5], primed)
+    tau_z = _rate_axis(p, state, 2, -sf * e_theta + cf * ct * e_psi,
+                       -sf * x[3] + cf * ct * x[5], primed)
+    state[9] = 1.0
+    u[1] = tau_x / p.arm_length
+    u[2] = tau_y / p.arm_length
+    u[3] = tau_z
+
+
+@kernel
 def pid_update(p, state, x, ref, thrust_ff, u, log):
     """The cascaded PID for one drone: commands u (4,), log (3,) and its state (10,)
     updated in place (signature and units in :mod:`quadformation.laws.base`).
@@ -162,20 +184,8 @@ def pid_update(p, state, x, ref, thrust_ff, u, log):
         rd_phi += ref[1]
         rd_theta += ref[3]
         rd_psi += ref[5]
-    # 4. body-rate loop: omega = W(phi, theta) eta_dot, for the error and the measurement
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    e_phi, e_theta, e_psi = rd_phi - x[1], rd_theta - x[3], rd_psi - x[5]
-    primed = state[9] > 0.5
-    tau_x = _rate_axis(p, state, 0, e_phi - st * e_psi, x[1] - st * x[5], primed)
-    tau_y = _rate_axis(p, state, 1, cf * e_theta + sf * ct * e_psi,
-                       cf * x[3] + sf * ct * x[5], primed)
-    tau_z = _rate_axis(p, state, 2, -sf * e_theta + cf * ct * e_psi,
-                       -sf * x[3] + cf * ct * x[5], primed)
-    state[9] = 1.0
-    u[1] = tau_x / p.arm_length
-    u[2] = tau_y / p.arm_length
-    u[3] = tau_z
+    # 4. body-rate loop
+    body_rate_loop(p, state, x, rd_phi, rd_theta, rd_psi, u)
     log[0] = phi_d
     log[1] = theta_d
     log[2] = u[0]
