@@ -164,3 +164,23 @@ def test_a_files_own_values_are_checked_even_where_an_option_replaces_them(tmp_p
     # a valid file value replaced by an option is fine
     path.write_text("[sim]\nduration = 10.0\n")
     assert load_scenario(path, duration=2.0).sim.duration == 2.0
+
+
+def test_the_configuration_layer_imports_neither_mujoco_numba_nor_control():
+    """In a fresh interpreter: importing quadformation.config, and loading, validating and
+    resolving a scenario (with a vehicle file and a law's table), leave MuJoCo, numba,
+    python-control and SciPy unimported."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "import quadformation.config, quadformation.config.loader\n"
+            "heavy = ('mujoco', 'numba', 'control', 'scipy')\n"
+            "print(sorted(m for m in heavy if m in sys.modules))\n"
+            "from quadformation.scenario import load_scenario\n"
+            "sc = load_scenario('x_crazyflie', ['control.law=pid', 'pid.att_p=7'])\n"
+            "sc.resolved(); load_scenario('gusty').resolved()\n"
+            "print(sorted(m for m in heavy if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.splitlines() == ["[]", "[]"], out.stdout + out.stderr
