@@ -22,7 +22,7 @@ from quadformation.jit import uncompiled
 from quadformation.laws.pdc.design import PreflightWarning, build_lqr, build_pdc
 from quadformation.laws.pdc.law import (N_AUG, PDCController, augment,
                                         blended_hover_max_eig, design_lqr, heading_transform,
-                                        pdc_ext_update, pdc_update)
+                                        pdc_update)
 from quadformation.laws.pdc.weights import LqrWeights
 from quadformation.linearize import jacobians, operating_state, trim_input
 from quadformation.scenario import load_scenario
@@ -85,7 +85,7 @@ def test_kernel_zero_steady_error_under_a_constant_force(side_force):
     d_y = np.zeros(12)
     d_y[9] = side_force / PARAMS.mass * DT                             # m/s per step, on y_dot
     for _ in range(int(30 / DT)):
-        pdc_ext_update(law.params, state, x, ref, 0.0, u, mu)
+        pdc_update(law.params, state, x, ref, 0.0, u, mu)
         du = u - trim_input(e, PARAMS)
         x = x_op + Ad @ (x - x_op) + Bd @ (du + d) + d_y
     assert np.abs(x[[6, 8, 10]] - ref[[6, 8, 10]]).max() < 1e-6
@@ -104,16 +104,19 @@ def test_integrators_are_clamped():
     state = np.zeros(3)
     u, mu = np.zeros(4), np.zeros(9)
     for _ in range(1000):
-        pdc_ext_update(law.params, state, x, ref, 0.0, u, mu)
+        pdc_update(law.params, state, x, ref, 0.0, u, mu)
     np.testing.assert_array_equal(state, [W.int_limit_xy, -W.int_limit_xy, W.int_limit_z])
 
 
 def test_integral_off_is_the_original_kernel():
-    """Off means exactly off: the default law is pdc_update with no state."""
+    """Off means exactly off: the default law keeps no state and its options are off (the
+    flights are the recorded ones: tests/test_identity.py); one kernel serves both."""
     pdc = build_pdc(load_scenario("x"))
     assert pdc.law().update is pdc_update and pdc.law().state_size == 0
+    assert not pdc.law().params.integral and not pdc.law().params.heading
     lqi = build_pdc(load_scenario("x", ["control.integral=true"]))
-    assert lqi.law().update is pdc_ext_update and lqi.law().state_size == 3
+    assert lqi.law().update is pdc_update and lqi.law().state_size == 3
+    assert lqi.law().params.integral
 
 
 @FAST
@@ -123,7 +126,7 @@ def test_ext_kernel_equals_its_uncompiled_self(x, ref, s0, heading):
     params = (PDCController(MODEL, GAINS_I, heading=heading, dt=DT) if heading
               else PDC_I).law().params
     out = []
-    for fn in (pdc_ext_update, uncompiled(pdc_ext_update)):
+    for fn in (pdc_update, uncompiled(pdc_update)):
         s, u, mu = s0.copy(), np.zeros(4), np.zeros(9)
         fn(params, s, x, ref, 0.3, u, mu)
         out.append((s, u, mu))
@@ -137,7 +140,7 @@ def test_heading_frame_at_yaw_zero_is_the_world_law(x, ref):
     ref[4] = 0.0
     a, b = np.zeros(4), np.zeros(4)
     pdc_update(LQR_W.law().params, np.zeros(0), x, ref, 0.2, a, np.zeros(1))
-    pdc_ext_update(LQR_H.law().params, np.zeros(0), x, ref, 0.2, b, np.zeros(1))
+    pdc_update(LQR_H.law().params, np.zeros(0), x, ref, 0.2, b, np.zeros(1))
     np.testing.assert_array_equal(a, b)
 
 
@@ -157,8 +160,8 @@ def test_heading_frame_is_yaw_equivariant(x, ref, yaw):
         v[[7, 9]] = R @ v[[7, 9]]
         v[4] += yaw
     a, b = np.zeros(4), np.zeros(4)
-    pdc_ext_update(LQR_H.law().params, np.zeros(0), x, ref, 0.0, a, np.zeros(1))
-    pdc_ext_update(LQR_H.law().params, np.zeros(0), xr, rr, 0.0, b, np.zeros(1))
+    pdc_update(LQR_H.law().params, np.zeros(0), x, ref, 0.0, a, np.zeros(1))
+    pdc_update(LQR_H.law().params, np.zeros(0), xr, rr, 0.0, b, np.zeros(1))
     np.testing.assert_allclose(a, b, atol=1e-9)
 
 

@@ -188,6 +188,11 @@ class PDCParams(NamedTuple):
     inv_sigma: np.ndarray  #: (3,) 1/rad, inverse membership widths
     hover_thrust: float  #: N, m g of the controller's model
     attitude_trim: bool  #: True: trim "attitude"; False: the rules' blended trims
+    K_int: np.ndarray  #: (r, 4, 3) each rule's gains on the integrals of x, y, z (zeros: off)
+    integral: bool  #: integrate the position errors (state: the three integrals, m s)
+    heading: bool  #: rotate horizontal position and velocity errors into the reference's heading
+    dt: float  #: s, control period (the integrators' step)
+    int_limit: np.ndarray  #: (3,) m s, anti-windup clamps of the integrals
 
 
 @kernel
@@ -198,27 +203,48 @@ def pdc_update(p, state, x, ref, thrust_ff, u, mu):
     Parameters
     ----------
     p : PDCParams.
-    state : (0,) the law keeps no state between updates.
+    state : (3,) with ``p.integral`` the integrals of the x, y, z errors (m s); (0,) else.
     x : (12,) the (measured) paper state.  ref : (12,) full-state reference.
     thrust_ff : N, m times the reference's vertical acceleration: added to u1 and divided,
         like the trim, by cos phi cos theta.
+
+    The error e = x - ref (yaw wrapped) has its horizontal position and velocity pairs
+    rotated by -psi_ref with ``p.heading``; with ``p.integral`` the feedback adds
+    sum mu_m K_int,m s, and the integrals then take a forward-Euler step clamped to
+    +-int_limit (anti-windup). With neither, the law is the paper's PDC: every sum in the
+    state's order, as it always was.
     """
     membership_of(x[0], x[2], x[4], p.centres, p.inv_sigma, mu)
     K, r = p.K, p.K.shape[0]
     yaw_err = wrap(x[4] - ref[4])
+    # horizontal errors (positions 6, 8; velocities 7, 9), in the heading frame if asked
+    ex, ey, evx, evy = x[6] - ref[6], x[8] - ref[8], x[7] - ref[7], x[9] - ref[9]
+    if p.heading:
+        c, s = math.cos(ref[4]), math.sin(ref[4])
+        ex, ey = c * ex + s * ey, -s * ex + c * ey
+        evx, evy = c * evx + s * evy, -s * evx + c * evy
     u0 = u1 = u2 = u3 = 0.0
     for m in range(r):
-        # rule m's feedback K_m (x - ref) for the four commands at once: four independent
-        # sums (each in the order of the state), so the processor overlaps them
+        # rule m's feedback K_m e for the four commands at once: four independent sums
+        # (each in the order of the state), so the processor overlaps them
         f0, f1, f2, f3 = (K[m, 0, 4] * yaw_err, K[m, 1, 4] * yaw_err, K[m, 2, 4] * yaw_err,
                           K[m, 3, 4] * yaw_err)
         for j in range(12):
             if j != 4:
-                e = x[j] - ref[j]
+                if p.heading and 6 <= j <= 9:  # loop-invariant test: off, the paper's loop
+                    e = ex if j == 6 else (evx if j == 7 else (ey if j == 8 else evy))
+                else:
+                    e = x[j] - ref[j]
                 f0 += K[m, 0, j] * e
                 f1 += K[m, 1, j] * e
                 f2 += K[m, 2, j] * e
                 f3 += K[m, 3, j] * e
+        if p.integral:
+            for a in range(3):
+                f0 += p.K_int[m, 0, a] * state[a]
+                f1 += p.K_int[m, 1, a] * state[a]
+                f2 += p.K_int[m, 2, a] * state[a]
+                f3 += p.K_int[m, 3, a] * state[a]
         if p.attitude_trim:
             u0 -= mu[m] * f0
             u1 -= mu[m] * f1
@@ -234,85 +260,8 @@ def pdc_update(p, state, x, ref, thrust_ff, u, mu):
     if p.attitude_trim:
         u[0] += p.hover_thrust / tilt
     u[0] += thrust_ff / tilt
-
-
-class PDCExtParams(NamedTuple):
-    """Constants of the PDC with integral action and / or heading-frame errors."""
-
-    base: PDCParams  #: the law's gains (K: the (r, 4, 12) state part), trims and memberships
-    K_int: np.ndarray  #: (r, 4, 3) each rule's gains on the integrals of x, y, z (zeros: off)
-    integral: bool  #: integrate the position errors (state: the three integrals, m s)
-    heading: bool  #: rotate horizontal position and velocity errors into the reference's heading
-    dt: float  #: s, control period (the integrators' step)
-    int_limit: np.ndarray  #: (3,) m s, anti-windup clamps of the integrals
-
-
-@kernel
-def pdc_ext_update(p, state, x, ref, thrust_ff, u, mu):
-    """:func:`pdc_update` with integral action (LQI) and / or heading-frame errors, for
-    one drone.
-
-    The error e = x - ref (yaw wrapped) has its horizontal position and velocity pairs
-    rotated by -psi_ref with ``heading``; with ``integral`` the feedback adds
-    sum mu_m K_int,m s with s (3,) = ``state``, the integrals of e's x, y, z (m s), which
-    then take a forward-Euler step and are clamped to +-int_limit (anti-windup).
-    """
-    b = p.base
-    membership_of(x[0], x[2], x[4], b.centres, b.inv_sigma, mu)
-    K, r = b.K, b.K.shape[0]
-    yaw_err = wrap(x[4] - ref[4])
-    # horizontal errors (positions 6, 8; velocities 7, 9), in the heading frame if asked
-    ex, ey, evx, evy = x[6] - ref[6], x[8] - ref[8], x[7] - ref[7], x[9] - ref[9]
-    if p.heading:
-        c, s = math.cos(ref[4]), math.sin(ref[4])
-        ex, ey = c * ex + s * ey, -s * ex + c * ey
-        evx, evy = c * evx + s * evy, -s * evx + c * evy
-    ez = x[10] - ref[10]
-    u0 = u1 = u2 = u3 = 0.0
-    for m in range(r):
-        # the order of pdc_update's sums: yaw first, then the state in order
-        f0, f1, f2, f3 = (K[m, 0, 4] * yaw_err, K[m, 1, 4] * yaw_err, K[m, 2, 4] * yaw_err,
-                          K[m, 3, 4] * yaw_err)
-        for j in range(12):
-            if j == 4:
-                continue
-            if j == 6:
-                e = ex
-            elif j == 7:
-                e = evx
-            elif j == 8:
-                e = ey
-            elif j == 9:
-                e = evy
-            else:
-                e = x[j] - ref[j]
-            f0 += K[m, 0, j] * e
-            f1 += K[m, 1, j] * e
-            f2 += K[m, 2, j] * e
-            f3 += K[m, 3, j] * e
-        if p.integral:
-            for a in range(3):
-                f0 += p.K_int[m, 0, a] * state[a]
-                f1 += p.K_int[m, 1, a] * state[a]
-                f2 += p.K_int[m, 2, a] * state[a]
-                f3 += p.K_int[m, 3, a] * state[a]
-        if b.attitude_trim:
-            u0 -= mu[m] * f0
-            u1 -= mu[m] * f1
-            u2 -= mu[m] * f2
-            u3 -= mu[m] * f3
-        else:
-            u0 += mu[m] * (b.u_op[m, 0] - f0)
-            u1 += mu[m] * (b.u_op[m, 1] - f1)
-            u2 += mu[m] * (b.u_op[m, 2] - f2)
-            u3 += mu[m] * (b.u_op[m, 3] - f3)
-    u[0], u[1], u[2], u[3] = u0, u1, u2, u3
-    tilt = math.cos(x[0]) * math.cos(x[2])
-    if b.attitude_trim:
-        u[0] += b.hover_thrust / tilt
-    u[0] += thrust_ff / tilt
     if p.integral:
-        for a, ea in ((0, ex), (1, ey), (2, ez)):
+        for a, ea in ((0, ex), (1, ey), (2, x[10] - ref[10])):
             v = state[a] + p.dt * ea
             state[a] = min(max(v, -p.int_limit[a]), p.int_limit[a])
 
@@ -327,12 +276,12 @@ class PDCController:
     trim : "rules" (blend the rules' trims u_i, the paper's form) or "attitude" (exact
         altitude-holding thrust at the current attitude; removes the ~1 cm altitude bias).
     name : what the law is called in logs ("pdc"; "lqr" for the one-rule baseline).
-    heading : act on errors in the reference's heading frame (:func:`pdc_ext_update`).
+    heading : act on errors in the reference's heading frame.
     dt : s, control period; int_limit : (3,) m s, the integrals' clamps (integral action,
         when ``gains.K`` is (r, 4, 15) from ``design_lqr(..., integral=True)``).
     preflight_max_eig : 1/s, what the pre-flight check found (recorded, not used).
 
-    With neither integral action nor ``heading`` the law is :func:`pdc_update`, as before.
+    One kernel, :func:`pdc_update`, whichever options are on.
     """
 
     def __init__(self, model: TSModel, gains: Gains, *, trim: str = "attitude",
@@ -347,21 +296,17 @@ class PDCController:
         self.preflight_max_eig = preflight_max_eig
         rules = model.rules
         integral = gains.K.shape[2] == N_AUG
-        base = PDCParams(K=np.ascontiguousarray(gains.K[:, :, :12], dtype=float),
-                         u_op=np.ascontiguousarray(model.local.u_op, dtype=float),
-                         centres=np.ascontiguousarray(rules.centres, dtype=float),
-                         inv_sigma=rules.inv_sigma,
-                         hover_thrust=float(model.params.hover_thrust),
-                         attitude_trim=trim == "attitude")
-        if not (integral or heading):
-            self._law = CompiledLaw(name=name, update=pdc_update, params=base,
-                                    state_size=0, log_name="mu", log_size=rules.size)
-            return
-        K_int = (gains.K[:, :, 12:] if integral else np.zeros((rules.size, 4, 3)))
-        params = PDCExtParams(base=base, K_int=np.ascontiguousarray(K_int, dtype=float),
-                              integral=integral, heading=bool(heading), dt=float(dt),
-                              int_limit=np.ascontiguousarray(int_limit, dtype=float))
-        self._law = CompiledLaw(name=name, update=pdc_ext_update, params=params,
+        K_int = gains.K[:, :, 12:] if integral else np.zeros((rules.size, 4, 3))
+        params = PDCParams(K=np.ascontiguousarray(gains.K[:, :, :12], dtype=float),
+                           u_op=np.ascontiguousarray(model.local.u_op, dtype=float),
+                           centres=np.ascontiguousarray(rules.centres, dtype=float),
+                           inv_sigma=rules.inv_sigma,
+                           hover_thrust=float(model.params.hover_thrust),
+                           attitude_trim=trim == "attitude",
+                           K_int=np.ascontiguousarray(K_int, dtype=float),
+                           integral=integral, heading=bool(heading), dt=float(dt),
+                           int_limit=np.ascontiguousarray(int_limit, dtype=float))
+        self._law = CompiledLaw(name=name, update=pdc_update, params=params,
                                 state_size=3 if integral else 0, log_name="mu",
                                 log_size=rules.size)
 
