@@ -12,6 +12,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from wheels import build_wheel, fresh_venv
 
 import quadformation
 from quadformation import resources
@@ -188,22 +189,12 @@ def test_wheel_installs_into_a_fresh_venv_and_flies_from_elsewhere(tmp_path):
     all): 18 s to build (pip's isolated build environment), 4 s to install, 8 s to list,
     30 s to fly 2 s of the x case (numba compiles the kernels afresh in the new install)."""
     src = _source_copy(tmp_path / "src")
-    wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels),
-                    str(src)], check=True, capture_output=True, text=True)
-    (wheel,) = wheels.glob("quadformation-*.whl")
+    wheel = build_wheel(src, tmp_path / "wheels", "quadformation-*.whl")
     assert wheel.name.startswith(f"quadformation-{pyproject_version()}-")
 
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    py = venv / "bin" / "python"
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q",
-                    "--no-deps", "--no-index", str(wheel)], check=True, capture_output=True,
-                   text=True)
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
-                           "['purelib'])"], capture_output=True, text=True, check=True)
-    Path(site.stdout.strip(), "_dependencies.pth").write_text(
-        sysconfig.get_paths()["purelib"] + "\n")
+    py, site = fresh_venv(venv, wheel)
+    (site / "_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
