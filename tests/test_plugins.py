@@ -106,6 +106,16 @@ def test_broken_plugins_are_reported_by_name_and_the_rest_keep_working(tmp_path)
         LAW = Law(name="faulty", build=build, log_size=0)
         """)
     _fake_plugin(site, "not-a-law", "notalaw = notalaw_mod:LAW", "notalaw_mod", "LAW = 42\n")
+    _fake_plugin(site, "bad-defaults", "baddef = baddef_mod:LAW", "baddef_mod", """
+        from dataclasses import dataclass
+        from quadformation.config import Section, key
+        from quadformation.laws import Law
+        @dataclass(frozen=True)
+        class Gains(Section):
+            table = "baddef"
+            gain: float = key(-1.0, "-", "a gain whose default its own bound refuses", gt=0)
+        LAW = Law(name="baddef", build=lambda sc: None, sections={"baddef": Gains})
+        """)
     env = _env(PYTHONPATH=str(site))
 
     def cli(*args):
@@ -120,6 +130,8 @@ def test_broken_plugins_are_reported_by_name_and_the_rest_keep_working(tmp_path)
     assert "'broken'" in err and "broken-import" in err and "needs a library" in err
     assert "'pdc' is already taken by quadformation" in err and "greedy" in err
     assert "'notalaw'" in err and "expected a quadformation.laws.Law, got int" in err
+    assert ("law 'baddef': section [baddef] refuses its own defaults ([baddef] gain = -1.0: "
+            "must be > 0") in err
     # selecting a broken plug-in says why it is missing; a faulty design names its package
     run = cli("run", "x", "--set", "control.law=broken", "--no-video", "--duration", "0.1")
     assert run.returncode == 2 and "needs a library that is not installed" in run.stderr

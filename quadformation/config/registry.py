@@ -99,6 +99,11 @@ def _check(law: Any, origin: str) -> Law:
                 and dataclasses.is_dataclass(cls)):
             raise LawError(f"{origin}: law {law.name!r}: section [{table}] must be a "
                            "quadformation.config.Section dataclass")
+        try:  # every scenario builds the table at its defaults: they must be valid
+            cls()
+        except Exception as exc:  # noqa: BLE001 - the plug-in's own validation
+            raise LawError(f"{origin}: law {law.name!r}: section [{table}] refuses its own "
+                           f"defaults ({exc})") from None
         for other in _LAWS.values():
             if table in other.sections and other.sections[table] is not cls:
                 raise LawError(f"{origin}: law {law.name!r} declares section [{table}], "
