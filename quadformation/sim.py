@@ -209,10 +209,8 @@ class _Run:
         of the same kernels the compiled loop runs (sensing; actuation, physics and the
         next update's sensing)."""
         pl, c, tab, log = self.loop.plant, self.consts, self.tables, self.log
-        sense = self.sense
         if self.sensed != k0:
-            status, drone = sense(k0, pl.qpos, pl.qvel, c, tab, log, self.seen)
-            self.sensed = k0
+            status, drone = self.sense_row(k0)
             if status != loop_kernel.OK:
                 return k0, status, drone
         measured = log.measured if c.sensors_on else log.state
@@ -448,10 +446,9 @@ def _law_origin(sc: Scenario, name: str) -> str:
 
 def _check_log_room(sc: Scenario, log_dir: Path | None, law_log_size: int) -> None:
     """The log must fit: in memory within the budget, streamed on the folder's disk."""
-    from quadformation.scenario import LOG_BUDGET_BYTES, control_updates
+    from quadformation.scenario import LOG_BUDGET_BYTES, log_bytes
 
-    size = control_updates(sc) * logstore.bytes_per_row(
-        1 + sc.n_followers, law_log_size, measured=sc.sensors.active)
+    size = log_bytes(sc, law_log_size)
     keys = "[sim] duration, control_rate and the formation's size"
     if log_dir is None:
         if size > LOG_BUDGET_BYTES:

@@ -244,11 +244,6 @@ class Section:
         """Raise the FieldError of a cross-field rule about ``keys``."""
         raise FieldError(text, keys=keys)
 
-    @classmethod
-    def keys(cls) -> list[dataclasses.Field]:
-        """The section's fields, in declaration order."""
-        return list(dataclasses.fields(cls))
-
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 

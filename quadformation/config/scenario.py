@@ -193,8 +193,10 @@ class Scenario:
     def written_tables(self) -> list[str]:
         """The tables a resolved scenario writes: the scenario's own, the built-in laws',
         and a plug-in law's when it is selected or not at its defaults."""
-        own = {t for name in BUILTIN if name in laws() for t in laws()[name].sections}
-        selected = set(self.law.sections) if self.control.law in laws() else set()
+        registered = laws()
+        own = {t for name in BUILTIN if name in registered for t in registered[name].sections}
+        law = registered.get(self.control.law)
+        selected = set(law.sections) if law is not None else set()
         return [t for t in self.tables if t in CORE_HEAD or t in CORE_TAIL or t in own
                 or t in selected or self.tables[t] != type(self.tables[t])()]
 
@@ -249,9 +251,11 @@ def law_log_size(sc: Scenario) -> int:
     return sc.law.log_entries(sc)
 
 
-def log_bytes(sc: Scenario) -> int:
-    """Size of the flight's log, bytes, from the log's own layout (:mod:`logstore`)."""
+def log_bytes(sc: Scenario, law_log_entries: int | None = None) -> int:
+    """Size of the flight's log, bytes, from the log's own layout (:mod:`logstore`); the
+    law's log width is its registered law's unless given (a law flown from Python)."""
     from quadformation import logstore
 
+    width = law_log_size(sc) if law_log_entries is None else law_log_entries
     return control_updates(sc) * logstore.bytes_per_row(
-        1 + sc.n_followers, law_log_size(sc), measured=sc.sensors.active)
+        1 + sc.n_followers, width, measured=sc.sensors.active)
