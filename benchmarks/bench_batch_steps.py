@@ -17,11 +17,17 @@ side in the same run:
 
 Prints microseconds per physics step of one world and milliseconds per 35 s sample. No test
 asserts on these numbers (timed tests only flake).
+
+``--floor-only`` measures (a) alone, explicit damping, for ``--timestep`` s physics steps,
+and prints one JSON line (``us_per_world_step``, ``rtf``: simulated world-seconds per wall
+second on this core): the bare MuJoCo floor that benchmarks/bench_sweep.py runs on every
+core at once.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -62,15 +68,37 @@ def best(f, repeat: int) -> float:
     return min(out)
 
 
+def bare_step(scs, damping: str, steps: int, repeat: int) -> float:
+    """(a): s per physics step of one world, bare ``mj_step`` of the batched scene of
+    ``scs`` (the drones' weights balanced, small random velocities)."""
+    n = 1 + scs[0].n_followers
+    per_drone = [batch.plant_params(sc.quadrotor, sc.plant) for sc in scs for _ in range(n)]
+    positions = np.vstack([sc.initial_positions for sc in scs])
+    scene = build_scene(per_drone, positions, actuation="wrench", contacts=False,
+                        visual=False, render_size=(64, 64), damping=damping,
+                        timestep=scs[0].sim.timestep)
+    m, d = scene.model, mujoco.MjData(scene.model)
+    d.qfrc_applied.reshape(-1, 6)[:, 2] = [p.hover_thrust for p in per_drone]
+    d.qvel[:] = np.random.default_rng(0).normal(scale=0.05, size=m.nv)
+    nstep = min(steps, 5000)
+    return best(lambda: mujoco.mj_step(m, d, nstep=nstep), repeat) / nstep / len(scs)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worlds", type=int, default=25)
     ap.add_argument("--duration", type=float, default=35.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--timestep", type=float, default=None,
+                    help="physics step, s (default the x case's 0.001)")
+    ap.add_argument("--floor-only", action="store_true",
+                    help="bare mj_step only (explicit damping): one JSON line")
     args = ap.parse_args()
     threadpool_limits(1)
     W = args.worlds
     settings = [f"{k}={v}" for k, v in batch.BATCH_SETTINGS.items()]
+    if args.timestep is not None:
+        settings.append(f"sim.timestep={args.timestep}")
     rng = np.random.default_rng(5)
     scs = [load_scenario("x", settings + [f"sim.duration={args.duration}",
                                           f"sim.final_window={min(5.0, args.duration)}",
@@ -79,19 +107,16 @@ def main() -> None:
     n = 1 + scs[0].n_followers
     steps = int(round(args.duration / scs[0].sim.timestep))
     updates = int(round(args.duration * scs[0].sim.control_rate))
+    if args.floor_only:
+        per = bare_step(scs, "explicit", steps, args.repeat)
+        print(json.dumps({"worlds": W, "drones": n, "timestep": scs[0].sim.timestep,
+                          "us_per_world_step": per * 1e6,
+                          "rtf": scs[0].sim.timestep / per}))
+        return
 
     # (a) bare mj_step of the batched scene
-    per_drone = [batch.plant_params(sc.quadrotor, sc.plant) for sc in scs for _ in range(n)]
-    positions = np.vstack([sc.initial_positions for sc in scs])
-    bare = {}
-    for damping in ("implicit", "explicit"):
-        scene = build_scene(per_drone, positions, actuation="wrench", contacts=False,
-                            visual=False, render_size=(64, 64), damping=damping)
-        m, d = scene.model, mujoco.MjData(scene.model)
-        d.qfrc_applied.reshape(-1, 6)[:, 2] = [p.hover_thrust for p in per_drone]
-        d.qvel[:] = np.random.default_rng(0).normal(scale=0.05, size=m.nv)
-        nstep = min(steps, 5000)
-        bare[damping] = best(lambda: mujoco.mj_step(m, d, nstep=nstep), args.repeat) / nstep / W
+    bare = {damping: bare_step(scs, damping, steps, args.repeat)
+            for damping in ("implicit", "explicit")}
 
     # (b) one world's control update alone
     w = batch._world(scs[0])

@@ -14,6 +14,14 @@ and the overhead per flight outside the closed loop (scenario load, scene build,
 metrics, in the worker; and scheduling plus row writing in the parent) as a fraction of the
 loop's own time. No test asserts on these numbers (timed tests only flake).
 
+Batched worlds fly on 1 and 2 workers (their parallel efficiency) and once more at a lower
+physics rate (``--low-rate``, default 500 Hz, crazyflow's default), beside the bare MuJoCo
+floor of the same worlds: ``bench_batch_steps.py --floor-only`` (bare ``mj_step`` of a
+scene of the auto batch size, explicit damping, hover forces) on every core at once, its
+real-time factors summed. The ratio of the batched aggregate to that floor is what the
+closed loop, the law, the logs, set-up, metrics and the sweep machinery leave of MuJoCo's
+own speed.
+
 ``--skip-pool`` leaves out the one-world-per-flight rows (the slow part) and keeps the batched
 row and crazyflow, for a quick re-measurement.
 
@@ -48,15 +56,17 @@ from quadformation import sweeps as sweep  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
 
 TARGETS = {"efficiency_2": 0.85, "overhead": 0.25, "dask_vs_pool": 1.15, "batched_rtf": 600.0,
-           "batched_vs_crazyflow": 1.0}
+           "batched_vs_crazyflow": 1.0, "batched_vs_floor": 0.70, "batched_efficiency": 0.95}
 CRAZYFLOW_SCRIPT = Path(__file__).resolve().parent / "crazyflow_rollout.py"
+STEPS_SCRIPT = Path(__file__).resolve().parent / "bench_batch_steps.py"
 CRAZYFLOW_MISSING = "crazyflow not installed (pip install 'quadformation[bench]')"
 
 
-def make_spec(flights: int, duration: float, *, batch="auto", contacts="on"
-              ) -> sweep.SweepSpec:
+def make_spec(flights: int, duration: float, *, batch="auto", contacts="on",
+              timestep: float | None = None) -> sweep.SweepSpec:
     raw = {"name": "bench", "base": "x", "seed": 5, "batch": batch,
            "set": {"sim.duration": duration, "sim.final_window": min(5.0, duration),
+                   **({} if timestep is None else {"sim.timestep": timestep}),
                    **({"sim.contacts": "off", "sim.actuation": "wrench"}
                       if contacts == "off" else {})},
            "random": {"samples": flights,
@@ -96,6 +106,20 @@ def measure(spec, out: Path, make_handle, label: str) -> dict:
             "loop_s": statistics.median(loop),
             "worker_overhead": (sum(sample) - sum(loop)) / sum(loop),
             "total_overhead": (wall * n - sum(loop)) / sum(loop)}
+
+
+def bare_floor(worlds: int, duration: float, timestep: float, cores: int) -> dict:
+    """The bare MuJoCo floor of batched worlds on ``cores`` cores at once: ``cores`` copies
+    of ``bench_batch_steps.py --floor-only`` (bare ``mj_step`` of a ``worlds``-world scene
+    of the same samples, explicit damping, one thread each) started together; their
+    real-time factors summed (``rtf``) and each one's (``per_core``)."""
+    cmd = [sys.executable, str(STEPS_SCRIPT), "--floor-only", "--worlds", str(worlds),
+           "--duration", f"{duration:g}", "--timestep", f"{timestep:g}", "--repeat", "5"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(cores)]
+    outs = [json.loads(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+    per_core = [o["rtf"] for o in outs]
+    return {"rtf": sum(per_core), "per_core": per_core, "worlds": worlds,
+            "timestep": timestep}
 
 
 def has_crazyflow(python: str) -> bool:
@@ -169,6 +193,9 @@ def main() -> int:
     ap.add_argument("--skip-dask", action="store_true", help="local pool only")
     ap.add_argument("--skip-pool", action="store_true",
                     help="skip the one-world-per-flight rows: only batched worlds and crazyflow")
+    ap.add_argument("--low-rate", type=float, default=0.002, metavar="S",
+                    help="physics step of the extra batched row at a lower rate (default "
+                         "0.002 s = 500 Hz, crazyflow's default; 0 leaves it out)")
     ap.add_argument("--batch", default="auto", type=lambda v: v if v == "auto" else int(v),
                     help="samples per MuJoCo model in the batched row (default auto)")
     ap.add_argument("--crazyflow-python", metavar="PATH", default=None,
@@ -190,6 +217,8 @@ def main() -> int:
     single = make_spec(args.flights, args.duration, batch=1)
     no_contacts = make_spec(args.flights, args.duration, batch=1, contacts="off")
     batched = make_spec(args.flights, args.duration, batch=args.batch)
+    low = (make_spec(args.flights, args.duration, batch=args.batch, timestep=args.low_rate)
+           if args.low_rate > 0 else None)
     base = load_scenario(single.base)
     base_sim, base_drones = base.sim, 1 + base.n_followers
     physics_hz = round(1.0 / base_sim.timestep)
@@ -209,24 +238,42 @@ def main() -> int:
                                                      overrides=sweep.fixed_overrides(single))))
         runs.append(("pool2_off", "local pool, one world per flight, contacts off", no_contacts,
                      2, pool(no_contacts, 2)))
-    runs.append(("batched", f"local pool, batched worlds (batch {args.batch}, contacts off)",
-                 batched, 2, pool(batched, 2)))
+    label = f"local pool, batched worlds (batch {args.batch}, contacts off)"
+    runs.append(("batched1", label, batched, 1, pool(batched, 1)))
+    runs.append(("batched", label, batched, 2, pool(batched, 2)))
+    if low is not None:
+        runs.append(("batched_low", f"{label}, {round(1 / args.low_rate)} Hz physics", low, 2,
+                     pool(low, 2)))
     print(f"# bench_sweep {datetime.date.today()}  {platform.machine()}  "
           f"{os.cpu_count()} cores  python {platform.python_version()}  "
           f"load average {os.getloadavg()[0]:.2f}")
     print(f"# {args.flights} flights of the x case, {args.duration:g} s each, no video")
     results = {}
+    # the parent's one-off imports of the row store and report, paid by whichever sweep of
+    # a process comes first, are paid here, before any clock starts
+    import pyarrow.csv  # noqa: F401
+    import pyarrow.parquet  # noqa: F401
+    from quadformation.sweeps import plots  # noqa: F401
     with tempfile.TemporaryDirectory() as tmp:
         for i, (key, label, spec, n, make) in enumerate(runs):
             results[key] = measure(spec, Path(tmp) / f"run{i}", make, f"{label}, {n} workers")
+    cores = os.cpu_count() or 1
+    auto = sweep.batch_size(batched, args.flights, 2)
+    floors = {base_sim.timestep: bare_floor(auto, args.duration, base_sim.timestep, cores)}
+    if low is not None:
+        floors[args.low_rate] = bare_floor(auto, args.duration, args.low_rate, cores)
     crazy = [] if args.skip_crazyflow else run_crazyflow(args, physics_hz)
     print("| executor | start-up | wall | flights/s | flights per core-s | aggregate RTF | "
           "RTF per core | parallel eff. | loop per flight | overhead in worker | "
           "overhead incl. parent |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     t1 = results["pool1"]["wall_s"] if "pool1" in results else None
-    for r in results.values():
-        eff = "-" if t1 is None else f"{t1 / (r['workers'] * r['wall_s']):.2f}"
+    for key, r in results.items():
+        one = results["batched1"]["wall_s"] if key.startswith("batched") else t1
+        if key == "batched_low" or one is None:
+            eff = "-"
+        else:
+            eff = f"{one / (r['workers'] * r['wall_s']):.2f}"
         print(f"| {r['label']} | {r['startup_s']:.1f} s | {r['wall_s']:.1f} s | "
               f"{r['flights_per_s']:.2f} | {r['flights_per_core_s']:.2f} | {r['rtf']:.0f}x | "
               f"{r['rtf'] / r['workers']:.0f}x | {eff} | {r['loop_s']:.3f} s | "
@@ -262,12 +309,38 @@ def main() -> int:
         ratio = results["dask"]["wall_s"] / pool2["wall_s"]
         print(f"Dask LocalCluster / local pool wall time, 2 workers: {ratio:.2f} (target <= "
               f"{TARGETS['dask_vs_pool']})")
+    print(f"\n| bare MuJoCo floor, batched scene of {auto} worlds | physics | on {cores} cores at "
+          "once | per core |")
+    print("| --- | --- | --- | --- |")
+    for dt, f in floors.items():
+        print(f"| mj_step, explicit damping, hover forces | {round(1 / dt)} Hz | "
+              f"{f['rtf']:.0f}x | {', '.join(f'{v:.0f}x' for v in f['per_core'])} |")
+    b1 = results["batched1"]
+    print(f"\nbatched worlds, parallel efficiency at 2 workers: "
+          f"{b1['wall_s'] / (2 * b['wall_s']):.2f} (target >= {TARGETS['batched_efficiency']})")
+    floor = floors[base_sim.timestep]
+    print(f"batched worlds / bare MuJoCo floor on {cores} cores at {physics_hz} Hz: "
+          f"{b['rtf']:.0f}x / {floor['rtf']:.0f}x = {b['rtf'] / floor['rtf']:.2f} (target >= "
+          f"{TARGETS['batched_vs_floor']})")
+    if "batched_low" in results:
+        bl, fl = results["batched_low"], floors[args.low_rate]
+        print(f"at {round(1 / args.low_rate)} Hz: batched {bl['rtf']:.0f}x, floor "
+              f"{fl['rtf']:.0f}x, ratio {bl['rtf'] / fl['rtf']:.2f}")
     vs_pool = ("" if pool2 is None
                else f"; {b['rtf'] / pool2['rtf']:.2f}x the one-world-per-flight pool")
     print(f"batched worlds, aggregate real time on {os.cpu_count()} cores: "
           f"{b['rtf']:.0f}x, {b['rtf'] / b['workers']:.0f}x per core (target >= "
           f"{TARGETS['batched_rtf']:.0f}x{vs_pool})")
     for c in crazy:
+        mine = b
+        if c["physics_hz"] != physics_hz and "batched_low" in results and \
+                round(1 / args.low_rate) == c["physics_hz"]:
+            mine = results["batched_low"]
+            print(f"batched quadformation at {c['physics_hz']} Hz / crazyflow at "
+                  f"{c['physics_hz']} Hz, {c['devices_used']} device"
+                  f"{'s' if c['devices_used'] > 1 else ''}: "
+                  f"{mine['rtf'] / c['aggregate_rtf']:.2f}")
+            mine = b
         print(f"batched quadformation / crazyflow aggregate real time at {c['physics_hz']} Hz"
               f"{' (its default)' if c['physics_hz_is_default'] else ''}, "
               f"{c['devices_used']} device{'s' if c['devices_used'] > 1 else ''}: "
