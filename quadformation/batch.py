@@ -32,7 +32,7 @@ from numba import types
 from numba.extending import overload
 
 from quadformation import loop as loop_kernel
-from quadformation import mjc
+from quadformation import logstore, mjc
 from quadformation.disturbances import plant_params
 from quadformation.errors import ParameterError
 from quadformation.forces import joint_forces
@@ -238,8 +238,20 @@ def batched_scene(scenarios: list[Scenario], flown: list[QuadrotorParams]):
     return scene
 
 
+def unkept_arrays(worlds_motors: list[bool], read: frozenset[str] | None) -> frozenset[str]:
+    """The log arrays a batch need not keep when its consumer reads only ``read`` (None:
+    every array is kept): the rest, but for those the loop reads back itself
+    (:data:`quadformation.logstore.READ_BACK`, and the rotors' when a world has motors)."""
+    if read is None:
+        return frozenset()
+    needed = logstore.READ_BACK | (logstore.MOTOR_READ_BACK if any(worlds_motors)
+                                   else frozenset())
+    return frozenset(logstore.LAYOUT) - needed - frozenset(read)
+
+
 def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
-                   buffers: LogBuffers | None = None, consume=None) -> list:
+                   buffers: LogBuffers | None = None, consume=None,
+                   read: frozenset[str] | None = None) -> list:
     """Fly scenarios of one :func:`structure_key` as worlds of one MuJoCo model.
 
     Every scenario must be :func:`batchable` (wrench actuation, contacts off, control-rate
@@ -252,6 +264,12 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
         ``consume`` is required, since the results' arrays live in the buffers.
     consume : ``consume(i, result)`` called with each sample's result in turn; its return
         values are returned instead of the results (e.g. a sweep's rows).
+    read : the names of the log arrays (:data:`quadformation.logstore.LAYOUT`) the results
+        are read for, e.g. :data:`quadformation.metrics.LOG_READ` for a sweep's rows; the
+        others are not kept (:func:`unkept_arrays`: each world writes one row of them over
+        and over instead of streaming a log nobody reads) and come back with no rows. The
+        flight and the kept arrays are the same bits either way. None (default): every
+        array is kept.
 
     Returns
     -------
@@ -290,9 +308,10 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     # own record is rebuilt from views in the kernel, with nothing to count or copy)
     # the measured states only where some world measures with noise (else the true-state
     # array stands in, as in a single flight's log)
+    unkept = unkept_arrays([w.consts.motors_on for w in worlds], read)
     log = allocate_log(max(len(w.t) for w in worlds), n, law.log_size,
                        measured=any(w.consts.sensors_on for w in worlds), worlds=W,
-                       buffers=buffers)
+                       buffers=buffers, unkept=unkept)
     for wi, w in enumerate(worlds):
         w.log = world_of(log, wi)
     params = stack_records([w.law.params for w in worlds])
@@ -323,6 +342,8 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     wall = time.perf_counter() - wall0
     results = []
     for wi, w in enumerate(worlds):
+        if unkept:  # what was not kept comes back with no rows, never as stale values
+            w.log = w.log._replace(**{name: getattr(w.log, name)[:0] for name in unkept})
         keep, code, who = int(rows[wi]), int(status[wi]), int(drone[wi])
         if active[wi]:  # stopped by a MuJoCo warning
             keep, code, who = k, -1, -1

@@ -26,6 +26,13 @@ PROGRESS = "progress.json"
 
 #: Log arrays: name -> (entries per drone, dtype); the names of quadformation.results.SimResult
 #: and quadformation.loop.LogArrays alike. "law_log" has the law's own width.
+#: Log arrays the loop reads back at an earlier row than it writes: the states (a follower's
+#: link-delayed view of the others) and qpos (a parked world is held at its last good row);
+#: with ``[motors]`` also :data:`MOTOR_READ_BACK`.
+READ_BACK = frozenset({"state", "measured", "qpos"})
+#: With ``[motors]`` the rotors' last command and speed are read back too
+#: (:func:`quadformation.loop.actuate_step`).
+MOTOR_READ_BACK = frozenset({"rotor_speed_cmd", "rotor_speed"})
 LAYOUT = {"state": (NX, float), "measured": (NX, float), "qpos": (7, float),
           "qvel": (6, float), "ref": (NX, float), "u": (4, float), "thrust": (4, float),
           "rotor_speed_cmd": (4, float), "rotor_speed": (4, float), "saturated": (4, bool),
@@ -64,13 +71,23 @@ class LogBuffers:
 
 def allocate(T: int, n: int, law_log_size: int, *, measured: bool,
              directory: Path | None = None, worlds: int | None = None,
-             buffers: LogBuffers | None = None) -> dict[str, np.ndarray]:
+             buffers: LogBuffers | None = None,
+             unkept: frozenset[str] = frozenset()) -> dict[str, np.ndarray]:
     """Arrays of a T-row log of n drones by :data:`LAYOUT` name. Without ``measured`` the
     measured-state array *is* the true-state array (no copy).
 
     ``worlds``: one log per world along a leading axis (W, T, n, ...), in memory, fresh
     zeros or taken from ``buffers`` (batched worlds).
+
+    ``unkept``: names of arrays nobody reads after the flight (batched worlds only): each
+    is one row per world, seen as all T rows (a time stride of 0), so every update writes
+    the same memory instead of streaming a row the flight never reads again. Only arrays
+    the loop does not read back at an earlier row may be unkept (never :data:`READ_BACK`;
+    :data:`MOTOR_READ_BACK` only where no world has ``[motors]``: the caller's to check).
     """
+    if unkept and (worlds is None or not unkept <= set(LAYOUT) - READ_BACK):
+        raise ValueError(f"unkept log arrays are for batched worlds, among "
+                         f"{sorted(set(LAYOUT) - READ_BACK)}; got {sorted(unkept)}")
     if directory is not None:
         if worlds is not None or buffers is not None:
             raise ValueError("a streamed log is one flight's, in its own files")
@@ -84,6 +101,12 @@ def allocate(T: int, n: int, law_log_size: int, *, measured: bool,
             out[name] = out["state"]
             continue
         shape = lead + (T, n, law_log_size if width is None else width)
+        if name in unkept:
+            row = (buffers.array(name + ":row", lead + (1,) + shape[2:], dtype)
+                   if buffers is not None else np.zeros(lead + (1,) + shape[2:], dtype))
+            out[name] = np.lib.stride_tricks.as_strided(
+                row, shape=shape, strides=(row.strides[0], 0) + row.strides[2:])
+            continue
         out[name] = (buffers.array(name, shape, dtype) if buffers is not None
                      else _array(directory, name, shape, dtype))
     return out

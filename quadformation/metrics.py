@@ -23,6 +23,9 @@ from quadformation.shapefit import (FIT_ROUNDS, RigidFit, _assign, _fit, _rotati
 
 #: rad: margin of the candidate test in :func:`max_tilt_deg`, far above rounding.
 TILT_MARGIN = 1e-6
+#: The log arrays :func:`compute_metrics` reads (besides the times): a flight flown only
+#: for its metrics keeps just these (:func:`quadformation.batch.simulate_batch`'s ``read``).
+LOG_READ = frozenset({"state", "ref", "saturated"})
 
 
 @dataclass(frozen=True)

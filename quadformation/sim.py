@@ -153,13 +153,15 @@ def _divergence_message(names, drone: int, t: float, why: str) -> str:
 
 def allocate_log(T: int, n: int, law_log_size: int, *, measured: bool,
                  directory: Path | None = None, worlds: int | None = None,
-                 buffers: logstore.LogBuffers | None = None) -> loop_kernel.LogArrays:
+                 buffers: logstore.LogBuffers | None = None,
+                 unkept: frozenset[str] = frozenset()) -> loop_kernel.LogArrays:
     """The preallocated time-major log of a run, in memory or streamed into ``directory``
     (:mod:`quadformation.logstore`), or of ``worlds`` runs along a leading axis; without
-    ``measured`` the measured-state array is the true-state array itself."""
+    ``measured`` the measured-state array is the true-state array itself; ``unkept``
+    arrays hold one row per world (:func:`quadformation.logstore.allocate`)."""
     return loop_kernel.LogArrays(**logstore.allocate(T, n, law_log_size, measured=measured,
                                                      directory=directory, worlds=worlds,
-                                                     buffers=buffers))
+                                                     buffers=buffers, unkept=unkept))
 
 
 @dataclass(frozen=True)

@@ -193,3 +193,65 @@ def test_stacked_records_give_each_world_its_own_record_back():
         gain, on, last, n_rows, count = pick(stacked, w)
         assert (gain, on, count) == (rec.inner.gain, rec.inner.on, rec.count)
         assert last == stacked.inner.table[w, -1, 1] and n_rows == 2  # padded to the longest
+
+
+@pytest.mark.slow
+def test_a_batch_flown_for_its_metrics_keeps_only_what_they_read():
+    """``read=metrics.LOG_READ`` (a sweep's rows without logs): the kept arrays and the
+    metrics are those of the full batch, bit for bit, over worlds with motors, sensors,
+    links and a divergence; the arrays not kept come back with no rows, never stale."""
+    from quadformation.batch import unkept_arrays
+    from quadformation.logstore import LogBuffers
+    from quadformation.metrics import LOG_READ
+
+    scs = scenarios()
+    full = simulate_batch(scs)
+    buffers = LogBuffers()
+    lean = simulate_batch(scs, buffers=buffers, read=LOG_READ, consume=lambda i, r: (
+        r.status, compute_metrics(r).as_dict(), {k: v.copy() for k, v in r.arrays().items()}))
+    # a world with [motors] keeps the rotors' last command and speed: the loop reads them
+    assert unkept_arrays([True], LOG_READ) == {"qvel", "u", "thrust", "law_log"}
+    assert unkept_arrays([False], LOG_READ) == {"qvel", "u", "thrust", "law_log",
+                                                 "rotor_speed", "rotor_speed_cmd"}
+    assert unkept_arrays([False], None) == frozenset()
+    for f, (status, metrics, arrays) in zip(full, lean):
+        assert status == f.status
+        mf = compute_metrics(f).as_dict()
+        for key in ("wall_time_s", "realtime_factor"):
+            mf.pop(key), metrics.pop(key)
+        assert metrics == mf
+        for key, arr in f.arrays().items():
+            if key in unkept_arrays([True], LOG_READ):
+                assert arrays[key].shape == (0,) + arr.shape[1:], key
+            else:
+                np.testing.assert_array_equal(arrays[key], arr, err_msg=key)
+
+
+def test_metrics_read_only_the_log_arrays_they_declare():
+    """compute_metrics of a result whose every other log array is emptied is unchanged:
+    what metrics.LOG_READ declares is all a flight flown for its metrics must keep."""
+    import dataclasses
+
+    from quadformation.logstore import LAYOUT
+    from quadformation.metrics import LOG_READ
+
+    res = simulate(load_scenario("x", ["sim.duration=1", "sim.final_window=0.5",
+                                       "sensors.position_noise=0.01"]), progress=False)
+    stripped = dataclasses.replace(res, **{k: getattr(res, k)[:0] for k in LAYOUT
+                                           if k not in LOG_READ and getattr(res, k) is not None})
+    a, b = compute_metrics(res).as_dict(), compute_metrics(stripped).as_dict()
+    assert a == b
+
+
+def test_only_batched_arrays_the_loop_never_reads_back_can_be_left_unkept():
+    from quadformation.logstore import allocate
+
+    arrays = allocate(10, 2, 3, measured=False, worlds=2, unkept=frozenset({"u"}))
+    assert arrays["u"].shape == (2, 10, 2, 4) and arrays["u"].strides[1] == 0
+    arrays["u"][0, 3, 1, 2] = 5.0  # every row is the one row
+    assert arrays["u"][0, 7, 1, 2] == 5.0 and arrays["u"][1, 3, 1, 2] == 0.0
+    for bad in ({"qpos"}, {"state"}, {"nope"}):
+        with pytest.raises(ValueError, match="unkept"):
+            allocate(10, 2, 3, measured=False, worlds=2, unkept=frozenset(bad))
+    with pytest.raises(ValueError, match="batched"):
+        allocate(10, 2, 3, measured=False, unkept=frozenset({"u"}))

@@ -88,6 +88,7 @@ def run_samples(tasks: Sequence[Task]) -> list[dict]:
     if len(tasks) < 2:
         return [run_sample(t) for t in tasks]
     from quadformation.batch import batchable, simulate_batch, structure_key
+    from quadformation.metrics import LOG_READ
     from quadformation.scenario import load_scenario
 
     rows: dict[int, dict] = {}
@@ -118,9 +119,11 @@ def run_samples(tasks: Sequence[Task]) -> list[dict]:
             except Exception as exc:  # noqa: BLE001
                 made[i] = _error_row(tasks[i], exc, t1)
 
+        # rows only, no log kept: the flight keeps just the arrays the metrics read
+        read = (LOG_READ if all(tasks[i].log_path is None for i, _ in members) else None)
         try:
             simulate_batch([sc for _, sc in members], buffers=_worker_buffers(),
-                           consume=consume)
+                           consume=consume, read=read)
         except Exception:  # noqa: BLE001 - e.g. one sample's gains fail: fly them alone
             for i, _ in members:
                 rows[i] = run_sample(tasks[i])
@@ -167,7 +170,10 @@ def warm_up(base: str, overrides: Sequence[str] = ()) -> None:
         compute_metrics(simulate(sc, progress=False))
         from quadformation.batch import batchable, simulate_batch
 
-        if batchable(sc):  # compile the batched kernel too, once per worker
+        if batchable(sc):  # compile the batched kernels too, once per worker: with every
+            from quadformation.metrics import LOG_READ  # log array kept, and rows only
+
             simulate_batch([sc, sc])
+            simulate_batch([sc, sc], read=LOG_READ)
     except Exception:  # noqa: BLE001 - a base that cannot fly shows up in every row instead
         pass
