@@ -62,8 +62,9 @@ Modules, one idea each, bottom up
 one colour table; ``geometry`` what a frame measures of the formation; ``annotation`` what
 a video says about its run; ``cameras`` the free cameras and projection; ``canvas`` OpenGL
 and the framebuffer; ``decoration`` the geoms added to the scene; ``hud`` the 2-D overlay;
-``frames`` the frames put together; ``video`` the MP4 writer; ``saved`` re-rendering a
-saved run.
+``frames`` the frames put together (one function draws a frame of a log's video, for the
+MP4 writer and for single frames: :class:`FrameRenderer`, an environment's ``render()``);
+``video`` the MP4 writer; ``saved`` re-rendering a saved run.
 """
 
 from quadformation.rendering.annotation import Annotation, annotation_for
@@ -72,18 +73,21 @@ from quadformation.rendering.cameras import (CameraPath, camera_axes, camera_pat
 from quadformation.rendering.canvas import check_gl, font_scale, render_model
 from quadformation.rendering.colours import hull_colours
 from quadformation.rendering.decoration import trail_stride
-from quadformation.rendering.frames import iter_frames
+from quadformation.rendering.frames import FrameRenderer, iter_frames
 from quadformation.rendering.geometry import formation_errors, target_polygon
 from quadformation.rendering.hud import HudFrames, hud_frames, hud_text
 from quadformation.config.video import CAMERAS, X264_PRESETS, VideoOptions
 from quadformation.rendering.saved import (SavedRun, load_saved_run, render_result,
-                                           render_saved_run, saved_run_of)
+                                           render_saved_run, render_scene, saved_run_of,
+                                           scene_inputs)
 from quadformation.rendering.timebase import frame_times, nearest_samples
 from quadformation.rendering.video import VideoInfo, render_video
 
-__all__ = ["Annotation", "CAMERAS", "CameraPath", "HudFrames", "SavedRun", "VideoInfo",
+__all__ = ["Annotation", "CAMERAS", "CameraPath", "FrameRenderer", "HudFrames", "SavedRun",
+           "VideoInfo",
            "VideoOptions", "X264_PRESETS", "annotation_for", "camera_axes", "camera_path",
            "check_gl", "fit_distance", "font_scale", "formation_errors", "frame_times",
            "hud_frames", "hud_text", "hull_colours", "inset_camera_path", "iter_frames",
            "load_saved_run", "nearest_samples", "project", "render_model", "render_result",
-           "render_saved_run", "render_video", "saved_run_of", "target_polygon", "trail_stride"]
+           "render_saved_run", "render_scene", "render_video", "saved_run_of", "scene_inputs",
+           "target_polygon", "trail_stride"]

@@ -72,12 +72,18 @@ class _Canvas:
         self.rect = mujoco.MjrRect(0, 0, width, height)
         self.buffer = np.empty((height, width, 3), dtype=np.uint8)
 
+    def make_current(self) -> None:
+        """Make this canvas's OpenGL context the thread's current one (several canvases may
+        be open in one thread: a video and an environment's frames)."""
+        self.gl.make_current()
+
     def read(self) -> np.ndarray:
         mujoco.mjr_readPixels(self.buffer, None, self.rect, self.con)
         return np.flipud(self.buffer).copy()
 
     def close(self) -> None:
         if self.con is not None:
+            self.gl.make_current()  # the render context's objects live in this GL context
             self.con.free()
             self.con = None
         if self.gl is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -17,7 +18,7 @@ from quadformation.rendering.canvas import _Canvas, render_model
 from quadformation.rendering.colours import drone_rgb, hull_colours
 from quadformation.rendering.decoration import (CIRCLE_SEGMENTS, PATH_AHEAD_STEP, _Decoration,
                                                 trail_stride)
-from quadformation.rendering.hud import _draw_hud, _inset_rect, hud_frames
+from quadformation.rendering.hud import HudFrames, _draw_hud, _inset_rect, hud_frames
 from quadformation.rendering.markers import drone_markers, failure_mark, scale_bar
 from quadformation.config.video import VideoOptions
 from quadformation.rendering.timebase import frame_times, nearest_samples
@@ -110,8 +111,46 @@ def _px_per_m(path, f: int, at: np.ndarray, fovy: float, rect: mujoco.MjrRect) -
     return float(np.linalg.norm(two[1] - two[0]))
 
 
-def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptions,
-            annotation: Annotation) -> Iterator[np.ndarray]:
+@dataclass(frozen=True)
+class _Plan:
+    """What every frame of a log's video shows, computed from the whole log before any is
+    drawn (the cameras smooth over neighbouring frames, the trails reach back): frame times,
+    the log row of each frame, the camera paths, the decoration and the HUD's numbers.
+
+    Attributes
+    ----------
+    qpos : (T, N, 7) the log.  samples : (F,) the log row of each frame.
+    t_frames : (F,) s.  pos_frames : (F, N, 3) m, the drones at the frames.
+    stop : s, when the run stopped (inf: it did not).  failed : the failing drone or -1.
+    cams : (CameraPath, inset rect or None) of each view, the main one first.
+    wind : (F, 3) m/s, the mean wind over the drones at each frame, or None.
+    decoration, hud, colours : the frames' geoms, HUD numbers and drone colours.
+    annotation : the run's Annotation (HUD, legend).
+    max_geom : geoms of each view's MjvScene (the model's own, the decoration, headroom).
+    """
+
+    qpos: np.ndarray
+    samples: np.ndarray
+    t_frames: np.ndarray
+    pos_frames: np.ndarray
+    stop: float
+    failed: int
+    cams: list
+    wind: np.ndarray | None
+    decoration: _Decoration
+    hud: HudFrames
+    colours: np.ndarray
+    annotation: Annotation
+    max_geom: tuple[int, ...]
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.t_frames)
+
+
+def _plan(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptions,
+          annotation: Annotation) -> _Plan:
+    """The :class:`_Plan` of the video of a log (inputs checked by the caller)."""
     fps = float(options.fps)
     t_frames = video_frame_times(times, fps, annotation)
     samples = nearest_samples(times, t_frames)
@@ -119,13 +158,9 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
     n_frames, n_drones = pos_frames.shape[:2]
     stop = stopped_at(annotation, float(times[-1]))
     failed = annotation.failed_drone if 0 <= annotation.failed_drone < n_drones else -1
-
-    # Render-only settings go on a copy: the scene's model stays as the physics built it.
-    model = render_model(scene.model, options)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    qidx = (scene.qpos_adr[:, None] + np.arange(7)).ravel()
-    fovy = float(model.vis.global_.fovy)
+    # the render copy's field of view and geoms are the scene's (render_model keeps them)
+    fovy = float(scene.model.vis.global_.fovy)
+    ngeom = int(scene.model.ngeom)
 
     composite = options.camera == "composite"
     cam_path = camera_path(pos_frames, qpos[..., :3], fps=fps,
@@ -141,7 +176,6 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
               else n_frames)
     stride = trail_stride(window, n_drones, options.trail_stride)
     colours = hull_colours(scene)
-    rgb = drone_rgb(colours)
     decoration = _Decoration(pos_frames, t_frames, stride, colours, options, annotation,
                              times)
     hud = hud_frames(times, qpos, samples, t_frames, annotation)
@@ -152,79 +186,161 @@ def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOpt
     n_guides = (6 * n_drones + CIRCLE_SEGMENTS + 2 * n_drones
                 + int(options.path_ahead / PATH_AHEAD_STEP) + 2
                 + (0 if annotation.waypoints is None else len(annotation.waypoints)))
-    max_geom = model.ngeom + n_trail + n_guides + 100
-    opt = mujoco.MjvOption()
-    cat = mujoco.mjtCatBit.mjCAT_ALL
-    font = mujoco.mjtFont.mjFONT_NORMAL
-    scenes = [mujoco.MjvScene(model, maxgeom=max_geom)]
+    max_geom = (ngeom + n_trail + n_guides + 100,)
     if composite:
-        scenes.append(mujoco.MjvScene(model, maxgeom=model.ngeom + 2 * CIRCLE_SEGMENTS
-                                      + 4 * n_drones + 100))
-    for scn in scenes:
-        scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = options.shadows
-    cameras = []
-    for path, _ in cams:
-        cam = mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.azimuth = path.azimuth
-        cam.elevation = path.elevation
-        cameras.append(cam)
+        max_geom += (ngeom + 2 * CIRCLE_SEGMENTS + 4 * n_drones + 100,)
+    return _Plan(qpos=qpos, samples=samples, t_frames=t_frames, pos_frames=pos_frames,
+                 stop=stop, failed=failed, cams=cams, wind=wind, decoration=decoration,
+                 hud=hud, colours=colours, annotation=annotation, max_geom=max_geom)
 
-    canvas = _Canvas(model, options.width, options.height)
-    try:
-        for f in range(n_frames):
-            data.qpos[qidx] = qpos[samples[f]].ravel()
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_camlight(model, data)
-            now = pos_frames[f]
-            stopped = t_frames[f] >= stop - 1e-9
-            main_mark = None
-            for k, ((path, rect), cam, scn) in enumerate(zip(cams, cameras, scenes)):
-                cam.lookat[:] = path.lookat[f]
-                cam.distance = path.distance[f]
-                mujoco.mjv_updateScene(model, data, opt, None, cam, cat, scn)
-                view = canvas.rect if rect is None else rect
-                if rect is None:
-                    decoration.add(scn, f)
-                    mujoco.mjr_render(canvas.rect, scn, canvas.con)
+
+class _Painter:
+    """What drawing a frame needs beyond the plan: the render copy of the scene's model
+    (render-only settings go on a copy: the scene's model stays as the physics built it),
+    its own ``MjData``, an OpenGL canvas of the options' size and a ``MjvScene`` per view.
+    Starts OpenGL; :meth:`close` releases it."""
+
+    def __init__(self, scene: Scene, options: VideoOptions):
+        self.options = options
+        self.model = model = render_model(scene.model, options)
+        self.data = mujoco.MjData(model)
+        mujoco.mj_forward(model, self.data)
+        self.qidx = (scene.qpos_adr[:, None] + np.arange(7)).ravel()
+        self.fovy = float(model.vis.global_.fovy)
+        self._scenes: tuple[tuple[int, ...], list] = ((), [])
+        self.canvas = _Canvas(model, options.width, options.height)
+
+    def _views(self, max_geom: tuple[int, ...]) -> list:
+        """The MjvScenes of a plan's views, made anew only when their sizes change."""
+        if self._scenes[0] != max_geom:
+            scenes = [mujoco.MjvScene(self.model, maxgeom=m) for m in max_geom]
+            for scn in scenes:
+                scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.options.shadows
+            self._scenes = (max_geom, scenes)
+        return self._scenes[1]
+
+    def draw(self, plan: _Plan, f: int) -> np.ndarray:
+        """Frame ``f`` of ``plan``, (height, width, 3) uint8 RGB: the one function that
+        draws a frame (videos, :class:`FrameRenderer`)."""
+        model, data, options, canvas = self.model, self.data, self.options, self.canvas
+        canvas.make_current()
+        fovy = self.fovy
+        opt = mujoco.MjvOption()
+        cat = mujoco.mjtCatBit.mjCAT_ALL
+        font = mujoco.mjtFont.mjFONT_NORMAL
+        rgb = drone_rgb(plan.colours)
+        wind = plan.wind
+        data.qpos[self.qidx] = plan.qpos[plan.samples[f]].ravel()
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        now = plan.pos_frames[f]
+        stopped = plan.t_frames[f] >= plan.stop - 1e-9
+        failed = plan.failed
+        main_mark = None
+        for (path, rect), scn in zip(plan.cams, self._views(plan.max_geom)):
+            cam = mujoco.MjvCamera()
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.azimuth = path.azimuth
+            cam.elevation = path.elevation
+            cam.lookat[:] = path.lookat[f]
+            cam.distance = path.distance[f]
+            mujoco.mjv_updateScene(model, data, opt, None, cam, cat, scn)
+            view = canvas.rect if rect is None else rect
+            if rect is None:
+                plan.decoration.add(scn, f)
+                mujoco.mjr_render(canvas.rect, scn, canvas.con)
+            else:
+                half = path.distance[f] * math.tan(math.radians(fovy) / 2)
+                plan.decoration.add_inset(scn, f, half=half,
+                                          wind=None if wind is None else wind[f])
+                edge = max(1, int(round(2 * options.height / 720)))
+                mujoco.mjr_rectangle(mujoco.MjrRect(rect.left - edge, rect.bottom - edge,
+                                                    rect.width + 2 * edge,
+                                                    rect.height + 2 * edge),
+                                     1.0, 1.0, 1.0, 1.0)
+                mujoco.mjr_render(rect, scn, canvas.con)
+            # where the drones land in this view, px from its bottom-left corner
+            px = project(now, lookat=path.lookat[f], distance=path.distance[f],
+                         azimuth=path.azimuth, elevation=path.elevation, fovy=fovy,
+                         width=view.width, height=view.height) + [view.left, view.bottom]
+            top_down = rect is not None or options.camera == "top"
+            if top_down:  # a map: each drone in its exact colour, and a scale
+                drone_markers(px, rgb, view, options.height)
+                note = "" if rect is not None else "at the leader's height"
+                bottom = None if rect is not None else int(
+                    round(BOTTOM_BAND * options.height)) + view.bottom
+                scale_bar(_px_per_m(path, f, now[0], fovy, view), view, options.height,
+                          font, canvas.con, bottom=bottom, note=note)
+            if stopped and failed >= 0:
+                if rect is None:  # drawn over the HUD, below: the mark must be seen
+                    main_mark = px[failed]
                 else:
-                    half = path.distance[f] * math.tan(math.radians(fovy) / 2)
-                    decoration.add_inset(scn, f, half=half,
-                                         wind=None if wind is None else wind[f])
-                    edge = max(1, int(round(2 * options.height / 720)))
-                    mujoco.mjr_rectangle(mujoco.MjrRect(rect.left - edge, rect.bottom - edge,
-                                                        rect.width + 2 * edge,
-                                                        rect.height + 2 * edge),
-                                         1.0, 1.0, 1.0, 1.0)
-                    mujoco.mjr_render(rect, scn, canvas.con)
-                # where the drones land in this view, px from its bottom-left corner
-                px = project(now, lookat=path.lookat[f], distance=path.distance[f],
-                             azimuth=path.azimuth, elevation=path.elevation, fovy=fovy,
-                             width=view.width, height=view.height) + [view.left, view.bottom]
-                top_down = rect is not None or options.camera == "top"
-                if top_down:  # a map: each drone in its exact colour, and a scale
-                    drone_markers(px, rgb, view, options.height)
-                    note = "" if rect is not None else "at the leader's height"
-                    bottom = None if rect is not None else int(
-                        round(BOTTOM_BAND * options.height)) + view.bottom
-                    scale_bar(_px_per_m(path, f, now[0], fovy, view), view, options.height,
-                              font, canvas.con, bottom=bottom, note=note)
-                if stopped and failed >= 0:
-                    if rect is None:  # drawn over the HUD, below: the mark must be seen
-                        main_mark = px[failed]
-                    else:
-                        failure_mark(px[failed], view, options.height, font, canvas.con,
-                                     tag=None, scale=0.5)
-                if rect is not None and options.hud:
-                    mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, rect,
-                                       "top view, target polygon", "", canvas.con)
-                    if wind is not None and np.hypot(*wind[f, :2]) > 1e-6:
-                        mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, rect,
-                                           "wind", "", canvas.con)
-            _draw_hud(canvas, options, annotation, hud, f, colours)
-            if main_mark is not None:
-                failure_mark(main_mark, canvas.rect, options.height, font, canvas.con,
-                             tag="DIVERGED")
-            yield canvas.read()
+                    failure_mark(px[failed], view, options.height, font, canvas.con,
+                                 tag=None, scale=0.5)
+            if rect is not None and options.hud:
+                mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, rect,
+                                   "top view, target polygon", "", canvas.con)
+                if wind is not None and np.hypot(*wind[f, :2]) > 1e-6:
+                    mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, rect,
+                                       "wind", "", canvas.con)
+        _draw_hud(canvas, options, plan.annotation, plan.hud, f, plan.colours)
+        if main_mark is not None:
+            failure_mark(main_mark, canvas.rect, options.height, font, canvas.con,
+                         tag="DIVERGED")
+        return canvas.read()
+
+    def close(self) -> None:
+        self.canvas.close()
+
+
+def _frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptions,
+            annotation: Annotation) -> Iterator[np.ndarray]:
+    plan = _plan(scene, times, qpos, options, annotation)
+    painter = _Painter(scene, options)
+    try:
+        for f in range(plan.n_frames):
+            yield painter.draw(plan, f)
     finally:
-        canvas.close()
+        painter.close()
+
+
+class FrameRenderer:
+    """Single frames of logged runs, each exactly the frame :func:`iter_frames` draws for
+    that log, with one OpenGL canvas kept open between calls (an environment's
+    ``render()``: the log grows between calls, the canvas stays).
+
+    :meth:`frame` plans the whole video of the log it is given (cameras, trails, HUD) and
+    draws one frame of it; the canvas is made anew when the scene or the options change.
+    """
+
+    def __init__(self):
+        self._painter: _Painter | None = None
+        self._key = None
+
+    def frame(self, scene: Scene, times: np.ndarray, qpos: np.ndarray, *,
+              options: VideoOptions = VideoOptions(), annotation: Annotation | None = None,
+              index: int = -1) -> np.ndarray:
+        """Frame ``index`` (default the last) of ``iter_frames(scene, times, qpos,
+        options=options, annotation=annotation)``, (height, width, 3) uint8 RGB; inputs
+        and errors as :func:`iter_frames`."""
+        times = np.asarray(times, dtype=float)
+        qpos = np.asarray(qpos, dtype=float)
+        _check_inputs(scene, times, qpos, options)
+        if annotation is None:
+            annotation = Annotation(names=tuple(scene.names))
+        _check_annotation(annotation, times, scene.n_drones)
+        plan = _plan(scene, times, qpos, options, annotation)
+        if not -plan.n_frames <= index < plan.n_frames:
+            raise RenderError(f"frame index {index} of a video of {plan.n_frames} frames; "
+                              f"accepted: {-plan.n_frames} .. {plan.n_frames - 1}")
+        if self._painter is None or self._key[0] is not scene or self._key[1] != options:
+            self.close()
+            self._painter = _Painter(scene, options)
+            self._key = (scene, options)
+        return self._painter.draw(plan, index % plan.n_frames)
+
+    def close(self) -> None:
+        """Release OpenGL (a later :meth:`frame` starts it again)."""
+        if self._painter is not None:
+            self._painter.close()
+            self._painter, self._key = None, None

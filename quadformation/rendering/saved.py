@@ -61,23 +61,44 @@ def load_saved_run(run_dir: str | os.PathLike) -> SavedRun:
     return saved_run_of(res)
 
 
-def saved_run_of(res) -> SavedRun:
-    """What the renderer needs of a :class:`~quadformation.results.SimResult` (flown now or
-    read back): its scenario, a visual scene rebuilt from it, the log and the annotation."""
+def scene_inputs(sc, render_size: tuple[int, int] | None = None) -> tuple:
+    """What the visual scene of a run of ``sc`` is built from (:func:`render_scene`): the
+    drones as flown (``[quadrotor]`` times ``[plant]``), their start positions and heading,
+    the framebuffer size (default the ``[video]`` size). Equal (``==``) inputs build equal
+    scenes: a caller may keep a scene for as long as they do."""
     from quadformation.disturbances import plant_params
-    from quadformation.layout import POS
+
+    size = (sc.video.width, sc.video.height) if render_size is None else tuple(render_size)
+    start = np.ascontiguousarray(sc.initial_positions, dtype=float)
+    return (plant_params(sc.quadrotor, sc.plant), start.shape, start.tobytes(),
+            float(sc.leader.yaw_deg), (int(size[0]), int(size[1])))
+
+
+def render_scene(sc, render_size: tuple[int, int] | None = None) -> Scene:
+    """The visual scene a run of ``sc`` is rendered in (no physics is stepped in it), with
+    an off-screen framebuffer of ``render_size`` (width, height) px, default the ``[video]``
+    size."""
     from quadformation.scene import build_scene
+
+    params, shape, start, yaw_deg, size = scene_inputs(sc, render_size)
+    return build_scene(params, np.frombuffer(start).reshape(shape),
+                       initial_yaw=np.full(shape[0], np.deg2rad(yaw_deg)), render_size=size,
+                       actuation="wrench")
+
+
+def saved_run_of(res, *, scene: Scene | None = None) -> SavedRun:
+    """What the renderer needs of a :class:`~quadformation.results.SimResult` (flown now or
+    read back): its scenario, a visual scene rebuilt from it (:func:`render_scene`; or
+    ``scene``, one built before for the same scenario), the log and the annotation."""
+    from quadformation.layout import POS
 
     sc = res.scenario
     annotation = annotation_for(sc, status=res.status, message=res.message,
                                 names=res.drone_names, wind=res.wind,
                                 leader_ref=np.asarray(res.ref[:, 0, POS], float))
-    v = sc.video
-    scene = build_scene(plant_params(sc.quadrotor, sc.plant), sc.initial_positions,
-                        initial_yaw=np.full(1 + sc.n_followers, np.deg2rad(sc.leader.yaw_deg)),
-                        render_size=(v.width, v.height), actuation="wrench")
-    return SavedRun(scenario=sc, scene=scene, times=np.asarray(res.t, float),
-                    qpos=np.asarray(res.qpos, float), annotation=annotation)
+    return SavedRun(scenario=sc, scene=render_scene(sc) if scene is None else scene,
+                    times=np.asarray(res.t, float), qpos=np.asarray(res.qpos, float),
+                    annotation=annotation)
 
 
 def render_result(res, path: str | os.PathLike, *, camera: str | None = None,
