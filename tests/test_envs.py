@@ -1,6 +1,7 @@
 """The Gymnasium and PettingZoo environments (quadformation.envs), checked by the
 ecosystem's own checkers and against the project's own flights, bit for bit."""
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -152,17 +153,70 @@ def test_step_after_termination_raises_until_reset():
     env.step(np.zeros(env.action_space.shape))
 
 
-@pytest.mark.slow
+def video_frame(res, options):
+    """The last frame of the video of ``res`` as `quadformation render` draws it (the
+    video renderer's frames of the run, its scene rebuilt at the videos' own size)."""
+    from quadformation.rendering import iter_frames, saved_run_of
+
+    run = saved_run_of(res)
+    return list(iter_frames(run.scene, run.times, run.qpos, options=options,
+                            annotation=run.annotation))[-1]
+
+
 @pytest.mark.render
-def test_render_rgb_array_and_check_env_through_make():
-    env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT,
-                   render_mode="rgb_array")
-    env.reset()
+def test_render_is_the_videos_frame_of_the_episode_so_far():
+    """At reset, mid-episode (status flying) and at the end (completed), the env's frame is
+    the video renderer's frame of the episode's result at that time, to the pixel."""
+    env = FormationEnv("gusty", overrides=SHORT, render_mode="rgb_array")
+    env.reset(seed=2)
+    first = env.render()
+    assert first.shape == (480, 854, 3) and first.dtype == np.uint8 and first.std() > 0
+    zero = np.zeros(env.action_space.shape)
+    for _ in range(30):  # 0.12 s: the video's frame at 0.1 s
+        env.step(zero)
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.std() > 0
+    res = env.result()
+    assert res.status == "interrupted" and res.t[-1] == pytest.approx(0.12)
+    options = env.render_options()
+    assert (options.width, options.height) == (854, 480)
+    assert options.camera == env.scenario.video.camera  # the scenario's [video], resized
+    under_way = dataclasses.replace(res, status="flying", message="")
+    assert np.array_equal(frame, video_frame(under_way, options))
+    assert not np.array_equal(frame, first)
+    while not env.step(zero)[3]:
+        pass
+    assert env.result().status == "completed"
+    assert np.array_equal(env.render(), video_frame(env.result(), options))
+
+
+@pytest.mark.render
+def test_render_of_a_diverged_episode_is_the_videos_held_last_frame():
+    env = FormationEnv("x", overrides=SHORT, action_mode="thrust_torque",
+                       render_mode="rgb_array", render_size=(320, 180))
+    env.reset()
+    full = np.ones(env.action_space.shape)
+    while not env.step(full)[2]:
+        pass
+    res = env.result()
+    assert res.status == "diverged"
+    frame = env.render()
+    assert frame.shape == (180, 320, 3)
+    assert np.array_equal(frame, video_frame(res, env.render_options()))
+
+
+@pytest.mark.render
+def test_render_check_env_and_render_size():
+    env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT,
+                   render_mode="rgb_array", render_size=(320, 180))
+    env.reset()
+    assert env.render().shape == (180, 320, 3)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*infinity.*")
         check_env(env.unwrapped)
+    env.close()
+    for bad in ((321, 180), (320,), "big", (8, 8)):
+        with pytest.raises(ValueError, match=r"render_size = .*accepted: \(width, height\)"):
+            FormationEnv("x", overrides=SHORT, render_size=bad)
 
 
 class _PlaceholderOptions:
@@ -200,6 +254,30 @@ def test_parallel_api_test_passes_and_rewards_are_per_agent():
     assert np.mean(list(rew.values())) == pytest.approx(r1, rel=1e-12)
     with pytest.raises(ValueError, match="missing"):
         env.step({"follower_1": np.zeros(3)})
+
+
+@pytest.mark.render
+def test_parallel_env_renders_the_worlds_frame():
+    from quadformation.envs.parallel import FormationParallelEnv
+
+    par = FormationParallelEnv("x", overrides=SHORT, render_mode="rgb_array",
+                               render_size=(320, 180))
+    single = FormationEnv("x", overrides=SHORT, render_mode="rgb_array",
+                          render_size=(320, 180))
+    par.reset(seed=4)
+    single.reset(seed=4)
+    a = np.full((3, 3), 0.2)
+    for _ in range(40):
+        par.step({name: a[i] for i, name in enumerate(par.agents)})
+        single.step(a)
+    frame = par.render()
+    assert frame.shape == (180, 320, 3) and frame.dtype == np.uint8
+    assert np.array_equal(frame, single.render())
+    assert np.array_equal(frame, video_frame(
+        dataclasses.replace(par.result(), status="flying", message=""),
+        single.render_options()))
+    par.close()
+    single.close()
 
 
 def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0.1):

@@ -54,6 +54,32 @@ def check_mode(action_mode: str) -> None:
         raise ValueError(f"action_mode = {action_mode!r}; accepted: {', '.join(MODES)}")
 
 
+def checked_render_size(size) -> tuple[int, int]:
+    """(width, height) px of an env's frames, checked as ``[video]`` width and height are
+    (even whole numbers within their bounds).
+
+    Raises
+    ------
+    ValueError
+        naming what was given and what is accepted.
+    """
+    from quadformation.config.video import VideoOptions
+
+    accepted = ("accepted: (width, height), even whole numbers of px, e.g. (640, 360); at "
+                "most the [video] bounds")
+    try:
+        width, height = size
+    except (TypeError, ValueError):
+        raise ValueError(f"render_size = {size!r}: {accepted}") from None
+    if any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) for v in (width, height)):
+        raise ValueError(f"render_size = {size!r}: {accepted}")
+    try:
+        VideoOptions(width=int(width), height=int(height))
+    except ParameterError as exc:
+        raise ValueError(f"render_size = {size!r}: {exc}; {accepted}") from None
+    return int(width), int(height)
+
+
 def check_same_structure(sc: Scenario, n_followers: int, where: str) -> None:
     """An episode's scenario must keep the spaces: the number of followers."""
     if sc.n_followers != n_followers:

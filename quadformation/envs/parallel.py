@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from quadformation.envs.single import FormationEnv
+from quadformation.envs.single import RENDER_SIZE, FormationEnv
 
 
 class FormationParallelEnv(ParallelEnv):
@@ -24,9 +24,10 @@ class FormationParallelEnv(ParallelEnv):
                 "render_fps": 30, "is_parallelizable": True}
 
     def __init__(self, scenario="x", overrides=(), action_mode: str = "reference",
-                 reward_weights=None, render_mode: str | None = None, **unknown):
+                 reward_weights=None, render_mode: str | None = None,
+                 render_size=RENDER_SIZE, **unknown):
         self.env = FormationEnv(scenario, overrides, action_mode, reward_weights, render_mode,
-                                **unknown)
+                                render_size, **unknown)
         self.render_mode = render_mode
         n = self.env.n_followers
         self.possible_agents = [f"follower_{i}" for i in range(1, n + 1)]
@@ -87,6 +88,7 @@ class FormationParallelEnv(ParallelEnv):
         return self.env.result()
 
     def render(self):
+        """The world's frame, one for all agents (:meth:`FormationEnv.render`)."""
         return self.env.render()
 
     def close(self):

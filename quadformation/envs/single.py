@@ -9,6 +9,7 @@ and observation layout: :mod:`quadformation.envs.observe`, ``docs/envs.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import gymnasium as gym
@@ -18,12 +19,16 @@ from gymnasium import spaces
 from quadformation import loop as loop_kernel
 from quadformation.envs.actions import ACTION_DIM
 from quadformation.envs.episode import (EpisodeLaw, build_commander, check_mode,
-                                        check_same_structure, checked_action, episode_steps,
-                                        load_episode)
+                                        check_same_structure, checked_action,
+                                        checked_render_size, episode_steps, load_episode)
 from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero
 
 #: Constructor arguments of the env (unknown ones are refused with these names).
-ARGS = ("scenario", "overrides", "action_mode", "reward_weights", "render_mode")
+ARGS = ("scenario", "overrides", "action_mode", "reward_weights", "render_mode", "render_size")
+#: (width, height) px of ``render()``'s frames by default: the videos' 1280 x 720 scaled by
+#: 2/3, their layout (HUD, legend, inset map, line widths scale with the height; at 480 px
+#: MuJoCo's font steps give the HUD text exactly 2/3 of its size in the videos).
+RENDER_SIZE = (854, 480)
 
 
 class FormationEnv(gym.Env):
@@ -36,7 +41,10 @@ class FormationEnv(gym.Env):
     action_mode : ``"reference"`` (default), ``"thrust_torque"``, ``"rotor_speeds"`` or
         ``"attitude"`` (:mod:`quadformation.envs.actions`).
     reward_weights : :class:`RewardWeights` or a mapping of some of its fields.
-    render_mode : None or ``"rgb_array"``.
+    render_mode : None or ``"rgb_array"``: :meth:`render` returns the frame the run's video
+        shows at the end of the episode so far.
+    render_size : (width, height) px of those frames, even whole numbers (default
+        :data:`RENDER_SIZE`).
 
     Spaces: actions Box(-1, 1, (n, dim), float32), one row per follower (dim 3 in
     ``reference`` mode, else 4); observations Box(-inf, inf, (n, 12 (n + 1) + 5), float32).
@@ -45,7 +53,8 @@ class FormationEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, scenario="x", overrides=(), action_mode: str = "reference",
-                 reward_weights=None, render_mode: str | None = None, **unknown):
+                 reward_weights=None, render_mode: str | None = None,
+                 render_size=RENDER_SIZE, **unknown):
         if unknown:
             raise TypeError(f"FormationEnv: unknown argument(s) {', '.join(sorted(unknown))}; "
                             f"accepted: {', '.join(ARGS)}")
@@ -60,6 +69,7 @@ class FormationEnv(gym.Env):
         self.action_mode = action_mode
         self.reward_weights = RewardWeights.of(reward_weights)
         self.render_mode = render_mode
+        self.render_size = checked_render_size(render_size)
         sc = load_episode(scenario, self.overrides, None, None)
         self.n_followers = sc.n_followers
         self.scenario = sc
@@ -71,7 +81,8 @@ class FormationEnv(gym.Env):
                                             dtype=np.float32)
         self._run = None
         self._episodes = 0
-        self._renderer = None
+        self._renderer = None  # a rendering.FrameRenderer, made by the first render()
+        self._render_scene = None  # (scene_inputs, Scene) of the last frame rendered
 
     # --- episode --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -200,28 +211,39 @@ class FormationEnv(gym.Env):
                          message=message, wall=self._wall, names=self._loop.scene.names)
 
     def render(self):
-        """The current frame, (H, W, 3) uint8, from a free camera on the formation."""
+        """The frame the run's video shows at the end of the episode so far, (height, width,
+        3) uint8 with (width, height) = ``render_size``: the video renderer's own frame
+        (:class:`quadformation.rendering.FrameRenderer`) of :meth:`result` with the
+        scenario's ``[video]`` options at that size -- its camera, HUD (time, status, wind),
+        legend, inset map and trails up to now. While the episode runs its status reads
+        ``flying``; the video's frames are at ``video.fps``, so the frame changes at that
+        rate, not at every step."""
         if self.render_mode is None:
             gym.logger.warn("FormationEnv.render() without render_mode='rgb_array'")
             return None
         if self._run is None:
             raise gym.error.ResetNeeded("FormationEnv.render() before reset()")
-        import mujoco
+        from quadformation.rendering import (FrameRenderer, render_scene, saved_run_of,
+                                             scene_inputs)
+        from quadformation.rendering.annotation import FLYING
 
-        model, data = self._loop.plant.model, self._loop.plant.data
-        if self._renderer is None or self._renderer_model is not model:
-            if self._renderer is not None:
-                self._renderer.close()
-            height = min(480, model.vis.global_.offheight)
-            width = min(640, model.vis.global_.offwidth)
-            self._renderer = mujoco.Renderer(model, height=height, width=width)
-            self._renderer_model = model
-        cam = mujoco.MjvCamera()
-        cam.lookat[:] = self._loop.plant.qpos[:, :3].mean(axis=0)
-        cam.distance = 3.0 * self.scenario.formation.radius + 3.0
-        cam.azimuth, cam.elevation = -90.0, -30.0
-        self._renderer.update_scene(data, camera=cam)
-        return self._renderer.render()
+        res = self.result()
+        if not self._done:  # under way: as a killed run's streamed log, flying to its end
+            res = dataclasses.replace(res, status=FLYING, message="")
+        key = scene_inputs(self.scenario, self.render_size)
+        if self._render_scene is None or self._render_scene[0] != key:
+            self._render_scene = (key, render_scene(self.scenario, self.render_size))
+        run = saved_run_of(res, scene=self._render_scene[1])
+        if self._renderer is None:
+            self._renderer = FrameRenderer()
+        return self._renderer.frame(run.scene, run.times, run.qpos,
+                                    options=self.render_options(), annotation=run.annotation)
+
+    def render_options(self):
+        """The :class:`~quadformation.config.video.VideoOptions` of :meth:`render`: the
+        episode's ``[video]`` section at ``render_size``."""
+        width, height = self.render_size
+        return dataclasses.replace(self.scenario.video, width=width, height=height)
 
     def close(self):
         if self._renderer is not None:
