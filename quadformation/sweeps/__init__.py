@@ -25,7 +25,8 @@ common random numbers (the same plants and disturbances under each controller). 
 generic: it becomes a ``--set KEY=VALUE`` override of the base scenario, so any scenario key
 (``control.law``, ``wind.turbulence``, ...) can be an axis.
 
-Work goes to any :class:`concurrent.futures.Executor` (a local process pool or Dask's); the
+Work goes to any :class:`concurrent.futures.Executor` (a local process pool, Dask's, or one
+thread of this process for laws registered at run time: :func:`in_process_executor`); the
 unit of work is a *list* of samples (:func:`run_samples`, :func:`batch_size` of them per
 task), flown as worlds of one MuJoCo model where they share a structure. Finished rows go
 to ``DIR/rows/`` as atomic Arrow IPC chunks as they complete; :func:`run_sweep` resumes from
@@ -37,7 +38,8 @@ results folder), :mod:`.run` (:func:`run_sweep`), :mod:`.report` (table, summary
 figures), :mod:`.plots` (the figures), :mod:`.cli` (``quadformation sweep``).
 """
 
-from quadformation.sweeps.executors import ExecutorHandle, dask_executor, local_executor
+from quadformation.sweeps.executors import (ExecutorHandle, dask_executor, in_process_executor,
+                                            local_executor)
 from quadformation.sweeps.report import outcome_metrics, replot, summary_markdown, write_results
 from quadformation.sweeps.run import SweepOutcome, run_sweep
 from quadformation.sweeps.spec import (AUTO_BATCH_MAX, DISTRIBUTIONS, DONE_STATUSES,
@@ -54,7 +56,8 @@ __all__ = ["AUTO_BATCH_MAX", "DISTRIBUTIONS", "DONE_STATUSES", "SETUP_METRICS", 
            "SWEEP_DIR", "TIMING_COLUMNS", "TOP_KEYS", "Distribution", "ExecutorHandle",
            "ResultsDir", "Sample", "SweepError", "SweepOutcome", "SweepSpec", "Task",
            "batch_size", "dask_executor", "did_you_mean", "draw_seed_sequence",
-           "fixed_overrides", "generate_samples", "keep_log_ids", "load_sweep",
+           "fixed_overrides", "generate_samples", "in_process_executor", "keep_log_ids",
+           "load_sweep",
            "local_executor", "make_row", "outcome_metrics", "prepare_out_dir", "replot",
            "row_schema", "run_sample", "run_samples", "run_sweep", "start_out_dir",
            "summary_markdown", "sweep_from_dict", "toml_value", "warm_up", "write_results"]

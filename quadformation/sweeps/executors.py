@@ -109,3 +109,11 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
             cluster.close()
 
     return ExecutorHandle(client.get_executor(), where, n, close)
+
+
+def in_process_executor() -> ExecutorHandle:
+    """One worker thread in this process, for samples that need what only this process
+    holds: a law registered at run time (:func:`quadformation.laws.register`), a policy in
+    memory. No warm-up: the first sample loads numba's cache."""
+    pool = cf.ThreadPoolExecutor(1)
+    return ExecutorHandle(pool, "in-process thread", 1, pool.shutdown)
