@@ -1,5 +1,7 @@
 """One world's episode on the loop's host path: scenario loading, the law that turns the
-current actions into commands, and the checks of what a caller hands in.
+current actions into commands, the followers' observations, and the checks of what a
+caller hands in; and a policy of the env flown as a plain-Python law (:class:`PolicyLaw`,
+:func:`policy_law`: in ``simulate`` and in sweeps).
 
 Shared by :class:`~quadformation.envs.single.FormationEnv` (one ``_Run``, flown one control
 update per step) and the batched vector env (:mod:`quadformation.envs.vector`).
@@ -7,10 +9,13 @@ update per step) and the batched vector env (:mod:`quadformation.envs.vector`).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import tomli_w
 
 from quadformation.envs.actions import ACTION_DIM, MODES, Commander
+from quadformation.envs.observe import Observer, finite_or_zero
 from quadformation.errors import ParameterError, ScenarioError
 from quadformation.scenario import Scenario, load_scenario
 
@@ -142,13 +147,132 @@ class EpisodeLaw:
         return (u, log) if self.log_size else u
 
 
-def build_commander(sc: Scenario, action_mode: str) -> Commander:
+def build_commander(sc: Scenario, action_mode: str, base: str | None = None) -> Commander:
+    """The :class:`Commander` of an episode of ``sc``; its law (the leader's, and the
+    followers' in ``reference`` mode) is the scenario's ``control.law``, or the registered
+    law ``base`` designed for ``sc`` as a run of ``control.law = base`` would be."""
     from quadformation.sim import build_controller
 
     try:
+        if base is not None:
+            sc = sc.replace(control=dataclasses.replace(sc.control, law=base))
         return Commander(action_mode, sc, build_controller(sc))
     except ParameterError as exc:
         raise ScenarioError(f"{sc.source}: {exc}") from None
+
+
+def follower_observations(observer: Observer, measured: np.ndarray, links: np.ndarray | None,
+                          row: int, ref: np.ndarray, radius: np.ndarray, d: np.ndarray
+                          ) -> np.ndarray:
+    """(n, obs_size) float32 the followers' observations at control update ``row``
+    (:mod:`quadformation.envs.observe`; NaN entries 0).
+
+    Parameters
+    ----------
+    measured : (T, N, 12) the measured states of every update up to ``row`` (the log's).
+    links : (T, N, N) the flight's link table (:func:`disturbances.link_table`), or None
+        with ``[links]`` off.
+    ref : (N, 12) the loop's references at ``row``.  radius, d : (1,) m, R and d.
+    """
+    rows = None if links is None else links[row][None, 1:]
+    received = observer.received(measured[None] if rows is not None else measured[row][None],
+                                 rows)
+    return finite_or_zero(observer.observe(measured[row][None, 1:], received, ref[None],
+                                           radius, d)[0])
+
+
+class PolicyLaw:
+    """A policy of the env flown as a plain-Python law (:mod:`quadformation.laws.host`):
+    at every control update the followers' observations exactly as
+    :class:`~quadformation.envs.single.FormationEnv` returns them, the policy's action for
+    them, and the commands the env flies for that action (:class:`EpisodeLaw`: in
+    ``reference`` mode the base law on the corrected references). A zero action flies the
+    base law's own run, bit for bit.
+
+    A host law is given the measured states x of the current update only, but a follower's
+    observation holds the states its links delivered (``[links]``: delayed, lost), rows of
+    earlier updates. So the law keeps every x it is given (its copy of the measured log)
+    and draws the flight's link table from the scenario's seed with the flight's own
+    function and generator (:func:`disturbances.link_table`, ``feature_generators(seed)
+    ["links"]``): the observation is the env's to the bit, and so is the flight
+    (``tests/test_examples.py``) -- but for the result's ``ref``, which holds the formation
+    layer's references (a host law does not write the log; the env's result records the
+    corrected ones). As in the env, the final row's command (logged, no physics follows)
+    repeats the last action.
+
+    Parameters
+    ----------
+    sc : the flight's scenario (its seed: the link table).
+    policy : ``policy(obs) -> action``: obs (n, obs_size) float32, action (n, dim) in the
+        env's action space (clipped to [-1, 1] as the env clips it).
+    action_mode : the env's action mode.
+    base : the law the actions act on (and the leader's): a registered law's name; None:
+        the scenario's ``control.law``.
+    name : what results call the law.
+    """
+
+    def __init__(self, sc: Scenario, policy, *, action_mode: str = "reference",
+                 base: str | None = "pdc", name: str = "policy"):
+        from quadformation import disturbances
+        from quadformation.config.scenario import control_updates
+
+        check_mode(action_mode)
+        self.policy = policy
+        self.inner = EpisodeLaw(build_commander(sc, action_mode, base))
+        self.name = name
+        self.log_name, self.log_size = self.inner.log_name, self.inner.log_size
+        n = sc.n_followers
+        self.observer = Observer(n)
+        self.shape = (n, ACTION_DIM[action_mode])
+        self.space = f"Box(-1.0, 1.0, {self.shape}, float32)"
+        self.radius = np.array([sc.formation.radius])
+        self.d = np.array([sc.d])
+        T, N = control_updates(sc), 1 + n
+        self.measured = np.full((T, N, 12), np.nan)
+        self.links = (disturbances.link_table(sc.links, T, N,
+                                              disturbances.feature_generators(sc.seed)["links"],
+                                              dt=1.0 / sc.sim.control_rate)
+                      if sc.links.active else None)
+        self.k = 0
+
+    def reset(self, n_drones: int, dt: float) -> None:
+        self.inner.reset(n_drones, dt)
+        self.measured[:] = np.nan
+        self.k = 0
+
+    def observe(self, x: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """The followers' observations (n, obs_size) at this update: x (N, 12) the measured
+        states given to the law, ref (N, 12) its references; records x."""
+        k = self.k
+        self.measured[k] = x
+        return follower_observations(self.observer, self.measured, self.links, k, ref,
+                                     self.radius, self.d)
+
+    def update(self, t: float, x: np.ndarray, ref: np.ndarray, thrust_ff: float):
+        obs = self.observe(x, ref)
+        if self.k < len(self.measured) - 1 or self.k == 0:
+            self.inner.action = checked_action(self.policy(obs), self.shape, self.space)[0]
+        # else the final row: its command is logged without physics, from the last action,
+        # as the env's episode ends (its final observation comes with `truncated`)
+        self.inner.k = self.k
+        self.k += 1
+        return self.inner.update(t, x, ref, thrust_ff)
+
+
+def policy_law(policy, *, name: str = "policy", base: str = "pdc",
+               action_mode: str = "reference", doc: str = ""):
+    """A :class:`~quadformation.laws.Law` (for :func:`quadformation.laws.register`) that
+    flies ``policy`` as :class:`PolicyLaw` on the law ``base``: ``control.law = name``
+    then selects it in scenarios and sweeps (in the process that registered it: a sweep
+    flies it on an in-process executor). It logs what ``base`` logs."""
+    from quadformation.config.registry import Law, get_law
+
+    check_mode(action_mode)
+    law = get_law(base)
+    return Law(name=name, log_name=law.log_name, log_size=law.log_size,
+               build=lambda sc: PolicyLaw(sc, policy, action_mode=action_mode, base=base,
+                                          name=name),
+               doc=doc or f"a policy of the env's {action_mode} mode on {base}")
 
 
 def episode_steps(sc: Scenario) -> int:

@@ -20,8 +20,9 @@ from quadformation import loop as loop_kernel
 from quadformation.envs.actions import ACTION_DIM
 from quadformation.envs.episode import (EpisodeLaw, build_commander, check_mode,
                                         check_same_structure, checked_action,
-                                        checked_render_size, episode_steps, load_episode)
-from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero
+                                        checked_render_size, episode_steps,
+                                        follower_observations, load_episode)
+from quadformation.envs.observe import Observer, RewardWeights
 
 #: Constructor arguments of the env (unknown ones are refused with these names).
 ARGS = ("scenario", "overrides", "action_mode", "reward_weights", "render_mode", "render_size")
@@ -175,14 +176,11 @@ class FormationEnv(gym.Env):
                 "metrics": dataclasses.asdict(m)}
 
     def _observe(self, row: int) -> np.ndarray:
-        log, c, tab = self._run.log, self._run.consts, self._run.tables
-        measured = log.measured if c.sensors_on else log.state
-        rows = tab.links[row][None, 1:] if c.links_on else None
-        received = self.observer.received(measured[None] if rows is not None
-                                          else measured[row][None], rows)
-        return finite_or_zero(self.observer.observe(measured[row][None, 1:], received,
-                                                    log.ref[row][None], self._radius,
-                                                    self._d)[0])
+        log, c = self._run.log, self._run.consts
+        return follower_observations(self.observer,
+                                     log.measured if c.sensors_on else log.state,
+                                     self._run.tables.links if c.links_on else None, row,
+                                     log.ref[row], self._radius, self._d)
 
     def law_action(self) -> np.ndarray:
         """The action (n, 4) with which the scenario's own law would fly the followers now
