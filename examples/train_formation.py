@@ -1,8 +1,8 @@
-"""Train a follower policy with PPO (stable-baselines3) and compare it with the PDC.
+"""Train a follower policy with PPO (stable-baselines3) and compare it with the PDC in sweeps.
 
     pip install -e ".[envs,rl]"
     python examples/train_formation.py [--minutes 8] [--envs 4] [--duration 10] [--normalize]
-                                       [--out runs/ppo]
+                                       [--seeds 3] [--out runs/ppo_formation]
 
 The task: ``quadformation/Formation-v0`` on the x case (``--duration`` s episodes) in
 ``reference`` mode, so the policy learns corrections on top of the scenario's own PDC (its
@@ -11,20 +11,35 @@ zero action *is* the PDC). PPO (an MLP of 64 x 64, initial action std e^-2) trai
 same-step autoreset; the batched ``make_vec`` env autoresets on the next step), for at most
 ``--timesteps`` steps or ``--minutes`` of wall time, whichever comes first; torch on one
 thread; ``--normalize`` puts stable-baselines3's ``VecNormalize`` (running mean and std of
-observations and returns) between them. Then the policy (deterministic) and the PDC (zero action) fly seeds 0-2 of x and
-gusty with the same duration, and a table of their metrics is printed. Writes the policy
-(``ppo_formation.zip``) and the learning curve (``learning_curve.csv``: episode, step,
-return) into ``--out``.
+observations and returns) between them. Writes the policy (``ppo_formation.zip``) and the
+learning curve (``learning_curve.csv``: episode, step, return) into ``--out``.
+
+Then :func:`evaluate` flies the trained policy (deterministic) against the PDC through the
+sweep machinery: the policy is registered as the law ``policy``
+(:func:`quadformation.envs.episode.policy_law`: the env's observation of each follower, the
+policy's correction, the PDC on the corrected reference), and for each of x and gusty a
+sweep of ``control.law`` in {pdc, policy} x ``--seeds`` draws (each draw's scenario seed the
+same under both laws) flies on an in-process executor, where the policy lives. Each sweep's
+folder (``--out``/eval/<scenario>: results.parquet, results.csv, summary.md, figures) is
+rewritten by every run; the per-sample table and each sweep's summary are printed.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import shutil
 import time
 from pathlib import Path
 
 import numpy as np
+
+#: The law name under which :func:`evaluate` registers the policy.
+POLICY = "policy"
+#: Columns of the printed comparison (metrics of the sweep's rows): header, column, scale.
+COLUMNS = (("radius error cm", "formation_radius_error_m", 100.0),
+           ("neighbour error cm", "neighbour_distance_error_m", 100.0),
+           ("max tilt deg", "max_tilt_deg", 1.0))
 
 
 def make_env(duration: float, scenario: str = "x"):
@@ -34,38 +49,70 @@ def make_env(duration: float, scenario: str = "x"):
                                              f"sim.final_window={min(duration, 5.0)}"])
 
 
-def evaluate(policy, scenario: str, seed: int, duration: float) -> dict:
-    """One episode: its return and the metrics of its result."""
-    from quadformation.metrics import compute_metrics
+def evaluate(policy, out: Path, *, scenarios=("x", "gusty"), seeds: int = 3,
+             duration: float = 10.0, figures: bool = True) -> dict:
+    """Fly ``policy`` and the PDC through sweeps: for each scenario, ``control.law`` in
+    {pdc, policy} x ``seeds`` draws, ``duration`` s flights (metrics over the last
+    min(duration, 5) s), on an in-process executor.
 
-    env = make_env(duration, scenario)
-    obs, _ = env.reset(seed=seed)
-    total = 0.0
-    while True:
-        action = policy(obs, env)
-        obs, r, term, trunc, _ = env.step(action)
-        total += r
-        if term or trunc:
-            break
-    m = compute_metrics(env.result())
-    return {"return": total, "status": env.result().status,
-            "radius_cm": 100 * m.formation_radius_error_m,
-            "neighbour_cm": 100 * m.neighbour_distance_error_m,
-            "max_tilt_deg": m.max_tilt_deg}
+    Parameters
+    ----------
+    policy : ``policy(obs) -> action``, the env's ``reference`` mode: obs (n, 53) float32,
+        the followers' observations; action (n, 3) in [-1, 1].
+    out : folder; each scenario's sweep goes to ``out/<scenario>`` (a sweep there before
+        is removed first).
+
+    Returns
+    -------
+    dict scenario -> (SweepOutcome, rows: the sweep's results table as a list of dicts)
+    """
+    import pyarrow.parquet as pq
+
+    from quadformation.envs.episode import policy_law
+    from quadformation.laws import register, unregister
+    from quadformation.sweeps import in_process_executor, run_sweep, sweep_from_dict
+
+    out = Path(out)
+    register(policy_law(policy, name=POLICY, doc="the policy under evaluation"),
+             package="examples/train_formation.py")
+    results = {}
+    try:
+        for scenario in scenarios:
+            spec = sweep_from_dict({
+                "name": f"{scenario}_{POLICY}_vs_pdc", "base": scenario, "seed": 0, "batch": 1,
+                "description": f"{scenario}: the trained policy against the PDC alone",
+                "set": {"sim.duration": duration, "sim.final_window": min(duration, 5.0)},
+                "grid": {"control.law": ["pdc", POLICY]},
+                "random": {"samples": seeds}})
+            folder = out / scenario
+            if (folder / "samples.jsonl").exists():  # this example's sweep of an earlier run
+                shutil.rmtree(folder)
+            outcome = run_sweep(spec, folder, in_process_executor, progress=False,
+                                figures=figures)
+            results[scenario] = (outcome, pq.read_table(outcome.files["parquet"]).to_pylist())
+    finally:
+        unregister(POLICY)
+    return results
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--timesteps", type=int, default=1_000_000)
-    ap.add_argument("--minutes", type=float, default=8.0)
-    ap.add_argument("--envs", type=int, default=4)
-    ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--normalize", action=argparse.BooleanOptionalAction, default=False,
-                    help="VecNormalize observations and rewards (saved beside the policy)")
-    ap.add_argument("--out", default="runs/ppo_formation")
-    args = ap.parse_args()
+def comparison_table(results: dict) -> str:
+    """The sweeps' rows side by side, a Markdown table: scenario, draw, seed, law, status,
+    and the metrics of :data:`COLUMNS`."""
+    lines = ["| scenario | draw | seed | law | status | "
+             + " | ".join(h for h, _, _ in COLUMNS) + " |",
+             "| --- | --- | --- | --- | --- | " + " | ".join("---" for _ in COLUMNS) + " |"]
+    for scenario, (_, rows) in results.items():
+        seeds = list(dict.fromkeys(r["seed"] for r in rows))
+        for r in sorted(rows, key=lambda r: (seeds.index(r["seed"]), r["sample_id"])):
+            cells = ["n/a" if r[c] is None else f"{s * r[c]:.2f}" for _, c, s in COLUMNS]
+            lines.append(f"| {scenario} | {seeds.index(r['seed'])} | {r['seed']} | "
+                         f"{r['control.law']} | {r['status']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
+
+def train(args):
+    """PPO on the x case; returns (model, the VecNormalize wrapper or None, the learning
+    curve [(episode, step, return)], wall time s)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -73,8 +120,6 @@ def main() -> None:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     torch.set_num_threads(1)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     curve: list[tuple[int, int, float]] = []
 
     class Budget(BaseCallback):
@@ -98,11 +143,30 @@ def main() -> None:
                 policy_kwargs=dict(net_arch=[64, 64], log_std_init=-2.0), seed=0, verbose=0)
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=Budget())
-    wall = time.perf_counter() - t0
+    return model, vec if args.normalize else None, curve, time.perf_counter() - t0
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--timesteps", type=int, default=1_000_000)
+    ap.add_argument("--minutes", type=float, default=8.0)
+    ap.add_argument("--envs", type=int, default=4)
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--seeds", type=int, default=3, help="draws per law and scenario")
+    ap.add_argument("--normalize", action=argparse.BooleanOptionalAction, default=False,
+                    help="VecNormalize observations and rewards (saved beside the policy)")
+    ap.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
+                    help="the sweeps' figures")
+    ap.add_argument("--out", default="runs/ppo_formation")
+    args = ap.parse_args(argv)
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model, norm, curve, wall = train(args)
     model.save(out / "ppo_formation.zip")
-    if args.normalize:
-        vec.save(str(out / "vec_normalize.pkl"))
-        vec.training = False
+    if norm is not None:
+        norm.save(str(out / "vec_normalize.pkl"))
+        norm.training = False
     with open(out / "learning_curve.csv", "w", newline="") as fh:
         csv.writer(fh).writerows([("episode", "step", "return"), *curve])
     print(f"trained {model.num_timesteps} steps ({len(curve)} episodes) in {wall / 60:.1f} min")
@@ -111,24 +175,18 @@ def main() -> None:
         last = np.mean([c[2] for c in curve[-args.envs:]])
         print(f"episode return: first {args.envs} {first:.2f}, last {args.envs} {last:.2f}")
 
-    def ppo(obs, env):
-        if args.normalize:
-            obs = vec.normalize_obs(obs)
+    def ppo(obs):
+        if norm is not None:
+            obs = norm.normalize_obs(obs)
         return model.predict(obs, deterministic=True)[0]
 
-    def pdc(obs, env):
-        return np.zeros(env.action_space.shape, dtype=np.float32)
-
-    print("| scenario | seed | policy | status | return | radius error cm | neighbour error cm "
-          "| max tilt deg |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-    for scenario in ("x", "gusty"):
-        for seed in range(args.seeds):
-            for name, policy in (("pdc", pdc), ("ppo", ppo)):
-                e = evaluate(policy, scenario, seed, args.duration)
-                print(f"| {scenario} | {seed} | {name} | {e['status']} | {e['return']:.2f} "
-                      f"| {e['radius_cm']:.2f} | {e['neighbour_cm']:.2f} "
-                      f"| {e['max_tilt_deg']:.2f} |", flush=True)
+    results = evaluate(ppo, out / "eval", seeds=args.seeds, duration=args.duration,
+                       figures=args.figures)
+    print(comparison_table(results))
+    for scenario, (outcome, _) in results.items():
+        print()
+        print(Path(outcome.files["summary"]).read_text(encoding="utf-8"))
+    return results
 
 
 if __name__ == "__main__":
