@@ -169,7 +169,6 @@ class FormationEnv(gym.Env):
 
     def _final_info(self) -> dict:
         from quadformation.metrics import compute_metrics
-        import dataclasses
 
         m = compute_metrics(self.result())
         return {"status": self._status, "message": self._message,
