@@ -12,8 +12,9 @@ side in the same run:
     references, memberships, PDC, mixer, motors, aerodynamic wrench, logging) run alone in a
     compiled loop over a flight's rows;
 (c) the batched flight itself (``batch.simulate_batch``, in reused buffers as a sweep
-    worker flies it): its loop, and its set-up (gains designed afresh, tables, scene) and
-    the metrics, per sample (the scenario files' loading is not included).
+    worker flies it, keeping the log arrays the metrics read; and, alternated with it,
+    keeping every log array): its loop, and its set-up (gains designed afresh, tables,
+    scene) and the metrics, per sample (the scenario files' loading is not included).
 
 Prints microseconds per physics step of one world and milliseconds per 35 s sample. No test
 asserts on these numbers (timed tests only flake).
@@ -42,7 +43,7 @@ from quadformation import batch, loop, riccati  # noqa: E402
 from quadformation.jit import kernel  # noqa: E402
 from quadformation.layout import NX  # noqa: E402
 from quadformation.logstore import LogBuffers  # noqa: E402
-from quadformation.metrics import compute_metrics  # noqa: E402
+from quadformation.metrics import LOG_READ, compute_metrics  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
 from quadformation.scene import build_scene  # noqa: E402
 from quadformation.sim import allocate_log  # noqa: E402
@@ -130,9 +131,11 @@ def main() -> None:
                                          np.zeros((n, NX)), np.zeros((n, 4)),
                                          np.zeros((n, 6))), args.repeat) / rows
 
-    # (c) the batched flight, in reused buffers as a sweep worker flies it
+    # (c) the batched flight, in reused buffers as a sweep worker flies it: every log array
+    # kept, and only those the metrics read (a sweep's rows), alternated
     buffers = LogBuffers()
-    batch.simulate_batch(scs[:2], buffers=buffers, consume=lambda i, r: None)  # compile
+    for read in (None, LOG_READ):  # compile both
+        batch.simulate_batch(scs[:2], buffers=buffers, consume=lambda i, r: None, read=read)
     walls, metrics = [], []
 
     def consume(i, res):
@@ -141,15 +144,17 @@ def main() -> None:
         metrics.append(time.perf_counter() - t)
         walls.append(res.wall_time_s)
 
-    totals = []
+    totals = {None: [], LOG_READ: []}
     for _ in range(args.repeat):
-        walls.clear()
-        metrics.clear()
-        riccati.clear_cache()  # every sample designs its gains, as in a sweep of masses
-        t = time.perf_counter()
-        batch.simulate_batch(scs, buffers=buffers, consume=consume)
-        totals.append((time.perf_counter() - t, sum(walls), sum(metrics)))
-    total, loop_s, metric_s = min(totals)
+        for read in totals:
+            walls.clear()
+            metrics.clear()
+            riccati.clear_cache()  # every sample designs its gains, as in a sweep of masses
+            t = time.perf_counter()
+            batch.simulate_batch(scs, buffers=buffers, consume=consume, read=read)
+            totals[read].append((time.perf_counter() - t, sum(walls), sum(metrics)))
+    full_total, full_loop, _ = min(totals[None])
+    total, loop_s, metric_s = min(totals[LOG_READ])
     setup = (total - loop_s - metric_s) / W
 
     us = 1e6
@@ -162,7 +167,9 @@ def main() -> None:
         ("MuJoCo mj_step, explicit damping (bare, the batch setting)", bare["explicit"]),
         ("control update of 4 drones (alone, per step: / substeps)",
          control * updates / steps),
-        ("batched loop, all of it (MuJoCo, control, forces, worlds)", loop_s / W / steps),
+        ("batched loop, every log array kept", full_loop / W / steps),
+        ("batched loop, all of it (MuJoCo, control, forces, worlds; the log a sweep row reads)",
+         loop_s / W / steps),
     ]
     for label, per_step in rows_out:
         print(f"| {label} | {per_step * us:.2f} us | {per_step * steps * 1e3:.1f} ms |")
@@ -172,6 +179,7 @@ def main() -> None:
     print(f"\nper 4-drone control update: {control * us:.2f} us; MuJoCo per drone-step: "
           f"{bare['implicit'] * us / n:.3f} us implicit, {bare['explicit'] * us / n:.3f} us "
           "explicit")
+    print(f"every log array kept: {full_total / W * 1e3:.1f} ms per sample, all of it")
     per_sample = total / W
     print(f"one core: {per_sample * 1e3:.1f} ms per {args.duration:g} s sample = "
           f"{args.duration / per_sample:.0f}x real time")
