@@ -18,11 +18,17 @@ from quadformation.geometry import polygon_offsets
 from quadformation.layout import PHI, POS, ROTOR_RADIUS, THETA
 from quadformation.results import SimResult
 from quadformation.shapefit import (FIT_ROUNDS, RigidFit, _assign, _fit, _rotations,  # noqa: F401
-                                    _Shape, _spread, _squared_norm, neighbour_spread,
-                                    rigid_fit)
+                                    _Shape, _spread, _squared_norm, largest_coordinate,
+                                    neighbour_spread, rigid_fit)
 
 #: rad: margin of the candidate test in :func:`max_tilt_deg`, far above rounding.
 TILT_MARGIN = 1e-6
+#: Control updates whose metrics are computed at once (1049 s at 250 Hz; about 100 MB of
+#: work arrays for 4 drones): a longer run's log, e.g. memory-mapped from disk, is read
+#: in pieces of this many and their extremes, sums and counts combined. The extremes are
+#: the same bits; the RMS values differ from one whole-array mean by the order of the
+#: summation only (below 1e-15 relative: every term is a square; tests/test_memory.py).
+CHUNK = 1 << 18
 
 
 @dataclass(frozen=True)
@@ -212,56 +218,110 @@ def _abs_max(a: np.ndarray) -> float:
     return float(np.maximum(a.max(), -a.min()))
 
 
+def _chunks(start: int, stop: int) -> list[slice]:
+    """Rows start..stop in pieces of at most :data:`CHUNK` (one piece when they fit)."""
+    return [slice(k, min(k + CHUNK, stop)) for k in range(start, stop, CHUNK)]
+
+
+def _columns(res: SimResult, rows: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """phi, theta (N, rows) rad and positions c (3, N, rows) m of the given rows."""
+    columns = np.empty((5, res.n_drones, rows.stop - rows.start))
+    for row, k in zip(columns, (PHI, THETA, *POS)):
+        row[:] = res.state[rows, :, k].T
+    return columns[0], columns[1], columns[2:]
+
+
+def _largest(values) -> float:
+    """The largest of per-piece values (NaN if one is)."""
+    return float(np.max(np.array(values, dtype=float)))
+
+
+def _mean_of(sums, count: int) -> float:
+    """The mean from per-piece sums (np.mean's bits when there is one piece: np.mean is
+    np.sum divided by the count)."""
+    return float(np.sum(np.array(sums, dtype=float)) / count)
+
+
 def _compute_metrics(res: SimResult) -> Metrics:
     sc = res.scenario
-    columns = np.empty((5, res.n_drones, len(res.t)))
-    for row, k in zip(columns, (PHI, THETA, *POS)):
-        row[:] = res.state[:, :, k].T
-    phi, theta, c = columns[0], columns[1], columns[2:]        # (N, T) rad; (3, N, T) m
+    T = len(res.t)
     R, d = sc.formation.radius, sc.d
     window = min(sc.sim.final_window, res.sim_time_s)
-    w = slice(int(np.searchsorted(res.t, res.t[-1] - window - 1e-9)), None)  # t ascending
+    w0 = int(np.searchsorted(res.t, res.t[-1] - window - 1e-9))  # t ascending
     path = sc.leader_path()
     goal = path.final_position
+    last = res.state[-1, 0, POS]
     if goal is not None and res.t[-1] >= path.end_time:
-        final_err = float(np.linalg.norm(c[:, 0, -1] - goal))
+        final_err = float(np.linalg.norm(last - goal))
     else:  # a sinusoid, or a run that ended before the path did
-        final_err = float(np.linalg.norm(c[:, 0, -1] - path.at(res.t[-1]).pos))
-    track = _squared_norm(c[:, 0] - res.ref[:, 0, POS].T)
-    track = np.square(np.sqrt(track, out=track), out=track)     # |p_0 - r_0|^2 of the norms
+        final_err = float(np.linalg.norm(last - path.at(res.t[-1]).pos))
     n = res.n_drones - 1
     nan = float("nan")
+    # the whole flight, piece by piece: extremes, sums and counts of each piece
+    track, tilt, min_z, saturated = [], [], [], 0
+    near2, r_win, r_all, r_sq, nn_win, nn_all, nn_sq, largest = ([] for _ in range(8))
+    for rows in _chunks(0, T):
+        phi, theta, c = _columns(res, rows)
+        w = slice(max(w0 - rows.start, 0), None)             # the final window's part
+        in_window = rows.stop > w0
+        tr = _squared_norm(c[:, 0] - res.ref[rows, 0, POS].T)
+        track.append(np.sum(np.square(np.sqrt(tr, out=tr), out=tr)))  # |p_0 - r_0|^2
+        tilt.append(max_tilt_deg(phi, theta))
+        min_z.append(c[2].min())
+        saturated += np.count_nonzero(res.saturated[rows])
+        if n == 0:
+            continue
+        to_leader2, nearest2 = _squared_distances_from(c, 0), _nearest_squared(c[:, 1:])
+        near2.append(np.minimum(to_leader2.min(), nearest2.min()))
+        r_err = np.sqrt(to_leader2, out=to_leader2)          # (n, rows)
+        r_err -= R
+        r_all.append(_abs_max(r_err))
+        nn = np.sqrt(nearest2, out=nearest2)
+        nn -= d
+        if in_window:
+            r_win.append(_abs_max(r_err[:, w]))
+            largest.append(largest_coordinate(c[:, 1:, w] - c[:, :1, w]))
+        r_sq.append(np.sum(np.square(r_err, out=r_err)))
+        if n > 1:  # else no neighbour
+            nn_all.append(_abs_max(nn))
+            if in_window:
+                nn_win.append(_abs_max(nn[:, w]))
+            nn_sq.append(np.sum(np.square(nn, out=nn)))
     spread = nan
     if n > 0:
-        to_leader2, nearest2 = _squared_distances_from(c, 0), _nearest_squared(c[:, 1:])
-        min_sep = float(np.sqrt(np.minimum(to_leader2.min(), nearest2.min())))
-        r_err = np.sqrt(to_leader2, out=to_leader2)            # (n, T), whole flight
-        r_err -= R
-        radius_err, r_worst = _abs_max(r_err[:, w]), _abs_max(r_err)
-        r_rms = float(np.sqrt(np.mean(np.square(r_err, out=r_err))))
-        nn_all = np.sqrt(nearest2, out=nearest2)
-        nn_all -= d
-        nn_err = _abs_max(nn_all[:, w]) if n > 1 else nan     # no neighbour
-        nn_worst = _abs_max(nn_all) if n > 1 else nan
-        nn_rms = float(np.sqrt(np.mean(np.square(nn_all, out=nn_all)))) if n > 1 else nan
-        rel = c[:, 1:, w] - c[:, :1, w]                        # (3, n, window)
+        min_sep = float(np.sqrt(np.min(np.array(near2))))
+        radius_err, r_worst = _largest(r_win), _largest(r_all)
+        r_rms = float(np.sqrt(_mean_of(r_sq, n * T)))
+        nn_err = _largest(nn_win) if n > 1 else nan
+        nn_worst = _largest(nn_all) if n > 1 else nan
+        nn_rms = float(np.sqrt(_mean_of(nn_sq, n * T))) if n > 1 else nan
+        # the final window's rigid fit, piece by piece at the scale of the whole window
         shape = _Shape.of(target_shape(res))
-        residual, _, vertex = _fit(rel, shape)
-        shape_rms = float(np.sqrt(np.mean(residual**2)))
-        shape_max = float(residual.max())
+        scale = _largest(largest)
+        residual_sq, residual_max, spreads = [], [], []
+        for rows in _chunks(w0, T):
+            c = _columns(res, rows)[2]
+            rel = c[:, 1:] - c[:, :1]                        # (3, n, rows)
+            residual, _, vertex = _fit(rel, shape, largest=scale)
+            residual_sq.append(np.sum(residual**2))
+            residual_max.append(residual.max())
+            if n > 2:
+                spreads.append(_spread(rel, vertex, shape.ring).max())
+        shape_rms = float(np.sqrt(_mean_of(residual_sq, T - w0)))
+        shape_max = _largest(residual_max)
         if n > 2:
-            spread = float(_spread(rel, vertex, shape.ring).max())
+            spread = _largest(spreads)
     else:
         radius_err = nn_err = 0.0
         shape_rms = shape_max = r_worst = r_rms = nn_worst = nn_rms = 0.0
         min_sep = float("inf")
     wall = res.wall_time_s
-    min_z = float(c[2].min())
+    min_z = float(np.min(np.array(min_z)))
     reach = bounding_radius(plant_params(sc.quadrotor, sc.plant).arm_length)
     return Metrics(
         status=res.status,
         leader_final_error_m=final_err,
-        leader_tracking_rmse_m=float(np.sqrt(np.mean(track))),
+        leader_tracking_rmse_m=float(np.sqrt(_mean_of(track, T))),
         formation_radius_error_m=radius_err,
         neighbour_distance_error_m=nn_err,
         shape_residual_rms_m=shape_rms,
@@ -274,8 +334,8 @@ def _compute_metrics(res: SimResult) -> Metrics:
         min_separation_m=min_sep,
         min_altitude_m=min_z,
         contact_possible=bool(min_z < reach or min_sep < 2 * reach),
-        max_tilt_deg=max_tilt_deg(phi, theta),
-        rotor_saturation_fraction=np.count_nonzero(res.saturated) / res.saturated.size,
+        max_tilt_deg=_largest(tilt),
+        rotor_saturation_fraction=saturated / res.saturated.size,
         final_window_s=float(window),
         sim_time_s=res.sim_time_s,
         wall_time_s=float(wall),

@@ -281,9 +281,21 @@ def rigid_fit(rel: np.ndarray, target: np.ndarray, *, rounds: int = FIT_ROUNDS) 
     return RigidFit(residual=residual, rotation=Q.transpose(2, 0, 1), vertex=vertex.T)
 
 
-def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS
-         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`rigid_fit` of followers P (3, n, T): residual (T,), Q (3, 3, T), vertex (n, T)."""
+def largest_coordinate(P: np.ndarray) -> float:
+    """The largest |coordinate| of followers P (3, n, T) over the samples where every one
+    is finite (0 without such a sample): what :func:`_fit` scales by, with the shape's."""
+    ok = np.isfinite(P).all(axis=(0, 1))
+    return float(np.abs(P if ok.all() else np.compress(ok, P, axis=-1)).max(initial=0.0))
+
+
+def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS,
+         largest: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`rigid_fit` of followers P (3, n, T): residual (T,), Q (3, 3, T), vertex (n, T).
+
+    ``largest``: the :func:`largest_coordinate` to scale by instead of P's own, e.g. that of
+    a whole run fitted piece by piece: a sample's fit depends on the other samples only
+    through the scale, so each piece's fits are then those of all samples at once.
+    """
     n, T = P.shape[1:]
     ok = np.isfinite(P).all(axis=(0, 1))
     if not ok.all():  # samples of a diverged flight: no fit (NaN), the others as usual
@@ -291,10 +303,12 @@ def _fit(P: np.ndarray, shape: _Shape, *, rounds: int = FIT_ROUNDS
         vertex = np.tile(np.arange(n)[:, None], (1, T))
         if ok.any():
             residual[ok], Q[:, :, ok], vertex[:, ok] = _fit(np.compress(ok, P, axis=-1), shape,
-                                                            rounds=rounds)
+                                                            rounds=rounds, largest=largest)
         return residual, Q, vertex
     # the fit is scale-free: work at unit scale so squared distances cannot overflow
-    scale = max(float(np.abs(P).max(initial=0.0)), float(np.abs(shape.target).max(initial=0.0)))
+    if largest is None:
+        largest = float(np.abs(P).max(initial=0.0))
+    scale = max(largest, float(np.abs(shape.target).max(initial=0.0)))
     scale = scale if 0.0 < scale < np.inf else 1.0
     P, shape = P / scale, shape.scaled(1.0 / scale)
     residual, Q, vertex = _alternate(P, shape, shape.start(P), rounds=rounds)
