@@ -94,6 +94,8 @@ def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=Non
         lines.append(f"outputs in {out_dir}/: " + ", ".join(p.name for p in written.files.values()))
     if video_path is not None:
         lines.append(f"video: {video_path}")
+    for note in written.notes.values():
+        lines.append(f"note: {note}")
     for kind, err in written.errors.items():
         lines.append(f"warning: could not write {kind}: {err}")
     return "\n".join(lines)
@@ -205,14 +207,15 @@ def cmd_run(args) -> int:
         raise QuadformationError(_out_of_memory(sc, exc)) from None
     try:
         metrics = compute_metrics(res)
-    except MemoryError as exc:  # the metrics read the whole log; the flight itself is on disk
+    except MemoryError as exc:  # the metrics read the log piece by piece; the flight is on disk
         print(f"error: {sc.source}: the flight ({res.status}, {len(res.t)} control updates) is "
               f"kept in {log_dir}/ (SimResult.load reads it), but its metrics need more memory "
               f"than there is ({str(exc) or 'MemoryError'}); raise the memory limit or fly a "
               "shorter --duration", file=sys.stderr)
         return EXIT_ERROR
     written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
-                                figures=sc.output.figures, figure_format=args.figure_format)
+                                figures=sc.output.figures, figure_format=args.figure_format,
+                                log_dir=log_dir)
     if "npz" in written.files:  # trajectory.npz holds it all now
         shutil.rmtree(log_dir, ignore_errors=True)
     video_info = None

@@ -13,6 +13,9 @@ Layout of an output folder (default ``renders/<scenario>/``)::
     disturbances.png   wind, measurement error, motor lag (when any of them is on)
                        (the figures are .svg or .pdf instead with ``--figure-format``)
     <scenario>.mp4     the video (when rendering is on)
+    log/               the log streamed while flying: removed once trajectory.npz is
+                       written; kept instead of trajectory.npz and .csv for a run of more
+                       than NPZ_MAX_BYTES of arrays (SimResult.load maps it from disk)
 
 Every file is written under a temporary name in the same folder and renamed into place
 (:func:`atomic_path`), so an interrupted or killed run leaves the previous complete file
@@ -35,34 +38,69 @@ from quadformation.layout import INPUT_NAMES, STATE_NAMES, STATE_UNITS
 from quadformation.metrics import Metrics
 from quadformation.files import atomic_path, prepare_dir, write_atomic
 from quadformation.results import STREAMED, SimResult, jsonable, write_npz, write_scenario
+from quadformation.scenario import LOG_BUDGET_BYTES
+
+
+#: Rows (time x drone) of trajectory.csv formatted at once: the file is written piece by
+#: piece, so its memory does not grow with the run (about 28 MB of table).
+CSV_CHUNK_ROWS = 1 << 16
+#: Largest run, bytes of arrays, whose trajectory ``quadformation run`` writes as
+#: trajectory.npz (and trajectory.csv): the memory budget of a log, as np.load reads an
+#: npz back whole. A larger streamed run keeps its log folder instead
+#: (:func:`write_run` with ``log_dir``), which SimResult.load maps from disk.
+NPZ_MAX_BYTES = LOG_BUDGET_BYTES
 
 
 @dataclass
 class Written:
-    """Paths written for a run, by kind."""
+    """Paths written for a run, by kind; errors, and notes on what was left out and why."""
 
     files: dict[str, Path] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
 
 
-def write_csv(res: SimResult, path: Path) -> Path:
-    T, N = res.state.shape[:2]
-    cols = (["t_s", "drone"] + [f"{n}_{u.replace('/', 'per')}" for n, u in
-                               zip(STATE_NAMES, STATE_UNITS)]
+def _csv_columns() -> list[str]:
+    return (["t_s", "drone"] + [f"{n}_{u.replace('/', 'per')}" for n, u in
+                                zip(STATE_NAMES, STATE_UNITS)]
             + [f"ref_{n}" for n in STATE_NAMES]
             + [f"{n}" for n in INPUT_NAMES]
             + [f"thrust{k}_N" for k in range(1, 5)]
             + [f"rotor_speed{k}_radps" for k in range(1, 5)]
             + [f"saturated{k}" for k in range(1, 5)])
-    table = np.concatenate([
-        np.repeat(res.t, N)[:, None], np.tile(np.arange(N), T)[:, None],
-        res.state.reshape(T * N, -1), res.ref.reshape(T * N, -1), res.u.reshape(T * N, -1),
-        res.thrust.reshape(T * N, -1), res.rotor_speed.reshape(T * N, -1),
-        res.saturated.reshape(T * N, -1).astype(float)], axis=1)
-    fmt = ["%.4f", "%d"] + ["%.7g"] * (table.shape[1] - 6) + ["%d"] * 4
-    return write_atomic(path, lambda tmp: np.savetxt(tmp, table, delimiter=",",
-                                                     header=",".join(cols), comments="",
-                                                     fmt=fmt))
+
+
+def _csv_table(res: SimResult, rows: slice) -> np.ndarray:
+    """The CSV's rows of time rows ``rows``: one per (time, drone)."""
+    t = res.t[rows]
+    T, N = len(t), res.n_drones
+    parts = (res.state, res.ref, res.u, res.thrust, res.rotor_speed)
+    return np.concatenate(
+        [np.repeat(t, N)[:, None], np.tile(np.arange(N), T)[:, None],
+         *(a[rows].reshape(T * N, -1) for a in parts),
+         res.saturated[rows].reshape(T * N, -1).astype(float)], axis=1)
+
+
+def write_csv(res: SimResult, path: Path) -> Path:
+    """trajectory.csv: one row per (time, drone), formatted :data:`CSV_CHUNK_ROWS` rows at
+    a time (the same text as all at once)."""
+    cols = _csv_columns()
+    fmt = ["%.4f", "%d"] + ["%.7g"] * (len(cols) - 6) + ["%d"] * 4
+    T, N = len(res.t), res.n_drones
+    step = max(1, CSV_CHUNK_ROWS // max(N, 1))
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            for k in range(0, max(T, 1), step):
+                np.savetxt(fh, _csv_table(res, slice(k, k + step)), delimiter=",",
+                           header=",".join(cols) if k == 0 else "", comments="", fmt=fmt)
+
+    return write_atomic(path, write)
+
+
+def trajectory_bytes(res: SimResult) -> int:
+    """Bytes of a run's arrays (what trajectory.npz holds and np.load reads back)."""
+    return sum(a.nbytes for a in res.arrays().values())
 
 
 def write_metrics(res: SimResult, metrics: Metrics, path: Path) -> Path:
@@ -125,21 +163,42 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 
 def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = True,
-              figures: bool = True, figure_format: str = "png") -> Written:
+              figures: bool = True, figure_format: str = "png",
+              log_dir: Path | None = None) -> Written:
     """Write logs, scenario, metrics and figures (as ``figure_format``: png, svg or pdf).
     Each file is attempted even if another fails, so a problem with one (e.g. a figure)
-    never loses the others."""
+    never loses the others.
+
+    ``log_dir``: the streamed log ``res`` was flown into. When its arrays exceed
+    :data:`NPZ_MAX_BYTES` the log stays the run's trajectory (its memory-mapped ``.npy``
+    files, which SimResult.load reads) and neither trajectory.npz nor trajectory.csv is
+    written: both would need the disk again, and the npz the memory to load it; the
+    ``notes`` say so. The figures of a long run draw a thinned view
+    (:data:`quadformation.plots.PLOT_MAX_SAMPLES`)."""
     w = Written()
     try:
         prepare_dir(out_dir)
     except OutputError as exc:
         w.errors["folder"] = str(exc)
         return w
-    jobs = [("npz", lambda: write_npz(res, out_dir / "trajectory.npz")),
-            ("scenario", lambda: write_scenario(res.scenario, out_dir / "scenario.toml")),
+    size = trajectory_bytes(res)
+    keep_log = log_dir is not None and size > NPZ_MAX_BYTES
+    jobs = [("scenario", lambda: write_scenario(res.scenario, out_dir / "scenario.toml")),
             ("metrics", lambda: write_metrics(res, metrics, out_dir / "metrics.json"))]
-    if csv:
-        jobs.append(("csv", lambda: write_csv(res, out_dir / "trajectory.csv")))
+    if keep_log:
+        jobs.append(("log", lambda: keep_streamed_log(res, Path(log_dir))))
+        w.notes["npz"] = (f"trajectory.npz not written: the run's {size / 2**30:.1f} GiB of "
+                          f"arrays (over {NPZ_MAX_BYTES / 2**30:.0f} GiB) stay in "
+                          f"{Path(log_dir).name}/ as .npy files, which SimResult.load "
+                          "maps from disk instead of reading them into memory")
+        if csv:
+            w.notes["csv"] = ("trajectory.csv not written either: its text would be larger "
+                              "still (quadformation.outputs.write_csv writes a slice of a "
+                              "loaded run)")
+    else:
+        jobs.insert(0, ("npz", lambda: write_npz(res, out_dir / "trajectory.npz")))
+        if csv:
+            jobs.append(("csv", lambda: write_csv(res, out_dir / "trajectory.csv")))
     if figures:
         from quadformation import plots
 
@@ -157,6 +216,23 @@ def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = Tr
         except Exception as exc:  # noqa: BLE001 - report and keep writing the rest
             w.errors[kind] = f"{type(exc).__name__}: {exc}"
     return w
+
+
+def keep_streamed_log(res: SimResult, log_dir: Path) -> Path:
+    """Keep a streamed log as the run's trajectory: its progress mark gains the flight's
+    wall time (the one fact of a result the log did not hold). Returns the log's folder."""
+    from quadformation import logstore
+
+    mark = log_dir / logstore.PROGRESS
+    progress = json.loads(mark.read_text(encoding="utf-8"))
+    rows, dt = progress.pop("rows"), progress.pop("dt")
+    status, message = progress.pop("status"), progress.pop("message", "")
+    if rows != len(res.t) or status != res.status:
+        raise OutputError(f"{mark}: holds {rows} rows ({status}), not this run's "
+                          f"{len(res.t)} ({res.status})")
+    progress["wall_time_s"] = float(res.wall_time_s)
+    logstore.mark(log_dir, rows=rows, dt=dt, status=status, message=message, meta=progress)
+    return log_dir
 
 
 def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):

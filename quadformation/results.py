@@ -36,6 +36,8 @@ FROM_LOG = ("state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_sp
             "rotor_speed", "saturated", "law_log")
 #: Folder of a run's output where ``quadformation run`` streams the log while flying.
 STREAMED = "log"
+#: Its folder of the tables a long flight computes ahead of it (``sim.INPUTS``).
+STREAMED_INPUTS = "inputs"
 
 
 def jsonable(obj):
@@ -179,18 +181,24 @@ class SimResult:
     @classmethod
     def from_log(cls, log_dir: str | Path) -> "SimResult":
         """The complete rows of a log streamed by ``simulate(..., log_dir=...)``, e.g. of a
-        flight whose process was killed (its status then reads "flying")."""
+        flight whose process was killed (its status then reads "flying") or of a run too
+        large for trajectory.npz (``quadformation.outputs.write_run``), mapped from disk:
+        its arrays are read-only views of the files, not copies."""
         from quadformation import logstore
         from quadformation.scenario import load_scenario
 
         log_dir = Path(log_dir)
         arrays, progress = logstore.read_log(log_dir)
         rows = int(progress["rows"])
+        times = log_dir / STREAMED_INPUTS / "t.npy"  # a long flight's times, computed ahead
+        t = (np.load(times, mmap_mode="r")[:rows] if times.is_file()
+             else np.arange(rows) * float(progress["dt"]))  # the same values
         return cls.from_log_arrays(
-            load_scenario(log_dir / "scenario.toml"), np.arange(rows) * float(progress["dt"]),
+            load_scenario(log_dir / "scenario.toml"), t,
             arrays, rows=rows, measured=bool(progress.get("measured", "measured" in arrays)),
             wind=arrays.get("wind"), status=str(progress["status"]),
-            message=str(progress.get("message", "")), wall_time_s=0.0,
+            message=str(progress.get("message", "")),
+            wall_time_s=float(progress.get("wall_time_s", 0.0)),
             drone_names=tuple(progress.get("drone_names", ())),
             law=str(progress.get("law", "pdc")),
             law_log_name=str(progress.get("law_log_name", "mu")))
