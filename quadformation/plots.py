@@ -54,6 +54,45 @@ VALIDATION_NOTE = (
 #: The note's line length, characters (8 pt on a 13 in wide figure), and its line height, in.
 NOTE_WRAP = 175
 NOTE_LINE_IN = 0.16
+#: Most samples a run's figures draw per line: a longer run (more than 400 s at 250 Hz)
+#: is drawn from every k-th sample and its last, k the least that keeps to this
+#: (:func:`drawn_view`); the title says so. A figure is a picture of a few thousand pixels:
+#: more points only cost memory and time (a day at 250 Hz is 21.6 million).
+PLOT_MAX_SAMPLES = 100_000
+#: The arrays the figures read (:func:`drawn_view` thins these and leaves out the others).
+DRAWN = ("t", "state", "measured", "ref", "u", "rotor_speed", "rotor_speed_cmd", "wind")
+#: Bytes of each array compared at once by :func:`has_disturbances`.
+COMPARE_BYTES = 1 << 24
+
+
+def drawn_stride(samples: int) -> int:
+    """Every how many samples a run of ``samples`` is drawn (1: all of them)."""
+    return max(1, -(-samples // PLOT_MAX_SAMPLES))
+
+
+def drawn_view(res: SimResult) -> tuple[SimResult, int]:
+    """The run as its figures draw it, and every how many samples: itself and 1 when it has
+    at most :data:`PLOT_MAX_SAMPLES` samples; else a copy of every k-th sample and the last
+    (k from :func:`drawn_stride`) of the arrays the figures read (:data:`DRAWN`; the others
+    empty). Read row by row from a memory-mapped log, its memory is that of the drawn
+    samples however long the run."""
+    import dataclasses
+
+    T = len(res.t)
+    stride = drawn_stride(T)
+    if stride == 1:
+        return res, 1
+    rows = np.arange(0, T, stride)
+    if rows[-1] != T - 1:
+        rows = np.append(rows, T - 1)
+    thinned = {name: (a[rows] if name in DRAWN else a[:0])
+               for name, a in res.arrays().items()}
+    return dataclasses.replace(res, **thinned), stride
+
+
+def _titled(title: str, every: int) -> str:
+    """The title, with ' (1 sample in k drawn)' for a thinned view."""
+    return f"{title} (1 sample in {every} drawn)" if every > 1 else title
 
 
 def _colour(i: int):
@@ -153,6 +192,7 @@ def trajectories_figure(res: SimResult) -> Figure:
     shape) has equal aspect, and so has the 3-D box in x and y (:func:`box_aspect`; its
     title says when z is stretched).
     """
+    res, every = drawn_view(res)  # a long run: every k-th sample
     pos = res.positions
     names = ("x", "y", "z")
     limits = [padded_limits(pos[..., a]) for a in range(3)]
@@ -198,7 +238,9 @@ def trajectories_figure(res: SimResult) -> Figure:
     # beside the box, left of the axes (the 3-D tick labels stay inside it at this zoom)
     ax3.legend(handles=handles, loc="center right", bbox_to_anchor=(0.0, 0.5), fontsize=8)
     sc = res.scenario
-    fig.suptitle(f"{sc.name}: {sc.description}  [{res.status}, t = {res.sim_time_s:.1f} s]")
+    drawn = f", 1 sample in {every} drawn" if every > 1 else ""
+    fig.suptitle(f"{sc.name}: {sc.description}  [{res.status}, t = {res.sim_time_s:.1f} s"
+                 f"{drawn}]")
     return fig
 
 
@@ -210,6 +252,7 @@ def plot_trajectories(res: SimResult, path: Path, *, fmt: str | None = None) -> 
 def distances_figure(res: SimResult) -> Figure:
     """Leader-follower and nearest-neighbour distances over time, with R and d drawn, each
     follower's height against the leader's plane, and the leader's tracking error."""
+    res, every = drawn_view(res)  # a long run: every k-th sample
     from quadformation.metrics import leader_distances, nearest_follower_distances
 
     sc = res.scenario
@@ -245,7 +288,7 @@ def distances_figure(res: SimResult) -> Figure:
         ax.axvspan(w0, t[-1], color="0.9", zorder=0, label="final window of the metrics")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
-    a1.set_title(f"{sc.name}: formation distances")
+    a1.set_title(_titled(f"{sc.name}: formation distances", every))
     return fig
 
 
@@ -258,6 +301,7 @@ def inputs_figure(res: SimResult) -> Figure:
     """The inputs u1-u4 (Eq. 3: thrust N and the three moments, with units) of every drone,
     each rotor's speed as its deviation from the hover speed w_eq (with the limit w_max),
     and the tilt."""
+    res, every = drawn_view(res)  # a long run: every k-th sample
     from quadformation.metrics import tilt_deg
 
     p = res.scenario.quadrotor
@@ -297,7 +341,7 @@ def inputs_figure(res: SimResult) -> Figure:
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=8)
-    fig.suptitle(f"{res.scenario.name}: inputs")
+    fig.suptitle(_titled(f"{res.scenario.name}: inputs", every))
     return fig
 
 
@@ -307,9 +351,16 @@ def plot_inputs(res: SimResult, path: Path, *, fmt: str | None = None) -> Path:
 
 
 def has_disturbances(res: SimResult) -> bool:
-    """True when the run logged a wind, a measured state or lagging rotors."""
-    return (res.wind is not None or res.measured is not None
-            or not np.array_equal(res.rotor_speed, res.rotor_speed_cmd))
+    """True when the run logged a wind, a measured state or lagging rotors (compared
+    :data:`COMPARE_BYTES` at a time: a memory-mapped log is not read into memory)."""
+    if res.wind is not None or res.measured is not None:
+        return True
+    a, b = res.rotor_speed, res.rotor_speed_cmd
+    if a.shape != b.shape:
+        return True
+    step = max(1, COMPARE_BYTES // max(1, a[:1].nbytes))
+    return not all(np.array_equal(a[k:k + step], b[k:k + step])
+                   for k in range(0, len(a), step))
 
 
 def _moving_rms(x: np.ndarray, n: int) -> np.ndarray:
@@ -322,6 +373,7 @@ def _moving_rms(x: np.ndarray, n: int) -> np.ndarray:
 def disturbances_figure(res: SimResult) -> Figure:
     """What the disturbance features did: the wind at each drone (world frame), the
     measurement error of position and attitude, and the rotors' lag behind their command."""
+    res, every = drawn_view(res)  # a long run: every k-th sample
     fig = Figure(figsize=(12, 9), layout="constrained")
     a_wind, a_pos, a_motor = fig.subplots(3, 1, sharex=True)
     t = res.t
@@ -338,6 +390,8 @@ def disturbances_figure(res: SimResult) -> Figure:
     a_wind.set_ylabel("wind (m/s)")
     a_wind.set_title("wind at each drone (world frame; the air's velocity)", fontsize=10)
     window = max(1, int(round(0.5 / (t[1] - t[0])))) if len(t) > 1 else 1
+    # a thinned view's samples may lie more than 0.5 s apart: then each is drawn as it is
+    rms = "RMS over 0.5 s" if window > 1 or every == 1 else "at the drawn samples"
     if res.measured is not None:
         err = res.measured - res.state
         for i in range(res.n_drones):
@@ -347,19 +401,19 @@ def disturbances_figure(res: SimResult) -> Figure:
     else:
         a_pos.text(0.5, 0.5, "true state measured", transform=a_pos.transAxes, ha="center")
     a_pos.set_ylabel("|position error| (cm)")
-    a_pos.set_title("measured minus true position (sensor noise and bias), RMS over 0.5 s",
+    a_pos.set_title(f"measured minus true position (sensor noise and bias), {rms}",
                     fontsize=10)
     lag = res.rotor_speed - res.rotor_speed_cmd
     for i in range(res.n_drones):
         a_motor.plot(t, _moving_rms(np.abs(lag[:, i]).max(axis=-1), window), color=_colour(i),
                      lw=1, label=_label(i))
     a_motor.set_ylabel("|w - w_cmd| (rad/s)")
-    a_motor.set_title("rotor speed behind its command (motor lag), RMS over 0.5 s of the "
+    a_motor.set_title(f"rotor speed behind its command (motor lag), {rms} of the "
                       "largest of the four", fontsize=10)
     a_motor.set_xlabel("time (s)")
     for ax in (a_wind, a_pos, a_motor):
         ax.grid(True, alpha=0.3)
-    fig.suptitle(f"{res.scenario.name}: disturbances")
+    fig.suptitle(_titled(f"{res.scenario.name}: disturbances", every))
     return fig
 
 
