@@ -4,6 +4,7 @@ figures drawn from a thinned view. Each forced on a short run by a small piece s
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import tracemalloc
 
@@ -101,13 +102,12 @@ def test_trajectory_npz_from_the_mapped_log_loads_back_equal(streamed, tmp_path)
 
 def test_trajectory_npz_streams_a_mapped_array_without_holding_it(streamed, tmp_path):
     """np.savez writes an array 16 MiB at a time (numpy.lib.format.write_array into the
-    zip member): a 128 MiB map costs about two such pieces, not itself."""
+    zip member): a 128 MiB map costs about one such piece (16.3 MiB measured), not itself."""
     big = np.lib.format.open_memmap(tmp_path / "big.npy", mode="w+", dtype=float,
                                     shape=(2**21, 8))  # 128 MiB, sparse: zeros
     big[-1] = 1.0
     big.flush()
-    res = streamed.__class__(**{**streamed.__dict__, "qpos": np.load(tmp_path / "big.npy",
-                                                                     mmap_mode="r")})
+    res = dataclasses.replace(streamed, qpos=np.load(tmp_path / "big.npy", mmap_mode="r"))
     tracemalloc.start()
     try:
         write_npz(res, tmp_path / "trajectory.npz")
@@ -202,4 +202,4 @@ def test_rotor_lag_is_found_piece_by_piece(monkeypatch):
     assert not plots.has_disturbances(res)
     cmd = res.rotor_speed.copy()
     cmd[-1, 2, 3] += 1e-9
-    assert plots.has_disturbances(res.__class__(**{**res.__dict__, "rotor_speed_cmd": cmd}))
+    assert plots.has_disturbances(dataclasses.replace(res, rotor_speed_cmd=cmd))
