@@ -23,16 +23,24 @@ Reward of follower i at each step, from the *true* states after the step::
 
 tilt_i = arccos(cos phi cos theta), rad; a_i the follower's clipped action. The single-agent
 env's reward is the mean over followers.
+
+The observations and the radius and neighbour errors are compiled per follower
+(:func:`observation_of`, :func:`formation_errors_of`; the batched vector env calls them over
+its worlds' logs); they compute what the NumPy expressions ``np.linalg.norm`` and ``min`` of
+the same differences give, in the same order, so the numbers are those bits. The tilt's
+``arccos`` stays NumPy's (its SIMD ``arccos`` and libm's differ in the last bit).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from quadformation.layout import NX, PHI, POS, THETA
+from quadformation.jit import kernel
+from quadformation.layout import NX, PHI, THETA, X, Y, Z
 
 
 def finite_or_zero(obs: np.ndarray) -> np.ndarray:
@@ -46,6 +54,102 @@ def finite_or_zero(obs: np.ndarray) -> np.ndarray:
 def obs_size(n_followers: int) -> int:
     """Entries of one follower's observation."""
     return NX * (n_followers + 1) + 5
+
+
+@kernel
+def _distance(a, b):
+    """|a - b| of the positions of two states (12,), as ``np.linalg.norm`` sums it."""
+    dx, dy, dz = a[X] - b[X], a[Y] - b[Y], a[Z] - b[Z]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@kernel
+def _nan_min(best, v):
+    """``np.minimum``: NaN wins."""
+    return v if (v < best or math.isnan(v)) and not math.isnan(best) else best
+
+
+@kernel
+def observation_of(own, rec, ref, radius, d, others, out):
+    """One follower's observation (module docstring) into ``out`` (obs_size,) float32.
+
+    own (12,) its own measured state; rec (N, 12) what it has of every drone (leader first);
+    ref (12,) its formation reference; radius, d m; others (n - 1,) the other followers'
+    drone indices in its cyclic order (:attr:`Observer.others`).
+    """
+    for j in range(NX):
+        out[j] = own[j]
+        out[NX + j] = rec[0, j] - own[j]
+    for m in range(others.shape[0]):
+        s = others[m]
+        for j in range(NX):
+            out[2 * NX + NX * m + j] = rec[s, j] - own[j]
+    c = NX * (rec.shape[0])
+    out[c] = _distance(rec[0], own) - radius
+    if others.shape[0] > 0:
+        best = _distance(rec[others[0]], own)
+        for m in range(1, others.shape[0]):
+            best = _nan_min(best, _distance(rec[others[m]], own))
+        out[c + 1] = best - d
+    else:
+        out[c + 1] = 0.0
+    out[c + 2] = ref[X] - own[X]
+    out[c + 3] = ref[Y] - own[Y]
+    out[c + 4] = ref[Z] - own[Z]
+
+
+@kernel
+def formation_errors_of(x, radius, d, r_err, n_err):
+    """Each follower's radius error r_err (n,) and neighbour error n_err (n,) (m, absolute)
+    from the true states x (N, 12) of one world; ``n_err`` is 0 with one follower."""
+    n = x.shape[0] - 1
+    for i in range(n):
+        r_err[i] = abs(_distance(x[1 + i], x[0]) - radius)
+        if n == 1:
+            n_err[i] = 0.0
+            continue
+        best = math.inf
+        for j in range(n):
+            if j != i:
+                best = _nan_min(best, _distance(x[1 + i], x[1 + j]))
+        n_err[i] = abs(best - d)
+
+
+@kernel
+def _observe_worlds(own, received, ref, radius, d, others, out):
+    for w in range(own.shape[0]):
+        for i in range(own.shape[1]):
+            observation_of(own[w, i], received[w, i], ref[w, 1 + i], radius[w], d[w],
+                           others[i], out[w, i])
+
+
+@kernel
+def _errors_worlds(x, radius, d, r_err, n_err):
+    for w in range(x.shape[0]):
+        formation_errors_of(x[w], radius[w], d[w], r_err[w], n_err[w])
+
+
+@kernel
+def _rewards_worlds(r_err, n_err, tilt, action, terminated, w_radius, w_neighbour, w_tilt,
+                    w_effort, w_crash, out):
+    """out (W, n): the module docstring's reward, in NumPy's order of the same terms (the
+    mean squared action summed entry by entry, then divided)."""
+    dim = action.shape[2]
+    for w in range(out.shape[0]):
+        crash = w_crash * (1.0 if terminated[w] else 0.0)
+        for i in range(out.shape[1]):
+            sq = 0.0
+            for m in range(dim):
+                sq += action[w, i, m] * action[w, i, m]
+            r = -(w_radius * r_err[w, i] + w_neighbour * n_err[w, i] + w_tilt * tilt[w, i]
+                  + w_effort * (sq / dim))
+            out[w, i] = r - crash
+
+
+def tilt_of(x: np.ndarray) -> np.ndarray:
+    """(W, n) the followers' tilt angles, rad, of the true states x (W, N, 12)."""
+    c = np.clip(np.cos(x[:, 1:, PHI]) * np.cos(x[:, 1:, THETA]), -1.0, 1.0)
+    return np.arccos(c)
 
 
 @dataclass(frozen=True)
@@ -105,45 +209,24 @@ class Observer:
         """(W, n, obs_size) observations from the followers' own measured states own
         (W, n, 12), their received states (W, n, N, 12), the loop's references (W, N, 12)
         and each world's R, d (W,) m."""
-        W, n = own.shape[0], self.n
-        out = np.empty((W, n, self.size))
-        out[:, :, :NX] = own
-        lead = received[:, :, 0] - own
-        out[:, :, NX:2 * NX] = lead
-        idx = np.arange(n)
-        others = received[:, idx[:, None], self.others] - own[:, :, None]  # (W, n, n-1, 12)
-        out[:, :, 2 * NX:NX * (n + 1)] = others.reshape(W, n, -1)
-        c = NX * (n + 1)
-        out[:, :, c] = np.linalg.norm(lead[..., POS], axis=-1) - radius[:, None]
-        if n > 1:
-            out[:, :, c + 1] = (np.linalg.norm(others[..., POS], axis=-1).min(axis=-1)
-                                - d[:, None])
-        else:
-            out[:, :, c + 1] = 0.0
-        out[:, :, c + 2:] = ref[:, 1:][..., POS] - own[..., POS]
-        return out.astype(np.float32)
+        out = np.empty((own.shape[0], self.n, self.size), dtype=np.float32)
+        _observe_worlds(own, received, ref, radius, d, self.others, out)
+        return out
 
     def terms(self, x: np.ndarray, radius: np.ndarray, d: np.ndarray) -> dict:
         """Per-follower error terms (W, n) of the true states x (W, N, 12): radius_error,
         neighbour_error (m, absolute) and tilt (rad)."""
-        p = x[..., POS]
-        rel = p[:, 1:] - p[:, :1]
-        r_err = np.abs(np.linalg.norm(rel, axis=-1) - radius[:, None])
-        if self.n > 1:
-            diff = p[:, 1:, None] - p[:, None, 1:]
-            dist = np.linalg.norm(diff, axis=-1)
-            idx = np.arange(self.n)
-            dist[:, idx, idx] = np.inf
-            n_err = np.abs(dist.min(axis=-1) - d[:, None])
-        else:
-            n_err = np.zeros_like(r_err)
-        c = np.clip(np.cos(x[:, 1:, PHI]) * np.cos(x[:, 1:, THETA]), -1.0, 1.0)
-        return {"radius_error": r_err, "neighbour_error": n_err, "tilt": np.arccos(c)}
+        W = x.shape[0]
+        r_err, n_err = np.empty((W, self.n)), np.empty((W, self.n))
+        _errors_worlds(x, radius, d, r_err, n_err)
+        return {"radius_error": r_err, "neighbour_error": n_err, "tilt": tilt_of(x)}
 
     def rewards(self, terms: dict, action: np.ndarray, terminated: np.ndarray,
                 w: RewardWeights) -> np.ndarray:
         """(W, n) rewards from :meth:`terms`, the clipped actions (W, n, dim) and each
         world's termination (W,) bool."""
-        r = -(w.radius * terms["radius_error"] + w.neighbour * terms["neighbour_error"]
-              + w.tilt * terms["tilt"] + w.effort * np.mean(np.square(action), axis=-1))
-        return r - w.crash * terminated[:, None]
+        out = np.empty(terms["radius_error"].shape)
+        _rewards_worlds(terms["radius_error"], terms["neighbour_error"], terms["tilt"],
+                        action, terminated, w.radius, w.neighbour, w.tilt, w.effort, w.crash,
+                        out)
+        return out

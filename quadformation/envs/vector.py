@@ -40,10 +40,10 @@ from quadformation.envs import batched
 from quadformation.envs.actions import ACTION_DIM, REFERENCE_SCALE, Commander
 from quadformation.envs.episode import (build_commander, check_mode, check_same_structure,
                                         checked_action, episode_steps, load_episode)
-from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero
+from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero, tilt_of
 from quadformation.forces import plant_constants
 from quadformation.formation import FollowerReferences
-from quadformation.layout import NX, POS
+from quadformation.layout import NX
 from quadformation.mixer import Mixer
 
 #: The ``--set`` strings every world adds to its scenario (the batched worlds' physics).
@@ -177,10 +177,11 @@ class FormationVectorEnv(VectorEnv):
         self._qpos0 = self._qpos.copy()
         self._ctrl = np.zeros((K, N, 4))
         self._aero = np.zeros((K, N, 6))
-        from quadformation.sim import allocate_log
+        from quadformation.sim import FATAL_WARNINGS, allocate_log
 
         law = worlds[0].commander.law
         self._law = law
+        self._law_commands = batched.commands_of(law.update)
         self._T = len(worlds[0].t)
         self._log = allocate_log(self._T, N, law.log_size, measured=True, worlds=K)
         self._worlds = worlds
@@ -194,7 +195,11 @@ class FormationVectorEnv(VectorEnv):
         self._status = np.zeros(K, dtype=np.int64)
         self._drone = np.full(K, -1, dtype=np.int64)
         self._seen = np.zeros((N, NX))
+        self._rec = np.zeros((N, NX))
         self._m, self._d = mjc.addresses(self._model, self._data)
+        self._warnings = self._data.warning.number  # a view of MuJoCo's own counters
+        self._fatal = np.array([int(getattr(mujoco.mjtWarning, name))
+                                for name in FATAL_WARNINGS])
         self._nsub = worlds[0].sc.substeps
         self._last = episode_steps(worlds[0].sc)
         self._radius = np.array([wi.sc.formation.radius for wi in worlds])
@@ -258,8 +263,8 @@ class FormationVectorEnv(VectorEnv):
         every = np.ones(K, dtype=bool)
         batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
                              self._log, self._seen, every, self._status, self._drone)
-        rows = self._k.copy()
-        return self._observe(rows), {"seed": np.array([wi.sc.seed for wi in self._worlds])}
+        obs, _ = self._observe(self._k.copy())
+        return obs, {"seed": np.array([wi.sc.seed for wi in self._worlds])}
 
     def _per_world(self, value, what: str, *, offset: bool = False) -> list:
         K = self.num_envs
@@ -280,127 +285,104 @@ class FormationVectorEnv(VectorEnv):
             raise ResetNeeded("FormationVectorEnv.step() before reset()")
         K = self.num_envs
         shape = self.action_space.shape
-        a, _ = checked_action(actions, shape, self.action_space)
-        outside = np.count_nonzero((np.asarray(actions, dtype=float) < -1)
-                                   | (np.asarray(actions, dtype=float) > 1),
-                                   axis=tuple(range(1, len(shape))))
-        restart = self._done.copy()
-        for w in np.flatnonzero(restart):  # next-step autoreset
-            seed = self._episode_seed(w, None)
-            options = (self.episode_options(int(w), self._rngs[w])
-                       if self.episode_options is not None else None)
-            self._replace_world(w, self._inputs(w, options, seed))
-            self._clipped_total[w] = 0
-        if restart.any():
+        a, n_outside = checked_action(actions, shape, self.action_space)
+        if n_outside:
+            raw = np.asarray(actions, dtype=float)
+            outside = np.count_nonzero((raw < -1) | (raw > 1), axis=tuple(range(1, len(shape))))
+        else:
+            outside = np.zeros(K, dtype=np.intp)
+        restart = self._done
+        any_restart = bool(restart.any())
+        if any_restart:
+            for w in np.flatnonzero(restart):  # next-step autoreset
+                seed = self._episode_seed(w, None)
+                options = (self.episode_options(int(w), self._rngs[w])
+                           if self.episode_options is not None else None)
+                self._replace_world(w, self._inputs(w, options, seed))
+                self._clipped_total[w] = 0
             batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
                                  self._log, self._seen, restart, self._status, self._drone)
-        for w in np.flatnonzero(self._fresh & ~restart):  # reset last step: fly from row 0
-            self._hold_at_start(w)
-            self._parked[w] = False
+        if self._fresh.any():
+            for w in np.flatnonzero(self._fresh & ~restart):  # reset last step: fly from row 0
+                self._hold_at_start(w)
+                self._parked[w] = False
         self._fresh = restart
         active = ~restart
-        self._clipped_total[active] += outside[active]
+        if n_outside:
+            self._clipped_total[active] += outside[active]
         k_before = self._k.copy()
-        terminated = np.zeros(K, dtype=bool)
-        bad = self._commands(active, a)
-        if bad.any():
-            terminated |= bad
-            active &= ~bad
-            self._status[bad] = loop_kernel.BADCOMMAND
+        terminated = self._commands(active, a)  # a command that is not finite
+        if terminated.any():
+            active &= ~terminated
+            self._status[terminated] = loop_kernel.BADCOMMAND
         batched.advance_worlds(self._k, self._m, self._d, self._nsub, self._qpos, self._qvel,
                                self._consts, self._tables, self._log, self._seen, self._ctrl,
                                self._aero, self._qfrc, active, self._parked, self._status,
                                self._drone)
-        from quadformation.sim import mujoco_warnings
+        if self._warnings[self._fatal].any():  # the worlds' shared state cannot be trusted
+            from quadformation.sim import mujoco_warnings
 
-        warned = mujoco_warnings(self._data)
-        if warned:  # the worlds' shared state cannot be trusted
+            warned = mujoco_warnings(self._data)
             self._built = False
             raise DivergenceError("MuJoCo warned (" + ", ".join(warned) + ") in the batched "
                                   "worlds' shared model: every world must be reset()")
-        failed = active & (self._status != loop_kernel.OK)
-        terminated |= failed
+        terminated |= active & (self._status != loop_kernel.OK)
         truncated = active & ~terminated & (self._k == self._last)
         if truncated.any():  # the final row's commands, as a run logs them (no physics)
             self._commands(truncated, a)
             batched.actuate_worlds(self._k, self._qpos, self._qvel, self._consts,
                                    self._tables, self._log, self._ctrl, self._aero, truncated)
-        park_at = np.where(truncated, self._k + 1, k_before + 1)
-        for w in np.flatnonzero(terminated | truncated):
-            batched.park_world(w, int(park_at[w]), self._qpos,
-                               self._qvel, self._log, float(self._weights[w]), self._ctrl,
-                               self._qfrc, self._parked)
+        ended = terminated | truncated
+        if ended.any():
+            park_at = np.where(truncated, self._k + 1, k_before + 1)
+            for w in np.flatnonzero(ended):
+                batched.park_world(w, int(park_at[w]), self._qpos,
+                                   self._qvel, self._log, float(self._weights[w]), self._ctrl,
+                                   self._qfrc, self._parked)
         rows = np.where(terminated, k_before, self._k)
-        obs = self._observe(rows)
-        idx = np.arange(K)
-        terms = self.observer.terms(self._log.state[idx, rows], self._radius, self._dist)
+        obs, terms = self._observe(rows)
         rewards = self.observer.rewards(terms, a, terminated, self.reward_weights).mean(axis=1)
-        rewards[restart] = 0.0
-        self._done = terminated | truncated
+        if any_restart:
+            rewards[restart] = 0.0
+        self._done = ended
         infos = {"t": self._t_of(rows), "clipped": outside, "clipped_total":
-                 self._clipped_total.copy(), "status": self._status.copy(),
-                 **{name: v for name, v in terms.items()}}
+                 self._clipped_total.copy(), "status": self._status.copy(), **terms}
         return obs, rewards, terminated, truncated, infos
 
     def _t_of(self, rows):
         return self._worlds[0].t[rows]
 
     def _commands(self, active: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """Write log.u (and the law's log, the tracked reference) at row k[w] of every active
-        world; returns the worlds whose command is not finite."""
-        K, N = self.num_envs, 1 + self.n_followers
-        log, k, idx = self._log, self._k, np.arange(K)
-        x = self._measured_rows(k)
-        ref = log.ref[idx, k]
-        ff = self._tables.thrust_ff[idx, k]
-        u = np.zeros((K, N, 4))
-        lawlog = np.zeros((K, N, self._law.log_size))
+        """Write log.u and the law's log (and, in ``reference`` mode, the tracked
+        reference) at row k[w] of every active world; returns the worlds whose command is
+        not finite."""
+        log, k = self._log, self._k
+        bad = np.empty(self.num_envs, dtype=bool)
         if self.action_mode == "reference":
-            moved = active & a.reshape(K, -1).any(axis=1)
-            pos = ref[:, 1:, POS[0]:POS[-1] + 1:POS[1] - POS[0]]  # a view: x, y, z
-            pos[moved] += REFERENCE_SCALE * a[moved]
-            batched.law_worlds(k, self._law.update, self._params, self._state, x, ref, ff, u,
-                               lawlog, active, 0, N)
-            log.ref[idx[moved], k[moved]] = ref[moved]
-        else:
-            batched.law_worlds(k, self._law.update, self._params, self._state, x, ref, ff, u,
-                               lawlog, active, 0, 1)
-            for w in np.flatnonzero(active):
-                self._worlds[w].commander.follower_commands(x[w], a[w], u[w, 1:])
-        ws = idx[active]
-        log.u[ws, k[ws]] = u[ws]
-        log.law_log[ws, k[ws]] = lawlog[ws]
-        return active & ~np.isfinite(u).all(axis=(1, 2))
+            self._law_commands(k, self._params, self._state, log, self._tables.thrust_ff,
+                               self._sensors, a, REFERENCE_SCALE, active,
+                               1 + self.n_followers, bad)
+            return bad
+        self._law_commands(k, self._params, self._state, log, self._tables.thrust_ff,
+                           self._sensors, None, 0.0, active, 1, bad)
+        for w in np.flatnonzero(active):
+            row = k[w]
+            x = (log.measured if self._sensors[w] else log.state)[w, row]
+            self._worlds[w].commander.follower_commands(x, a[w], log.u[w, row, 1:])
+            bad[w] = not np.isfinite(log.u[w, row]).all()
+        return bad
 
-    def _measured_rows(self, rows: np.ndarray) -> np.ndarray:
-        idx = np.arange(self.num_envs)
-        x = self._log.state[idx, rows]
-        if self._sensors.any():
-            return np.where(self._sensors[:, None, None], self._log.measured[idx, rows], x)
-        return x
-
-    def _observe(self, rows: np.ndarray) -> np.ndarray:
-        K, idx = self.num_envs, np.arange(self.num_envs)
-        own_all = self._measured_rows(rows)
-        ref = self._log.ref[idx, rows]
-        links_on = self._consts.links_on
-        if links_on.any():
-            links = self._tables.links
-            N = 1 + self.n_followers
-            src = links[idx, rows][:, 1:] if links.shape[1] else None
-            if src is not None:
-                lk = np.where(links_on[:, None, None], src,
-                              rows[:, None, None]).astype(np.int64)
-            else:
-                lk = np.broadcast_to(rows[:, None, None], (K, self.n_followers, N))
-            w3 = idx[:, None, None]
-            s3 = np.arange(N)[None, None, :]
-            received = np.where(self._sensors[:, None, None, None],
-                                self._log.measured[w3, lk, s3], self._log.state[w3, lk, s3])
-        else:
-            received = self.observer.received(own_all, None)
-        return finite_or_zero(self.observer.observe(own_all[:, 1:], received, ref,
-                                                    self._radius, self._dist))
+    def _observe(self, rows: np.ndarray) -> tuple[np.ndarray, dict]:
+        """The observations (K, n, obs_size) at each world's row and the reward terms
+        (:meth:`Observer.terms`) of its true states there."""
+        K, n, N = self.num_envs, self.n_followers, 1 + self.n_followers
+        obs = np.empty((K, n, self.observer.size), dtype=np.float32)
+        r_err, n_err, x = np.empty((K, n)), np.empty((K, n)), np.empty((K, N, 12))
+        batched.observe_worlds(rows, self._log, self._tables.links, self._sensors,
+                               self._consts.links_on, self.observer.others, self._radius,
+                               self._dist, self._rec, obs, r_err, n_err, x)
+        return finite_or_zero(obs), {"radius_error": r_err, "neighbour_error": n_err,
+                                     "tilt": tilt_of(x)}
 
     def world_result(self, w: int):
         """World w's current episode as a :class:`~quadformation.results.SimResult`."""
