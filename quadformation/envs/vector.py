@@ -54,11 +54,27 @@ _BODY_FIELDS = ("body_mass", "body_subtreemass", "body_inertia", "body_ipos", "b
 _DOF_FIELDS = ("dof_damping", "dof_armature", "dof_invweight0", "dof_frictionloss", "dof_M0")
 
 
-#: The stacked records of the worlds and where each world's comes from.
+#: The stacked records of the worlds and where each world's comes from; all but the tables
+#: (drawn from the episode's seed) are its options' own (:class:`_Shared`).
 _RECORDS = {"_params": lambda wi: wi.commander.law.params, "_consts": lambda wi: wi.consts,
             "_tables": lambda wi: wi.tables}
-#: Scenarios (before their seed) and controllers kept per distinct options.
+_SEEDED = ("_tables",)
+#: Distinct options whose :class:`_Shared` pieces are kept.
 _CACHE_SIZE = 16
+
+
+@dataclasses.dataclass(eq=False)
+class _Shared:
+    """What every episode of one set of options shares (none of it depends on the seed):
+    the scenario before its seed, its controller (gains), the drone MuJoCo flies and the
+    loop's mixer, formation and plant constants."""
+
+    sc: object
+    controller: object
+    flown: object
+    mixer: object
+    formation: object
+    plant: object
 
 
 @dataclasses.dataclass
@@ -71,6 +87,7 @@ class _WorldInputs:
     tables: loop_kernel.Tables
     flown: object
     t: np.ndarray
+    shared: _Shared
 
 
 class FormationVectorEnv(VectorEnv):
@@ -136,20 +153,23 @@ class FormationVectorEnv(VectorEnv):
                 raise ValueError(f"{where}: its options change the batch's structure "
                                  "(drones, sim.timestep, control_rate, integrator, law or "
                                  "duration), which every world of one model shares")
-            hit = sc, build_commander(sc, self.action_mode).controller
+            p = sc.quadrotor
+            flown = plant_params(p, sc.plant)
+            hit = _Shared(
+                sc=sc, controller=build_commander(sc, self.action_mode).controller,
+                flown=flown, mixer=Mixer(p).constants,
+                formation=FollowerReferences(sc.formation_config(), sc.n_followers).constants,
+                plant=plant_constants(flown, aero=sc.aero,
+                                      controller_thrust_coeff=p.thrust_coeff))
             if len(self._cache) >= _CACHE_SIZE:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = hit
-        sc = hit[0].replace(seed=int(seed))  # as loading it with --set seed=...
-        commander = Commander(self.action_mode, sc, hit[1])
-        p = sc.quadrotor
-        flown = plant_params(p, sc.plant)
-        t, tables, consts = flight_inputs(
-            sc, mixer=Mixer(p).constants,
-            formation=FollowerReferences(sc.formation_config(), sc.n_followers).constants,
-            plant=plant_constants(flown, aero=sc.aero, controller_thrust_coeff=p.thrust_coeff))
+        sc = hit.sc.replace(seed=int(seed))  # as loading it with --set seed=...
+        commander = Commander(self.action_mode, sc, hit.controller)
+        t, tables, consts = flight_inputs(sc, mixer=hit.mixer, formation=hit.formation,
+                                          plant=hit.plant)
         return _WorldInputs(sc=sc, commander=commander, consts=consts, tables=tables,
-                            flown=flown, t=t)
+                            flown=hit.flown, t=t, shared=hit)
 
     def _episode_seed(self, w: int, seed) -> int:
         if seed is not None:
@@ -211,7 +231,9 @@ class FormationVectorEnv(VectorEnv):
         """World w starts a new episode in place (autoreset): its drones' model rows, its
         state at the scenario's start, its records, law states and log row 0."""
         old = self._worlds[w]
-        if (old.flown != wi.flown or old.sc.aero.trans_friction != wi.sc.aero.trans_friction
+        same = old.shared is wi.shared  # the same options: drones, start, gains, constants
+        if not same and (
+                old.flown != wi.flown or old.sc.aero.trans_friction != wi.sc.aero.trans_friction
                 or not np.array_equal(old.sc.initial_positions, wi.sc.initial_positions)
                 or old.sc.leader.yaw_deg != wi.sc.leader.yaw_deg):
             one = batched_scene([wi.sc], [wi.flown])
@@ -231,12 +253,15 @@ class FormationVectorEnv(VectorEnv):
         self._qfrc[w, :, 2] = self._weights[w]  # held through this step's physics
         self._parked[w] = True
         for name, of in _RECORDS.items():
+            if same and name not in _SEEDED:
+                continue  # row w holds them already
             if not _write_record(getattr(self, name), w, of(wi)):  # a table grew: restack
                 setattr(self, name, stack_records([of(x) for x in self._worlds]))
         self._state[w] = wi.commander.law_state
         self._k[w] = 0
-        self._radius[w], self._dist[w] = wi.sc.formation.radius, wi.sc.d
-        self._sensors[w] = wi.consts.sensors_on
+        if not same:
+            self._radius[w], self._dist[w] = wi.sc.formation.radius, wi.sc.d
+            self._sensors[w] = wi.consts.sensors_on
 
     def _hold_at_start(self, w: int) -> None:
         """World w exactly at its scenario's start: the state its row 0 was sensed at."""
