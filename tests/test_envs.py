@@ -314,3 +314,27 @@ def test_vector_env_episode_options_randomise_autoreset_worlds():
     assert masses[0] == 1.0 and 1.0 <= masses[1] <= 1.2 and masses[1] != 1.0
     with pytest.raises(TypeError, match="episode_options"):
         gym.make_vec("quadformation/Formation-v0", num_envs=2, episode_options={"a": 1})
+
+
+def test_vector_env_stops_on_a_fatal_mujoco_warning_only():
+    """The worlds share one MjData: a fatal MuJoCo warning (its own counters) stops the
+    vector env until reset(); a harmless one does not."""
+    import mujoco
+
+    from quadformation.errors import DivergenceError
+
+    venv = gym.make_vec("quadformation/Formation-v0", num_envs=2, scenario="x",
+                        overrides=SHORT)
+    venv.reset(seed=1)
+    zero = np.zeros(venv.action_space.shape)
+    venv.step(zero)
+    data = venv.unwrapped._data
+    data.warning[int(mujoco.mjtWarning.mjWARN_CONTACTFULL)].number = 1
+    venv.step(zero)
+    data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number = 1
+    with pytest.raises(DivergenceError, match="mjWARN_BADQACC"):
+        venv.step(zero)
+    with pytest.raises(gym.error.ResetNeeded):
+        venv.step(zero)
+    venv.reset(seed=1)
+    venv.step(zero)
