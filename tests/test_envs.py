@@ -338,3 +338,46 @@ def test_vector_env_stops_on_a_fatal_mujoco_warning_only():
         venv.step(zero)
     venv.reset(seed=1)
     venv.step(zero)
+
+
+def test_compiled_observations_and_rewards_give_numpys_bits():
+    """observe.py's kernels give the bits of the NumPy expressions of its docstring: the
+    norms summed x, y, z in that order, a NaN-propagating min, the mean of squares summed
+    then divided (random states, one world with a NaN, followers 1 to 4)."""
+    from quadformation.envs.observe import Observer, RewardWeights
+    from quadformation.layout import NX, POS
+
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 3, 4):
+        W, N, ob = 3, n + 1, Observer(n)
+        own = rng.normal(size=(W, n, NX)) * 3
+        rec = rng.normal(size=(W, n, N, NX)) * 3
+        ref = rng.normal(size=(W, N, NX))
+        x = rng.normal(size=(W, N, NX)) * 3
+        rec[1, 0, -1, POS[1]] = x[1, -1, POS[2]] = np.nan
+        radius, d = rng.uniform(1, 2, W), rng.uniform(1, 2, W)
+        got = ob.observe(own, rec, ref, radius, d)
+        c = NX * N
+        lead = rec[:, :, 0] - own
+        others = rec[:, np.arange(n)[:, None], ob.others] - own[:, :, None]
+        assert np.array_equal(got[..., c], (np.linalg.norm(lead[..., POS], axis=-1)
+                                            - radius[:, None]).astype(np.float32))
+        near = (np.linalg.norm(others[..., POS], axis=-1).min(axis=-1) - d[:, None]
+                if n > 1 else np.zeros((W, n)))
+        assert np.array_equal(got[..., c + 1], near.astype(np.float32), equal_nan=True)
+        assert np.array_equal(got[..., NX:2 * NX], lead.astype(np.float32))
+        terms = ob.terms(x, radius, d)
+        p = x[..., POS]
+        r_err = np.abs(np.linalg.norm(p[:, 1:] - p[:, :1], axis=-1) - radius[:, None])
+        assert np.array_equal(terms["radius_error"], r_err, equal_nan=True)
+        if n > 1:
+            dist = np.linalg.norm(p[:, 1:, None] - p[:, None, 1:], axis=-1)
+            dist[:, np.arange(n), np.arange(n)] = np.inf
+            n_err = np.abs(dist.min(axis=-1) - d[:, None])
+            assert np.array_equal(terms["neighbour_error"], n_err, equal_nan=True)
+            assert np.isnan(terms["neighbour_error"][1]).any()
+        a, term, w = rng.uniform(-1, 1, (W, n, 4)), np.array([False, True, False]), RewardWeights()
+        r = -(w.radius * terms["radius_error"] + w.neighbour * terms["neighbour_error"]
+              + w.tilt * terms["tilt"] + w.effort * np.mean(np.square(a), axis=-1))
+        assert np.array_equal(ob.rewards(terms, a, term, w), r - w.crash * term[:, None],
+                              equal_nan=True)
