@@ -74,9 +74,21 @@ def make_spec(flights: int, duration: float, *, batch="auto", contacts="on",
     return sweep.sweep_from_dict(raw, source="<bench_sweep>")
 
 
+def _pid_after(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
 def started(handle: sweep.ExecutorHandle) -> tuple[sweep.ExecutorHandle, float]:
-    """Start every worker (and warm it) before timing; returns the handle and the start-up s."""
+    """Start every worker (and warm it) before timing; returns the handle and the start-up s.
+
+    Waits until every worker has run a task: a worker still in its warm-up (imports, numba)
+    takes none, and a sweep timed from then would pay it (seen: 0.6 s of a 7 s sweep)."""
     t0 = time.perf_counter()
+    seen: set[int] = set()
+    while len(seen) < handle.workers and time.perf_counter() - t0 < 300:
+        futs = [handle.executor.submit(_pid_after, 0.05) for _ in range(handle.workers * 2)]
+        seen.update(f.result() for f in futs)
     futs = [handle.executor.submit(sweep.run_samples, []) for _ in range(handle.workers * 4)]
     for f in futs:
         f.result()

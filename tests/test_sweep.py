@@ -582,3 +582,23 @@ def test_the_docs_name_only_scenario_keys_that_exist():
                     and not python_object(name)):
                 unknown.append(f"{doc}: {name}")
     assert unknown == []
+
+
+def test_auto_batches_shrink_at_the_tail_on_several_workers(tmp_path):
+    """"auto" on several workers: tasks of batch_size while plenty is left, then smaller
+    ones (never below AUTO_BATCH_TAIL but for what is left), so the workers finish
+    together; one worker, or a file's own batch, keeps one size. Every sample is in
+    exactly one task, in order."""
+    spec = spec_of('base = "x"\nseed = 3\n[random]\nsamples = 200\n"quadrotor.mass" = '
+                   '{dist = "uniform", low = 0.48, high = 0.49}\n', tmp_path)
+    two = sweep.batch_sizes(spec, 200, 2)
+    assert sum(two) == 200 and two[0] == sweep.batch_size(spec, 200, 2) == 25
+    assert all(a >= b for a, b in zip(two, two[1:])) and len(two) > 200 // 25
+    assert min(two) >= sweep.AUTO_BATCH_TAIL
+    one = sweep.batch_sizes(spec, 200, 1)
+    assert one == [32] * 6 + [8]
+    assert sweep.batch_sizes(spec, 3, 2) == [1, 1, 1]
+    fixed = spec_of('base = "x"\nseed = 3\nbatch = 30\n[random]\nsamples = 200\n'
+                    '"quadrotor.mass" = {dist = "uniform", low = 0.48, high = 0.49}\n',
+                    tmp_path, name="fixed")
+    assert sweep.batch_sizes(fixed, 200, 2) == [30] * 6 + [20]

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Callable
 
 
-from quadformation.sweeps.spec import DONE_STATUSES, Sample, SweepSpec, batch_size, generate_samples
+from quadformation.sweeps.spec import DONE_STATUSES, Sample, SweepSpec, batch_sizes, generate_samples
 from quadformation.sweeps.worker import Task, run_samples
 from quadformation.sweeps.executors import ExecutorHandle
 from quadformation.sweeps.store import make_row, prepare_out_dir, start_out_dir
@@ -92,9 +92,10 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
         by_future = {}
         finished_q: queue.SimpleQueue = queue.SimpleQueue()
         try:
-            k = batch_size(spec, len(todo), handle.workers)
-            for start in range(0, len(todo), k):
+            start = 0
+            for k in batch_sizes(spec, len(todo), handle.workers):
                 group = todo[start:start + k]
+                start += k
                 tasks = [Task(spec.base, s, str(rd.logs_dir / f"sample-{s.sample_id:06d}.npz")
                               if s.sample_id in keep_logs else None) for s in group]
                 fut = handle.executor.submit(run_samples, tasks)

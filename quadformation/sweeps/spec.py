@@ -364,6 +364,32 @@ def batch_size(spec: SweepSpec, n_todo: int, workers: int) -> int:
     return max(1, min(AUTO_BATCH_MAX, n_todo // max(1, 4 * workers)))
 
 
+#: Smallest automatic batch at a sweep's tail (:func:`batch_sizes`).
+AUTO_BATCH_TAIL = 4
+
+
+def batch_sizes(spec: SweepSpec, n_todo: int, workers: int) -> list[int]:
+    """The sizes of the tasks, in submission order, summing to ``n_todo``.
+
+    A file's ``batch`` (or one worker): every task of that size (:func:`batch_size`), the
+    last one what is left. "auto" on several workers: tasks of :func:`batch_size` while
+    there is plenty left, then shrinking to a half worker's share of what remains (down to
+    :data:`AUTO_BATCH_TAIL`), so that the workers run out of work together instead of one
+    finishing a whole batch while the others wait (guided self-scheduling). The samples'
+    results do not depend on their batch (each equals its own single run).
+    """
+    k = batch_size(spec, n_todo, workers)
+    sizes, left = [], n_todo
+    while left > 0:
+        size = k
+        if spec.batch == "auto" and workers > 1:
+            size = min(k, max(AUTO_BATCH_TAIL, -(-left // (2 * workers))))
+        size = min(size, left)
+        sizes.append(size)
+        left -= size
+    return sizes
+
+
 def generate_samples(spec: SweepSpec) -> list[Sample]:
     """Every sample of the design, in id order (grid cells, then zip positions, then draws).
 
