@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import itertools
 import json
 import os
 import platform
@@ -74,7 +75,9 @@ def make_spec(flights: int, duration: float, *, batch="auto", contacts="on",
     return sweep.sweep_from_dict(raw, source="<bench_sweep>")
 
 
-def _pid_after(seconds: float) -> int:
+def _pid_after(seconds: float, call: int) -> int:
+    """This worker's pid after ``seconds``; ``call`` makes every call its own task (Dask
+    would hand back one cached result for equal arguments)."""
     time.sleep(seconds)
     return os.getpid()
 
@@ -86,8 +89,10 @@ def started(handle: sweep.ExecutorHandle) -> tuple[sweep.ExecutorHandle, float]:
     takes none, and a sweep timed from then would pay it (seen: 0.6 s of a 7 s sweep)."""
     t0 = time.perf_counter()
     seen: set[int] = set()
+    calls = itertools.count()
     while len(seen) < handle.workers and time.perf_counter() - t0 < 300:
-        futs = [handle.executor.submit(_pid_after, 0.05) for _ in range(handle.workers * 2)]
+        futs = [handle.executor.submit(_pid_after, 0.05, next(calls))
+                for _ in range(handle.workers * 2)]
         seen.update(f.result() for f in futs)
     futs = [handle.executor.submit(sweep.run_samples, []) for _ in range(handle.workers * 4)]
     for f in futs:
