@@ -78,13 +78,20 @@ def iter_frames(scene: Scene, times: np.ndarray, qpos: np.ndarray, *,
     holds its last frame for STOP_HOLD_SECONDS). Inputs are checked at once; OpenGL starts at the first
     frame and is released when the iterator is exhausted or closed.
     """
+    times, qpos, annotation = _checked(scene, times, qpos, options, annotation)
+    return _frames(scene, times, qpos, options, annotation)
+
+
+def _checked(scene: Scene, times, qpos, options: VideoOptions, annotation: Annotation | None):
+    """The inputs of a video as arrays, checked (:func:`iter_frames`), and the annotation
+    (the scene's names and no guides when None)."""
     times = np.asarray(times, dtype=float)
     qpos = np.asarray(qpos, dtype=float)
     _check_inputs(scene, times, qpos, options)
     if annotation is None:
         annotation = Annotation(names=tuple(scene.names))
     _check_annotation(annotation, times, scene.n_drones)
-    return _frames(scene, times, qpos, options, annotation)
+    return times, qpos, annotation
 
 
 #: A run that stopped early (diverged, interrupted) holds its last frame this long, s, so
@@ -323,12 +330,7 @@ class FrameRenderer:
         """Frame ``index`` (default the last) of ``iter_frames(scene, times, qpos,
         options=options, annotation=annotation)``, (height, width, 3) uint8 RGB; inputs
         and errors as :func:`iter_frames`."""
-        times = np.asarray(times, dtype=float)
-        qpos = np.asarray(qpos, dtype=float)
-        _check_inputs(scene, times, qpos, options)
-        if annotation is None:
-            annotation = Annotation(names=tuple(scene.names))
-        _check_annotation(annotation, times, scene.n_drones)
+        times, qpos, annotation = _checked(scene, times, qpos, options, annotation)
         plan = _plan(scene, times, qpos, options, annotation)
         if not -plan.n_frames <= index < plan.n_frames:
             raise RenderError(f"frame index {index} of a video of {plan.n_frames} frames; "
