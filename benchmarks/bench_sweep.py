@@ -258,6 +258,11 @@ def main() -> int:
     label = f"local pool, batched worlds (batch {args.batch}, contacts off)"
     runs.append(("batched1", label, batched, 1, pool(batched, 1)))
     runs.append(("batched", label, batched, 2, pool(batched, 2)))
+    if not args.skip_dask:
+        runs.append(("dask_batched", f"Dask LocalCluster, batched worlds (batch {args.batch}, "
+                     "contacts off)", batched, 2,
+                     lambda: sweep.dask_executor(local_workers=2, base=batched.base,
+                                                 overrides=sweep.fixed_overrides(batched))))
     if low is not None:
         runs.append(("batched_low", f"{label}, {round(1 / args.low_rate)} Hz physics", low, 2,
                      pool(low, 2)))
@@ -286,7 +291,7 @@ def main() -> int:
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     t1 = results["pool1"]["wall_s"] if "pool1" in results else None
     for key, r in results.items():
-        one = results["batched1"]["wall_s"] if key.startswith("batched") else t1
+        one = results["batched1"]["wall_s"] if "batched" in key else t1
         if key == "batched_low" or one is None:
             eff = "-"
         else:
@@ -326,6 +331,10 @@ def main() -> int:
         ratio = results["dask"]["wall_s"] / pool2["wall_s"]
         print(f"Dask LocalCluster / local pool wall time, 2 workers: {ratio:.2f} (target <= "
               f"{TARGETS['dask_vs_pool']})")
+    if "dask_batched" in results:
+        ratio = results["dask_batched"]["wall_s"] / results["batched"]["wall_s"]
+        print(f"Dask LocalCluster / local pool wall time, batched worlds, 2 workers: "
+              f"{ratio:.2f}")
     print(f"\n| bare MuJoCo floor, batched scene of {auto} worlds | physics | on {cores} cores at "
           "once | per core |")
     print("| --- | --- | --- | --- |")
