@@ -459,3 +459,26 @@ def test_compiled_observations_and_rewards_give_numpys_bits():
               + w.tilt * terms["tilt"] + w.effort * np.mean(np.square(a), axis=-1))
         assert np.array_equal(ob.rewards(terms, a, term, w), r - w.crash * term[:, None],
                               equal_nan=True)
+
+
+def test_the_observation_at_truncation_shows_the_formations_references():
+    """The final row has no physics: its action only shifts the references that the log
+    keeps as flown. The observation returned with truncated=True is made, as every other,
+    from the formation's references (the flown ones minus the final action's shift), not
+    from the shifted ones (the vector env does the same: its lockstep test with single
+    envs runs through truncations with non-zero actions)."""
+    from quadformation.envs.actions import REFERENCE_SCALE
+    from quadformation.layout import POS
+
+    env = FormationEnv("x", overrides=SHORT)
+    n = env.action_space.shape
+    last = np.full(n, 0.8)
+    seen, _, _ = fly(env, [np.full(n, 0.3)] * 49 + [last], seed=4)
+    res = env.unwrapped.result()
+    flown = res.ref[-1]
+    formation = flown.copy()
+    formation[1:, POS] -= REFERENCE_SCALE * last
+    row = len(res.t) - 1
+    expected = env.unwrapped._observe(row, formation)
+    np.testing.assert_allclose(seen[-1], expected, rtol=0, atol=1e-6)
+    assert np.abs(env.unwrapped._observe(row, flown) - seen[-1]).max() > 0.1
