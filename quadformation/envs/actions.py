@@ -31,7 +31,7 @@ import numpy as np
 from quadformation.jit import kernel
 from quadformation.laws.base import command
 from quadformation.laws.pid.law import PIDController, PIDParams, body_rate_loop
-from quadformation.layout import NU, POS
+from quadformation.layout import NU, X, Y, Z
 
 MODES = ("thrust_torque", "rotor_speeds", "attitude", "reference")
 #: Entries of a follower's action in each mode.
@@ -39,6 +39,26 @@ ACTION_DIM = {"thrust_torque": 4, "rotor_speeds": 4, "attitude": 4, "reference":
 #: m, the largest position-reference correction of the ``reference`` mode, per axis
 #: (assumed: a third of the paper's formation radius R = 1.5 m).
 REFERENCE_SCALE = 0.5
+
+
+@kernel
+def shift_references(ref, a, scale):
+    """``reference`` mode: the followers' position references ref[1:] (N, 12) moved by
+    ``scale * a`` (a (n, 3) their actions, world x, y, z), in place, unless every entry of
+    a is 0 (then ref is left exactly as it is). Returns whether it moved them. The one
+    implementation for the single env (:meth:`Commander.commands`) and the batched vector
+    env (:func:`quadformation.envs.batched.command_worlds`)."""
+    moved = False
+    for i in range(a.shape[0]):
+        for q in range(3):
+            if a[i, q] != 0.0:
+                moved = True
+    if moved:
+        for i in range(a.shape[0]):
+            ref[1 + i, X] += scale * a[i, 0]
+            ref[1 + i, Y] += scale * a[i, 1]
+            ref[1 + i, Z] += scale * a[i, 2]
+    return moved
 #: rad/s, the largest yaw-rate set-point of the ``attitude`` mode (assumed: about 57 deg/s,
 #: a gentle yaw for a 0.5 kg quadrotor).
 YAW_RATE_SCALE = 1.0
@@ -125,7 +145,7 @@ class Commander:
         if self.mode == "reference":
             if a.any():  # a zero action leaves the reference exactly as it is
                 ref = ref.copy()
-                ref[1:, POS] += REFERENCE_SCALE * a
+                shift_references(ref, a, REFERENCE_SCALE)
             out = command(self.controller, x, ref, thrust_ff=thrust_ff, state=self.law_state)
             return out.u, out.log, ref
         lead = command(self.controller, x[:1], ref[:1], thrust_ff=thrust_ff,
@@ -182,4 +202,5 @@ def _thrust_to_input(p) -> np.ndarray:
     return Mixer(p).thrust_to_input
 
 
-__all__ = ["ACTION_DIM", "MODES", "REFERENCE_SCALE", "YAW_RATE_SCALE", "Commander"]
+__all__ = ["ACTION_DIM", "MODES", "REFERENCE_SCALE", "YAW_RATE_SCALE", "Commander",
+           "shift_references"]

@@ -28,10 +28,10 @@ import math
 from quadformation import loop as loop_kernel
 from quadformation import mjc
 from quadformation.batch import _park, world_of
+from quadformation.envs.actions import shift_references
 from quadformation.envs.observe import formation_errors_of, observation_of
 from quadformation.forces import joint_forces
 from quadformation.jit import kernel
-from quadformation.layout import X, Y, Z
 
 
 @kernel(cache=False)
@@ -55,9 +55,10 @@ def command_worlds(k, update, params, state, log, thrust_ff, sensors, shift, sca
     log.state) and the references log.ref, thrust_ff (W, T) the tables' feed-forward:
     ``update(params_w, state[w, i], xm, ref, thrust_ff[w, k[w]], u, law_log)``.
 
-    ``shift`` (W, n, 3) or None: the followers' position references of a world whose
-    ``shift[w]`` is not all zero are first moved by ``scale * shift[w]`` (x, y, z) in the
-    log (the ``reference`` mode). bad[w]: a command of world w's drones is not finite.
+    ``shift`` (W, n, 3) or None: the followers' position references of world w are first
+    moved in the log by ``scale * shift[w]`` (the ``reference`` mode:
+    :func:`quadformation.envs.actions.shift_references`). bad[w]: a command of world w's
+    drones is not finite.
     """
     for w in range(log.u.shape[0]):
         bad[w] = False
@@ -67,16 +68,7 @@ def command_worlds(k, update, params, state, log, thrust_ff, sensors, shift, sca
         xm = log.measured[w, row] if sensors[w] else log.state[w, row]
         ref = log.ref[w, row]
         if shift is not None:
-            moved = False
-            for i in range(shift.shape[1]):
-                for q in range(3):
-                    if shift[w, i, q] != 0.0:
-                        moved = True
-            if moved:
-                for i in range(shift.shape[1]):
-                    ref[1 + i, X] += scale * shift[w, i, 0]
-                    ref[1 + i, Y] += scale * shift[w, i, 1]
-                    ref[1 + i, Z] += scale * shift[w, i, 2]
+            shift_references(ref, shift[w], scale)
         u, law_log = log.u[w, row], log.law_log[w, row]
         u[:] = 0.0
         law_log[:] = 0.0
