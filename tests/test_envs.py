@@ -478,7 +478,14 @@ def test_the_observation_at_truncation_shows_the_formations_references():
     flown = res.ref[-1]
     formation = flown.copy()
     formation[1:, POS] -= REFERENCE_SCALE * last
+    from quadformation.envs.episode import follower_observations
+
+    u = env.unwrapped
     row = len(res.t) - 1
-    expected = env.unwrapped._observe(row, formation)
-    np.testing.assert_allclose(seen[-1], expected, rtol=0, atol=1e-6)
-    assert np.abs(env.unwrapped._observe(row, flown) - seen[-1]).max() > 0.1
+    links = u._run.tables.links if u._run.consts.links_on else None
+
+    def observed(ref):
+        return follower_observations(u.observer, res.state, links, row, ref, u._radius, u._d)
+
+    np.testing.assert_allclose(seen[-1], observed(formation), rtol=0, atol=1e-6)
+    assert np.abs(observed(flown) - seen[-1]).max() > 0.1

@@ -125,6 +125,7 @@ class FormationEnv(gym.Env):
         a, outside = checked_action(action, self.action_space.shape, self.action_space)
         self._clipped_total += outside
         run, k, last = self._run, self._k, self._n_steps
+        obs = None
         self._law.action, self._law.k = a, k
         wall0 = time.perf_counter()
         k_new, status, drone = run.chunk(k, k + 1, last)
@@ -144,10 +145,10 @@ class FormationEnv(gym.Env):
             row = self._k = k + 1
             self._rows = row + 1
             if row == last:  # the final row's commands, as a run logs them (no physics)
+                # observed first: from the formation's references, as every other row, not
+                # the ones the final action shifts (which the log keeps, as flown)
+                obs = self._observe(row)
                 self._law.k = row
-                # the observation shows the formation's references, as at every other row,
-                # not the ones the final action shifted (which the log keeps, as flown)
-                formation_ref = run.log.ref[row].copy()
                 run.chunk(row, row + 1, last)
                 truncated = True
                 self._finish(last + 1, loop_kernel.OK, -1, "")
@@ -161,7 +162,8 @@ class FormationEnv(gym.Env):
                 **{name: v[0] for name, v in terms.items()}}
         if self._done:
             info.update(self._final_info())
-        obs = self._observe(row, formation_ref if truncated else None)
+        if obs is None:
+            obs = self._observe(row)
         return (obs, float(np.mean(reward)), terminated, truncated, info)
 
     def _finish(self, rows: int, code: int, drone: int, problem: str) -> None:
@@ -178,15 +180,12 @@ class FormationEnv(gym.Env):
         return {"status": self._status, "message": self._message,
                 "metrics": dataclasses.asdict(m)}
 
-    def _observe(self, row: int, ref: np.ndarray | None = None) -> np.ndarray:
-        """The followers' observations at ``row`` (with the references ``ref`` (N, 12)
-        instead of the log's, where given)."""
+    def _observe(self, row: int) -> np.ndarray:
         log, c = self._run.log, self._run.consts
         return follower_observations(self.observer,
                                      log.measured if c.sensors_on else log.state,
                                      self._run.tables.links if c.links_on else None, row,
-                                     log.ref[row] if ref is None else ref, self._radius,
-                                     self._d)
+                                     log.ref[row], self._radius, self._d)
 
     def law_action(self) -> np.ndarray:
         """The action (n, 4) with which the scenario's own law would fly the followers now

@@ -353,12 +353,11 @@ class FormationVectorEnv(VectorEnv):
                                   "worlds' shared model: every world must be reset()")
         terminated |= active & (self._status != loop_kernel.OK)
         truncated = active & ~terminated & (self._k == self._last)
-        last_rows = None
+        rows = np.where(terminated, k_before, self._k)
+        # observed before the final row's commands: from the formation's references, as
+        # every other row, not the ones the final action shifts (the log keeps those)
+        obs, terms = self._observe(rows)
         if truncated.any():  # the final row's commands, as a run logs them (no physics)
-            # the observation shows the formation's references, as at every other row, not
-            # the ones the final action shifts (which the log keeps, as flown)
-            last_rows = (np.flatnonzero(truncated), self._k[truncated])
-            formation_ref = self._log.ref[last_rows].copy()
             self._commands(truncated, a)
             batched.actuate_worlds(self._k, self._qpos, self._qvel, self._consts,
                                    self._tables, self._log, self._ctrl, self._aero, truncated)
@@ -369,13 +368,6 @@ class FormationVectorEnv(VectorEnv):
                 batched.park_world(w, int(park_at[w]), self._qpos,
                                    self._qvel, self._log, float(self._weights[w]), self._ctrl,
                                    self._qfrc, self._parked)
-        rows = np.where(terminated, k_before, self._k)
-        if last_rows is not None:
-            flown_ref = self._log.ref[last_rows].copy()
-            self._log.ref[last_rows] = formation_ref
-        obs, terms = self._observe(rows)
-        if last_rows is not None:
-            self._log.ref[last_rows] = flown_ref
         rewards = self.observer.rewards(terms, a, terminated, self.reward_weights).mean(axis=1)
         if any_restart:
             rewards[restart] = 0.0
