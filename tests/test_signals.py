@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadformation import cli, logstore, signals
+from quadformation import cli, signals
 from quadformation.results import STREAMED, SimResult
+from streamed import wait_for_rows
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -97,12 +98,7 @@ def test_sigterm_mid_flight_writes_what_flew_and_exits_143(tmp_path):
            "--duration", "3000", "--set", "output.csv=false", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=REPO)
-    progress = out / STREAMED / logstore.PROGRESS
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if progress.is_file() and logstore.read_log(out / STREAMED)[1]["rows"] > 1000:
-            break
-        time.sleep(0.1)
+    wait_for_rows(out, 1000)
     proc.send_signal(signal.SIGTERM)
     stdout, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err

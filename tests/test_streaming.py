@@ -4,7 +4,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +13,7 @@ from quadformation import logstore
 from quadformation.results import STREAMED, SimResult
 from quadformation.scenario import load_scenario
 from quadformation.sim import simulate
+from streamed import wait_for_rows
 
 
 def test_streamed_log_equals_the_in_memory_one(tmp_path):
@@ -36,12 +36,7 @@ def test_sigkill_mid_flight_keeps_every_row_up_to_the_last_mark(tmp_path):
     cmd = [sys.executable, "-m", "quadformation", "run", "x", "--no-video", "--no-progress",
            "--duration", "3000", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    progress = out / STREAMED / logstore.PROGRESS
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if progress.is_file() and logstore.read_log(out / STREAMED)[1]["rows"] > 2000:
-            break
-        time.sleep(0.2)
+    wait_for_rows(out, 2000, poll=0.2)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
