@@ -170,10 +170,9 @@ def warm_up(base: str, overrides: Sequence[str] = ()) -> None:
         compute_metrics(simulate(sc, progress=False))
         from quadformation.batch import batchable, simulate_batch
 
-        if batchable(sc):  # compile the batched kernels too, once per worker: with every
-            from quadformation.metrics import LOG_READ  # log array kept, and rows only
-
-            simulate_batch([sc, sc])
+        if batchable(sc):  # compile the batched kernel too, once per worker, as a sweep's
+            from quadformation.metrics import LOG_READ  # rows fly it (the log they read; a
+            # sample that keeps its whole log compiles that variant when it first flies)
             simulate_batch([sc, sc], read=LOG_READ)
     except Exception:  # noqa: BLE001 - a base that cannot fly shows up in every row instead
         pass
