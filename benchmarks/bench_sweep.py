@@ -56,7 +56,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from quadformation import sweeps as sweep  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
 
-TARGETS = {"efficiency_2": 0.85, "overhead": 0.25, "dask_vs_pool": 1.15, "batched_rtf": 600.0,
+TARGETS = {"efficiency_2": 0.85, "overhead": 0.25, "dask_vs_pool": 1.05, "batched_rtf": 600.0,
            "batched_vs_crazyflow": 1.0, "batched_vs_floor": 0.70, "batched_efficiency": 0.95}
 CRAZYFLOW_SCRIPT = Path(__file__).resolve().parent / "crazyflow_rollout.py"
 STEPS_SCRIPT = Path(__file__).resolve().parent / "bench_batch_steps.py"
@@ -334,7 +334,7 @@ def main() -> int:
     if "dask_batched" in results:
         ratio = results["dask_batched"]["wall_s"] / results["batched"]["wall_s"]
         print(f"Dask LocalCluster / local pool wall time, batched worlds, 2 workers: "
-              f"{ratio:.2f}")
+              f"{ratio:.2f} (target <= {TARGETS['dask_vs_pool']})")
     print(f"\n| bare MuJoCo floor, batched scene of {auto} worlds | physics | on {cores} cores at "
           "once | per core |")
     print("| --- | --- | --- | --- |")

@@ -497,6 +497,69 @@ def test_dask_gets_batches_of_samples_and_flies_them_as_worlds(tmp_path):
     assert without_timing(dask).equals(without_timing(threads))
 
 
+@pytest.mark.slow
+def test_a_local_pool_worker_is_settled_after_its_warm_up():
+    """The pool's workers freeze what their warm-up made (sweeps.settle), so their exit does
+    not walk it; this process, which started them, is left alone."""
+    import gc
+
+    handle = sweep.local_executor(1, base="x", overrides=[])
+    try:
+        assert handle.executor.submit(gc.get_freeze_count).result() > 10_000
+    finally:
+        handle.close()
+    assert gc.get_freeze_count() == 0
+
+
+def _worker_settings(dask_worker):
+    import gc
+
+    import dask
+
+    return {"profiler": "profile" in dask_worker.periodic_callbacks,
+            "monitor_ms": dask_worker.periodic_callbacks["monitor"].callback_time,
+            "tick_ms": dask_worker.periodic_callbacks["tick"].callback_time,
+            "memory_limit": dask_worker.memory_manager.memory_limit,
+            "frozen": gc.get_freeze_count(),
+            "config": dask.config.get("distributed.worker.profile.enabled"),
+            "trim": os.environ.get("MALLOC_TRIM_THRESHOLD_")}
+
+
+@pytest.mark.slow
+def test_a_local_cluster_of_processes_runs_without_what_only_a_dashboard_reads():
+    """A LocalCluster the project starts (as ``--dask-local``): loopback only, and in its
+    worker processes (where the nannies carried the settings) no statistical profiler, the
+    system monitor and event-loop tick slowed down, no memory manager, and the warm-up's
+    objects frozen out of the garbage collector (sweeps.settle), and glibc's trim threshold,
+    which Dask's nannies would set, left as this process has it; its nannies poll no memory
+    either. The settings do not leak into this process's Dask configuration."""
+    import dask
+    from dask.distributed import get_client
+
+    from quadformation.sweeps.executors import LOCAL_CLUSTER_CONFIG, TRIM_VARIABLE
+
+    trim = os.environ.get(TRIM_VARIABLE)
+
+    handle = sweep.dask_executor(local_workers=2, base="x", overrides=[])
+    try:
+        client = get_client()
+        seen = client.run(_worker_settings)
+        assert len(seen) == 2 and all(a.startswith("tcp://127.0.0.1:") for a in seen)
+        for settings in seen.values():
+            assert settings["profiler"] is False and settings["config"] is False
+            assert settings["monitor_ms"] == 5000 and settings["tick_ms"] == 500
+            assert settings["memory_limit"] is None and settings["frozen"] > 10_000
+            assert settings["trim"] == trim
+        assert os.environ.get(TRIM_VARIABLE) == trim  # nor set here by the nannies
+        for nanny in client.cluster.workers.values():
+            assert "memory_monitor" not in nanny.periodic_callbacks
+        assert client.cluster.scheduler.periodic_callbacks["tick"].callback_time == 500
+    finally:
+        handle.close()
+    for key in LOCAL_CLUSTER_CONFIG:
+        assert dask.config.get(key) != LOCAL_CLUSTER_CONFIG[key], key
+
+
 def _dask_cli(*args, **kw):
     dask = Path(sys.executable).with_name("dask")
     return subprocess.Popen([str(dask), *args], stdout=subprocess.DEVNULL,

@@ -14,7 +14,7 @@ from typing import Callable, Sequence
 
 
 from quadformation.sweeps.spec import SweepError
-from quadformation.sweeps.worker import warm_up
+from quadformation.sweeps.worker import settle, warm_up
 
 
 @dataclass(frozen=True)
@@ -32,11 +32,12 @@ def _pool_worker_start(base: str, overrides: Sequence[str]) -> None:
     SIGTERM sent to the whole process group (``timeout``, a batch scheduler), stops the sweep
     in the parent only, which keeps every finished row and collects the flights under way,
     instead of killing workers mid-flight (a pool whose worker dies breaks, and its manager
-    thread prints a traceback for each cancelled task); then :func:`warm_up`. (Dask's
-    workers keep their own signal handling.)"""
+    thread prints a traceback for each cancelled task); then :func:`warm_up` and
+    :func:`settle`. (Dask's workers keep their own signal handling.)"""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     warm_up(base, overrides)
+    settle()
 
 
 def local_executor(workers: int | None, *, base: str, overrides: Sequence[str]) -> ExecutorHandle:
@@ -52,6 +53,36 @@ def local_executor(workers: int | None, *, base: str, overrides: Sequence[str]) 
     # result is in by then, and they leave while the parent writes the tables
     return ExecutorHandle(ex, f"local process pool, {n} workers", n,
                           lambda: ex.shutdown(wait=False, cancel_futures=True))
+
+
+#: Dask settings of a LocalCluster the project starts (``--dask-local``), which has no
+#: dashboard: nothing reads the workers' statistical profiler (a stack sample every 10 ms),
+#: a 0.5 s system monitor or a 20 ms event-loop health tick, so the profiler is off and the
+#: other two slowed down. See :func:`local_cluster_config` for the rest.
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                        "distributed.admin.system-monitor.interval": "5s",
+                        "distributed.admin.tick.interval": "500ms"}
+#: Set by Dask's nannies in the worker processes they start (and in their own process's
+#: environment), left out of ours: glibc's trim
+#: threshold of 64 KiB, which hands freed memory back to the system at once. A sweep
+#: worker frees a flight's log (megabytes) and allocates the next one's, so with it every
+#: flight faults in fresh pages the kernel zeroes: measured, +0.55 s of system time per
+#: worker in 100 one-world flights (6 % of its CPU), none without it, as in the pool's.
+TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
+
+
+def local_cluster_config() -> dict:
+    """:data:`LOCAL_CLUSTER_CONFIG` and the nannies' environment for their workers without
+    :data:`TRIM_VARIABLE` (Dask's way to unset one: None; the rest of Dask's, one BLAS thread
+    each, kept; a value in this process's environment still wins, as Dask has it). With these,
+    ``memory_limit=0`` (no memory manager polling each worker every 100 ms: the local
+    pool's workers have none either) and :func:`settle`, a sweep on a LocalCluster takes
+    about the local pool's wall time (docs/performance.md)."""
+    import dask
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    environ[TRIM_VARIABLE] = None
+    return {**LOCAL_CLUSTER_CONFIG, "distributed.nanny.pre-spawn-environ": environ}
 
 
 @contextlib.contextmanager
@@ -74,9 +105,12 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
                   base: str, overrides: Sequence[str], processes: bool = True) -> ExecutorHandle:
     """Dask's executor on the scheduler at ``address``, or on a new ``LocalCluster``.
 
-    Every worker present is warmed up once (:func:`warm_up`) before the first sample.
+    Every worker present is warmed up once (:func:`warm_up`) before the first sample; a
+    LocalCluster's worker processes are settled too (:func:`settle`) and run with
+    :func:`local_cluster_config` and no memory manager.
     """
     try:
+        import dask
         from dask.distributed import Client, LocalCluster
     except ImportError:
         raise SweepError("Dask is not installed: pip install 'quadformation[dask]' (needed by "
@@ -89,10 +123,11 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
         else:
             # loopback only; in-process workers (processes=False) talk over inproc://
             where_to = {"host": "127.0.0.1"} if processes else {}
-            with _children_ignore_sigterm(processes):
+            # the nannies hand the settings to their workers as they start them
+            with _children_ignore_sigterm(processes), dask.config.set(local_cluster_config()):
                 cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
                                        processes=processes, dashboard_address=None,
-                                       **where_to)
+                                       memory_limit=0, **where_to)
             client = Client(cluster)
             where = f"Dask LocalCluster, {local_workers} workers"
     except (OSError, TimeoutError) as exc:
@@ -101,6 +136,8 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
         raise SweepError(f"cannot reach the Dask scheduler {address!r}: {exc}; start one with "
                          "`dask scheduler` and workers with `dask worker ADDRESS`") from None
     client.run(warm_up, base, tuple(overrides))
+    if cluster is not None and processes:  # worker processes of our own, not this one
+        client.run(settle)
     n = len(client.scheduler_info()["workers"])
 
     def close():
