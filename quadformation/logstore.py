@@ -122,6 +122,20 @@ def bytes_per_row(n: int, law_log_size: int, *, measured: bool) -> int:
     return total
 
 
+def clear(directory: Path, subfolders: tuple[str, ...] = ()) -> None:
+    """Ready ``directory`` for a new flight's streamed log: an earlier flight's progress mark
+    goes first (so the folder never reads as one log of two flights), then its arrays and
+    tables, every ``*.npy`` in it and in ``subfolders``. The new flight need not write all
+    of them (no measured states without sensors, no wind table without wind, no times
+    computed ahead for a short flight), and :func:`read_log` would read what is left as
+    the new flight's."""
+    directory = Path(directory)
+    (directory / PROGRESS).unlink(missing_ok=True)
+    for folder in (directory, *(directory / s for s in subfolders)):
+        for path in folder.glob("*.npy"):
+            path.unlink(missing_ok=True)
+
+
 def save_table(directory: Path, name: str, table: np.ndarray) -> None:
     """Keep an input table (e.g. the wind) beside a streamed log."""
     np.save(Path(directory) / f"{name}.npy", table)

@@ -383,6 +383,8 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     else:
         law = loop.controller.law()
     _check_log_room(sc, log_dir, law.log_size)
+    if log_dir is not None:
+        logstore.clear(log_dir, subfolders=(INPUTS,))
     t, tables, consts = flight_inputs(sc, mixer=loop.mixer.constants,
                                       formation=loop.followers.constants,
                                       plant=loop.plant.constants,

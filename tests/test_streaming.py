@@ -67,3 +67,25 @@ def test_log_size_comes_from_the_logs_layout_and_the_flight_that_runs():
     assert simulate(short, progress=False).status == "completed"
     with pytest.raises(ParameterError, match="log_dir"):  # 43 GB will not fit in memory
         simulate(load_scenario("x", day), progress=False)
+
+
+def test_a_log_folder_reused_by_a_new_flight_holds_only_that_flight(tmp_path):
+    """A second flight streamed into the folder of an earlier one (``run --force`` into the
+    same --out after a killed run) reads back as itself alone: the earlier flight's wind
+    table, measured states and long-flight times, which the new one does not write, are
+    gone instead of being read as the new flight's."""
+    log_dir = tmp_path / STREAMED
+    simulate(load_scenario("gusty", ["sim.duration=0.5", "sim.final_window=0.5"]),
+             progress=False, log_dir=log_dir)
+    (log_dir / "inputs").mkdir(exist_ok=True)
+    np.save(log_dir / "inputs" / "t.npy", np.full(1000, 7.0))  # as a long flight leaves
+    calm = load_scenario("x", ["sim.duration=0.5", "sim.final_window=0.5"])
+    memory = simulate(calm, progress=False)
+    simulate(calm, progress=False, log_dir=log_dir)
+    back = SimResult.from_log(log_dir)
+    assert back.wind is None and back.measured is None
+    np.testing.assert_array_equal(back.t, memory.t)
+    for name, arr in memory.arrays().items():
+        np.testing.assert_array_equal(getattr(back, name), arr, err_msg=name)
+    assert sorted(p.name for p in log_dir.rglob("*.npy")) == sorted(
+        f"{name}.npy" for name in logstore.LAYOUT if name != "measured")  # x: no sensors
