@@ -63,11 +63,11 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
                         "distributed.admin.system-monitor.interval": "5s",
                         "distributed.admin.tick.interval": "500ms"}
 #: Set by Dask's nannies in the worker processes they start (and in their own process's
-#: environment), left out of ours: glibc's trim
-#: threshold of 64 KiB, which hands freed memory back to the system at once. A sweep
-#: worker frees a flight's log (megabytes) and allocates the next one's, so with it every
-#: flight faults in fresh pages the kernel zeroes: measured, +0.55 s of system time per
-#: worker in 100 one-world flights (6 % of its CPU), none without it, as in the pool's.
+#: environment), left out of ours: glibc's trim threshold of 64 KiB, which hands freed
+#: memory back to the system at once. A sweep worker frees a flight's log (megabytes) and
+#: allocates the next one's, so with it every flight faults in fresh pages the kernel
+#: zeroes: measured, +0.55 s of system time per worker in 100 one-world flights (6 % of its
+#: CPU), none without it, as in the pool's.
 TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
 
 
