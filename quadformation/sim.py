@@ -31,7 +31,7 @@ from quadformation.laws.base import CompiledLaw, Controller
 from quadformation.mixer import Mixer
 from quadformation.plant import MujocoPlant
 from quadformation.references import leader_reference_table
-from quadformation.results import SimResult
+from quadformation.results import STREAMED_INPUTS, SimResult
 from quadformation.scenario import Scenario
 from quadformation.scene import Scene, build_scene
 
@@ -494,8 +494,9 @@ def _leader_table(sc: Scenario, t: np.ndarray, dt: float) -> tuple[np.ndarray, n
     return hit[0].copy(), sc.quadrotor.mass * hit[1]
 
 
-#: Sub-folder of a streamed log that holds the time and the leader's table (not log arrays).
-INPUTS = "inputs"
+#: Sub-folder of a streamed log that holds the time and the leader's table (not log arrays);
+#: declared in :mod:`quadformation.results`, which reads the times back from it.
+INPUTS = STREAMED_INPUTS
 #: Control updates per piece of a streamed flight's time and leader table (about 30 MB of
 #: temporaries; every entry depends on its own time only, so pieces give the same bits).
 INPUT_CHUNK = 1 << 16
