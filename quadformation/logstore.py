@@ -26,6 +26,10 @@ PROGRESS = "progress.json"
 
 #: Log arrays: name -> (entries per drone, dtype); the names of quadformation.results.SimResult
 #: and quadformation.loop.LogArrays alike. "law_log" has the law's own width.
+LAYOUT = {"state": (NX, float), "measured": (NX, float), "qpos": (7, float),
+          "qvel": (6, float), "ref": (NX, float), "u": (4, float), "thrust": (4, float),
+          "rotor_speed_cmd": (4, float), "rotor_speed": (4, float), "saturated": (4, bool),
+          "law_log": (None, float)}
 #: Log arrays the loop reads back at an earlier row than it writes: the states (a follower's
 #: link-delayed view of the others) and qpos (a parked world is held at its last good row);
 #: with ``[motors]`` also :data:`MOTOR_READ_BACK`.
@@ -33,10 +37,6 @@ READ_BACK = frozenset({"state", "measured", "qpos"})
 #: With ``[motors]`` the rotors' last command and speed are read back too
 #: (:func:`quadformation.loop.actuate_step`).
 MOTOR_READ_BACK = frozenset({"rotor_speed_cmd", "rotor_speed"})
-LAYOUT = {"state": (NX, float), "measured": (NX, float), "qpos": (7, float),
-          "qvel": (6, float), "ref": (NX, float), "u": (4, float), "thrust": (4, float),
-          "rotor_speed_cmd": (4, float), "rotor_speed": (4, float), "saturated": (4, bool),
-          "law_log": (None, float)}
 
 
 def _array(directory: Path | None, name: str, shape: tuple, dtype) -> np.ndarray:
