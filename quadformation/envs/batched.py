@@ -23,7 +23,6 @@ flight's with :data:`quadformation.batch.BATCH_SETTINGS` bit for bit (``tests/te
 from __future__ import annotations
 
 import functools
-import math
 
 from quadformation import loop as loop_kernel
 from quadformation import mjc
@@ -76,9 +75,8 @@ def command_worlds(k, update, params, state, log, thrust_ff, sensors, shift, sca
         for i in range(last):
             update(p, state[w, i], xm[i], ref[i], thrust_ff[w, row], u[i], law_log[i])
         for i in range(u.shape[0]):
-            for m in range(4):
-                if not math.isfinite(u[i, m]):
-                    bad[w] = True
+            if loop_kernel.command_status(u[i]) != loop_kernel.OK:
+                bad[w] = True
 
 
 @functools.cache
