@@ -39,6 +39,9 @@ ACTION_DIM = {"thrust_torque": 4, "rotor_speeds": 4, "attitude": 4, "reference":
 #: m, the largest position-reference correction of the ``reference`` mode, per axis
 #: (assumed: a third of the paper's formation radius R = 1.5 m).
 REFERENCE_SCALE = 0.5
+#: rad/s, the largest yaw-rate set-point of the ``attitude`` mode (assumed: about 57 deg/s,
+#: a gentle yaw for a 0.5 kg quadrotor).
+YAW_RATE_SCALE = 1.0
 
 
 @kernel
@@ -59,9 +62,6 @@ def shift_references(ref, a, scale):
             ref[1 + i, Y] += scale * a[i, 1]
             ref[1 + i, Z] += scale * a[i, 2]
     return moved
-#: rad/s, the largest yaw-rate set-point of the ``attitude`` mode (assumed: about 57 deg/s,
-#: a gentle yaw for a 0.5 kg quadrotor).
-YAW_RATE_SCALE = 1.0
 
 
 class AttitudeScales(NamedTuple):

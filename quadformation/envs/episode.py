@@ -17,6 +17,7 @@ import tomli_w
 from quadformation.envs.actions import ACTION_DIM, MODES, Commander
 from quadformation.envs.observe import Observer, finite_or_zero
 from quadformation.errors import ParameterError, ScenarioError
+from quadformation.layout import NX
 from quadformation.scenario import Scenario, load_scenario
 
 
@@ -228,7 +229,7 @@ class PolicyLaw:
         self.radius = np.array([sc.formation.radius])
         self.d = np.array([sc.d])
         T, N = control_updates(sc), 1 + n
-        self.measured = np.full((T, N, 12), np.nan)
+        self.measured = np.full((T, N, NX), np.nan)
         self.links = (disturbances.link_table(sc.links, T, N,
                                               disturbances.feature_generators(sc.seed)["links"],
                                               dt=1.0 / sc.sim.control_rate)

@@ -404,7 +404,7 @@ class FormationVectorEnv(VectorEnv):
         (:meth:`Observer.terms`) of its true states there."""
         K, n, N = self.num_envs, self.n_followers, 1 + self.n_followers
         obs = np.empty((K, n, self.observer.size), dtype=np.float32)
-        r_err, n_err, x = np.empty((K, n)), np.empty((K, n)), np.empty((K, N, 12))
+        r_err, n_err, x = np.empty((K, n)), np.empty((K, n)), np.empty((K, N, NX))
         batched.observe_worlds(rows, self._log, self._tables.links, self._sensors,
                                self._consts.links_on, self.observer.others, self._radius,
                                self._dist, self._rec, obs, r_err, n_err, x)
