@@ -43,22 +43,22 @@ from quadformation.sweeps.executors import (ExecutorHandle, dask_executor, in_pr
 from quadformation.sweeps.report import outcome_metrics, replot, summary_markdown, write_results
 from quadformation.sweeps.run import SweepOutcome, run_sweep
 from quadformation.sweeps.spec import (AUTO_BATCH_MAX, AUTO_BATCH_TAIL, DISTRIBUTIONS,
-                                       DONE_STATUSES, SETUP_METRICS, STATUSES, SWEEP_DIR, TIMING_COLUMNS,
-                                       TOP_KEYS, Distribution, Sample, SweepError, SweepSpec,
-                                       batch_size, batch_sizes, did_you_mean, draw_seed_sequence,
-                                       fixed_overrides, generate_samples, load_sweep,
-                                       sweep_from_dict, toml_value)
+                                       DONE_STATUSES, SETUP_METRICS, STATUSES, SWEEP_DIR,
+                                       TIMING_COLUMNS, TOP_KEYS, Distribution, Sample,
+                                       SweepError, SweepSpec, batch_size, batch_sizes,
+                                       did_you_mean, draw_seed_sequence, fixed_overrides,
+                                       generate_samples, load_sweep, sweep_from_dict,
+                                       toml_value)
 from quadformation.sweeps.store import (ResultsDir, keep_log_ids, make_row, prepare_out_dir,
                                         row_schema, start_out_dir)
-from quadformation.sweeps.worker import Task, run_sample, run_samples, warm_up
+from quadformation.sweeps.worker import Task, run_sample, run_samples, settle, warm_up
 
 __all__ = ["AUTO_BATCH_MAX", "AUTO_BATCH_TAIL", "DISTRIBUTIONS", "DONE_STATUSES",
-           "SETUP_METRICS", "STATUSES",
-           "SWEEP_DIR", "TIMING_COLUMNS", "TOP_KEYS", "Distribution", "ExecutorHandle",
-           "ResultsDir", "Sample", "SweepError", "SweepOutcome", "SweepSpec", "Task",
-           "batch_size", "batch_sizes", "dask_executor", "did_you_mean", "draw_seed_sequence",
-           "fixed_overrides", "generate_samples", "in_process_executor", "keep_log_ids",
-           "load_sweep",
-           "local_executor", "make_row", "outcome_metrics", "prepare_out_dir", "replot",
-           "row_schema", "run_sample", "run_samples", "run_sweep", "start_out_dir",
-           "summary_markdown", "sweep_from_dict", "toml_value", "warm_up", "write_results"]
+           "SETUP_METRICS", "STATUSES", "SWEEP_DIR", "TIMING_COLUMNS", "TOP_KEYS",
+           "Distribution", "ExecutorHandle", "ResultsDir", "Sample", "SweepError",
+           "SweepOutcome", "SweepSpec", "Task", "batch_size", "batch_sizes", "dask_executor",
+           "did_you_mean", "draw_seed_sequence", "fixed_overrides", "generate_samples",
+           "in_process_executor", "keep_log_ids", "load_sweep", "local_executor", "make_row",
+           "outcome_metrics", "prepare_out_dir", "replot", "row_schema", "run_sample",
+           "run_samples", "run_sweep", "settle", "start_out_dir", "summary_markdown",
+           "sweep_from_dict", "toml_value", "warm_up", "write_results"]

@@ -11,7 +11,8 @@ from pathlib import Path
 from typing import Callable
 
 
-from quadformation.sweeps.spec import DONE_STATUSES, Sample, SweepSpec, batch_sizes, generate_samples
+from quadformation.sweeps.spec import (DONE_STATUSES, Sample, SweepSpec, batch_sizes,
+                                       generate_samples)
 from quadformation.sweeps.worker import Task, run_samples
 from quadformation.sweeps.executors import ExecutorHandle
 from quadformation.sweeps.store import make_row, prepare_out_dir, start_out_dir
