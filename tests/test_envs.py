@@ -209,7 +209,9 @@ def test_render_check_env_and_render_size():
     env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT,
                    render_mode="rgb_array", render_size=(320, 180))
     env.reset()
-    assert env.render().shape == (180, 320, 3)
+    frame = env.render()
+    assert frame.shape == (180, 320, 3)
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.std() > 0
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*infinity.*")
         check_env(env.unwrapped)
