@@ -38,10 +38,8 @@ project) and each skipped with a note when it is not installed:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -57,6 +55,7 @@ import quadformation.envs  # noqa: E402,F401
 from quadformation import batch  # noqa: E402
 from quadformation.envs.single import FormationEnv  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
+from subprocess_json import finds, last_json  # noqa: E402
 
 
 HERE = Path(__file__).resolve().parent
@@ -115,17 +114,6 @@ def single_step_us(mode: str, duration: float) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def finds(python: str, module: str) -> bool:
-    """Whether ``python`` runs and finds ``module`` (looked up, not imported)."""
-    code = (f"import importlib.util, sys; "
-            f"sys.exit(importlib.util.find_spec({module!r}) is None)")
-    try:
-        return subprocess.run([python, "-c", code], capture_output=True,
-                              timeout=120).returncode == 0
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-
-
 def run_script(python: str | None, module: str, script: Path, args: list[str],
                what: str) -> dict | None:
     """``script`` under ``python`` (default this one): its last JSON line, or None with a
@@ -134,14 +122,10 @@ def run_script(python: str | None, module: str, script: Path, args: list[str],
     if not finds(python, module):
         print(f"# {what}: {module} is not importable by {python}; rows skipped")
         return None
-    proc = subprocess.run([python, str(script), *args], capture_output=True, text=True)
-    # the simulators print notices on stdout; the result is the last JSON line
-    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
-    if proc.returncode != 0 or not lines:
-        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
-        print(f"# {what}: {script.name} exited with {proc.returncode}: {tail}")
-        return None
-    return json.loads(lines[-1])
+    result, why = last_json([python, str(script), *args])
+    if result is None:
+        print(f"# {what}: {script.name} {why}")
+    return result
 
 
 def main() -> None:

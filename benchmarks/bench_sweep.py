@@ -55,6 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadformation import sweeps as sweep  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
+from subprocess_json import finds, last_json  # noqa: E402
 
 TARGETS = {"efficiency_2": 0.85, "overhead": 0.25, "dask_vs_pool": 1.05, "batched_rtf": 600.0,
            "batched_vs_crazyflow": 1.0, "batched_vs_floor": 0.70, "batched_efficiency": 0.95}
@@ -139,16 +140,6 @@ def bare_floor(worlds: int, duration: float, timestep: float, cores: int) -> dic
             "timestep": timestep}
 
 
-def has_crazyflow(python: str) -> bool:
-    """Whether ``python`` runs and finds crazyflow (looked up, not imported: that takes s)."""
-    code = "import importlib.util, sys; sys.exit(importlib.util.find_spec('crazyflow') is None)"
-    try:
-        return subprocess.run([python, "-c", code], capture_output=True,
-                              timeout=120).returncode == 0
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-
-
 def measure_crazyflow(python: str, *, seconds: float, freq: int | None, worlds: int,
                       drones: int, control: str, devices: int) -> dict:
     """Run benchmarks/crazyflow_rollout.py under ``python``: its JSON line, or ``{"error"}``.
@@ -159,20 +150,15 @@ def measure_crazyflow(python: str, *, seconds: float, freq: int | None, worlds: 
            "--seconds", f"{seconds:g}", "--control", control, "--devices", str(devices)]
     if freq is not None:
         cmd += ["--freq", str(freq)]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    # crazyflow prints import notices on stdout; the result is the last JSON line
-    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
-    if proc.returncode != 0 or not lines:
-        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
-        return {"error": f"crazyflow_rollout.py exited with {proc.returncode}: {tail}"}
-    return json.loads(lines[-1])
+    result, why = last_json(cmd)
+    return result if result is not None else {"error": f"crazyflow_rollout.py {why}"}
 
 
 def run_crazyflow(args, physics_hz: int) -> list[dict]:
     """crazyflow at its default physics rate and at ours (once if they agree), on each device
     count of ``--crazyflow-devices``; [] if crazyflow is not installed."""
     python = args.crazyflow_python or sys.executable
-    if not has_crazyflow(python):
+    if not finds(python, "crazyflow"):
         where = "" if args.crazyflow_python is None else f" for {python}"
         print(f"# {CRAZYFLOW_MISSING}{where}: crazyflow rows skipped")
         return []
