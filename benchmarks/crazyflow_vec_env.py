@@ -6,7 +6,7 @@
 Standalone: it needs crazyflow (``pip install 'quadformation[bench]'``, or any environment
 with ``crazyflow>=0.4`` and gymnasium) and imports nothing from quadformation, so
 benchmarks/bench_envs.py can run it with another interpreter. JAX is pinned to the CPU
-(``JAX_PLATFORMS=cpu``), in float32 (crazyflow's default).
+(``JAX_PLATFORMS=cpu``, crazyflow_rollout.pin_cpu), in float32 (crazyflow's default).
 
 For each K: ``make_vec("DroneReachPos-v0", num_envs=K)`` (crazyflow's registration: its
 ``ReachPosEnv`` as the vector entry point, one drone per world, its own defaults), ``reset``,
@@ -32,6 +32,8 @@ import platform
 import sys
 import time
 
+from crazyflow_rollout import pin_cpu  # beside this script; imports no simulator
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -49,9 +51,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    if "jax" in sys.modules:
-        raise RuntimeError("JAX_PLATFORMS must be set before jax is imported")
-    os.environ["JAX_PLATFORMS"] = "cpu"
+    pin_cpu(1)  # before jax is imported
 
     import crazyflow
     import crazyflow.envs  # registers DroneReachPos-v0
