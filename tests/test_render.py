@@ -267,6 +267,36 @@ def test_reused_trail_geoms_draw_the_same_frames(flight, monkeypatch):
         assert np.mean(np.any(a != b, axis=-1)) < 1e-3
 
 
+def test_a_renderer_collected_unclosed_leaves_the_others_frames_intact(flight):
+    """A frame renderer dropped without close() while another one's OpenGL context is
+    current (an environment nobody closed, collected by the garbage collector) frees its own
+    GL objects only: MuJoCo deletes a render context's framebuffer and fonts by name in the
+    current context, and every context's framebuffer is number 1."""
+    import gc
+
+    from quadformation.rendering import FrameRenderer
+
+    scene, _, times, qpos = flight
+    options = VideoOptions(width=160, height=120, fps=15.0, camera="overview")
+    kept, dropped = FrameRenderer(), FrameRenderer()
+    half = len(times) // 2
+    before = kept.frame(scene, times[:half], qpos[:half], options=options)
+    dropped.frame(scene, times, qpos, options=options)
+    kept.frame(scene, times[:half], qpos[:half], options=options)  # its context current
+    del dropped
+    gc.collect()
+    after = kept.frame(scene, times, qpos, options=options)
+    fresh = FrameRenderer()
+    try:
+        assert np.array_equal(after, fresh.frame(scene, times, qpos, options=options))
+        assert not np.array_equal(after, before)
+        assert np.array_equal(before, kept.frame(scene, times[:half], qpos[:half],
+                                                 options=options))
+    finally:
+        fresh.close()
+        kept.close()
+
+
 def test_default_size_renders(flight, tmp_path):
     scene, _, times, qpos = flight
     keep = times <= 0.3 + 1e-9

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import importlib
 import os
+import threading
+import weakref
 
 import mujoco
 import numpy as np
@@ -54,41 +56,95 @@ def font_scale(height: int) -> int:
     return int(min(300, max(50, 50 * round(FONT_SCALE_720 * height / 720 / 50))))
 
 
+#: The GL context this module made current last (a weak reference), to give back after a
+#: canvas is released: freeing a canvas makes its own context current first.
+_current = None
+#: Canvases garbage-collected in a thread that does not own their context: released by the
+#: owner's next :meth:`_Canvas.make_current` (a context can be current in one thread only).
+_pending: list[tuple[int, object, object]] = []
+
+
+def _make_current(gl) -> None:
+    global _current
+    gl.make_current()
+    _current = weakref.ref(gl)
+
+
+def _release(owner: int, gl, con) -> None:
+    """Free a canvas's MuJoCo render context inside its own GL context, then that context,
+    then make current again the context that was current before.
+
+    ``mjr_freeContext`` deletes its textures, font lists and framebuffers by name in
+    whatever context is current, and names are per context (every canvas's framebuffer is
+    1): a canvas freed -- or garbage-collected -- while another one is current would delete
+    that one's framebuffer and fonts, so that its frames come out wrong (HUD and picture
+    missing) with no error. This is also a canvas's finalizer, run when one is collected
+    without :meth:`_Canvas.close` (an environment nobody closed)."""
+    if threading.get_ident() != owner:
+        _pending.append((owner, gl, con))  # its owner frees it at its next make_current
+        return
+    previous = _current() if _current is not None else None
+    if con is not None:
+        gl.make_current()
+        con.free()
+    gl.free()
+    if previous is not None and previous is not gl:
+        _make_current(previous)
+
+
+def _release_pending() -> None:
+    """Release the canvases collected in other threads that belong to this one."""
+    me = threading.get_ident()
+    mine = [item for item in _pending if item[0] == me]
+    for item in mine:
+        _pending.remove(item)
+        _release(*item)
+
+
 class _Canvas:
     """An off-screen OpenGL context and MuJoCo render context of one picture size: main
-    view, inset map and overlays drawn into one framebuffer, read back as RGB."""
+    view, inset map and overlays drawn into one framebuffer, read back as RGB. Released by
+    :meth:`close`, or safely by the garbage collector (:func:`_release`)."""
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int):
         self.gl = None
         self.con = None
+        self._finalizer = None
         try:
             self.gl = mujoco.GLContext(width, height)
-            self.gl.make_current()
+            _make_current(self.gl)
             self.con = mujoco.MjrContext(model, font_scale(height))
             mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
         except Exception as err:  # any failure here is the GL stack; sizes are checked before
             self.close()
             raise _gl_error(err) from err
+        self._finalizer = weakref.finalize(self, _release, threading.get_ident(), self.gl,
+                                           self.con)
+        self._finalizer.atexit = False  # at exit the process's contexts go with it
         self.rect = mujoco.MjrRect(0, 0, width, height)
         self.buffer = np.empty((height, width, 3), dtype=np.uint8)
 
     def make_current(self) -> None:
         """Make this canvas's OpenGL context the thread's current one (several canvases may
         be open in one thread: a video and an environment's frames)."""
-        self.gl.make_current()
+        if _pending:
+            _release_pending()
+        _make_current(self.gl)
 
     def read(self) -> np.ndarray:
         mujoco.mjr_readPixels(self.buffer, None, self.rect, self.con)
         return np.flipud(self.buffer).copy()
 
     def close(self) -> None:
-        if self.con is not None:
-            self.gl.make_current()  # the render context's objects live in this GL context
-            self.con.free()
-            self.con = None
-        if self.gl is not None:
-            self.gl.free()
-            self.gl = None
+        if self._finalizer is not None:
+            self._finalizer()  # once: frees con in its own context, then gl
+        else:  # a canvas that failed to start
+            if self.con is not None:
+                self.gl.make_current()
+                self.con.free()
+            if self.gl is not None:
+                self.gl.free()
+        self._finalizer, self.con, self.gl = None, None, None
 
 
 def check_gl() -> None:
