@@ -6,6 +6,12 @@ its status; a sweep sample's is the SHA-256 of its row's metrics and status (the
 columns left out), flown as a sweep flies it (batched worlds where batchable). Without ``--all``
 every sweep contributes its first and last samples and every 25th (tests/test_identity.py
 flies those); with it, every sample.
+
+The last bits of a flight depend on the machine as well as the code: numpy computes sin,
+cos, exp, tanh, arctan2 ... on the widest vector code path the processor has (on x86-64,
+AVX-512 ``X86_V4`` or AVX2 ``X86_V3``), and those paths round differently. So the output
+also names the paths of this machine (``platform``), and tests/data holds one recording per
+kind of machine, each made from the same code.
 """
 
 from __future__ import annotations
@@ -22,6 +28,20 @@ SWEEP_DIR = Path(__file__).resolve().parents[1] / "sweeps"
 
 SCENARIOS = ("x", "xy", "xyz", "sine", "gusty")
 SWEEPS = ("aggressiveness", "gains", "robustness", "scatter")
+
+
+#: numpy functions a flight calls whose code path depends on the processor.
+MATH_FUNCTIONS = ("sin", "cos", "exp", "log", "tanh", "arctan2", "arcsin", "arccos")
+
+
+def platform() -> dict:
+    """The code paths numpy takes on this machine for :data:`MATH_FUNCTIONS` (float64)."""
+    from numpy.lib.introspect import opt_func_info
+
+    info = opt_func_info(func_name="^(" + "|".join(MATH_FUNCTIONS) + ")$",
+                         signature="float64")
+    return {name: " ".join(sorted({sig["current"] for sig in info[name].values()}))
+            for name in sorted(info)}
 
 
 def array_digest(res) -> str:
@@ -71,12 +91,12 @@ def sweep_fingerprints(names=SWEEPS, *, everything: bool = False) -> dict:
         tasks = [Task(base=spec.base, sample=samples[i]) for i in ids]
         rows = []
         for k in range(0, len(tasks), 25):  # batches of the sweep's own size
-            rows += run_samples(tasks[k:k + 25])
+            rows += run_samples(tasks[k:k + 25], spec.batched)
         out[name] = {str(r["sample_id"]): row_digest(r) for r in rows}
     return out
 
 
 if __name__ == "__main__":
     everything = "--all" in sys.argv
-    print(json.dumps({"scenarios": scenario_fingerprints(),
+    print(json.dumps({"platform": platform(), "scenarios": scenario_fingerprints(),
                       "sweeps": sweep_fingerprints(everything=everything)}, indent=1))
