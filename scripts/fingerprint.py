@@ -91,7 +91,7 @@ def sweep_fingerprints(names=SWEEPS, *, everything: bool = False) -> dict:
         tasks = [Task(base=spec.base, sample=samples[i]) for i in ids]
         rows = []
         for k in range(0, len(tasks), 25):  # batches of the sweep's own size
-            rows += run_samples(tasks[k:k + 25], spec.batched)
+            rows += run_samples(tasks[k:k + 25])
         out[name] = {str(r["sample_id"]): row_digest(r) for r in rows}
     return out
 
