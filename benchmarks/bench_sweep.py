@@ -22,6 +22,12 @@ real-time factors summed. The ratio of the batched aggregate to that floor is wh
 closed loop, the law, the logs, set-up, metrics and the sweep machinery leave of MuJoCo's
 own speed.
 
+Dask against the local pool: besides the rows above, ``--dask-pairs`` (default 2) more
+pairs of the same two sweeps, flown back to back with their order swapped from pair to
+pair, so that a drift of the machine's speed hits both alike; every pair's ratio is
+printed and their median is held against the target (one pair's ratio moves by several
+per cent on a 2-core machine between runs of the same code).
+
 ``--skip-pool`` leaves out the one-world-per-flight rows (the slow part) and keeps the batched
 row and crazyflow, for a quick re-measurement.
 
@@ -194,6 +200,9 @@ def main() -> int:
     ap.add_argument("--flights", type=int, default=200, help="flights per sweep (default 200)")
     ap.add_argument("--duration", type=float, default=35.0, help="s per flight (default 35)")
     ap.add_argument("--skip-dask", action="store_true", help="local pool only")
+    ap.add_argument("--dask-pairs", type=int, default=2, metavar="N",
+                    help="extra pool / Dask pairs of sweeps, order alternated, for the "
+                         "Dask ratios (default 2)")
     ap.add_argument("--skip-pool", action="store_true",
                     help="skip the one-world-per-flight rows: only batched worlds and crazyflow")
     ap.add_argument("--low-rate", type=float, default=0.002, metavar="S",
@@ -262,9 +271,27 @@ def main() -> int:
     import pyarrow.csv  # noqa: F401
     import pyarrow.parquet  # noqa: F401
     from quadformation.sweeps import plots  # noqa: F401
+    by_key = {key: (label, spec, n, make) for key, label, spec, n, make in runs}
+    # (pool row, Dask row) of each Dask comparison; every pair's walls
+    comparisons = [(p, d) for p, d in (("pool2", "dask"), ("batched", "dask_batched"))
+                   if p in by_key and d in by_key]
+    pairs: dict[str, list[tuple[float, float]]] = {d: [] for _, d in comparisons}
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (key, label, spec, n, make) in enumerate(runs):
-            results[key] = measure(spec, Path(tmp) / f"run{i}", make, f"{label}, {n} workers")
+        runs_done = itertools.count()
+        for key, label, spec, n, make in runs:
+            results[key] = measure(spec, Path(tmp) / f"run{next(runs_done)}", make,
+                                   f"{label}, {n} workers")
+        for pool_key, dask_key in comparisons:
+            pairs[dask_key].append((results[pool_key]["wall_s"], results[dask_key]["wall_s"]))
+        for k in range(args.dask_pairs):
+            for pool_key, dask_key in comparisons:
+                order = (dask_key, pool_key) if k % 2 == 0 else (pool_key, dask_key)
+                walls = {}
+                for key in order:
+                    label, spec, n, make = by_key[key]
+                    walls[key] = measure(spec, Path(tmp) / f"run{next(runs_done)}", make,
+                                         label)["wall_s"]
+                pairs[dask_key].append((walls[pool_key], walls[dask_key]))
     cores = os.cpu_count() or 1
     auto = sweep.batch_size(batched, args.flights, 2)
     floors = {base_sim.timestep: bare_floor(auto, args.duration, base_sim.timestep, cores)}
@@ -313,14 +340,14 @@ def main() -> int:
         print(f"overhead outside the loop, 2 workers: {100 * pool2['worker_overhead']:.1f} % in "
               f"the worker, {100 * pool2['total_overhead']:.1f} % with the parent's share "
               f"(target <= {100 * TARGETS['overhead']:.0f} %)")
-    if "dask" in results:
-        ratio = results["dask"]["wall_s"] / pool2["wall_s"]
-        print(f"Dask LocalCluster / local pool wall time, 2 workers: {ratio:.2f} (target <= "
-              f"{TARGETS['dask_vs_pool']})")
-    if "dask_batched" in results:
-        ratio = results["dask_batched"]["wall_s"] / results["batched"]["wall_s"]
-        print(f"Dask LocalCluster / local pool wall time, batched worlds, 2 workers: "
-              f"{ratio:.2f} (target <= {TARGETS['dask_vs_pool']})")
+    for dask_key, what in (("dask", "one world per flight"), ("dask_batched", "batched worlds")):
+        if pairs.get(dask_key):
+            ratios = [d / p for p, d in pairs[dask_key]]
+            print(f"Dask LocalCluster / local pool wall time, {what}, 2 workers: median "
+                  f"{statistics.median(ratios):.3f} of {len(ratios)} pairs ("
+                  f"{', '.join(f'{r:.3f}' for r in ratios)}; pool walls "
+                  f"{', '.join(f'{p:.2f}' for p, _ in pairs[dask_key])} s) (target <= "
+                  f"{TARGETS['dask_vs_pool']})")
     print(f"\n| bare MuJoCo floor, batched scene of {auto} worlds | physics | on {cores} cores at "
           "once | per core |")
     print("| --- | --- | --- | --- |")
