@@ -83,6 +83,7 @@ def _release(owner: int, gl, con) -> None:
     if threading.get_ident() != owner:
         _pending.append((owner, gl, con))  # its owner frees it at its next make_current
         return
+    global _current
     previous = _current() if _current is not None else None
     if con is not None:
         gl.make_current()
@@ -90,6 +91,8 @@ def _release(owner: int, gl, con) -> None:
     gl.free()
     if previous is not None and previous is not gl:
         _make_current(previous)
+    else:  # nothing of ours was current, or this one: none is now
+        _current = None
 
 
 def _release_pending() -> None:
