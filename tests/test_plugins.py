@@ -91,6 +91,7 @@ def _fake_plugin(site: Path, dist: str, entry: str, module: str, source: str) ->
     (site / f"{module}.py").write_text(textwrap.dedent(source))
 
 
+@pytest.mark.slow  # several CLI processes, each compiling the loop (~3 s)
 def test_broken_plugins_are_reported_by_name_and_the_rest_keep_working(tmp_path):
     site = tmp_path / "site"
     _fake_plugin(site, "broken-import", "broken = broken_mod:LAW", "broken_mod",
