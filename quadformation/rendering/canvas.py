@@ -56,18 +56,18 @@ def font_scale(height: int) -> int:
     return int(min(300, max(50, 50 * round(FONT_SCALE_720 * height / 720 / 50))))
 
 
-#: The GL context this module made current last (a weak reference), to give back after a
-#: canvas is released: freeing a canvas makes its own context current first.
-_current = None
+#: Per thread, ``.gl``: the GL context this module made current last in it (a weak
+#: reference), to give back after a canvas is released (freeing a canvas makes its own
+#: context current first; a context is current in one thread at a time).
+_current = threading.local()
 #: Canvases garbage-collected in a thread that does not own their context: released by the
 #: owner's next :meth:`_Canvas.make_current` (a context can be current in one thread only).
 _pending: list[tuple[int, object, object]] = []
 
 
 def _make_current(gl) -> None:
-    global _current
     gl.make_current()
-    _current = weakref.ref(gl)
+    _current.gl = weakref.ref(gl)
 
 
 def _release(owner: int, gl, con) -> None:
@@ -83,8 +83,8 @@ def _release(owner: int, gl, con) -> None:
     if threading.get_ident() != owner:
         _pending.append((owner, gl, con))  # its owner frees it at its next make_current
         return
-    global _current
-    previous = _current() if _current is not None else None
+    ref = getattr(_current, "gl", None)
+    previous = ref() if ref is not None else None
     if con is not None:
         gl.make_current()
         con.free()
@@ -92,7 +92,7 @@ def _release(owner: int, gl, con) -> None:
     if previous is not None and previous is not gl:
         _make_current(previous)
     else:  # nothing of ours was current, or this one: none is now
-        _current = None
+        _current.gl = None
 
 
 def _release_pending() -> None:
