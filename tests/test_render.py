@@ -297,6 +297,28 @@ def test_a_renderer_collected_unclosed_leaves_the_others_frames_intact(flight):
         kept.close()
 
 
+def test_frames_do_not_depend_on_what_the_geom_buffer_held(flight):
+    """A scene's geom buffer is not cleared when MuJoCo allocates it and mjv_initGeom
+    leaves some fields as they were: the decorations (trails, links, markers, guides, wind
+    arrow) set every field, so a frame drawn over a buffer full of garbage is the frame."""
+    from quadformation.rendering import FrameRenderer
+
+    scene, _, times, qpos = flight
+    options = VideoOptions(width=160, height=120, fps=15.0, camera="composite",
+                           trail_seconds=0.5, trail_fade=True)
+    renderer = FrameRenderer()
+    try:
+        clean = renderer.frame(scene, times, qpos, options=options)
+        for scn in renderer._painter._scenes[1]:  # every view's scene, every geom
+            for i in range(scn.maxgeom):
+                g = scn.geoms[i]
+                g.camdist, g.category, g.objtype, g.objid = 77.0, 7, 5, 3
+                g.segid, g.transparent = 9, 1
+        assert np.array_equal(renderer.frame(scene, times, qpos, options=options), clean)
+    finally:
+        renderer.close()
+
+
 def test_default_size_renders(flight, tmp_path):
     scene, _, times, qpos = flight
     keep = times <= 0.3 + 1e-9

@@ -58,6 +58,28 @@ _EYE3 = np.eye(3).ravel()
 _ZERO3 = np.zeros(3)
 
 
+def _new_geom(scn: mujoco.MjvScene, kind: int, size: np.ndarray, pos: np.ndarray,
+              rgba: np.ndarray) -> mujoco.MjvGeom:
+    """The scene's next geom (``scn.geoms[scn.ngeom]``; the caller counts it), every field
+    set: ``mjv_initGeom`` leaves ``camdist``, ``category``, ``objtype``, ``objid``,
+    ``segid`` and ``transparent`` as they were, and a scene's geom buffer is not cleared
+    when MuJoCo allocates it, so those held whatever the memory held before. Garbage in
+    ``transparent`` or ``camdist`` moves a decoration between the renderer's opaque and
+    transparent passes or in their order: the same frame drawn twice in one process could
+    differ in a few pixels. They are set to the values a fresh process's zeroed memory gave
+    (the frames of every video so far), no shadow cast."""
+    g = scn.geoms[scn.ngeom]
+    mujoco.mjv_initGeom(g, kind, size, pos, _EYE3, rgba)
+    g.camdist = 0.0
+    g.category = 0
+    g.objtype = 0
+    g.objid = 0
+    g.segid = 0
+    g.transparent = 0
+    g.castshadow = 0
+    return g
+
+
 def _add_line(scn: mujoco.MjvScene, p0: np.ndarray, p1: np.ndarray, rgba: np.ndarray,
               width: float) -> bool:
     """Append one line geom from p0 to p1 (m, world); False if the scene is full."""
@@ -65,10 +87,8 @@ def _add_line(scn: mujoco.MjvScene, p0: np.ndarray, p1: np.ndarray, rgba: np.nda
         return False
     if not np.any(p0 != p1):  # a zero-length connector has no direction
         return True
-    g = scn.geoms[scn.ngeom]
-    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, _EYE3, rgba)
+    g = _new_geom(scn, mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, rgba)
     mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, p0, p1)
-    g.castshadow = 0
     g.specular = 0.0  # no highlight: the drone's colour reads as it is
     scn.ngeom += 1
     return True
@@ -79,9 +99,7 @@ def _add_shape(scn: mujoco.MjvScene, kind: int, size: np.ndarray, pos: np.ndarra
     """Append one axis-aligned geom of a MuJoCo type; False if the scene is full."""
     if scn.ngeom >= scn.maxgeom:
         return False
-    g = scn.geoms[scn.ngeom]
-    mujoco.mjv_initGeom(g, kind, size, pos, _EYE3, rgba)
-    g.castshadow = 0
+    g = _new_geom(scn, kind, size, pos, rgba)
     g.specular = 0.0  # no highlight: the drone's colour reads as it is
     scn.ngeom += 1
     return True
@@ -238,12 +256,10 @@ class _Decoration:
             tail = tail - 0.5 * WIND_ARROW_LENGTH * half * heading  # centred on its place
             head = tail + WIND_ARROW_LENGTH * half * heading
             if scn.ngeom < scn.maxgeom:
-                g = scn.geoms[scn.ngeom]
-                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3, _EYE3,
-                                    np.array(WIND_RGBA))
+                g = _new_geom(scn, mujoco.mjtGeom.mjGEOM_NONE, _ZERO3, _ZERO3,
+                              np.array(WIND_RGBA))
                 mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_ARROW,
                                      WIND_ARROW_WIDTH * half, tail, head)
-                g.castshadow = 0
                 scn.ngeom += 1
         if n > 1 and math.isfinite(self.radius):
             _add_polyline(scn, _circle(now[0], self.radius), np.array(TARGET_RGBA),
