@@ -67,7 +67,7 @@ def _new_geom(scn: mujoco.MjvScene, kind: int, size: np.ndarray, pos: np.ndarray
     ``transparent`` or ``camdist`` moves a decoration between the renderer's opaque and
     transparent passes or in their order: the same frame drawn twice in one process could
     differ in a few pixels. They are set to the values a fresh process's zeroed memory gave
-    (the frames of every video so far), no shadow cast."""
+    (the frames `quadformation render` drew so far), no shadow cast."""
     g = scn.geoms[scn.ngeom]
     mujoco.mjv_initGeom(g, kind, size, pos, _EYE3, rgba)
     g.camdist = 0.0
