@@ -141,12 +141,8 @@ class _Canvas:
     def close(self) -> None:
         if self._finalizer is not None:
             self._finalizer()  # once: frees con in its own context, then gl
-        else:  # a canvas that failed to start
-            if self.con is not None:
-                self.gl.make_current()
-                self.con.free()
-            if self.gl is not None:
-                self.gl.free()
+        elif self.gl is not None:  # a canvas that failed to start: what it made, alike
+            _release(threading.get_ident(), self.gl, self.con)
         self._finalizer, self.con, self.gl = None, None, None
 
 
