@@ -247,7 +247,8 @@ def main() -> int:
         if not args.skip_dask:
             runs.append(("dask", "Dask LocalCluster, one world per flight", single, 2,
                          lambda: sweep.dask_executor(local_workers=2, base=single.base,
-                                                     overrides=sweep.fixed_overrides(single))))
+                                                     overrides=sweep.fixed_overrides(single),
+                                                     batch=single.batch)))
         runs.append(("pool2_off", "local pool, one world per flight, contacts off", no_contacts,
                      2, pool(no_contacts, 2)))
     label = f"local pool, batched worlds (batch {args.batch}, contacts off)"
@@ -257,7 +258,8 @@ def main() -> int:
         runs.append(("dask_batched", f"Dask LocalCluster, batched worlds (batch {args.batch}, "
                      "contacts off)", batched, 2,
                      lambda: sweep.dask_executor(local_workers=2, base=batched.base,
-                                                 overrides=sweep.fixed_overrides(batched))))
+                                                 overrides=sweep.fixed_overrides(batched),
+                                                 batch=batched.batch)))
     if low is not None:
         runs.append(("batched_low", f"{label}, {round(1 / args.low_rate)} Hz physics", low, 2,
                      pool(low, 2)))

@@ -560,6 +560,34 @@ def test_a_local_cluster_of_processes_runs_without_what_only_a_dashboard_reads()
         assert dask.config.get(key) != LOCAL_CLUSTER_CONFIG[key], key
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("batch, held", [(1, 2), ("auto", 1)])
+def test_a_local_cluster_worker_holds_a_task_ahead_only_for_one_flight_tasks(batch, held):
+    """Dask's scheduler sends each one-thread worker ceil(worker saturation) tasks of a large
+    group at a time, by Dask's own account of what each worker is processing: with Dask's
+    default (1.1) a second one held ready, kept for one flight a task (it hides the round
+    trip between two short tasks); for tasks of several flights only the one it runs (1.0),
+    so that no task waits on a busy worker while the other has run out at the sweep's end."""
+    from dask.distributed import get_client
+
+    handle = sweep.dask_executor(local_workers=2, processes=False, base="x", overrides=[],
+                                 batch=batch)
+    try:
+        client = get_client()
+        # one graph, so Dask counts them one group from the start (it sends the first few
+        # of a group submitted one by one before it is large enough to queue)
+        futures = client.map(time.sleep, [1.0 + k / 1000 for k in range(8)])
+        deadline = time.monotonic() + 10
+        while (sum(map(len, client.processing().values())) < 2 * held
+               and time.monotonic() < deadline):
+            time.sleep(0.02)
+        time.sleep(0.2)  # what more the scheduler would send, it has sent by now
+        assert sorted(map(len, client.processing().values())) == [held, held]
+        client.cancel(futures)
+    finally:
+        handle.close()
+
+
 def _dask_cli(*args, **kw):
     dask = Path(sys.executable).with_name("dask")
     return subprocess.Popen([str(dask), *args], stdout=subprocess.DEVNULL,

@@ -85,7 +85,7 @@ def cmd_sweep(args) -> int:
     if args.scheduler or args.dask_local:
         def factory():
             return sweep.dask_executor(address=args.scheduler, local_workers=args.dask_local,
-                                       base=spec.base, overrides=fixed)
+                                       base=spec.base, overrides=fixed, batch=spec.batch)
     else:
         def factory():
             return sweep.local_executor(args.workers, base=spec.base, overrides=fixed)

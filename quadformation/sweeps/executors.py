@@ -69,12 +69,24 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
 #: zeroes: measured, +0.55 s of system time per worker in 100 one-world flights (6 % of its
 #: CPU), none without it, as in the pool's.
 TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
+#: Dask's scheduler setting of how many tasks a worker holds per thread, for a sweep whose
+#: tasks are several flights each (batched worlds): one, the one it runs. Dask's default
+#: (1.1, rounded up: one more held ready) hides part of the round trip to the scheduler
+#: between two tasks, which one-world flights (0.13 s each) keep: measured, a worker's gaps
+#: between flights 1.2 ms on average with it, 2.2 ms with 1.0. For tasks of
+#: 0.3-2 s it puts a task on a busy worker while the other one runs out of work: measured,
+#: the two workers of 200 batched x flights ended 0.18-0.24 s apart (of 8 s) with it, and
+#: 0.004-0.09 s apart with 1.0, as with the local pool, whose idle worker takes the next.
+SATURATION_KEY = "distributed.scheduler.worker-saturation"
+LONG_TASK_SATURATION = 1.0
 
 
-def local_cluster_config() -> dict:
+def local_cluster_config(batch: int | str = 1) -> dict:
     """:data:`LOCAL_CLUSTER_CONFIG` and the nannies' environment for their workers without
     :data:`TRIM_VARIABLE` (Dask's way to unset one: None; the rest of Dask's, one BLAS thread
-    each, kept; a value in this process's environment still wins, as Dask has it). With these,
+    each, kept; a value in this process's environment still wins, as Dask has it); for a
+    sweep's ``batch`` other than 1 (tasks of several flights), the scheduler's
+    :data:`SATURATION_KEY` at :data:`LONG_TASK_SATURATION`. With these,
     ``memory_limit=0`` (no memory manager polling each worker every 100 ms: the local
     pool's workers have none either) and :func:`settle`, a sweep on a LocalCluster takes
     about the local pool's wall time (docs/performance.md)."""
@@ -82,7 +94,8 @@ def local_cluster_config() -> dict:
 
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
     environ[TRIM_VARIABLE] = None
-    return {**LOCAL_CLUSTER_CONFIG, "distributed.nanny.pre-spawn-environ": environ}
+    long_tasks = {} if batch == 1 else {SATURATION_KEY: LONG_TASK_SATURATION}
+    return {**LOCAL_CLUSTER_CONFIG, **long_tasks, "distributed.nanny.pre-spawn-environ": environ}
 
 
 @contextlib.contextmanager
@@ -102,12 +115,14 @@ def _children_ignore_sigterm(processes: bool):
 
 
 def dask_executor(*, address: str | None = None, local_workers: int | None = None,
-                  base: str, overrides: Sequence[str], processes: bool = True) -> ExecutorHandle:
+                  base: str, overrides: Sequence[str], processes: bool = True,
+                  batch: int | str = 1) -> ExecutorHandle:
     """Dask's executor on the scheduler at ``address``, or on a new ``LocalCluster``.
 
     Every worker present is warmed up once (:func:`warm_up`) before the first sample; a
     LocalCluster's worker processes are settled too (:func:`settle`) and run with
-    :func:`local_cluster_config` and no memory manager.
+    :func:`local_cluster_config` (of the sweep's ``batch``) and no memory manager. A
+    scheduler at ``address`` keeps its own settings.
     """
     try:
         import dask
@@ -124,7 +139,7 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
             # loopback only; in-process workers (processes=False) talk over inproc://
             where_to = {"host": "127.0.0.1"} if processes else {}
             # the nannies hand the settings to their workers as they start them
-            with _children_ignore_sigterm(processes), dask.config.set(local_cluster_config()):
+            with _children_ignore_sigterm(processes), dask.config.set(local_cluster_config(batch)):
                 cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
                                        processes=processes, dashboard_address=None,
                                        memory_limit=0, **where_to)
