@@ -22,11 +22,12 @@ real-time factors summed. The ratio of the batched aggregate to that floor is wh
 closed loop, the law, the logs, set-up, metrics and the sweep machinery leave of MuJoCo's
 own speed.
 
-Dask against the local pool: besides the rows above, ``--dask-pairs`` (default 2) more
+Dask against the local pool: besides the rows above, ``--dask-pairs`` (default 4) more
 pairs of the same two sweeps, flown back to back with their order swapped from pair to
 pair, so that a drift of the machine's speed hits both alike; every pair's ratio is
-printed and their median is held against the target (one pair's ratio moves by several
-per cent on a 2-core machine between runs of the same code).
+printed and their median (of five, by default) is held against the target: one pair's
+ratio moves by several per cent on a 2-core machine between runs of the same code (0.99 to
+1.20 within one run, measured).
 
 ``--skip-pool`` leaves out the one-world-per-flight rows (the slow part) and keeps the batched
 row and crazyflow, for a quick re-measurement.
@@ -200,9 +201,9 @@ def main() -> int:
     ap.add_argument("--flights", type=int, default=200, help="flights per sweep (default 200)")
     ap.add_argument("--duration", type=float, default=35.0, help="s per flight (default 35)")
     ap.add_argument("--skip-dask", action="store_true", help="local pool only")
-    ap.add_argument("--dask-pairs", type=int, default=2, metavar="N",
+    ap.add_argument("--dask-pairs", type=int, default=4, metavar="N",
                     help="extra pool / Dask pairs of sweeps, order alternated, for the "
-                         "Dask ratios (default 2)")
+                         "Dask ratios (default 4)")
     ap.add_argument("--skip-pool", action="store_true",
                     help="skip the one-world-per-flight rows: only batched worlds and crazyflow")
     ap.add_argument("--low-rate", type=float, default=0.002, metavar="S",
