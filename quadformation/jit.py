@@ -26,8 +26,14 @@ from numba.core.registry import CPUDispatcher
 #: state checks then stop the run), no GIL held; and no reference counting (numba's
 #: ``_nrt`` off): a kernel allocates nothing, it only reads and writes arrays its caller
 #: owns, so counting references to them and to every view of them would be pure cost (an
-#: atomic increment and decrement per view: measured, half of a 4-drone control update).
-JIT_OPTIONS = dict(cache=True, fastmath=False, nogil=True, error_model="numpy", _nrt=False)
+#: atomic increment and decrement per view: measured, half of a 4-drone control update);
+#: and inlined into its callers (numba's ``forceinline``, LLVM's ``alwaysinline``): a call
+#: to a kernel passes its records (the log's eleven arrays, the loop's constants) word by
+#: word on the stack, so the control update, built of a dozen kernels, spent 40 % of its
+#: time passing arguments (measured: a 4-drone update 2.56 us as calls, 1.46 us inlined;
+#: the same bits, since inlining changes no floating-point operation).
+JIT_OPTIONS = dict(cache=True, fastmath=False, nogil=True, error_model="numpy", _nrt=False,
+                   forceinline=True)
 
 
 def kernel(func=None, *, cache: bool = True, nrt: bool = False):

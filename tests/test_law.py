@@ -319,3 +319,42 @@ def test_multi_model_beats_a_single_lqr_on_an_aggressive_leader():
     assert lqr.status == "diverged"
     assert 2.0 < lqr.sim_time_s < 4.0
     assert lqr.law == "lqr" and lqr.mu.shape[-1] == 1
+
+
+def _kernel_calls(dispatcher) -> set[str]:
+    """The quadformation kernels that ``dispatcher``'s own compiled code still calls (its
+    optimized LLVM IR; the wrappers and the definitions linked in beside it are skipped)."""
+    import re
+
+    name = dispatcher.py_func.__name__
+    mangled = f"{len(name)}{name}B"  # numba's mangling: length, name, then the ABI tags
+    called, inside = set(), False
+    for ir in dispatcher.inspect_llvm().values():
+        for line in ir.splitlines():
+            if line.startswith("define"):
+                symbol = re.search(r'@"?([^\s("]+)', line).group(1)
+                inside = symbol.startswith("_ZN13quadformation") and mangled in symbol
+            elif line.startswith("}"):
+                inside = False
+            elif inside:
+                called.update(re.findall(r'call [^@]*@"?(_ZN13quadformation[A-Za-z0-9_]+)',
+                                         line))
+    return called
+
+
+def test_the_compiled_loops_are_one_function_each():
+    """Every kernel is inlined into the loop that calls it (``jit.JIT_OPTIONS``,
+    ``forceinline``): no call passes the log's and the constants' records field by field.
+    The loops of a single flight and of batched worlds, after flying."""
+    from quadformation import batch
+
+    base = ["sim.duration=1", "sim.final_window=0.5"]
+    simulate(load_scenario("x", base), progress=False)
+    batch.simulate_batch([load_scenario("x", base + [f"{k}={v}" for k, v in
+                                                     batch.BATCH_SETTINGS.items()])] * 2)
+    for dispatcher in (loop.fly_chunk, batch.fly_batch_chunk):
+        assert dispatcher.signatures, dispatcher
+        assert _kernel_calls(dispatcher) == set(), (
+            f"{dispatcher.py_func.__name__} calls kernels it should inline; numba's disk "
+            "cache does not see jit.JIT_OPTIONS change: kernels cached before it are kept "
+            "(delete the *.nbi and *.nbc files under quadformation's __pycache__ folders)")
