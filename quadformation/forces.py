@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quadformation.frames import rotate
+from quadformation.frames import rotate_unit, unit_quat
 from quadformation.jit import kernel
 
 
@@ -73,7 +73,7 @@ def aero_wrench_of(qpos, qvel, rotor_speed, wind, c, out):
 
     qpos (7,), qvel (6,) free joint; rotor_speed (4,) rad/s; wind (3,) m/s world frame.
     """
-    w, qx, qy, qz = qpos[3], qpos[4], qpos[5], qpos[6]
+    w, qx, qy, qz = unit_quat(qpos[3], qpos[4], qpos[5], qpos[6])  # once, for every turn
     p, q, r = qvel[3], qvel[4], qvel[5]
     tx = ty = tz = 0.0
     if c.rot_friction:
@@ -85,16 +85,17 @@ def aero_wrench_of(qpos, qvel, rotor_speed, wind, c, out):
                                 - rotor_speed[3])
         tx -= jo * q
         ty += jo * p
-    out[3], out[4], out[5] = rotate(w, qx, qy, qz, tx, ty, tz)
+    out[3], out[4], out[5] = rotate_unit(w, qx, qy, qz, tx, ty, tz)
     fx = fy = fz = 0.0
     if c.trans_friction:
         fx, fy, fz = c.Kft[0] * wind[0], c.Kft[1] * wind[1], c.Kft[2] * wind[2]
     if c.body_drag:
         vx, vy, vz = qvel[0] - wind[0], qvel[1] - wind[1], qvel[2] - wind[2]
         speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-        bx, by, bz = rotate(w, -qx, -qy, -qz, vx, vy, vz)  # world to body
-        dx, dy, dz = rotate(w, qx, qy, qz, -c.half_rho_cda[0] * speed * bx,
-                            -c.half_rho_cda[1] * speed * by, -c.half_rho_cda[2] * speed * bz)
+        bx, by, bz = rotate_unit(w, -qx, -qy, -qz, vx, vy, vz)  # world to body
+        dx, dy, dz = rotate_unit(w, qx, qy, qz, -c.half_rho_cda[0] * speed * bx,
+                                 -c.half_rho_cda[1] * speed * by,
+                                 -c.half_rho_cda[2] * speed * bz)
         fx += dx
         fy += dy
         fz += dz
@@ -114,9 +115,9 @@ def joint_force_of(qpos, thrust, aero, c, out):
     bodies).
     """
     f1, f2, f3, f4 = thrust[0], thrust[1], thrust[2], thrust[3]
-    w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]
-    fx, fy, fz = rotate(w, x, y, z, 0.0, 0.0, f1 + f2 + f3 + f4)
-    ax, ay, az = rotate(w, -x, -y, -z, aero[3], aero[4], aero[5])  # world to body
+    w, x, y, z = unit_quat(qpos[3], qpos[4], qpos[5], qpos[6])  # once, for both turns
+    fx, fy, fz = rotate_unit(w, x, y, z, 0.0, 0.0, f1 + f2 + f3 + f4)
+    ax, ay, az = rotate_unit(w, -x, -y, -z, aero[3], aero[4], aero[5])  # world to body
     l, db = c.arm, c.yaw_torque_per_thrust
     out[0] = aero[0] + fx
     out[1] = aero[1] + fy

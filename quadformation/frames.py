@@ -152,11 +152,19 @@ def paper_state_of(qpos, qvel, x):
 
 
 @kernel
-def rotate(w, x, y, z, vx, vy, vz):
-    """R(q) v: vector (vx, vy, vz) from the body to the world frame, quaternion (w, x, y, z)
-    normalized here. ``rotate(w, -x, -y, -z, ...)`` is the inverse, world to body."""
+def unit_quat(w, x, y, z):
+    """The quaternion (w, x, y, z) divided by its norm, for :func:`rotate_unit`. The entries
+    of (w, -x, -y, -z) so divided are those of (w, x, y, z) negated, bit for bit (the same
+    squares, the same norm), so one call serves a turn and its inverse."""
     nrm = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
+    return w / nrm, x / nrm, y / nrm, z / nrm
+
+
+@kernel
+def rotate_unit(w, x, y, z, vx, vy, vz):
+    """R(q) v: vector (vx, vy, vz) from the body to the world frame, quaternion (w, x, y, z)
+    of unit norm (:func:`unit_quat`, once per attitude however many vectors it turns).
+    ``rotate_unit(w, -x, -y, -z, ...)`` is the inverse, world to body."""
     return ((1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz,
             2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz,
             2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz)

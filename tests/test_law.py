@@ -148,6 +148,18 @@ def test_force_kernels(q, v, speed, wind):
     same(a, b)
 
 
+
+@FAST
+@given(vec(4))
+def test_one_normalization_serves_a_turn_and_its_inverse(q):
+    """forces' kernels normalize an attitude once for R v and R^T v: the conjugate's
+    normalized entries are the normalized entries negated, to the last bit."""
+    w, x, y, z = q
+    with np.errstate(all="ignore"):
+        same(frames.unit_quat(w, -x, -y, -z), np.array(frames.unit_quat(w, x, y, z))
+             * [1, -1, -1, -1])
+
+
 def test_numpy_facing_classes_run_the_kernels(rng):
     """PDCController.command, Mixer.mix, FollowerReferences and memberships are the
     per-drone kernels run over a batch."""
