@@ -110,16 +110,20 @@ def sense_step(k, qpos, qvel, c, tab, log, seen):
     """
     n = qpos.shape[0]
     x = log.state[k]
+    status, drone = OK, -1
     for i in range(n):
         for j in range(7):
             log.qpos[k, i, j] = qpos[i, j]
         for j in range(6):
             log.qvel[k, i, j] = qvel[i, j]
         paper_state_of(qpos[i], qvel[i], x[i])
-    for i in range(n):
-        status = state_status(x[i], c.max_cos_tilt, c.max_distance)
-        if status != OK:
-            return status, i
+        # checked right after it is written (the compiler then reuses the rates' cos phi and
+        # cos theta for the tilt check), every drone's state logged before a failure returns
+        if status == OK:
+            status = state_status(x[i], c.max_cos_tilt, c.max_distance)
+            drone = i if status != OK else -1
+    if status != OK:
+        return status, drone
     # what the drones measure: the true states plus noise, or the true states themselves
     # (a log without noise may have no measured-state array of its own: batched worlds)
     measured = log.measured if c.sensors_on else log.state

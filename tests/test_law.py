@@ -370,3 +370,29 @@ def test_the_compiled_loops_are_one_function_each():
             f"{dispatcher.py_func.__name__} calls kernels it should inline; numba's disk "
             "cache does not see jit.JIT_OPTIONS change: kernels cached before it are kept "
             "(delete the *.nbi and *.nbc files under quadformation's __pycache__ folders)")
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_failed_state_check_names_the_first_drone_with_every_state_logged(compiled):
+    """sense_step checks each drone's state as it is written, yet logs every drone's state
+    of the row before it reports the first failure (in drone order)."""
+    from quadformation import batch
+    from quadformation.layout import NX
+    from quadformation.sim import allocate_log
+
+    w = batch._world(load_scenario("x", ["sim.duration=1", "sim.final_window=0.5"]))
+    log = allocate_log(len(w.t), 4, w.law.log_size, measured=False)
+    qpos = np.zeros((4, 7))
+    qpos[:, 3] = 1.0
+    qpos[:, :3] = [[0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]]
+    qpos[1, 3:] = euler_to_quat(np.deg2rad([85.0, 0.0, 0.0]))  # beyond the tilt limit
+    qpos[2, 0] = np.nan                                          # and a later NaN
+    qvel = np.full((4, 6), 0.01)
+    sense = loop.sense_step if compiled else uncompiled(loop.sense_step)
+    status, drone = sense(3, qpos, qvel, w.consts, w.tables, log, np.zeros((4, NX)))
+    assert (status, drone) == (loop.TILTED, 1)
+    x3 = np.zeros(12)
+    frames.paper_state_of(qpos[3], qvel[3], x3)
+    same(log.state[3, 3], x3)                     # the last drone's state is in the log
+    assert np.isnan(log.state[3, 2, 6])
+    same(log.qpos[3], qpos)
