@@ -373,6 +373,18 @@ def main() -> int:
     print(f"batched worlds, aggregate real time on {os.cpu_count()} cores: "
           f"{b['rtf']:.0f}x, {b['rtf'] / b['workers']:.0f}x per core (target >= "
           f"{TARGETS['batched_rtf']:.0f}x{vs_pool})")
+    # the same batched pool sweep was flown again in each Dask pair: one sweep's wall moves
+    # by several per cent from run to run, so the goals are also given at the median of all
+    walls = [b["wall_s"]] + [p for p, _ in pairs.get("dask_batched", [])[1:]]
+    if len(walls) > 1:
+        mid = statistics.median(walls)
+        rtf = b["rtf"] * b["wall_s"] / mid
+        sharded = [c for c in crazy if c["physics_hz"] == physics_hz and c["devices_used"] > 1]
+        vs_crazy = (f", {rtf / sharded[-1]['aggregate_rtf']:.2f} of crazyflow sharded at "
+                    f"{physics_hz} Hz" if sharded else "")
+        print(f"batched worlds, 2 workers, median of its {len(walls)} pool sweeps (walls "
+              f"{', '.join(f'{w:.2f}' for w in walls)} s): {rtf:.0f}x, parallel efficiency "
+              f"{b1['wall_s'] / (2 * mid):.2f}, {rtf / floor['rtf']:.2f} of the floor{vs_crazy}")
     for c in crazy:
         mine = b
         if c["physics_hz"] != physics_hz and "batched_low" in results and \
