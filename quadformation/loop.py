@@ -120,8 +120,7 @@ def sense_step(k, qpos, qvel, c, tab, log, seen):
         # checked right after it is written (the compiler then reuses the rates' cos phi and
         # cos theta for the tilt check), every drone's state logged before a failure returns
         if status == OK:
-            status = state_status(x[i], c.max_cos_tilt, c.max_distance)
-            drone = i if status != OK else -1
+            status, drone = state_status(x[i], c.max_cos_tilt, c.max_distance), i
     if status != OK:
         return status, drone
     # what the drones measure: the true states plus noise, or the true states themselves

@@ -7,6 +7,7 @@ NumPy forms of dynamics.py; a whole flight of the compiled loop to the un-compil
 """
 
 import math
+import re
 import subprocess
 import sys
 
@@ -148,16 +149,13 @@ def test_force_kernels(q, v, speed, wind):
     same(a, b)
 
 
-
 @FAST
 @given(vec(4))
 def test_one_normalization_serves_a_turn_and_its_inverse(q):
     """forces' kernels normalize an attitude once for R v and R^T v: the conjugate's
     normalized entries are the normalized entries negated, to the last bit."""
     w, x, y, z = q
-    with np.errstate(all="ignore"):
-        same(frames.unit_quat(w, -x, -y, -z), np.array(frames.unit_quat(w, x, y, z))
-             * [1, -1, -1, -1])
+    same(frames.unit_quat(w, -x, -y, -z), np.array(frames.unit_quat(w, x, y, z)) * [1, -1, -1, -1])
 
 
 def test_numpy_facing_classes_run_the_kernels(rng):
@@ -336,8 +334,6 @@ def test_multi_model_beats_a_single_lqr_on_an_aggressive_leader():
 def _kernel_calls(dispatcher) -> set[str]:
     """The quadformation kernels that ``dispatcher``'s own compiled code still calls (its
     optimized LLVM IR; the wrappers and the definitions linked in beside it are skipped)."""
-    import re
-
     name = dispatcher.py_func.__name__
     mangled = f"{len(name)}{name}B"  # numba's mangling: length, name, then the ABI tags
     called, inside = set(), False
