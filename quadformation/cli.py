@@ -190,12 +190,14 @@ def cmd_run(args) -> int:
         files.prepare_dir(video_path.parent, flag="--video")
         check_gl()  # EGL missing: say so now, not after the flight
     progress = not args.no_progress
-    if sc.sim.final_window >= sc.sim.duration:
-        print(f"note: the final window ({sc.sim.final_window:g} s) is the whole "
-              f"{sc.sim.duration:g} s flight: its metrics (radius, neighbour and shape "
-              "errors) include the transient from the start", file=sys.stderr)
     try:
         loop = Loop.build(sc)
+        # notes and warnings only for a flight that will fly: a design that fails (e.g. the
+        # pre-flight check) says its error alone
+        if sc.sim.final_window >= sc.sim.duration:
+            print(f"note: the final window ({sc.sim.final_window:g} s) is the whole "
+                  f"{sc.sim.duration:g} s flight: its metrics (radius, neighbour and shape "
+                  "errors) include the transient from the start", file=sys.stderr)
         for warning in preflight_warnings(sc):
             print(f"warning: {warning}", file=sys.stderr)
         # the log streams to disk as it is flown: a killed run keeps what it flew

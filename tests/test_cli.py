@@ -219,3 +219,14 @@ def test_summary_gives_the_wall_time_in_all_and_a_short_flight_says_its_window(
     total = float(first.split("; ")[1].split(" s in all with set-up and outputs")[0])
     assert total >= flight
     assert ("the whole 2 s flight" in out.stderr and "transient" in out.stderr) == whole, out.stderr
+
+
+def test_a_design_that_fails_says_its_error_alone(cli_main, tmp_path):
+    """A short flight whose controller cannot be designed (the pre-flight check refuses it)
+    prints the error and nothing before it: the final window's note is for a flight that
+    flies (found by tests/test_fuzz.py: the note came first)."""
+    out = cli_main("run", "x", "--no-video", "--no-progress", "--duration", "0.1",
+                   "--set", "lqr.yaw_rate=1e6", "--out", str(tmp_path / "run"))
+    assert out.returncode == 2, out
+    assert out.stderr.startswith("error: "), out.stderr
+    assert "note:" not in out.stderr and "unstable or too slow" in out.stderr, out.stderr
