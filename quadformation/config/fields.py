@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from dataclasses import field
 from typing import Any, ClassVar
 
@@ -121,6 +122,41 @@ def _is_number(v: Any) -> bool:
                                                       "") in "iuf"
 
 
+def _fail(where: str, name: str, what: str, v: Any, text: str):
+    raise FieldError(f"{where}{what} = {shown(v)}: {text}", keys=(name,))
+
+
+_BOUNDS = (("gt", ">", operator.gt), ("ge", ">=", operator.ge), ("le", "<=", operator.le))
+
+
+def _bounded(x: float, what: str, meta, where: str, name: str, unit: str, unit_txt: str,
+             doc: str, default: Any) -> None:
+    for bound, op, ok in _BOUNDS:
+        b = meta.get(bound)
+        if b is not None and not ok(x, b):
+            _fail(where, name, what, x, f"must be {op} {b}{unit_txt}" + (f"; {doc}" if doc else ""))
+    rng = meta.get("range")
+    if rng is not None and not rng[0] <= x <= rng[1]:
+        _fail(where, name, what, x, f"outside [{rng[0]:g}, {rng[1]:g}] {unit}, the range this "
+              "model is checked for" + (f" (default {default:g})" if _is_number(default) else ""))
+
+
+def _number(v: Any, what: str, meta, where: str, name: str, unit: str, unit_txt: str,
+            doc: str, default: Any, nan_ok: bool = False) -> float:
+    if not _is_number(v):
+        _fail(where, name, what, v, f"expected a number{unit_txt}")
+    try:  # an int beyond float range overflows here, not later
+        x = float(v)
+    except OverflowError:
+        _fail(where, name, what, v, f"expected a finite number{unit_txt}")
+    if math.isnan(x) and nan_ok:
+        return x
+    if not math.isfinite(x):
+        _fail(where, name, what, v, f"expected a finite number{unit_txt}")
+    _bounded(x, what, meta, where, name, unit, unit_txt, doc, default)
+    return x
+
+
 def check_value(table: str, name: str, value: Any, meta, *, default: Any = None) -> Any:
     """Check one value against its field's metadata and return it normalized.
 
@@ -137,71 +173,43 @@ def check_value(table: str, name: str, value: Any, meta, *, default: Any = None)
     kind, unit, doc = meta.get("kind", "float"), meta.get("unit", ""), meta.get("doc", "")
     unit_txt = f" ({unit})" if unit and unit != "-" else ""
     where = f"[{table}] " if table else ""
-
-    def fail(what: str, v: Any, text: str):
-        raise FieldError(f"{where}{what} = {shown(v)}: {text}", keys=(name,))
-
-    def number(v: Any, what: str, *, nan_ok: bool = False) -> float:
-        if not _is_number(v):
-            fail(what, v, f"expected a number{unit_txt}")
-        try:  # an int beyond float range overflows here, not later
-            x = float(v)
-        except OverflowError:
-            fail(what, v, f"expected a finite number{unit_txt}")
-        if math.isnan(x) and nan_ok:
-            return x
-        if not math.isfinite(x):
-            fail(what, v, f"expected a finite number{unit_txt}")
-        bounded(x, what)
-        return x
-
-    def bounded(x: float, what: str) -> None:
-        for bound, op, ok in (("gt", ">", lambda a, b: a > b), ("ge", ">=", lambda a, b: a >= b),
-                              ("le", "<=", lambda a, b: a <= b)):
-            b = meta.get(bound)
-            if b is not None and not ok(x, b):
-                fail(what, x, f"must be {op} {b}{unit_txt}" + (f"; {doc}" if doc else ""))
-        rng = meta.get("range")
-        if rng is not None and not rng[0] <= x <= rng[1]:
-            fail(what, x, f"outside [{rng[0]:g}, {rng[1]:g}] {unit}, the range this model is "
-                 "checked for" + (f" (default {default:g})" if _is_number(default) else ""))
-
+    ctx = (meta, where, name, unit, unit_txt, doc, default)
     if kind in ("float", "optfloat"):
-        return number(value, name, nan_ok=kind == "optfloat")
+        return _number(value, name, *ctx, kind == "optfloat")
     if kind == "int":
         if isinstance(value, bool) or not (isinstance(value, int) or (
                 type(value).__module__ == "numpy" and "int" in type(value).__name__)):
-            fail(name, value, f"expected a whole number{unit_txt}")
+            _fail(where, name, name, value, f"expected a whole number{unit_txt}")
         value = int(value)
-        bounded(value, name)
+        _bounded(value, name, *ctx)
         return value
     if kind == "bool":
         if not (isinstance(value, bool) or type(value).__name__ == "bool_"):
-            fail(name, value, "expected true or false")
+            _fail(where, name, name, value, "expected true or false")
         return bool(value)
     if kind == "str":
         if not isinstance(value, str):
-            fail(name, value, "expected a string")
+            _fail(where, name, name, value, "expected a string")
         choices = meta.get("choices")
         if choices and value not in choices:
             why = choices.explain(value) if isinstance(choices, LazyChoices) and \
                 choices.explain else None
-            fail(name, value, (why + "; " if why else "")
+            _fail(where, name, name, value, (why + "; " if why else "")
                  + "accepted values are " + ", ".join(map(repr, choices)))
         return value
     if kind == "vec3":
         if not isinstance(value, (list, tuple)) or len(value) != 3:
-            fail(name, value, f"expected a list of three numbers{unit_txt}")
-        return [number(v, f"{name}[{i}]") for i, v in enumerate(value)]
+            _fail(where, name, name, value, f"expected a list of three numbers{unit_txt}")
+        return [_number(v, f"{name}[{i}]", *ctx) for i, v in enumerate(value)]
     if kind == "floats":
         if not isinstance(value, (list, tuple)):
-            fail(name, value, f"expected a list of numbers{unit_txt}")
-        return [number(v, f"{name}[{i}]") for i, v in enumerate(value)]
+            _fail(where, name, name, value, f"expected a list of numbers{unit_txt}")
+        return [_number(v, f"{name}[{i}]", *ctx) for i, v in enumerate(value)]
     # matrix3
     if not isinstance(value, (list, tuple)) or not all(
             isinstance(r, (list, tuple)) and len(r) == 3 for r in value):
-        fail(name, value, f"expected a list of [x, y, z] triples{unit_txt}")
-    return [[number(v, f"{name}[{i}]") for v in r] for i, r in enumerate(value)]
+        _fail(where, name, name, value, f"expected a list of [x, y, z] triples{unit_txt}")
+    return [[_number(v, f"{name}[{i}]", *ctx) for v in r] for i, r in enumerate(value)]
 
 
 def validate(section: "Section") -> None:
