@@ -15,6 +15,7 @@ their field names say what each value is.
 
 from __future__ import annotations
 
+import contextlib
 import types
 
 import numba
@@ -36,6 +37,40 @@ JIT_OPTIONS = dict(cache=True, fastmath=False, nogil=True, error_model="numpy", 
                    forceinline=True)
 
 
+@contextlib.contextmanager
+def _slp_vectorized():
+    """LLVM's SLP vectorizer on while a kernel compiles (numba's ``SLP_VECTORIZE``, off by
+    default, is read each time numba builds its optimization passes).
+
+    The vectorizer packs independent scalar operations of the same kind into one vector
+    operation, lane by lane: the control law's four command sums (each in the order of the
+    state) become one 4-wide multiply and add per state. Without fastmath it may not
+    reorder or fuse an operation, so every lane rounds as the scalar code did: the same
+    bits (``scripts/fingerprint.py``), faster (docs/performance.md). Kernels only: numba's
+    own setting, for every other jitted function of the process, is left as it was.
+    """
+    before = numba.config.SLP_VECTORIZE
+    numba.config.SLP_VECTORIZE = True
+    try:
+        yield
+    finally:
+        numba.config.SLP_VECTORIZE = before
+
+
+def _vectorizing(dispatcher):
+    """``dispatcher`` with every compilation of it run under :func:`_slp_vectorized` (a
+    kernel called from Python compiles on its first call with new argument types; one called
+    from a kernel is optimized as part of its caller's code)."""
+    compile_ = dispatcher.compile
+
+    def compile(sig):
+        with _slp_vectorized():
+            return compile_(sig)
+
+    dispatcher.compile = compile
+    return dispatcher
+
+
 def kernel(func=None, *, cache: bool = True, nrt: bool = False):
     """Compile ``func`` with numba (:data:`JIT_OPTIONS`); ``kernel(f).py_func`` is ``f``.
 
@@ -50,7 +85,7 @@ def kernel(func=None, *, cache: bool = True, nrt: bool = False):
     """
     if func is None:
         return lambda f: kernel(f, cache=cache, nrt=nrt)
-    return numba.njit(**{**JIT_OPTIONS, "cache": cache, "_nrt": nrt})(func)
+    return _vectorizing(numba.njit(**{**JIT_OPTIONS, "cache": cache, "_nrt": nrt})(func))
 
 
 def is_kernel(obj) -> bool:

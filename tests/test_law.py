@@ -368,6 +368,40 @@ def test_the_compiled_loops_are_one_function_each():
             "(delete the *.nbi and *.nbc files under quadformation's __pycache__ folders)")
 
 
+def test_the_compiled_loops_multiply_in_vector_lanes_and_leave_numbas_setting_alone():
+    """The PDC's four command sums compile to vector multiplies (``jit.kernel`` compiles
+    with LLVM's SLP vectorizer; the gains are stored state-major, ``PDCParams.K[m, j]`` the
+    four commands' gains on state j), and numba's own setting is as it was afterwards."""
+    import numba
+
+    from quadformation import batch
+    from quadformation.jit import kernel
+
+    before = numba.config.SLP_VECTORIZE
+    base = ["sim.duration=1", "sim.final_window=0.5"]
+    sc = load_scenario("x", base)
+    simulate(sc, progress=False)
+    batch.simulate_batch([load_scenario("x", base + [f"{k}={v}" for k, v in
+                                                     batch.BATCH_SETTINGS.items()])] * 2)
+    for dispatcher in (loop.fly_chunk, batch.fly_batch_chunk):
+        ir = "".join(dispatcher.inspect_llvm().values())
+        assert re.search(r"fmul <\d+ x double>", ir), (
+            f"{dispatcher.py_func.__name__} has no vector multiply; numba's disk cache does not "
+            "see jit's compile options change: kernels cached before it are kept (delete the "
+            "*.nbi and *.nbc files under quadformation's __pycache__ folders)")
+
+    @kernel(cache=False)
+    def fresh(a):  # a compilation now, under the kernel's switch
+        return a + 1.0
+
+    assert fresh(1.0) == 2.0 and numba.config.SLP_VECTORIZE == before
+    from quadformation.sim import build_controller
+
+    ctl = build_controller(sc)
+    K = ctl.law().params.K
+    assert K.flags.c_contiguous and np.array_equal(K, ctl.gains.K[:, :, :12].transpose(0, 2, 1))
+
+
 @pytest.mark.parametrize("compiled", [True, False])
 def test_a_failed_state_check_names_the_first_drone_with_every_state_logged(compiled):
     """sense_step checks each drone's state as it is written, yet logs every drone's state

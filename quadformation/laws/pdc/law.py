@@ -182,7 +182,9 @@ def blended_hover_max_eig(model: TSModel, gains: Gains, yaw: float, *,
 class PDCParams(NamedTuple):
     """Constants of the PDC law (compiled as a typed tuple)."""
 
-    K: np.ndarray  #: (r, 4, 12) LQR gain of each rule
+    K: np.ndarray  #: (r, 12, 4) LQR gain of each rule, state-major: K[m, j] holds the four
+    #: commands' gains on state j side by side (Gains.K[m, :, j]), so the four sums of the
+    #: feedback read one contiguous row per state and compile to vector operations
     u_op: np.ndarray  #: (r, 4) each rule's trim input (u1 N, u2 N, u3 N, u4 N m)
     centres: np.ndarray  #: (r, 3) rad, rule operating points (phi, theta, psi)
     inv_sigma: np.ndarray  #: (3,) 1/rad, inverse membership widths
@@ -227,18 +229,18 @@ def pdc_update(p, state, x, ref, thrust_ff, u, mu):
     for m in range(r):
         # rule m's feedback K_m e for the four commands at once: four independent sums
         # (each in the order of the state), so the processor overlaps them
-        f0, f1, f2, f3 = (K[m, 0, 4] * yaw_err, K[m, 1, 4] * yaw_err, K[m, 2, 4] * yaw_err,
-                          K[m, 3, 4] * yaw_err)
+        f0, f1, f2, f3 = (K[m, 4, 0] * yaw_err, K[m, 4, 1] * yaw_err, K[m, 4, 2] * yaw_err,
+                          K[m, 4, 3] * yaw_err)
         for j in range(12):
             if j != 4:
                 if p.heading and 6 <= j <= 9:  # loop-invariant test: off, the paper's loop
                     e = ex if j == 6 else (evx if j == 7 else (ey if j == 8 else evy))
                 else:
                     e = x[j] - ref[j]
-                f0 += K[m, 0, j] * e
-                f1 += K[m, 1, j] * e
-                f2 += K[m, 2, j] * e
-                f3 += K[m, 3, j] * e
+                f0 += K[m, j, 0] * e
+                f1 += K[m, j, 1] * e
+                f2 += K[m, j, 2] * e
+                f3 += K[m, j, 3] * e
         if p.integral:
             for a in range(3):
                 f0 += p.K_int[m, 0, a] * state[a]
@@ -297,7 +299,8 @@ class PDCController:
         rules = model.rules
         integral = gains.K.shape[2] == N_AUG
         K_int = gains.K[:, :, 12:] if integral else np.zeros((rules.size, 4, 3))
-        params = PDCParams(K=np.ascontiguousarray(gains.K[:, :, :12], dtype=float),
+        params = PDCParams(K=np.ascontiguousarray(gains.K[:, :, :12].transpose(0, 2, 1),
+                                                  dtype=float),
                            u_op=np.ascontiguousarray(model.local.u_op, dtype=float),
                            centres=np.ascontiguousarray(rules.centres, dtype=float),
                            inv_sigma=rules.inv_sigma,
