@@ -525,6 +525,51 @@ def _worker_settings(dask_worker):
             "trim": os.environ.get("MALLOC_TRIM_THRESHOLD_")}
 
 
+def _listening(pid: int) -> set[str]:
+    """The local addresses (IPv4 dotted, IPv6 hex) of every TCP socket process ``pid``
+    listens on, read from Linux's /proc (independent of Dask's own account)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    hosts = set()
+    for table in ("tcp", "tcp6"):
+        for line in Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]:
+            fields = line.split()
+            local, state, inode = fields[1], fields[3], fields[9]
+            if state == "0A" and inode in inodes:  # LISTEN
+                ip = local.split(":")[0]
+                hosts.add(".".join(str(int(ip[i:i + 2], 16)) for i in (6, 4, 2, 0))
+                          if len(ip) == 8 else ip)
+    return hosts
+
+
+@pytest.mark.skipif(not Path("/proc/self/net/tcp").exists(), reason="reads Linux's /proc")
+@pytest.mark.parametrize("processes", [False, pytest.param(True, marks=pytest.mark.slow)])
+def test_a_local_cluster_listens_on_loopback_only(processes):
+    """Every TCP socket a LocalCluster the project starts listens on is on 127.0.0.1: the
+    scheduler's and workers' comms and their HTTP servers (Dask binds an in-process
+    worker's to every interface unless told; its default scheduler port 8787 is then also
+    taken from any other cluster on the machine)."""
+    handle = sweep.dask_executor(local_workers=2, processes=processes, base="x", overrides=[])
+    try:
+        from dask.distributed import get_client
+
+        pids = {os.getpid()}
+        if processes:
+            pids |= set(get_client().run(os.getpid).values())
+            pids |= {n.process.pid for n in get_client().cluster.workers.values()}
+        for pid in pids:
+            hosts = _listening(pid)
+            assert hosts and hosts <= {"127.0.0.1"}, (pid, hosts)
+    finally:
+        handle.close()
+
+
 @pytest.mark.slow
 def test_a_local_cluster_of_processes_runs_without_what_only_a_dashboard_reads():
     """A LocalCluster the project starts (as ``--dask-local``): loopback only, and in its

@@ -136,12 +136,18 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
             client = Client(address, timeout="10s")
             where = f"Dask scheduler {address}"
         else:
-            # loopback only; in-process workers (processes=False) talk over inproc://
-            where_to = {"host": "127.0.0.1"} if processes else {}
+            # loopback only. In-process workers (processes=False) talk over inproc://, but
+            # every scheduler and worker also serves HTTP (health, metrics; the dashboard
+            # only with bokeh), which Dask binds to the comm's host, or to every interface
+            # when there is none (inproc): so each is given 127.0.0.1, on a free port
+            # (Dask's default 8787 is taken by any other cluster on the machine)
+            where_to = {"host": "127.0.0.1"} if processes else {
+                "worker_dashboard_address": "127.0.0.1:0"}
             # the nannies hand the settings to their workers as they start them
             with _children_ignore_sigterm(processes), dask.config.set(local_cluster_config(batch)):
                 cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
                                        processes=processes, dashboard_address=None,
+                                       scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                        memory_limit=0, **where_to)
             client = Client(cluster)
             where = f"Dask LocalCluster, {local_workers} workers"
