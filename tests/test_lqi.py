@@ -92,7 +92,7 @@ def test_kernel_zero_steady_error_under_a_constant_force(side_force):
     if side_force:  # the tilt it needs couples into u1 through the attitude trim
         return
     # closed form of the steady integrals: the blended integral gains cancel the force
-    K_int = np.einsum("r,rij->ij", mu, law.params.K_int)
+    K_int = np.einsum("r,rji->ij", mu, law.params.K_int)  # stored (r, 3, 4), state-major
     assert (K_int @ state)[0] == pytest.approx(d[0], rel=1e-4)
     assert abs(state[2]) == pytest.approx(0.15 * PARAMS.hover_thrust / 2.0, rel=0.05)
 

@@ -190,7 +190,8 @@ class PDCParams(NamedTuple):
     inv_sigma: np.ndarray  #: (3,) 1/rad, inverse membership widths
     hover_thrust: float  #: N, m g of the controller's model
     attitude_trim: bool  #: True: trim "attitude"; False: the rules' blended trims
-    K_int: np.ndarray  #: (r, 4, 3) each rule's gains on the integrals of x, y, z (zeros: off)
+    K_int: np.ndarray  #: (r, 3, 4) each rule's gains on the integrals of x, y, z, state-major
+    #: like K: K_int[m, a] the four commands' gains on integral a (zeros: off)
     integral: bool  #: integrate the position errors (state: the three integrals, m s)
     heading: bool  #: rotate horizontal position and velocity errors into the reference's heading
     dt: float  #: s, control period (the integrators' step)
@@ -243,10 +244,10 @@ def pdc_update(p, state, x, ref, thrust_ff, u, mu):
                 f3 += K[m, j, 3] * e
         if p.integral:
             for a in range(3):
-                f0 += p.K_int[m, 0, a] * state[a]
-                f1 += p.K_int[m, 1, a] * state[a]
-                f2 += p.K_int[m, 2, a] * state[a]
-                f3 += p.K_int[m, 3, a] * state[a]
+                f0 += p.K_int[m, a, 0] * state[a]
+                f1 += p.K_int[m, a, 1] * state[a]
+                f2 += p.K_int[m, a, 2] * state[a]
+                f3 += p.K_int[m, a, 3] * state[a]
         if p.attitude_trim:
             u0 -= mu[m] * f0
             u1 -= mu[m] * f1
@@ -298,7 +299,8 @@ class PDCController:
         self.preflight_max_eig = preflight_max_eig
         rules = model.rules
         integral = gains.K.shape[2] == N_AUG
-        K_int = gains.K[:, :, 12:] if integral else np.zeros((rules.size, 4, 3))
+        K_int = (gains.K[:, :, 12:].transpose(0, 2, 1) if integral
+                 else np.zeros((rules.size, 3, 4)))
         params = PDCParams(K=np.ascontiguousarray(gains.K[:, :, :12].transpose(0, 2, 1),
                                                   dtype=float),
                            u_op=np.ascontiguousarray(model.local.u_op, dtype=float),
