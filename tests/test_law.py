@@ -350,22 +350,34 @@ def _kernel_calls(dispatcher) -> set[str]:
     return called
 
 
+#: Why a compiled loop can lack what jit's compile options give it on a checkout that ran
+#: older code (the failure messages of the tests below).
+STALE_CACHE = ("numba's disk cache does not see jit's compile options change: kernels "
+               "cached before it are kept (delete the *.nbi and *.nbc files under "
+               "quadformation's __pycache__ folders)")
+
+
+def _flown_loops():
+    """The x case's scenario, and the compiled loops of a single flight and of batched worlds
+    after flying 1 s of it each."""
+    from quadformation import batch
+
+    base = ["sim.duration=1", "sim.final_window=0.5"]
+    sc = load_scenario("x", base)
+    simulate(sc, progress=False)
+    batch.simulate_batch([load_scenario("x", base + [f"{k}={v}" for k, v in
+                                                     batch.BATCH_SETTINGS.items()])] * 2)
+    return sc, (loop.fly_chunk, batch.fly_batch_chunk)
+
+
 def test_the_compiled_loops_are_one_function_each():
     """Every kernel is inlined into the loop that calls it (``jit.JIT_OPTIONS``,
     ``forceinline``): no call passes the log's and the constants' records field by field.
     The loops of a single flight and of batched worlds, after flying."""
-    from quadformation import batch
-
-    base = ["sim.duration=1", "sim.final_window=0.5"]
-    simulate(load_scenario("x", base), progress=False)
-    batch.simulate_batch([load_scenario("x", base + [f"{k}={v}" for k, v in
-                                                     batch.BATCH_SETTINGS.items()])] * 2)
-    for dispatcher in (loop.fly_chunk, batch.fly_batch_chunk):
+    for dispatcher in _flown_loops()[1]:
         assert dispatcher.signatures, dispatcher
         assert _kernel_calls(dispatcher) == set(), (
-            f"{dispatcher.py_func.__name__} calls kernels it should inline; numba's disk "
-            "cache does not see jit.JIT_OPTIONS change: kernels cached before it are kept "
-            "(delete the *.nbi and *.nbc files under quadformation's __pycache__ folders)")
+            f"{dispatcher.py_func.__name__} calls kernels it should inline; {STALE_CACHE}")
 
 
 def test_the_compiled_loops_multiply_in_vector_lanes_and_leave_numbas_setting_alone():
@@ -374,21 +386,14 @@ def test_the_compiled_loops_multiply_in_vector_lanes_and_leave_numbas_setting_al
     four commands' gains on state j), and numba's own setting is as it was afterwards."""
     import numba
 
-    from quadformation import batch
     from quadformation.jit import kernel
 
     before = numba.config.SLP_VECTORIZE
-    base = ["sim.duration=1", "sim.final_window=0.5"]
-    sc = load_scenario("x", base)
-    simulate(sc, progress=False)
-    batch.simulate_batch([load_scenario("x", base + [f"{k}={v}" for k, v in
-                                                     batch.BATCH_SETTINGS.items()])] * 2)
-    for dispatcher in (loop.fly_chunk, batch.fly_batch_chunk):
+    sc, loops = _flown_loops()
+    for dispatcher in loops:
         ir = "".join(dispatcher.inspect_llvm().values())
         assert re.search(r"fmul <\d+ x double>", ir), (
-            f"{dispatcher.py_func.__name__} has no vector multiply; numba's disk cache does not "
-            "see jit's compile options change: kernels cached before it are kept (delete the "
-            "*.nbi and *.nbc files under quadformation's __pycache__ folders)")
+            f"{dispatcher.py_func.__name__} has no vector multiply; {STALE_CACHE}")
 
     @kernel(cache=False)
     def fresh(a):  # a compilation now, under the kernel's switch

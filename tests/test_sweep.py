@@ -559,10 +559,9 @@ def test_a_local_cluster_listens_on_loopback_only(processes):
     try:
         from dask.distributed import get_client
 
-        pids = {os.getpid()}
+        pids = {os.getpid()}  # the scheduler, the nannies, in-process workers
         if processes:
-            pids |= set(get_client().run(os.getpid).values())
-            pids |= {n.process.pid for n in get_client().cluster.workers.values()}
+            pids |= set(get_client().run(os.getpid).values())  # the worker processes
         for pid in pids:
             hosts = _listening(pid)
             assert hosts and hosts <= {"127.0.0.1"}, (pid, hosts)

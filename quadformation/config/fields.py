@@ -134,7 +134,8 @@ def _bounded(x: float, what: str, meta, where: str, name: str, unit: str, unit_t
     for bound, op, ok in _BOUNDS:
         b = meta.get(bound)
         if b is not None and not ok(x, b):
-            _fail(where, name, what, x, f"must be {op} {b}{unit_txt}" + (f"; {doc}" if doc else ""))
+            _fail(where, name, what, x,
+                  f"must be {op} {b}{unit_txt}" + (f"; {doc}" if doc else ""))
     rng = meta.get("range")
     if rng is not None and not rng[0] <= x <= rng[1]:
         _fail(where, name, what, x, f"outside [{rng[0]:g}, {rng[1]:g}] {unit}, the range this "
