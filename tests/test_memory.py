@@ -35,12 +35,27 @@ def _limit_address_space():
     resource.setrlimit(resource.RLIMIT_AS, (six_gib, six_gib))
 
 
+#: `python -m quadformation` on a disk that reports 1 TiB free: the address space, not the
+#: disk, is what a test of the memory error limits (the log's files are sparse until written,
+#: so they need no free disk to be mapped).
+_ON_AN_AMPLE_DISK = """
+import shutil, sys
+_usage = shutil.disk_usage
+def _ample(path):
+    return _usage(path)._replace(free=2**40)
+shutil.disk_usage = _ample
+from quadformation.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 @pytest.mark.slow
 def test_a_day_long_flight_under_a_6_gib_limit_is_one_line_not_a_traceback(tmp_path):
     """`--duration 86400` under a 6 GiB address-space limit (as `ulimit -v`): its 42 GiB of
     files (the log, the time and the leader's table) cannot be mapped; exit 2, one line
-    naming the sizes and what to change."""
-    proc = subprocess.run([sys.executable, "-m", "quadformation", "run", "x", "--no-video",
+    naming the sizes and what to change. The disk reports room for them whatever this
+    machine has free (a fuller disk is refused first, as the next test checks)."""
+    proc = subprocess.run([sys.executable, "-c", _ON_AN_AMPLE_DISK, "run", "x", "--no-video",
                            "--no-progress", "--duration", "86400", "--out",
                            str(tmp_path / "day")], capture_output=True, text=True, cwd=REPO,
                           preexec_fn=_limit_address_space, timeout=600)
@@ -56,6 +71,45 @@ def test_a_day_long_flight_under_a_6_gib_limit_is_one_line_not_a_traceback(tmp_p
     for advice in ("--duration", "control_rate", "ulimit -v"):
         assert advice in line, advice
     assert not (tmp_path / "day" / "metrics.json").exists()
+
+
+def test_a_log_the_output_folders_disk_cannot_hold_is_refused_before_the_flight(
+        tmp_path, monkeypatch, capsys):
+    """A day-long x flight logs 40.2 GiB. It is refused, before anything flies or is
+    written, when that is over 0.9 of what the output folder's disk has free: on a disk with
+    40 GiB free (36 GiB), not on one with 45 GiB (40.5 GiB). The line names the size, the
+    nearest folder that exists (the run makes its output folder first, to check it can write
+    there), its free space and what to change."""
+    import shutil
+    from collections import namedtuple
+
+    from quadformation.scenario import log_bytes
+
+    sc = load_scenario("x", duration=86400)
+    log_size = sim.Loop.build(sc).controller.law().log_size
+    assert f"{log_bytes(sc, log_size) / 2**30:.1f}" == "40.2"
+    usage = namedtuple("usage", "total used free")
+    free = {"GiB": 45.0}
+    seen = []
+
+    def disk(path):
+        seen.append(Path(path))
+        return usage(2**42, 0, int(free["GiB"] * 2**30))
+
+    monkeypatch.setattr(shutil, "disk_usage", disk)
+    out = tmp_path / "new" / "day"
+    sim._check_log_room(sc, out, log_size)  # fits: no error
+    assert seen == [tmp_path]
+    free["GiB"] = 40.0
+    code = cli.main(["run", "x", "--no-video", "--no-progress", "--duration", "86400", "--out",
+                     str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    (line,) = err.strip().splitlines()
+    assert line.startswith("error: ") and "[sim] duration" in line
+    assert f"would take 40.2 GiB and {out} has 40.0 GiB free" in line
+    assert "--out" in line and seen[-1] == out
+    assert [p.name for p in out.iterdir()] == []  # nothing flown, nothing written
 
 
 def test_metrics_that_do_not_fit_keep_the_flight_on_disk_and_say_so(tmp_path, monkeypatch,
