@@ -569,6 +569,12 @@ def test_a_local_cluster_listens_on_loopback_only(processes):
         handle.close()
 
 
+def _blas_threads():
+    """OMP_NUM_THREADS in the process this runs in (os.environ.get itself would be pickled
+    with this process's environment)."""
+    return os.environ.get("OMP_NUM_THREADS")
+
+
 @pytest.mark.slow
 def test_a_local_cluster_of_processes_runs_without_what_only_a_dashboard_reads():
     """A LocalCluster the project starts (as ``--dask-local``): loopback only, and in its
@@ -576,17 +582,21 @@ def test_a_local_cluster_of_processes_runs_without_what_only_a_dashboard_reads()
     system monitor and event-loop tick slowed down, no memory manager, and the warm-up's
     objects frozen out of the garbage collector (sweeps.settle), and glibc's trim threshold,
     which Dask's nannies would set, left as this process has it; its nannies poll no memory
-    either. The settings do not leak into this process's Dask configuration."""
+    either. The settings do not leak into this process's Dask configuration, nor the
+    nannies' environment for their workers (one BLAS thread each) into its environment."""
     import dask
     from dask.distributed import get_client
 
     from quadformation.sweeps.executors import LOCAL_CLUSTER_CONFIG, TRIM_VARIABLE
 
     trim = os.environ.get(TRIM_VARIABLE)
-
+    environment = dict(os.environ)
     handle = sweep.dask_executor(local_workers=2, base="x", overrides=[])
     try:
         client = get_client()
+        assert dict(os.environ) == environment
+        workers_blas = set(client.run(_blas_threads).values())  # what the nannies gave them
+        assert workers_blas == {environment.get("OMP_NUM_THREADS", "1")}
         seen = client.run(_worker_settings)
         assert len(seen) == 2 and all(a.startswith("tcp://127.0.0.1:") for a in seen)
         for settings in seen.values():
@@ -600,6 +610,7 @@ def test_a_local_cluster_of_processes_runs_without_what_only_a_dashboard_reads()
         assert client.cluster.scheduler.periodic_callbacks["tick"].callback_time == 500
     finally:
         handle.close()
+    assert dict(os.environ) == environment
     for key in LOCAL_CLUSTER_CONFIG:
         assert dask.config.get(key) != LOCAL_CLUSTER_CONFIG[key], key
 

@@ -114,6 +114,28 @@ def _children_ignore_sigterm(processes: bool):
         signal.signal(signal.SIGTERM, previous)
 
 
+@contextlib.contextmanager
+def _environment_kept():
+    """This process's environment as it was, after the block and again whenever the returned
+    function is called: a LocalCluster's nannies run in this process and write their workers'
+    ``distributed.nanny.pre-spawn-environ`` (one BLAS thread each) into its ``os.environ``
+    before each spawn, which would otherwise stay there for whatever this process starts
+    after the sweep (a notebook's next subprocess, a process pool)."""
+    before = dict(os.environ)
+
+    def restore():
+        for key in [k for k in os.environ if k not in before]:
+            del os.environ[key]
+        for key, value in before.items():
+            if os.environ.get(key) != value:
+                os.environ[key] = value
+
+    try:
+        yield restore
+    finally:
+        restore()
+
+
 def dask_executor(*, address: str | None = None, local_workers: int | None = None,
                   base: str, overrides: Sequence[str], processes: bool = True,
                   batch: int | str = 1) -> ExecutorHandle:
@@ -144,7 +166,8 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
             where_to = {"host": "127.0.0.1"} if processes else {
                 "worker_dashboard_address": "127.0.0.1:0"}
             # the nannies hand the settings to their workers as they start them
-            with _children_ignore_sigterm(processes), dask.config.set(local_cluster_config(batch)):
+            with (_environment_kept() as restore_environment, _children_ignore_sigterm(processes),
+                  dask.config.set(local_cluster_config(batch))):
                 cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1,
                                        processes=processes, dashboard_address=None,
                                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
@@ -165,6 +188,7 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
         client.close()
         if cluster is not None:
             cluster.close()
+            restore_environment()  # a nanny that restarted its worker wrote it again
 
     return ExecutorHandle(client.get_executor(), where, n, close)
 
