@@ -276,6 +276,31 @@ def test_projection_matches_mujocos_camera():
         np.testing.assert_allclose(got, np.stack([want_x, want_y], axis=1), atol=1e-3)
 
 
+def test_the_fitted_distance_puts_the_outermost_point_on_the_fill_line():
+    """fit_distance, against project(): at the fitted distance every point lands within the
+    fill fraction of the half-width and half-height (bottom_fill below the axis), and the
+    outermost on that line; fit_distances gives each frame's fit, to the bit."""
+    from quadformation.rendering.cameras import (MIN_CAMERA_DISTANCE, fit_distance,
+                                                 fit_distances)
+
+    rng = np.random.default_rng(11)
+    fovy, fill, bottom = 45.0, 0.8, 0.5
+    frames_pts = rng.normal(scale=2.0, size=(40, 8, 3))
+    lookat = rng.normal(scale=0.5, size=(40, 3))
+    kw = dict(azimuth=135.0, elevation=-22.0, fovy=fovy, aspect=W / H, fill=fill,
+              bottom_fill=bottom)
+    each = np.array([fit_distance(p, c, **kw) for p, c in zip(frames_pts, lookat)])
+    assert np.array_equal(fit_distances(frames_pts, lookat, **kw), each)
+    for pts, c, d in zip(frames_pts, lookat, each):
+        px = project(pts, lookat=c, distance=d, **{k: kw[k] for k in ("azimuth", "elevation",
+                     "fovy")}, width=W, height=H)
+        fx = np.abs(px[:, 0] - W / 2) / (W / 2)             # fraction of the half-width
+        fy = (px[:, 1] - H / 2) / (H / 2)
+        edge = np.maximum(fx / fill, np.where(fy < 0, -fy / bottom, fy / fill))
+        assert edge.max() <= 1 + 1e-9
+        assert d == MIN_CAMERA_DISTANCE or abs(edge.max() - 1) < 1e-9
+
+
 def test_chase_camera_keeps_ground_markers_above_the_legend_band():
     """The xyz case climbs to 8 m: every drone and the floor point under it stays in the
     picture and above the band the legend and caption cover."""

@@ -69,7 +69,7 @@ MP4 writer and for single frames: :class:`FrameRenderer`, an environment's ``ren
 
 from quadformation.rendering.annotation import Annotation, annotation_for
 from quadformation.rendering.cameras import (CameraPath, camera_axes, camera_path, fit_distance,
-                                             inset_camera_path, project)
+                                             fit_distances, inset_camera_path, project)
 from quadformation.rendering.canvas import check_gl, font_scale, render_model
 from quadformation.rendering.colours import hull_colours
 from quadformation.rendering.decoration import trail_stride
@@ -86,7 +86,7 @@ from quadformation.rendering.video import VideoInfo, render_video
 __all__ = ["Annotation", "CAMERAS", "CameraPath", "FrameRenderer", "HudFrames", "SavedRun",
            "VideoInfo",
            "VideoOptions", "X264_PRESETS", "annotation_for", "camera_axes", "camera_path",
-           "check_gl", "fit_distance", "font_scale", "formation_errors", "frame_times",
+           "check_gl", "fit_distance", "fit_distances", "font_scale", "formation_errors", "frame_times",
            "hud_frames", "hud_text", "hull_colours", "inset_camera_path", "iter_frames",
            "load_saved_run", "nearest_samples", "project", "render_model", "render_result",
            "render_saved_run", "render_scene", "render_video", "saved_run_of", "scene_inputs",

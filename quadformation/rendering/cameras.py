@@ -3,6 +3,7 @@ where a world point lands in the picture."""
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -71,10 +72,20 @@ def camera_axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarra
     up = (-cos a sin e, -sin a sin e, cos e), right = forward x up; the camera sits at
     ``lookat - distance * forward``.
     """
+    return tuple(v.copy() for v in _axes(float(azimuth), float(elevation)))
+
+
+@functools.lru_cache(maxsize=64)
+def _axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`camera_axes`, read-only and computed once per pair of angles: a video's plan
+    fits its camera to every frame at one pair (``np.cross`` alone took 2/3 of a fit)."""
     a, e = math.radians(azimuth), math.radians(elevation)
     fwd = np.array([math.cos(a) * math.cos(e), math.sin(a) * math.cos(e), math.sin(e)])
     up = np.array([-math.cos(a) * math.sin(e), -math.sin(a) * math.sin(e), math.cos(e)])
-    return fwd, np.cross(fwd, up), up
+    axes = fwd, np.cross(fwd, up), up
+    for v in axes:
+        v.setflags(write=False)
+    return axes
 
 
 def project(points: np.ndarray, *, lookat: np.ndarray, distance: float, azimuth: float,
@@ -93,7 +104,7 @@ def project(points: np.ndarray, *, lookat: np.ndarray, distance: float, azimuth:
     (P, 2) px from the viewport's bottom-left corner (x right, y up; OpenGL's convention,
     as ``mjr_rectangle`` takes them); nan for points behind the camera.
     """
-    fwd, right, up = camera_axes(azimuth, elevation)
+    fwd, right, up = _axes(float(azimuth), float(elevation))
     rel = np.asarray(points, float).reshape(-1, 3) - (np.asarray(lookat, float)
                                                       - distance * fwd)
     z = rel @ fwd
@@ -127,14 +138,26 @@ def fit_distance(points: np.ndarray, lookat: np.ndarray, *, azimuth: float, elev
     float, m: for a point at (x, y) right/up of the view axis and z ahead of ``lookat``,
     the distance d needs |x| <= fill tan(hfov/2) (d + z) and the same for y.
     """
-    fwd, right, up = camera_axes(azimuth, elevation)
-    rel = np.asarray(points, dtype=float).reshape(-1, 3) - np.asarray(lookat, dtype=float)
+    return float(fit_distances(np.asarray(points, dtype=float).reshape(1, -1, 3),
+                               np.asarray(lookat, dtype=float).reshape(1, 3), azimuth=azimuth,
+                               elevation=elevation, fovy=fovy, aspect=aspect, fill=fill,
+                               bottom_fill=bottom_fill)[0])
+
+
+def fit_distances(points: np.ndarray, lookat: np.ndarray, *, azimuth: float, elevation: float,
+                  fovy: float, aspect: float, fill: float = FIT_FILL,
+                  bottom_fill: float | None = None) -> np.ndarray:
+    """:func:`fit_distance` of every frame at once: ``points`` (F, P, 3) m and ``lookat``
+    (F, 3) m give (F,) m (a video's plan fits its camera to every frame; one frame at a
+    time cost 20 us a frame in NumPy's per-call overhead)."""
+    fwd, right, up = _axes(float(azimuth), float(elevation))
+    rel = np.asarray(points, dtype=float) - np.asarray(lookat, dtype=float)[:, None, :]
     z, x, y = rel @ fwd, rel @ right, rel @ up
     tan_half = math.tan(math.radians(fovy) / 2)
     tan_h = fill * tan_half * aspect
     tan_v = np.where(y < 0, fill if bottom_fill is None else bottom_fill, fill) * tan_half
     need = np.maximum(np.abs(x) / tan_h, np.abs(y) / tan_v) - z
-    return float(max(need.max(initial=0.0), MIN_CAMERA_DISTANCE))
+    return np.maximum(need.max(axis=1, initial=0.0), MIN_CAMERA_DISTANCE)
 
 
 def camera_path(pos_frames: np.ndarray, pos_all: np.ndarray, *, fps: float, camera: str,
@@ -193,10 +216,8 @@ def camera_path(pos_frames: np.ndarray, pos_all: np.ndarray, *, fps: float, came
     ground = pos_frames.copy()
     ground[..., 2] = FLOOR_Z
     pts = np.concatenate([pos_frames, ground], axis=1)
-    need_ground = np.array([fit_distance(pts[f], lookat[f], azimuth=CAMERA_AZIMUTH,
-                                         elevation=elevation, fovy=fovy, aspect=aspect,
-                                         bottom_fill=min(FIT_FILL, bottom))
-                            for f in range(n_frames)])
+    need_ground = fit_distances(pts, lookat, azimuth=CAMERA_AZIMUTH, elevation=elevation,
+                                fovy=fovy, aspect=aspect, bottom_fill=min(FIT_FILL, bottom))
     need = np.maximum(need, need_ground)
     # Hold the largest need over the smoothing window first, so smoothing does not dip
     # below what a frame needs when the group spreads quickly.

@@ -12,7 +12,7 @@ import numpy as np
 
 from quadformation.errors import RenderError
 from quadformation.rendering.annotation import Annotation, stopped_at
-from quadformation.rendering.cameras import (BOTTOM_BAND, camera_axes, camera_path,
+from quadformation.rendering.cameras import (BOTTOM_BAND, _axes, camera_path,
                                              inset_camera_path, project)
 from quadformation.rendering.canvas import _Canvas, render_model
 from quadformation.rendering.colours import drone_rgb, hull_colours
@@ -111,7 +111,7 @@ def video_frame_times(times: np.ndarray, fps: float, annotation: Annotation) -> 
 
 def _px_per_m(path, f: int, at: np.ndarray, fovy: float, rect: mujoco.MjrRect) -> float:
     """px per metre across the view at world point ``at`` (frame ``f`` of a camera path)."""
-    _, right, _ = camera_axes(path.azimuth, path.elevation)
+    _, right, _ = _axes(float(path.azimuth), float(path.elevation))
     two = project(np.stack([at, at + right]), lookat=path.lookat[f], distance=path.distance[f],
                   azimuth=path.azimuth, elevation=path.elevation, fovy=fovy,
                   width=rect.width, height=rect.height)
