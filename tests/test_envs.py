@@ -221,6 +221,28 @@ def test_render_check_env_and_render_size():
             FormationEnv("x", overrides=SHORT, render_size=bad)
 
 
+def test_render_fps_is_the_episodes_steps_per_simulated_second():
+    """metadata["render_fps"] is 1 / dt of the env's steps, as a Gymnasium MuJoCo env's is,
+    so a recorder that keeps a frame a step (RecordVideo) plays the episode at its own pace:
+    per env and per episode (the options may set sim.control_rate); the PettingZoo env's is
+    its single env's; the class's metadata is left alone."""
+    from quadformation.envs.parallel import FormationParallelEnv
+
+    env = FormationEnv("x", overrides=SHORT)
+    for options, rate in ((None, 250), ({"sim.control_rate": 125}, 125), (None, 250)):
+        _, first = env.reset(seed=1, options=options)
+        dt = env.step(np.zeros(env.action_space.shape))[4]["t"] - first["t"]
+        fps = env.metadata["render_fps"]
+        assert type(fps) is int and fps == round(1 / dt) == rate
+    assert FormationEnv("x", overrides=SHORT + ["sim.control_rate=100"]).metadata[
+        "render_fps"] == 100
+    par = FormationParallelEnv("x", overrides=SHORT + ["sim.control_rate=100"])
+    assert par.metadata["render_fps"] == 100 and par.metadata["is_parallelizable"]
+    par.reset(seed=1, options={"sim.control_rate": 200})
+    assert par.metadata["render_fps"] == 200
+    assert "render_fps" not in FormationEnv.metadata | FormationParallelEnv.metadata
+
+
 class _PlaceholderOptions:
     """PettingZoo's checker resets with the placeholder ``options={"options": 1}``, which
     the env refuses as an unknown scenario key (issue 19); this drops exactly that one."""

@@ -86,6 +86,15 @@ def checked_render_size(size) -> tuple[int, int]:
     return int(width), int(height)
 
 
+def render_fps(sc: Scenario) -> int | float:
+    """Steps an episode of ``sc`` takes per simulated second, its ``sim.control_rate`` (an
+    int when whole): an env's ``metadata["render_fps"]``, as Gymnasium has it (a MuJoCo
+    env's is 1 / dt), so that a recorder that keeps a frame per step (``RecordVideo``)
+    plays the episode at its own pace."""
+    rate = float(sc.sim.control_rate)
+    return int(rate) if rate.is_integer() else rate
+
+
 def check_same_structure(sc: Scenario, n_followers: int, where: str) -> None:
     """An episode's scenario must keep the spaces: the number of followers."""
     if sc.n_followers != n_followers:

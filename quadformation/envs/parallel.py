@@ -20,8 +20,9 @@ class FormationParallelEnv(ParallelEnv):
     every live agent.
     """
 
+    #: an instance's adds ``render_fps``, its single env's
     metadata = {"name": "quadformation_formation_v0", "render_modes": ["rgb_array"],
-                "render_fps": 30, "is_parallelizable": True}
+                "is_parallelizable": True}
 
     def __init__(self, scenario="x", overrides=(), action_mode: str = "reference",
                  reward_weights=None, render_mode: str | None = None,
@@ -29,6 +30,7 @@ class FormationParallelEnv(ParallelEnv):
         self.env = FormationEnv(scenario, overrides, action_mode, reward_weights, render_mode,
                                 render_size, **unknown)
         self.render_mode = render_mode
+        self.metadata = {**type(self).metadata, "render_fps": self.env.metadata["render_fps"]}
         n = self.env.n_followers
         self.possible_agents = [f"follower_{i}" for i in range(1, n + 1)]
         self.agents = []
@@ -47,6 +49,7 @@ class FormationParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         """As :meth:`FormationEnv.reset`; every agent is live again."""
         obs, info = self.env.reset(seed=seed, options=options)
+        self.metadata = {**self.metadata, "render_fps": self.env.metadata["render_fps"]}
         self.agents = list(self.possible_agents)
         return ({a: obs[i] for i, a in enumerate(self.agents)},
                 {a: dict(info) for a in self.agents})

@@ -21,7 +21,7 @@ from quadformation.envs.actions import ACTION_DIM
 from quadformation.envs.episode import (EpisodeLaw, build_commander, check_mode,
                                         check_same_structure, checked_action,
                                         checked_render_size, episode_steps,
-                                        follower_observations, load_episode)
+                                        follower_observations, load_episode, render_fps)
 from quadformation.envs.observe import Observer, RewardWeights
 
 #: Constructor arguments of the env (unknown ones are refused with these names).
@@ -51,7 +51,8 @@ class FormationEnv(gym.Env):
     ``reference`` mode, else 4); observations Box(-inf, inf, (n, 12 (n + 1) + 5), float32).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    #: an instance's adds ``render_fps``: its episode's steps per second (episode.render_fps)
+    metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, scenario="x", overrides=(), action_mode: str = "reference",
                  reward_weights=None, render_mode: str | None = None,
@@ -74,6 +75,7 @@ class FormationEnv(gym.Env):
         sc = load_episode(scenario, self.overrides, None, None)
         self.n_followers = sc.n_followers
         self.scenario = sc
+        self.metadata = {**type(self).metadata, "render_fps": render_fps(sc)}
         self.observer = Observer(sc.n_followers)
         self.action_space = spaces.Box(-1.0, 1.0, (sc.n_followers, ACTION_DIM[action_mode]),
                                        dtype=np.float32)
@@ -96,6 +98,7 @@ class FormationEnv(gym.Env):
             seed = int(self.np_random.integers(2**63))
         sc = load_episode(self.scenario_name, self.overrides, options, seed)
         check_same_structure(sc, self.n_followers, "reset")
+        self.metadata = {**self.metadata, "render_fps": render_fps(sc)}  # options may set it
         from quadformation.sim import Loop, prepare_run
 
         self._law = EpisodeLaw(build_commander(sc, self.action_mode))
