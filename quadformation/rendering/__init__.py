@@ -84,10 +84,9 @@ from quadformation.rendering.timebase import frame_times, nearest_samples
 from quadformation.rendering.video import VideoInfo, render_video
 
 __all__ = ["Annotation", "CAMERAS", "CameraPath", "FrameRenderer", "HudFrames", "SavedRun",
-           "VideoInfo",
-           "VideoOptions", "X264_PRESETS", "annotation_for", "camera_axes", "camera_path",
-           "check_gl", "fit_distance", "fit_distances", "font_scale", "formation_errors", "frame_times",
-           "hud_frames", "hud_text", "hull_colours", "inset_camera_path", "iter_frames",
-           "load_saved_run", "nearest_samples", "project", "render_model", "render_result",
-           "render_saved_run", "render_scene", "render_video", "saved_run_of", "scene_inputs",
-           "target_polygon", "trail_stride"]
+           "VideoInfo", "VideoOptions", "X264_PRESETS", "annotation_for", "camera_axes",
+           "camera_path", "check_gl", "fit_distance", "fit_distances", "font_scale",
+           "formation_errors", "frame_times", "hud_frames", "hud_text", "hull_colours",
+           "inset_camera_path", "iter_frames", "load_saved_run", "nearest_samples", "project",
+           "render_model", "render_result", "render_saved_run", "render_scene", "render_video",
+           "saved_run_of", "scene_inputs", "target_polygon", "trail_stride"]
