@@ -25,6 +25,9 @@ from hypothesis import strategies as st
 from quadformation import cli
 from quadformation.scenario import SCENARIO_DIR, SECTIONS, TOP_LEVEL
 
+#: A top-level key no scenario has (its error names it in quotes).
+UNKNOWN_TOP = "bogus"
+
 FLIGHT = ["--no-video", "--no-progress", "--duration", "0.1",
           "--set=output.figures=false", "--set=output.csv=false"]
 
@@ -120,7 +123,7 @@ def scenario_text(draw) -> tuple[bytes, set[str]]:
         elif what == "section":
             raw[draw(st.sampled_from(sorted(SECTIONS)))] = draw(wrong)
         else:
-            raw[draw(st.sampled_from(sorted(TOP_LEVEL) + ["bogus"]))] = draw(
+            raw[draw(st.sampled_from(sorted(TOP_LEVEL) + [UNKNOWN_TOP]))] = draw(
                 st.one_of(wrong, st.integers()))
         changed.add("*")
     try:
@@ -195,8 +198,8 @@ def check(capsys, tmp_path, counter, data: bytes, changed: set[str], sets: list)
             assert _concerns(err, key), (key, err)
         else:
             assert (KEYISH.search(err) or "TOML" in err or "nested" in err or "UTF-8" in err
-                    or "KEY" in err or "seed" in err or "name" in err
-                    or "description" in err), err
+                    or "KEY" in err or any(f"{key} =" in err or f"'{key}'" in err
+                                           for key in (*TOP_LEVEL, UNKNOWN_TOP))), err
     if code in (0, 3):
         assert (out_dir / "metrics.json").is_file(), (code, out, err)
 

@@ -235,7 +235,9 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
                             "folder renders/<name>/)")
     description = raw.get("description", "")
     if not isinstance(description, str):
-        raise ScenarioError(f"{origin.of('description')}: description must be a string")
+        raise ScenarioError(f"{origin.of('description')}: description = "
+                            f"{str(description)[:60]!r}: expected a string (one line shown by "
+                            "`quadformation list`)")
     seed = raw.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
         raise ScenarioError(f"{origin.of('seed')}: seed = {str(seed)[:60]}: expected a whole "
