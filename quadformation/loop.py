@@ -3,7 +3,8 @@
 Per drone, in order (each piece a kernel of its own module, :mod:`quadformation.jit`):
 
 1. true paper state from MuJoCo's free joint (:func:`frames.paper_state_of`), logged;
-2. state checks (:func:`state_status`): non-finite, tilted beyond the limit, runaway;
+2. state checks (:func:`state_status`): non-finite, tilted beyond the limit, runaway, below
+   the ground check's altitude;
 3. what the drone measures: the true state plus the sensor-noise table's row (``[sensors]``);
 4. its reference: the leader's from the precomputed table; a follower's from the states it
    has *received* of the others (link-delay table, ``[links]``) through
@@ -39,8 +40,8 @@ from quadformation.mixer import MixerParams, mix_of
 from quadformation.mjc import mj_step
 
 #: Status codes of :func:`control_step` (and :func:`state_status`); BADCOMMAND: a law's
-#: command was not finite.
-OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND = 0, 1, 2, 3, 4
+#: command was not finite; GROUNDED: a drone fell below sim.min_altitude (hit the ground).
+OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND, GROUNDED = 0, 1, 2, 3, 4, 5
 
 
 class LoopConstants(NamedTuple):
@@ -51,6 +52,7 @@ class LoopConstants(NamedTuple):
     plant: PlantConstants  #: the plant's own constants
     max_cos_tilt: float  #: cos of sim.max_tilt_deg
     max_distance: float  #: m, sim.max_distance
+    min_altitude: float  #: m, sim.min_altitude
     sensors_on: bool  #: add the sensor-noise table to the state the drones measure
     links_on: bool  #: followers see others' states through the link table
     motors_on: bool  #: rotor-speed lag between command and rotor
@@ -87,8 +89,8 @@ class LogArrays(NamedTuple):
 
 
 @kernel
-def state_status(x, max_cos_tilt, max_distance):
-    """OK, NONFINITE, TILTED or RUNAWAY for one drone's paper state x (12,)."""
+def state_status(x, max_cos_tilt, max_distance, min_altitude):
+    """OK, NONFINITE, TILTED, RUNAWAY or GROUNDED for one drone's paper state x (12,)."""
     for j in range(12):
         if not math.isfinite(x[j]):
             return NONFINITE
@@ -96,6 +98,8 @@ def state_status(x, max_cos_tilt, max_distance):
         return TILTED
     if abs(x[6]) > max_distance or abs(x[8]) > max_distance or abs(x[10]) > max_distance:
         return RUNAWAY
+    if x[10] < min_altitude:
+        return GROUNDED
     return OK
 
 
@@ -120,7 +124,8 @@ def sense_step(k, qpos, qvel, c, tab, log, seen):
         # checked right after it is written (the compiler then reuses the rates' cos phi and
         # cos theta for the tilt check), every drone's state logged before a failure returns
         if status == OK:
-            status, drone = state_status(x[i], c.max_cos_tilt, c.max_distance), i
+            status, drone = state_status(x[i], c.max_cos_tilt, c.max_distance,
+                                         c.min_altitude), i
     if status != OK:
         return status, drone
     # what the drones measure: the true states plus noise, or the true states themselves

@@ -129,7 +129,8 @@ def build_controller(sc: Scenario) -> Controller:
 _WHY = {loop_kernel.NONFINITE: "has a non-finite state",
         loop_kernel.TILTED: "tilted beyond sim.max_tilt_deg",
         loop_kernel.RUNAWAY: "went beyond sim.max_distance",
-        loop_kernel.BADCOMMAND: "got a non-finite command from its control law"}
+        loop_kernel.BADCOMMAND: "got a non-finite command from its control law",
+        loop_kernel.GROUNDED: "fell below sim.min_altitude (hit the ground)"}
 
 #: MuJoCo's warnings that mean its state can no longer be trusted (it may have reset it).
 FATAL_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
@@ -560,7 +561,8 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
     consts = loop_kernel.LoopConstants(
         mixer=mixer, formation=formation,
         plant=plant, max_cos_tilt=math.cos(math.radians(sc.sim.max_tilt_deg)),
-        max_distance=float(sc.sim.max_distance), sensors_on=sensors_on, links_on=links_on,
+        max_distance=float(sc.sim.max_distance), min_altitude=float(sc.sim.min_altitude),
+        sensors_on=sensors_on, links_on=links_on,
         motors_on=m.active, motor_decay=math.exp(-dt / m.tau) if m.tau > 0 else 0.0,
         motor_max_step=m.rate_limit * dt if m.rate_limit > 0 else math.inf)
     return t, tables, consts

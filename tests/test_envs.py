@@ -135,6 +135,25 @@ def test_bad_actions_raise_naming_the_space_and_clipping_is_counted():
                        [0.5, -0.5])
 
 
+def test_a_policy_that_drops_the_followers_is_terminated_with_the_crash_penalty():
+    """No thrust on the followers (thrust_torque -1): they fall from 2 m and the episode
+    terminates when the first is below sim.min_altitude (about 0.63 s, 158 steps), with the
+    crash penalty, instead of running on with the followers on the floor."""
+    env = FormationEnv("x", overrides=["sim.duration=2", "sim.final_window=1"],
+                       action_mode="thrust_torque")
+    env.reset(seed=0)
+    drop = np.zeros(env.action_space.shape)
+    drop[:, 0] = -1.0
+    for steps in range(1, 501):
+        _, r, term, trunc, info = env.step(drop)
+        if term or trunc:
+            break
+    assert term and not trunc and info["status"] == "diverged"
+    assert 140 < steps < 175, steps
+    assert "hit the ground" in env.unwrapped.result().message
+    assert r < -env.unwrapped.reward_weights.crash
+
+
 def test_step_after_termination_raises_until_reset():
     env = FormationEnv("x", overrides=SHORT, action_mode="thrust_torque")
     env.reset()

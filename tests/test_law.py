@@ -65,7 +65,7 @@ def test_paper_state(q, v):
 @FAST
 @given(vec(12))
 def test_state_checks(x):
-    args = (x, math.cos(math.radians(80.0)), 1000.0)
+    args = (x, math.cos(math.radians(80.0)), 1000.0, 0.05)
     assert loop.state_status(*args) == uncompiled(loop.state_status)(*args)
     if not np.isfinite(x).all():
         assert loop.state_status(*args) == loop.NONFINITE

@@ -69,6 +69,10 @@ class SimSection(Section):
                              "crashed: the run stops as diverged", gt=0, le=89.0)
     max_distance: float = key(1000.0, "m", "a drone farther than this from the origin along "
                              "any axis is taken to have diverged", gt=0)
+    min_altitude: float = key(0.05, "m", "a drone whose centre falls below this height "
+                             "(the floor is at 0) is taken to have hit the ground: the run "
+                             "stops as diverged (a value below 0, e.g. -1, turns the check "
+                             "off)", le=0.3)
 
     def check(self) -> None:
         ratio = 1.0 / (self.control_rate * self.timestep)
