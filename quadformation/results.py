@@ -234,5 +234,9 @@ def _savez(res: SimResult, path: Path) -> None:
 def write_scenario(sc, path: Path) -> Path:
     """The resolved Scenario ``sc`` as TOML (every default written out, re-runnable)."""
     text = ("# Resolved scenario: every default written out. Re-run with\n"
-            f"#   quadformation run {path}\n" + tomli_w.dumps(sc.resolved()))
+            f"#   quadformation run {path}\n")
+    if sc.vehicle.endswith(".toml"):
+        text += (f"# [quadrotor]: every value, from the vehicle file {sc.vehicle} and the "
+                 "scenario's own keys\n")
+    text += tomli_w.dumps(sc.resolved())
     return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

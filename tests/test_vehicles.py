@@ -207,5 +207,36 @@ def test_vehicle_key_selects_a_parameter_set_that_other_keys_override(tmp_path):
     assert load_scenario(tmp_path / "s.toml").quadrotor.mass == 0.6
     (tmp_path / "bad.toml").write_text('mass = -1.0\n')
     (tmp_path / "s2.toml").write_text('vehicle = "bad.toml"\n')
-    with pytest.raises(ScenarioError, match=r"\[quadrotor\] mass = -1.0: must be > 0"):
+    with pytest.raises(ScenarioError, match=r"\[quadrotor\] mass = -1.0: must be > 0") as bad:
         load_scenario(tmp_path / "s2.toml")
+    # ... named in the file it is in
+    assert str(bad.value).startswith(f"{tmp_path / 'bad.toml'} (the vehicle of ")
+
+
+def test_a_run_with_a_vehicle_file_reloads_and_reruns_from_anywhere(tmp_path, monkeypatch):
+    """The resolved scenario of a vehicle file of one's own writes every [quadrotor] value
+    and not the file's path (relative to a folder the run is not in): it reloads from any
+    folder, and a SimResult.load of the run folder works; the path is kept absolute on the
+    Scenario and noted in scenario.toml. A path given by --set is relative to the folder
+    the command runs in."""
+    from quadformation import cli
+    from quadformation.results import SimResult
+    from quadformation.scenario import load_scenario
+
+    (tmp_path / "heavy.toml").write_text('name = "heavy"\nmass = 0.6\n')
+    (tmp_path / "s.toml").write_text('vehicle = "heavy.toml"\n')
+    sc = load_scenario(tmp_path / "s.toml")
+    assert sc.vehicle == str((tmp_path / "heavy.toml").resolve())
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "runs" / "heavy"
+    assert cli.main(["run", "s.toml", "--no-video", "--no-progress", "--duration", "0.5",
+                     "--out", str(out)]) == 0
+    text = (out / "scenario.toml").read_text()
+    assert "vehicle =" not in text and f"from the vehicle file {sc.vehicle}" in text
+    again = load_scenario(out / "scenario.toml")
+    assert again.quadrotor == sc.quadrotor and again.quadrotor.mass == 0.6
+    assert SimResult.load(out).scenario.quadrotor == sc.quadrotor
+    assert cli.main(["run", str(out / "scenario.toml"), "--no-video", "--no-progress",
+                     "--out", str(tmp_path / "runs" / "again")]) == 0
+    # --set vehicle=PATH: from the folder the command runs in, not the scenario's
+    assert load_scenario("x", ["vehicle=heavy.toml"]).quadrotor.mass == 0.6

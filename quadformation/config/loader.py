@@ -21,7 +21,8 @@ from quadformation.config import checks
 from quadformation.config.fields import FieldError, Section, check_value
 from quadformation.config.scenario import TOP_LEVEL, Scenario, sections
 from quadformation.config.sections import SimSection
-from quadformation.config.vehicle import DEFAULT_VEHICLE, vehicle_values
+from quadformation.config.vehicle import (DEFAULT_VEHICLE, vehicle_names, vehicle_path,
+                                          vehicle_values)
 from quadformation.errors import ParameterError, ScenarioError
 from quadformation.resources import scenario_dir
 
@@ -56,6 +57,21 @@ class Origin:
             if any(o.startswith(key + ".") for o in self.overridden):
                 return f"--set {key}"
         return self.source
+
+
+@dataclass(frozen=True)
+class _WithVehicle(Origin):
+    """An Origin whose ``[quadrotor]`` keys that only the vehicle file gave are that file's:
+    an error about such keys alone names the file the values are in."""
+
+    vehicle_file: str = ""
+    vehicle_keys: frozenset = frozenset()
+
+    def of(self, *keys: str) -> str:
+        if keys and all(k.partition(".")[0] == "quadrotor"
+                        and k.partition(".")[2] in self.vehicle_keys for k in keys):
+            return f"{self.vehicle_file} (the vehicle of {self.source})"
+        return super().of(*keys)
 
 
 def suggest(name: str, accepted) -> str:
@@ -246,15 +262,25 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
     if not isinstance(vehicle, str):
         raise ScenarioError(f"{origin.of('vehicle')}: vehicle = {str(vehicle)[:60]!r}: "
                             "expected a bundled vehicle's name or a vehicle .toml path")
+    quadrotor_origin = origin
     if vehicle != DEFAULT_VEHICLE or "vehicle" in raw:
+        # a vehicle path in a file is relative to the file's folder; one given by --set, to
+        # the folder the command runs in
+        base = Path.cwd() if "vehicle" in origin.overridden else Path(source).parent
         try:
-            values = vehicle_values(vehicle, relative_to=Path(source).parent)
+            values = vehicle_values(vehicle, relative_to=base)
         except ParameterError as exc:
             raise ScenarioError(f"{origin.of('vehicle')}: {exc}") from None
+        if vehicle not in vehicle_names():  # a file of one's own: kept by its absolute path
+            vehicle = str(vehicle_path(vehicle, relative_to=base).resolve())
         given = raw.get("quadrotor", {})
         if isinstance(given, dict):  # the scenario's own [quadrotor] keys override it
             raw = {**raw, "quadrotor": {**values, **given}}
-    built = {key: build_section(cls, raw.get(key, {}), origin, key)
+            quadrotor_origin = _WithVehicle(
+                origin.source, origin.overridden, vehicle_file=vehicle,
+                vehicle_keys=frozenset(values) - frozenset(given))
+    built = {key: build_section(cls, raw.get(key, {}),
+                                quadrotor_origin if key == "quadrotor" else origin, key)
              for key, cls in tables.items()}
     # errors found later (sim.Loop.build) name the file and the keys --set changed
     label = source + (f" with --set {', '.join(sorted(overridden))}" if overridden else "")

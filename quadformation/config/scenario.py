@@ -40,7 +40,8 @@ TOP_LEVEL = {"name": "scenario name (default: the file name)",
              "vehicle": "the [quadrotor] parameter set the others override: a bundled "
                         "vehicle (table1: the paper's Table 1 quadrotor, the default; "
                         "crazyflie2: a Crazyflie 2.x, docs/vehicles.md) or the path of a "
-                        "vehicle .toml file (relative to the scenario file)"}
+                        "vehicle .toml file (relative to the scenario file; given by --set, to the "
+                        "current folder)"}
 
 
 def sections() -> dict[str, type]:
@@ -216,7 +217,10 @@ class Scenario:
             return obj
         out: dict[str, Any] = {"name": self.name, "description": self.description,
                                "seed": self.seed}
-        if self.vehicle != "table1":  # the quadrotor values below are written out anyway
+        # the quadrotor values below are written out anyway: a bundled vehicle is named
+        # (it reloads anywhere), a file of one's own is not needed to reload (its path is
+        # this machine's; write_scenario notes it)
+        if self.vehicle != "table1" and not self.vehicle.endswith(".toml"):
             out["vehicle"] = self.vehicle
         for key in self.written_tables():
             section = self.tables[key]

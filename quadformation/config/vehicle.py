@@ -223,9 +223,39 @@ def vehicle_names() -> list[str]:
     return sorted(p.stem for p in vehicle_dir().glob("*.toml"))
 
 
+def vehicle_path(vehicle: str, *, relative_to: Path | None = None) -> Path:
+    """The file of a vehicle: a bundled name's (``crazyflie2``), or the path of a vehicle
+    TOML file, relative to ``relative_to`` (the scenario's folder) when not absolute.
+
+    Raises
+    ------
+    ParameterError
+        for a name that is neither, naming the accepted ones.
+    """
+    from quadformation.resources import vehicle_dir
+
+    names = vehicle_names()
+    if vehicle in names:
+        return vehicle_dir() / f"{vehicle}.toml"
+    if vehicle.endswith(".toml"):
+        path = Path(vehicle)
+        if not path.is_absolute() and relative_to is not None:
+            path = relative_to / path
+        return path
+    raise ParameterError(f"vehicle = {vehicle!r}: accepted values are "
+                         f"{', '.join(map(repr, names))} (bundled), or the path of a "
+                         f"vehicle .toml file{_suggestion(vehicle, names)}")
+
+
+def _suggestion(name: str, accepted) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, list(accepted), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
 def vehicle_values(vehicle: str, *, relative_to: Path | None = None) -> dict[str, float]:
-    """The [quadrotor] values of a vehicle: a bundled name (``crazyflie2``) or the path of a
-    vehicle TOML file (relative to ``relative_to``, the scenario's folder).
+    """The [quadrotor] values of a vehicle (:func:`vehicle_path`).
 
     A vehicle file is data: a flat table of :class:`QuadrotorParams` fields (a subset: the
     others keep the Table 1 defaults) plus ``name`` and ``description``.
@@ -235,19 +265,7 @@ def vehicle_values(vehicle: str, *, relative_to: Path | None = None) -> dict[str
     ParameterError
         naming the vehicle, the file and the accepted names or keys.
     """
-    from quadformation.resources import vehicle_dir
-
-    names = vehicle_names()
-    if vehicle in names:
-        path = vehicle_dir() / f"{vehicle}.toml"
-    elif vehicle.endswith(".toml"):
-        path = Path(vehicle)
-        if not path.is_absolute() and relative_to is not None:
-            path = relative_to / path
-    else:
-        raise ParameterError(f"vehicle = {vehicle!r}: accepted values are "
-                             f"{', '.join(map(repr, names))} (bundled), or the path of a "
-                             "vehicle .toml file")
+    path = vehicle_path(vehicle, relative_to=relative_to)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -258,9 +276,10 @@ def vehicle_values(vehicle: str, *, relative_to: Path | None = None) -> dict[str
     values = {k: v for k, v in data.items() if k not in VEHICLE_INFO}
     unknown = sorted(set(values) - set(QuadrotorParams.field_names()))
     if unknown:
+        accepted = ("name", "description", *QuadrotorParams.field_names())
         raise ParameterError(f"vehicle = {vehicle!r}: {path}: unknown key(s) "
-                             f"{', '.join(unknown)}; accepted: name, description, "
-                             f"{', '.join(QuadrotorParams.field_names())}")
+                             f"{', '.join(unknown)}; accepted: {', '.join(accepted)}"
+                             f"{_suggestion(unknown[0], accepted)}")
     return values
 
 
