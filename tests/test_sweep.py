@@ -387,6 +387,42 @@ def test_cli_input_errors_exit_2_without_traceback(args, words, capsys):
         assert w in err, (w, err)
 
 
+def test_a_misspelt_axis_is_refused_before_anything_flies(tmp_path, capsys):
+    """A key the scenarios do not have makes every sample an error row: the sweep is
+    refused before it flies or writes anything (exit 2), naming the file, the sample, the
+    key and the accepted ones. A value refused in some cells only still flies the others,
+    as test_failing_samples_are_rows_and_the_sweep_goes_on has it."""
+    for table, line in (("grid", '"formation.k_atr" = [1.0, 2.0]'),
+                        ("random", 'samples = 2\n"quadrotor.mas" = {dist = "uniform", '
+                                   'low = 0.45, high = 0.5}')):
+        f = tmp_path / f"{table}.toml"
+        f.write_text(f'base = "x"\n[set]\n"sim.duration" = 1.0\n"sim.final_window" = 0.5\n'
+                     f"[{table}]\n{line}\n")
+        out = tmp_path / f"out_{table}"
+        assert cli.main(["sweep", str(f), "--no-progress", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        (only,) = err.strip().splitlines()
+        assert only.startswith(f"error: {f}: no sample of the design can be set up")
+        assert "nothing was flown; sample 0 (" in only and "did you mean" in only
+        assert ("'k_atr'" if table == "grid" else "'mas'") in only
+        assert not out.exists()
+
+
+def test_a_sweep_with_error_rows_says_so_on_stderr(tiny_run, capsys, monkeypatch):
+    """The CLI's closing lines count the samples that could not be flown (status error) and
+    show the first one's message, not only "N not completed"."""
+    from quadformation import sweeps
+
+    spec, out, _ = tiny_run
+    monkeypatch.setattr(sweeps, "load_sweep", lambda path: spec)
+    monkeypatch.setattr(sweeps, "local_executor", lambda *a, **k: thread_handle()())
+    assert cli.main(["sweep", "tiny", "--resume", "--out", str(out.out_dir),
+                     "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: 2 samples could not be flown (status error;" in err
+    assert "e.g. sample 1: " in err and "radius" in err
+
+
 # --- slow: real processes, a real kill, a real Dask scheduler ------------------------------
 
 def sweep_cmd(*args, **kw):

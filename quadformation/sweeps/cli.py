@@ -104,6 +104,11 @@ def cmd_sweep(args) -> int:
           f"{outcome.n_failed} not completed")
     print(f"results in {outcome.out_dir}/: "
           + ", ".join(Path(p).name for p in outcome.files.values()))
+    if outcome.errors:
+        sid, msg = outcome.errors[0]
+        print(f"warning: {len(outcome.errors)} sample{'s' * (len(outcome.errors) != 1)} "
+              f"could not be flown (status error; see the message column of results.csv and "
+              f"summary.md), e.g. sample {sid}: {msg}", file=sys.stderr)
     for sid, msg in outcome.lost[:5]:
         print(f"warning: sample {sid} was lost with its worker ({msg})", file=sys.stderr)
     if outcome.lost:

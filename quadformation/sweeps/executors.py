@@ -51,7 +51,7 @@ def local_executor(workers: int | None, *, base: str, overrides: Sequence[str]) 
                                 initargs=(base, tuple(overrides)))
     # closing does not wait for the workers' exit (0.5 s of interpreter teardown): every
     # result is in by then, and they leave while the parent writes the tables
-    return ExecutorHandle(ex, f"local process pool, {n} workers", n,
+    return ExecutorHandle(ex, f"local process pool, {n} worker{'s' * (n != 1)}", n,
                           lambda: ex.shutdown(wait=False, cancel_futures=True))
 
 
@@ -173,7 +173,7 @@ def dask_executor(*, address: str | None = None, local_workers: int | None = Non
                                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                        memory_limit=0, **where_to)
             client = Client(cluster)
-            where = f"Dask LocalCluster, {local_workers} workers"
+            where = f"Dask LocalCluster, {local_workers} worker{'s' * (local_workers != 1)}"
     except (OSError, TimeoutError) as exc:
         if cluster is not None:
             cluster.close()

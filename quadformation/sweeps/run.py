@@ -11,8 +11,9 @@ from pathlib import Path
 from typing import Callable
 
 
-from quadformation.sweeps.spec import (DONE_STATUSES, Sample, SweepSpec, batch_sizes,
-                                       generate_samples)
+from quadformation.errors import QuadformationError
+from quadformation.sweeps.spec import (DONE_STATUSES, Sample, SweepError, SweepSpec,
+                                       batch_sizes, generate_samples, toml_value)
 from quadformation.sweeps.worker import Task, run_samples
 from quadformation.sweeps.executors import ExecutorHandle
 from quadformation.sweeps.store import make_row, prepare_out_dir, start_out_dir
@@ -34,6 +35,8 @@ class SweepOutcome:
     executor : what ran the samples.
     files : written result files by kind.
     lost : (sample id, error) of samples whose worker failed (no row; --resume flies them).
+    errors : (sample id, message) of rows whose status is "error": samples that could not
+        be set up or flown (their scenario refused, a law's design failed).
     """
 
     out_dir: Path
@@ -45,6 +48,35 @@ class SweepOutcome:
     executor: str
     files: dict
     lost: tuple = ()
+    errors: tuple = ()
+
+
+def check_design(spec: SweepSpec, samples: list[Sample]) -> None:
+    """Refuse, before anything flies, a sweep none of whose samples can be set up: the first
+    sample of each grid and zip cell (its first random draw) is loaded as a worker would
+    load it, until one loads. A key the scenarios do not have (a misspelt axis) fails them
+    all; a value refused in some cells only makes those cells' samples error rows.
+
+    Raises
+    ------
+    SweepError
+        naming the sweep file, the first sample and the loader's own message.
+    """
+    from quadformation.scenario import load_scenario
+
+    first = None
+    for sample in samples[::spec.samples]:
+        try:
+            load_scenario(spec.base, list(sample.overrides))
+            return
+        except QuadformationError as exc:
+            first = first or (sample, exc)
+    if first is not None:
+        sample, exc = first
+        values = ", ".join(f"{k} = {toml_value(v)}" for k, v in sample.values.items())
+        raise SweepError(f"{spec.source}: no sample of the design can be set up on base "
+                         f"{spec.base!r}, nothing was flown; sample {sample.sample_id} "
+                         f"({values}): {exc}") from None
 
 
 def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], ExecutorHandle], *,
@@ -69,6 +101,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
     from tqdm import tqdm
 
     samples = generate_samples(spec)
+    check_design(spec, samples)
     rd = prepare_out_dir(spec, samples, out_dir, resume=resume)
     done_table = rd.read_rows()
     status = dict(zip(done_table.column("sample_id").to_pylist(),
@@ -148,8 +181,12 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
     files = write_results(spec, rd, table, executor=description, figures=figures,
                           n_samples=len(samples))
     statuses = table.column("status").to_pylist()
+    errors = tuple((sid, msg) for sid, status, msg in zip(
+        table.column("sample_id").to_pylist(), statuses, table.column("message").to_pylist())
+        if status == "error")
     return SweepOutcome(out_dir=rd.path, n_samples=len(samples), n_done=len(statuses),
                         n_skipped=n_skipped,
                         n_failed=sum(s != "completed" for s in statuses),
                         interrupted=interrupted, executor=description, files=files,
-                        lost=tuple((s.sample_id, msg) for b, msg in lost for s in b))
+                        lost=tuple((s.sample_id, msg) for b, msg in lost for s in b),
+                        errors=errors)
