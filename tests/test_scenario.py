@@ -184,3 +184,27 @@ def test_the_configuration_layer_imports_neither_mujoco_numba_nor_control():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.splitlines() == ["[]", "[]"], out.stdout + out.stderr
+
+
+def test_a_folder_named_like_a_bundled_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    """`quadformation run x --out x` makes a folder x; `run x` after it is still the
+    bundled x (a file of that name would win, a folder does not). A folder that is not a
+    bundled name is refused, pointing at its scenario.toml when it is a run folder."""
+    from quadformation.errors import ScenarioError
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "scenario.toml").write_text('name = "other"\n')
+    sc = load_scenario("x")
+    assert sc.name == "x" and sc.source == str(SCENARIO_DIR / "x.toml")
+    (tmp_path / "run1").mkdir()
+    (tmp_path / "run1" / "scenario.toml").write_text('name = "run1"\n')
+    with pytest.raises(ScenarioError, match=r"^run1: a folder, not a scenario file .*did you "
+                                            r"mean 'run1/scenario.toml'"):
+        load_scenario("run1")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ScenarioError, match=r"^empty: a folder, not a scenario file \(bundled"
+                                            r": [^)]*\)$"):
+        load_scenario("empty")
+    (tmp_path / "x.toml").write_text('name = "mine"\n')  # a file named so is taken as given
+    assert load_scenario("x.toml").name == "mine"

@@ -338,7 +338,9 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None, *,
         raise ScenarioError(f"{text!r}: a scenario path cannot hold a NUL byte")
     p = Path(path)
     try:
-        if not p.exists() and (SCENARIO_DIR / f"{path}.toml").exists():
+        # a file of that name wins; else a bundled name (a folder, e.g. the run folder
+        # `run x --out x` made, does not hide the bundled x)
+        if not p.is_file() and (SCENARIO_DIR / f"{path}.toml").exists():
             p = SCENARIO_DIR / f"{path}.toml"
         found = p.is_file()
     except OSError as exc:
@@ -347,8 +349,12 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None, *,
         names = [q.stem for q in bundled_scenarios()]
         folder = p.is_dir()
         what = "a folder, not a scenario file" if folder else "no such scenario file"
-        raise ScenarioError(f"{text[:200]}: {what} (bundled: {', '.join(names)})"
-                            f"{'' if folder else suggest(text, names)}")
+        hint = suggest(text, names)
+        if folder and (p / "scenario.toml").is_file():  # a run folder: its resolved scenario
+            hint = f"; did you mean {str(p / 'scenario.toml')!r} (the run's scenario)?"
+        elif folder:
+            hint = ""
+        raise ScenarioError(f"{text[:200]}: {what} (bundled: {', '.join(names)}){hint}")
     raw = parse_toml(read_text(p), str(p))
     replaced: dict = {}
     overridden = {apply_override(raw, item, replaced) for item in overrides or []}
