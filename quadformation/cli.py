@@ -183,7 +183,7 @@ def cmd_run(args) -> int:
                                  "path ending in .mp4")
     # Everything that can fail before the flight fails before it.
     files.prepare_dir(out_dir)
-    outputs.check_overwrite(out_dir, sc, force=args.force)
+    stale = outputs.check_overwrite(out_dir, sc, force=args.force)
     if video:
         from quadformation.render import check_gl
 
@@ -233,6 +233,10 @@ def cmd_run(args) -> int:
         video_path = None
     print(_summary(sc, metrics, written, video_path, video_info,
                    total_wall_s=time.perf_counter() - started))
+    removed = outputs.remove_stale(stale, [*written.files.values(), video_path])
+    if removed:
+        print(f"note: removed the overwritten run's {', '.join(p.name for p in removed)}, "
+              "which this run did not write again", file=sys.stderr)
     if res.status == "diverged":
         print(f"error: the simulation diverged: {res.message}", file=sys.stderr)
         return EXIT_DIVERGED

@@ -115,19 +115,49 @@ RUN_FILES = ("scenario.toml", "metrics.json", "trajectory.npz", "trajectory.csv"
              f"{STREAMED}/progress.json")
 
 
-def check_overwrite(out_dir: Path, sc, *, force: bool = False) -> None:
+#: The figures a run writes, each as one of plots.FIGURE_FORMATS.
+RUN_FIGURES = ("trajectories", "distances", "inputs", "disturbances")
+
+
+def run_files(out_dir: Path) -> list[Path]:
+    """The files of a run's layout (above) that ``out_dir`` holds: trajectory, scenario,
+    metrics, every figure in every format, and the video its scenario.toml names."""
+    import tomllib
+
+    from quadformation.plots import FIGURE_FORMATS
+
+    out_dir = Path(out_dir)
+    names = ["trajectory.npz", "trajectory.csv", "scenario.toml", "metrics.json"]
+    names += [f"{fig}.{fmt}" for fig in RUN_FIGURES for fmt in FIGURE_FORMATS]
+    try:
+        scenario = tomllib.loads((out_dir / "scenario.toml").read_text(encoding="utf-8"))
+        if isinstance(scenario.get("name"), str) and "/" not in scenario["name"]:
+            names.append(f"{scenario['name']}.mp4")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        pass
+    return [out_dir / name for name in names if (out_dir / name).is_file()]
+
+
+def check_overwrite(out_dir: Path, sc, *, force: bool = False) -> list[Path]:
     """Refuse to write into a folder that holds another scenario's run.
 
     A folder whose ``scenario.toml`` (and, for a flight killed while streaming its log,
     ``log/scenario.toml``) is this resolved scenario may be overwritten (a re-run gives the
     same flight); a folder with a different one, or with run files and no readable
     ``scenario.toml``, raises OutputError unless ``force``.
+
+    Returns
+    -------
+    With ``force`` over such a folder, the other run's files (:func:`run_files`): what
+    the new run does not write again is to go (:func:`remove_stale`), so that its video,
+    a figure of another format or of its disturbances is not taken for the new run's.
+    Otherwise [].
     """
     import tomllib
 
     out_dir = Path(out_dir)
-    if force or not any((out_dir / name).exists() for name in RUN_FILES):
-        return
+    if not any((out_dir / name).exists() for name in RUN_FILES):
+        return []
     mine = tomllib.loads(tomli_w.dumps(sc.resolved()))
     differ, seen = [], False
     for toml in (out_dir / "scenario.toml", out_dir / STREAMED / "scenario.toml"):
@@ -141,12 +171,30 @@ def check_overwrite(out_dir: Path, sc, *, force: bool = False) -> None:
     if not seen:
         differ = ["(no readable scenario.toml)"]
     differ = list(dict.fromkeys(differ))
+    if differ and force:
+        return run_files(out_dir)
     if differ:
         shown = ", ".join(differ[:5]) + (f" and {len(differ) - 5} more" if len(differ) > 5
                                          else "")
         raise OutputError(f"output folder {out_dir} holds the results of a different scenario "
                           f"(differs in {shown}); choose another folder with --out DIR, or "
                           "overwrite it with --force")
+    return []
+
+
+def remove_stale(stale: list[Path], written) -> list[Path]:
+    """Remove the files of ``stale`` (:func:`check_overwrite`) that are not among the paths
+    ``written`` by the new run; returns those removed."""
+    kept = {Path(p).resolve() for p in written if p is not None}
+    removed = []
+    for path in stale:
+        if path.resolve() not in kept:
+            try:
+                path.unlink()
+                removed.append(path)
+            except FileNotFoundError:
+                pass
+    return removed
 
 
 def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
@@ -203,10 +251,10 @@ def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = Tr
         from quadformation import plots
 
         fmt = plots.figure_format(figure_format)
-        figures_of_run = [("trajectories", plots.plot_trajectories),
-                          ("distances", plots.plot_distances), ("inputs", plots.plot_inputs)]
-        if plots.has_disturbances(res):
-            figures_of_run.append(("disturbances", plots.plot_disturbances))
+        figures_of_run = list(zip(RUN_FIGURES, (plots.plot_trajectories, plots.plot_distances,
+                                                plots.plot_inputs, plots.plot_disturbances)))
+        if not plots.has_disturbances(res):
+            figures_of_run.pop()
         for kind, plot in figures_of_run:
             jobs.append((kind, lambda plot=plot, kind=kind: write_atomic(
                 out_dir / f"{kind}.{fmt}", lambda tmp: plot(res, tmp, fmt=fmt))))

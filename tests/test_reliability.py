@@ -158,6 +158,29 @@ def test_a_run_never_silently_replaces_another_scenarios_results(capsys, tmp_pat
     assert "k_att = 0.5" in (tmp_path / "r" / "scenario.toml").read_text()
 
 
+def test_force_over_another_scenarios_run_leaves_no_file_of_it_behind(capsys, tmp_path):
+    """--force over a different scenario's run: the files of the run layout it had and
+    the new run does not write again (its video, figures of another format, a CSV) are
+    removed once the new run is written, so none is taken for the new run's; a file of the
+    user's own is kept. Re-running the same scenario removes nothing (its files are still
+    its own)."""
+    out = tmp_path / "r"
+    assert run(capsys, "run", "x", "--no-video", "--no-progress", "--duration", "0.2",
+               "--out", str(out))[0] == 0
+    (out / "x.mp4").write_bytes(b"old video")  # as a run with its video leaves it
+    (out / "disturbances.png").write_bytes(b"old figure")
+    (out / "notes.txt").write_text("mine")
+    assert run(capsys, "run", "x", "--no-video", "--no-progress", "--duration", "0.2",
+               "--out", str(out))[0] == 0
+    assert (out / "x.mp4").exists() and (out / "trajectory.csv").exists()  # same scenario
+    code, _, err = run(capsys, "run", "x", *QUICK, "--out", str(out), "--set",
+                       "formation.k_att=0.5", "--force", "--figure-format", "svg")
+    assert code == 0, err
+    left = sorted(p.name for p in out.iterdir())
+    assert left == ["metrics.json", "notes.txt", "scenario.toml", "trajectory.npz"], left
+    assert "note: removed the overwritten run's" in err and "x.mp4" in err
+
+
 def test_a_folder_with_run_files_but_no_scenario_is_protected(capsys, tmp_path):
     (tmp_path / "metrics.json").write_text("{}")
     code, out, err = run(capsys, "run", "x", *QUICK, "--out", str(tmp_path))
