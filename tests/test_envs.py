@@ -281,8 +281,11 @@ def test_parallel_api_test_passes_and_rewards_are_per_agent():
     env = checked("gusty", overrides=SHORT, action_mode="thrust_torque")
     parallel_api_test(env, num_cycles=60)
     env = FormationParallelEnv("x", overrides=SHORT)
-    with pytest.raises(ScenarioError, match="unknown"):
+    with pytest.raises(ScenarioError, match=r"^reset options options: unknown.*the placeholder "
+                                            r"PettingZoo's parallel_api_test resets with"):
         env.reset(options={"options": 1})
+    with pytest.raises(ScenarioError, match=r"^reset options plant\.mas: .*did you mean 'mass'"):
+        env.reset(options={"plant.mas": 1.2})
     obs, infos = env.reset(seed=1)
     assert env.agents == ["follower_1", "follower_2", "follower_3"]
     assert obs["follower_2"].shape == env.observation_space("follower_2").shape == (53,)

@@ -52,7 +52,18 @@ def load_episode(scenario, overrides: list[str], options, seed: int | None) -> S
     items = list(overrides) + option_overrides(options)
     if seed is not None:
         items.append(f"seed={int(seed)}")
-    return load_scenario(scenario, items)
+    try:
+        return load_scenario(scenario, items)
+    except ScenarioError as exc:
+        if not options:
+            raise
+        text = str(exc)
+        for key in options:  # the loader names what it was given as --set
+            text = text.replace(f"--set {key}", f"reset options {key}")
+        if "options" in options and "'options'" in text:
+            text += ("; {'options': 1} is the placeholder PettingZoo's parallel_api_test "
+                     "resets with: drop it before the env's reset (docs/envs.md)")
+        raise ScenarioError(text) from None
 
 
 def check_mode(action_mode: str) -> None:
