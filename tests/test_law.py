@@ -86,10 +86,21 @@ def test_memberships(xi):
 @FAST
 @given(vec(12), vec(12), WILD, st.booleans())
 def test_pdc(x, ref, ff, rules_trim):
+    """The compiled law and its un-compiled run agree to the bit, NaN where NaN. An infinite
+    angle is the one input they answer differently: Python's math.cos raises ValueError
+    where numba's libm call gives NaN; the loop never hands the law such a state (the state
+    check stops the flight first, loop.state_status), and the compiled law's commands are
+    then NaN."""
     law = (PDC_RULES_TRIM if rules_trim else PDC).law()
     out = [(np.zeros(4), np.zeros(law.log_size)) for _ in range(2)]
-    for fn, (u, mu) in zip((pdc_update, uncompiled(pdc_update)), out):
-        fn(law.params, np.zeros(0), x, ref, ff, u, mu)
+    pdc_update(law.params, np.zeros(0), x, ref, ff, *out[0])
+    try:
+        uncompiled(pdc_update)(law.params, np.zeros(0), x, ref, ff, *out[1])
+    except ValueError as exc:  # "math domain error": math.cos / math.sin of +-inf
+        assert "math domain error" in str(exc)
+        assert np.isinf(np.r_[x[[0, 2, 4]], ref[4]]).any()
+        assert np.isnan(out[0][0]).any()
+        return
     same(out[0][0], out[1][0])
     same(out[0][1], out[1][1])
 
