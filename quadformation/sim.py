@@ -146,10 +146,17 @@ def mujoco_warnings(data: mujoco.MjData) -> list[str]:
     return out
 
 
-def _divergence_message(names, drone: int, t: float, why: str) -> str:
+#: What to look at, by the check that stopped a flight (the rest: an unstable flight).
+_ADVICE = {loop_kernel.BADCOMMAND: "Check the control law's commands.",
+           loop_kernel.GROUNDED: "Check the thrust the control law commands (sim.min_altitude "
+                                 "= -1 lets drones rest on the floor instead)."}
+
+
+def _divergence_message(names, drone: int, t: float, why: str, code: int = -1) -> str:
     who = f"drone {drone} ({names[drone]}) " if drone >= 0 else ""
-    return (f"{who}{why} at t = {t:.3f} s; the log up to there is kept. Lower the formation "
-            "gains, slow the leader, or check the parameters.")
+    advice = _ADVICE.get(code, "Lower the formation gains, slow the leader, or check the "
+                               "parameters.")
+    return f"{who}{why} at t = {t:.3f} s; the log up to there is kept. {advice}"
 
 
 def allocate_log(T: int, n: int, law_log_size: int, *, measured: bool,
@@ -356,7 +363,7 @@ def outcome(names, t: np.ndarray, keep: int, code: int, drone: int, problem: str
         return keep, "completed", ""
     why = problem or _WHY[code]
     return max(keep, 1), "diverged", _divergence_message(names, drone, t[min(keep, len(t) - 1)],
-                                                         why)
+                                                         why, code)
 
 
 def result_of(sc: Scenario, t: np.ndarray, run, *, keep: int, status: str, message: str,
