@@ -208,3 +208,12 @@ def test_a_folder_named_like_a_bundled_scenario_does_not_hide_it(tmp_path, monke
         load_scenario("empty")
     (tmp_path / "x.toml").write_text('name = "mine"\n')  # a file named so is taken as given
     assert load_scenario("x.toml").name == "mine"
+
+
+def test_a_duration_shorter_than_the_final_window_says_how_to_fit_both():
+    with pytest.raises(ScenarioError, match=r"^--set sim.duration: \[sim\] final_window = 5.0 s "
+                                            r"is longer than duration = 2.0 s; set "
+                                            r"final_window too .*--duration"):
+        load_scenario("x", ["sim.duration=2"])
+    sc = load_scenario("x", ["sim.duration=2", "sim.final_window=1"])  # as it says
+    assert (sc.sim.duration, sc.sim.final_window) == (2.0, 1.0)

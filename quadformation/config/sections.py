@@ -89,7 +89,9 @@ class SimSection(Section):
         if self.final_window > self.duration:
             self.fail(("final_window", "duration"),
                       f"[sim] final_window = {self.final_window} s is longer than duration = "
-                      f"{self.duration} s")
+                      f"{self.duration} s; set final_window too (at most the duration), or "
+                      "give the duration as `quadformation run --duration`, which shortens "
+                      "the window to fit")
 
 
 @dataclass(frozen=True)
