@@ -217,3 +217,17 @@ def test_a_duration_shorter_than_the_final_window_says_how_to_fit_both():
         load_scenario("x", ["sim.duration=2"])
     sc = load_scenario("x", ["sim.duration=2", "sim.final_window=1"])  # as it says
     assert (sc.sim.duration, sc.sim.final_window) == (2.0, 1.0)
+
+
+def test_a_top_level_key_written_under_a_table_says_where_it_belongs(tmp_path):
+    """TOML reads every key after a [table] header as that table's: `vehicle = ...` (or
+    `seed`) below [sim] is refused as [sim]'s unknown key, with where it belongs."""
+    f = tmp_path / "s.toml"
+    f.write_text('[sim]\nduration = 1.0\nfinal_window = 0.5\nvehicle = "crazyflie2"\n')
+    with pytest.raises(ScenarioError, match=r"\[sim\]: unknown key\(s\) 'vehicle'; accepted: "
+                                            r".*'vehicle' is a top-level key: write it above "
+                                            r"the first \[table\]"):
+        load_scenario(f)
+    with pytest.raises(ScenarioError) as other:  # a key that is no top-level one: no such hint
+        load_scenario("x", ["sim.vehicles=1"])
+    assert "top-level" not in str(other.value)

@@ -85,6 +85,10 @@ def _unknown(origin: Origin, prefix: str, unknown: list[str], accepted: list[str
     shown = ", ".join(repr(k) if len(k) <= 40 else repr(k[:40] + "...") for k in unknown[:5])
     keys = [f"{prefix}.{k}" if prefix else k for k in unknown]
     hint = suggest(unknown[0], accepted) if len(unknown) == 1 else ""
+    top = [k for k in unknown if prefix and k in TOP_LEVEL]
+    if top:  # written under a table, as TOML reads every key after a [table] header
+        hint += (f"; {top[0]!r} is a top-level key: write it above the first [table] of "
+                 "the file (or as --set " + f"{top[0]}=...)")
     where = f"[{prefix}]: " if prefix else ""
     return ScenarioError(f"{origin.of(*keys)}: {where}unknown {what} {shown}; accepted: "
                          f"{', '.join(accepted)}{hint}")
