@@ -243,6 +243,44 @@ def test_top_view_has_a_scale_bar(scene, log):
     assert black_rows.max() > 20
 
 
+@pytest.mark.render
+def test_the_inset_caption_shortens_where_it_would_run_into_the_scale_bar(monkeypatch):
+    """The inset's caption is the long one where it ends, with a space's margin, left of
+    the scale bar's box, else "top view": at the videos' 1280 x 720 the long one (the
+    videos keep their pixels), at the env's 854 x 480 the short one, and in both the
+    caption ends clear of the bar (it ran 6 px into the bar's label at 480 px)."""
+    import gymnasium as gym
+
+    import quadformation.envs  # noqa: F401  (registers the env)
+    from quadformation.rendering import frames
+    from quadformation.rendering.markers import text_width
+
+    class Con:  # 10 px a character
+        charWidth = np.full(256, 10)
+
+    rect = mujoco.MjrRect(100, 0, 400, 300)
+    long, short = frames.INSET_CAPTIONS
+    assert frames._inset_caption(Con, rect, 100 + 10 * len(long) + 10) == long
+    assert frames._inset_caption(Con, rect, 100 + 10 * len(long) + 9) == short
+    seen = []
+
+    def spy(con, rect, clear_of):
+        caption = original(con, rect, clear_of)
+        seen.append((caption, rect.left + text_width(con, caption), clear_of))
+        return caption
+
+    original = frames._inset_caption
+    monkeypatch.setattr(frames, "_inset_caption", spy)
+    for size, want in (((1280, 720), long), ((854, 480), short)):
+        env = gym.make("quadformation/Formation-v0", scenario="x", render_mode="rgb_array",
+                       render_size=size, overrides=["sim.duration=0.2", "sim.final_window=0.1"])
+        env.reset(seed=1)
+        env.render()
+        env.close()
+        caption, end, clear_of = seen[-1]
+        assert caption == want and end < clear_of, (size, seen[-1])
+
+
 def test_caption_wraps_beside_the_legend():
     widths = np.full(127, 10)
     text = wrap_text("x case in moderate turbulence, a side gust", 150, widths)

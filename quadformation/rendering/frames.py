@@ -19,7 +19,8 @@ from quadformation.rendering.colours import drone_rgb, hull_colours
 from quadformation.rendering.decoration import (CIRCLE_SEGMENTS, PATH_AHEAD_STEP, _Decoration,
                                                 trail_stride)
 from quadformation.rendering.hud import HudFrames, _draw_hud, _inset_rect, hud_frames
-from quadformation.rendering.markers import drone_markers, failure_mark, scale_bar
+from quadformation.rendering.markers import (drone_markers, failure_mark, scale_bar,
+                                              scale_bar_left, text_width)
 from quadformation.config.video import VideoOptions
 from quadformation.rendering.timebase import frame_times, nearest_samples
 from quadformation.scene import Scene
@@ -107,6 +108,22 @@ def video_frame_times(times: np.ndarray, fps: float, annotation: Annotation) -> 
         hold = int(round(STOP_HOLD_SECONDS * fps))
         t_frames = np.concatenate([t_frames, np.full(hold, float(times[-1]))])
     return t_frames
+
+
+#: The inset's caption, and the shorter one where it would run into the scale bar.
+INSET_CAPTIONS = ("top view, target polygon", "top view")
+
+
+def _inset_caption(con, rect: mujoco.MjrRect, clear_of: int) -> str:
+    """The longest of :data:`INSET_CAPTIONS` that, at the bottom left of ``rect``, ends
+    (with a space's width for MuJoCo's overlay margin) left of px column ``clear_of``; the
+    shortest when none does. At the videos' 720 px the long one fits (11 px to spare); at
+    480 px it ran 6 px into the scale bar's label."""
+    pad = int(np.asarray(con.charWidth)[ord(" ")])
+    for caption in INSET_CAPTIONS:
+        if rect.left + text_width(con, caption) + pad <= clear_of:
+            return caption
+    return INSET_CAPTIONS[-1]
 
 
 def _px_per_m(path, f: int, at: np.ndarray, fovy: float, rect: mujoco.MjrRect) -> float:
@@ -276,8 +293,9 @@ class _Painter:
                 note = "" if rect is not None else "at the leader's height"
                 bottom = None if rect is not None else int(
                     round(BOTTOM_BAND * options.height)) + view.bottom
-                scale_bar(_px_per_m(path, f, now[0], fovy, view), view, options.height,
-                          font, canvas.con, bottom=bottom, note=note)
+                px_per_m = _px_per_m(path, f, now[0], fovy, view)
+                scale_bar(px_per_m, view, options.height, font, canvas.con, bottom=bottom,
+                          note=note)
             if stopped and failed >= 0:
                 if rect is None:  # drawn over the HUD, below: the mark must be seen
                     main_mark = px[failed]
@@ -286,7 +304,9 @@ class _Painter:
                                  tag=None, scale=0.5)
             if rect is not None and options.hud:
                 mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, rect,
-                                   "top view, target polygon", "", canvas.con)
+                                   _inset_caption(canvas.con, rect, scale_bar_left(
+                                       px_per_m, view, options.height, canvas.con)),
+                                   "", canvas.con)
                 if wind is not None and np.hypot(*wind[f, :2]) > 1e-6:
                     mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, rect,
                                        "wind", "", canvas.con)

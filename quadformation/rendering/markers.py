@@ -100,6 +100,35 @@ def scale_length(px_per_m: float, width_px: float) -> float:
     return fits[-1] if fits else SCALE_LENGTHS[0]
 
 
+def _scale_layout(px_per_m: float, rect: mujoco.MjrRect, height: int, con, note: str):
+    """(length m, bar px, bar's left x, label, label width and height px, padding px) of
+    :func:`scale_bar` in ``rect``; length nan when no bar fits."""
+    length = scale_length(px_per_m, rect.width)
+    if not math.isfinite(length):
+        return length, 0, rect.left + rect.width, "", 0, 0, 0
+    bar = int(round(length * px_per_m))
+    x = rect.left + rect.width - _px(10, height) - bar
+    text = f"{length:g} m" + (f" {note}" if note else "")
+    label_w = text_width(con, text) + _px(12, height)
+    return length, bar, x, text, label_w, int(con.charHeight) + _px(4, height), _px(3, height)
+
+
+def text_width(con, text: str) -> int:
+    """px the text takes in the context's current font."""
+    char_width = np.asarray(con.charWidth)
+    return int(sum(char_width[ord(c)] for c in text))
+
+
+def scale_bar_left(px_per_m: float, rect: mujoco.MjrRect, height: int, con, *,
+                   note: str = "") -> int:
+    """The leftmost px column :func:`scale_bar` covers in ``rect`` (its right edge when it
+    draws none): what a caption at the view's bottom left must stay clear of."""
+    length, bar, x, _, label_w, _, pad = _scale_layout(px_per_m, rect, height, con, note)
+    if not math.isfinite(length):
+        return rect.left + rect.width
+    return max(rect.left, min(x, x + bar - label_w) - pad)
+
+
 def scale_bar(px_per_m: float, rect: mujoco.MjrRect, height: int, font, con, *,
               bottom: int | None = None, note: str = "") -> float:
     """A black bar of a round length with its label, at the bottom right of ``rect``.
@@ -116,18 +145,12 @@ def scale_bar(px_per_m: float, rect: mujoco.MjrRect, height: int, font, con, *,
     -------
     float, m: the bar's length (nan: none drawn).
     """
-    length = scale_length(px_per_m, rect.width)
+    length, bar, x, text, label_w, label_h, pad = _scale_layout(px_per_m, rect, height, con,
+                                                               note)
     if not math.isfinite(length):
         return length
-    bar = int(round(length * px_per_m))
-    margin, thick = _px(10, height), _px(SCALE_THICK_720, height)
-    y = rect.bottom + margin if bottom is None else bottom
-    x = rect.left + rect.width - margin - bar
-    text = f"{length:g} m" + (f" {note}" if note else "")
-    char_width = np.asarray(con.charWidth)
-    label_w = int(sum(char_width[ord(c)] for c in text)) + _px(12, height)
-    label_h = int(con.charHeight) + _px(4, height)
-    pad = _px(3, height)
+    thick = _px(SCALE_THICK_720, height)
+    y = rect.bottom + _px(10, height) if bottom is None else bottom
     back = _clip(min(x, x + bar - label_w) - pad, y - pad, max(bar, label_w) + 2 * pad,
                  thick + label_h + 2 * pad, rect)
     if back is not None:
