@@ -309,6 +309,14 @@ def test_resume_flies_only_the_missing_samples(tiny_run, tmp_path):
     changed = spec_of(TINY.replace("seed = 11", "seed = 12"), tmp_path, "changed")
     with pytest.raises(SweepError, match="differ"):
         run_sweep(changed, out, thread_handle(), resume=True, progress=False, figures=False)
+    # ... nor one that judges success by other bounds (the success column and the
+    # summary's counts would mix the two); the same samples, so only [success] tells
+    looser = spec_of(TINY + "[success]\nformation_radius_error_m = 0.5\n", tmp_path, "looser")
+    assert generate_samples(looser) == generate_samples(spec)
+    with pytest.raises(SweepError, match=r"\[success\] \(formation_radius_error_m <= 0.5\) "
+                                         r"differs from the one this folder was started with "
+                                         r"\(none, sweep.toml\)"):
+        run_sweep(looser, out, thread_handle(), resume=True, progress=False, figures=False)
 
 
 def test_a_lost_worker_leaves_its_sample_for_resume(tiny_run, tmp_path):

@@ -178,7 +178,32 @@ def prepare_out_dir(spec: SweepSpec, samples: Sequence[Sample], out_dir: Path, *
                           "choose another with --out") from None
     if started:
         _check_manifest(out_dir, samples)
+        _check_success(out_dir, spec)
     return rd
+
+
+def _check_success(path: Path, spec: SweepSpec) -> None:
+    """A resumed sweep judges its new rows by the folder's [success] bounds: the table's
+    success column and the summary's counts would otherwise mix two of them."""
+    import tomllib
+
+    stored = path / "sweep.toml"
+    try:
+        old = tomllib.loads(stored.read_text(encoding="utf-8")).get("success", {})
+    except FileNotFoundError:
+        return  # a folder started before sweep.toml was written: nothing to compare
+    except (OSError, ValueError) as exc:
+        raise SweepError(f"{stored}: cannot read the sweep this folder was started with "
+                         f"({exc}); start again with another --out") from None
+    new = dict(spec.success)
+    if {k: float(v) for k, v in old.items()} != {k: float(v) for k, v in new.items()}:
+        raise SweepError(f"{path}: the sweep file's [success] ({_bounds(new)}) differs from the "
+                         f"one this folder was started with ({_bounds(old)}, sweep.toml); "
+                         "resume with the same bounds, or choose another --out")
+
+
+def _bounds(success: dict) -> str:
+    return ", ".join(f"{k} <= {v:g}" for k, v in sorted(success.items())) or "none"
 
 
 def start_out_dir(spec: SweepSpec, samples: Sequence[Sample], rd: ResultsDir) -> None:
@@ -188,7 +213,7 @@ def start_out_dir(spec: SweepSpec, samples: Sequence[Sample], rd: ResultsDir) ->
     if not (out_dir / "samples.jsonl").exists():
         src = Path(spec.source)
         text = src.read_text(encoding="utf-8") if src.is_file() else tomli_w.dumps(
-            {"base": spec.base})
+            {"base": spec.base, "success": dict(spec.success)})
         write_atomic(out_dir / "sweep.toml", lambda tmp: tmp.write_text(text, encoding="utf-8"))
         info = json.dumps({"source": spec.source, "base": spec.base}) + "\n"
         write_atomic(out_dir / "sweep.json", lambda tmp: tmp.write_text(info, encoding="utf-8"))
