@@ -138,6 +138,36 @@ def test_truncated_normal_within_bounds_with_the_closed_form_mean():
     assert abs(y.mean()) < 4 * 2.0 / math.sqrt(n) and abs(y.std() - 2.0) < 0.03
 
 
+@pytest.mark.parametrize("lo, hi", [(1.9, 2.0), (1.3, 1.35), (0.0, 0.1), (5.0, 6.0)])
+def test_truncated_normal_far_in_a_tail_keeps_its_distribution(lo, hi):
+    """Windows wholly in a tail, 3 to 50 std from the mean: still the truncated normal
+    (scipy's truncnorm, an independent implementation). Phi rounds to 1 beyond about 8 std
+    above the mean, where every draw had come out at the window's upper end; a window above
+    the mean is now drawn as the mirror of one below it. (5, 6) is 40-50 std out: its
+    distribution there is an exponential of scale std^2 / (lo - mean) = 0.25 mm."""
+    mean, std, n = 1.0, 0.1, 20000
+    d = Distribution("normal", {"mean": [mean] * n, "std": std, "low": lo, "high": hi})
+    x = np.array(d.draw(np.random.default_rng(5)))
+    assert x.min() >= lo and x.max() <= hi
+    ref = truncnorm((lo - mean) / std, (hi - mean) / std, loc=mean, scale=std)
+    assert abs(x.mean() - ref.mean()) < 4 * ref.std() / math.sqrt(n) + 1e-12
+    assert abs(x.std() - ref.std()) < 0.03 * ref.std()
+    assert (x < hi).mean() > 0.99  # not piled at the upper bound
+
+
+def test_a_window_around_the_mean_draws_the_bits_it_always_did():
+    """The mirrored form is for windows above the mean only: the bundled sweeps' windows
+    (around the mean) give the values of the one formula they were recorded with."""
+    from scipy.special import ndtr, ndtri
+
+    mean, std, lo, hi, n = 1.0, 0.1, 0.7, 1.3, 1000
+    x = np.array(Distribution("normal", {"mean": [mean] * n, "std": std, "low": lo,
+                                         "high": hi}).draw(np.random.default_rng(9)))
+    u = np.random.default_rng(9).random(n)
+    a, b = ndtr((lo - mean) / std), ndtr((hi - mean) / std)
+    assert np.array_equal(x, np.clip(mean + std * ndtri(a + (b - a) * u), lo, hi))
+
+
 def test_uniform_and_choice_frequencies(tmp_path):
     n = 3000
     spec = spec_of(f"""

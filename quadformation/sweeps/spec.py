@@ -78,9 +78,22 @@ class Distribution:
             mean, std, lo, hi = np.broadcast_arrays(
                 np.asarray(p["mean"], float), np.asarray(p["std"], float),
                 np.asarray(p.get("low", -np.inf), float), np.asarray(p.get("high", np.inf), float))
-            a, b = ndtr((lo - mean) / std), ndtr((hi - mean) / std)
+            alpha, beta = (lo - mean) / std, (hi - mean) / std
+            a, b = ndtr(alpha), ndtr(beta)
             u = rng.random(mean.shape)
             value = np.clip(mean + std * ndtri(a + (b - a) * u), lo, hi)
+            # a window wholly above the mean, drawn as the mirror of one below it, in log
+            # space: Phi rounds to 1 beyond about 8 std above the mean (every draw came
+            # out at the window's top) and Phi(-x) to 0 beyond about 37 std
+            above = alpha > 0
+            if above.any():
+                from scipy.special import log_ndtr, ndtri_exp
+
+                with np.errstate(divide="ignore"):  # log(0) at u = 0: that end's own value
+                    log_p = np.logaddexp(log_ndtr(-alpha) + np.log1p(-u),
+                                         log_ndtr(-beta) + np.log(u))
+                mirrored = np.clip(mean - std * ndtri_exp(log_p), lo, hi)
+                value = np.where(above, mirrored, value)
         return value.tolist() if value.ndim else float(value)
 
 
