@@ -103,6 +103,34 @@ def test_write_sweep_figures_writes_the_format_asked(tmp_path, monkeypatch):
         sweep_plots.write_sweep_figures({}, tmp_path, axes=[], fmt="eps")
 
 
+def test_figures_an_earlier_table_made_are_removed_with_the_new_ones(tmp_path, monkeypatch):
+    """An interrupted sweep's figures follow the axes its first rows varied: a heatmap of
+    other axes than the finished sweep's would stay beside the final figures. Rewriting
+    the figures removes the vs_* and heatmap_* figures of that format it does not write;
+    other formats and other files are kept."""
+    from matplotlib.figure import Figure
+
+    def figs(names):
+        out = {}
+        for name in names:
+            fig = Figure(figsize=(1, 1))
+            fig.add_subplot().plot([0, 1])
+            out[name] = fig
+        return out
+
+    monkeypatch.setattr(sweep_plots, "sweep_figures", lambda table, axes: figs(
+        ["distributions", "vs_a", "heatmap_a_b"]))
+    sweep_plots.write_sweep_figures({}, tmp_path, axes=[], fmt="png")
+    sweep_plots.write_sweep_figures({}, tmp_path, axes=[], fmt="svg")
+    (tmp_path / "notes.png").write_bytes(b"mine")
+    monkeypatch.setattr(sweep_plots, "sweep_figures", lambda table, axes: figs(
+        ["distributions", "vs_c", "heatmap_c_d"]))
+    sweep_plots.write_sweep_figures({}, tmp_path, axes=[], fmt="png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "distributions.png", "distributions.svg", "heatmap_a_b.svg", "heatmap_c_d.png",
+        "notes.png", "vs_a.svg", "vs_c.png"]
+
+
 @pytest.mark.slow  # draws and writes every sweep figure twice (~5 s)
 @pytest.mark.parametrize("fmt", [f for f in FIGURE_FORMATS if f != "png"])  # png: test_sweep
 def test_sweep_figures_are_written_in_each_format(tmp_path, fmt):

@@ -262,8 +262,9 @@ def sweep_figures(table, *, axes: list[str]) -> dict[str, Figure]:
 def write_sweep_figures(table, out_dir: str | Path, *, axes: list[str], fmt: str = "png",
                         write=None) -> dict[str, Path]:
     """Write every figure of :func:`sweep_figures` into ``out_dir`` (created) as ``<name>.<fmt>``
-    (png, svg or pdf); returns name -> path. ``write(path, writer)`` writes one file (the
-    sweep's atomic writer; default: straight to the path)."""
+    (png, svg or pdf), and remove the ``vs_*`` and ``heatmap_*`` figures of that format it
+    did not write (an earlier table's); returns name -> path. ``write(path, writer)``
+    writes one file (the sweep's atomic writer; default: straight to the path)."""
     from quadformation.plots import figure_format
 
     fmt = figure_format(fmt)
@@ -281,4 +282,11 @@ def write_sweep_figures(table, out_dir: str | Path, *, axes: list[str], fmt: str
         else:
             write(path, writer)
         files[name] = path
+    # a figure of this format the table no longer makes (e.g. a heatmap of the axes that
+    # varied in an interrupted sweep's first rows) would be read as one of these
+    written = set(files.values())
+    for pattern in (f"vs_*.{fmt}", f"heatmap_*.{fmt}"):
+        for stale in out_dir.glob(pattern):
+            if stale not in written:
+                stale.unlink(missing_ok=True)
     return files
