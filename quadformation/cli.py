@@ -259,9 +259,10 @@ def cmd_render(args) -> int:
 def cmd_list(_args) -> int:
     from quadformation.scenario import bundled_scenarios, load_scenario
 
-    for path in bundled_scenarios():
-        sc = load_scenario(path)
-        print(f"{sc.name:8s} {path}  {sc.description}")
+    scenarios = [(load_scenario(path), path) for path in bundled_scenarios()]
+    width = max(len(sc.name) for sc, _ in scenarios)
+    for sc, path in scenarios:
+        print(f"{sc.name:{width}s} {path}  {sc.description}")
     return EXIT_OK
 
 
