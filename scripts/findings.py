@@ -119,7 +119,7 @@ def paired_table(rows, pairs) -> tuple[str, list]:
     return "\n".join(out), fig
 
 
-def figure(fig_rows, path: Path) -> None:
+def figure(fig_rows, path: Path, n_draws: int) -> None:
     from matplotlib.figure import Figure
 
     f = Figure(figsize=(9, 4.2))
@@ -135,7 +135,7 @@ def figure(fig_rows, path: Path) -> None:
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xticks(xs, labels, fontsize=6, rotation=90)
     ax.set_ylabel("tracking RMSE: baseline − pdc (cm)\n> 0: the PDC is better")
-    ax.set_title("Paired differences over 12 common draws, mean and 95 % bootstrap CI "
+    ax.set_title(f"Paired differences over {n_draws} common draws, mean and 95 % bootstrap CI "
                  "(blue 2.5 s moves, red 0.8 s)", fontsize=9)
     f.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -150,7 +150,7 @@ def main(argv: list[str]) -> None:
                                      ("pdc+I", "lqr+I"), ("pdc+I", "lqr-h+I")])
     print(table)
     if len(argv) > 1:
-        figure(fig, Path(argv[1]) / "multimodel_paired.png")
+        figure(fig, Path(argv[1]) / "multimodel_paired.png", len({r["seed"] for r in rows}))
 
 
 if __name__ == "__main__":
