@@ -113,8 +113,12 @@ def comparison_table(results: dict) -> str:
 def train(args):
     """PPO on the x case; returns (model, the VecNormalize wrapper or None, the learning
     curve [(episode, step, return)], wall time s)."""
-    import torch
-    from stable_baselines3 import PPO
+    try:
+        import torch
+        from stable_baselines3 import PPO
+    except ImportError as exc:
+        raise SystemExit(f"examples/train_formation.py needs the rl extra ({exc.name} is not "
+                         'installed): pip install -e ".[envs,rl]"') from None
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
