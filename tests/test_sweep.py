@@ -416,6 +416,10 @@ def test_keep_logs_writes_the_chosen_samples(tmp_path):
     (["sweep", "gain"], ["no such sweep file (did you mean 'gains'?)", "bundled: "]),
     (["sweep", "gains", "--workers", "2", "--dask-local", "2"], ["--workers", "Dask"]),
     (["sweep-plot", "."], ["not a sweep folder"]),
+    # `--keep-logs FILE`: the flag's optional IDS would take the file; it is the sweep
+    (["sweep", "--keep-logs", "no-such-sweep.toml"], ["no-such-sweep.toml: no such sweep file"]),
+    (["sweep"], ["the sweep is missing", "gains"]),
+    (["sweep", "--keep-logs", "1,2"], ["the sweep is missing"]),
 ])
 def test_cli_input_errors_exit_2_without_traceback(args, words, capsys):
     assert cli.main(args) == 2

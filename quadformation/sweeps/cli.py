@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 import sys
 from pathlib import Path
 
@@ -35,7 +36,7 @@ def add_parsers(sub) -> None:
     """Add ``sweep`` and ``sweep-plot`` to the CLI's subparsers."""
     sw = sub.add_parser("sweep", help="fly a sweep of many samples (local cores or Dask); "
                         "write a results table, summary and figures")
-    sw.add_argument("sweep", help="a sweep TOML file, or a bundled study "
+    sw.add_argument("sweep", nargs="?", help="a sweep TOML file, or a bundled study "
                     f"({names_for_help('sweeps')})")
     sw.add_argument("--out", metavar="DIR", help="results folder (default renders/sweeps/<name>/)")
     sw.add_argument("--workers", type=_positive_int, metavar="N",
@@ -71,6 +72,14 @@ def _default_out(spec) -> Path:
 def cmd_sweep(args) -> int:
     from quadformation import sweeps as sweep
 
+    if args.sweep is None:
+        # `sweep --keep-logs FILE`: the flag's optional IDS took the sweep file
+        if args.keep_logs is not None and not re.fullmatch(r"all|[0-9,\s]*", args.keep_logs):
+            args.sweep, args.keep_logs = args.keep_logs, "all"
+        else:
+            raise QuadformationError("quadformation sweep: the sweep is missing: a sweep TOML "
+                                     "file or a bundled study "
+                                     f"({names_for_help('sweeps')})")
     spec = sweep.load_sweep(args.sweep)
     if args.batch is not None:
         spec = dataclasses.replace(spec, batch=args.batch)
