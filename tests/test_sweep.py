@@ -460,9 +460,28 @@ def test_a_sweep_with_error_rows_says_so_on_stderr(tiny_run, capsys, monkeypatch
     monkeypatch.setattr(sweeps, "local_executor", lambda *a, **k: thread_handle()())
     assert cli.main(["sweep", "tiny", "--resume", "--out", str(out.out_dir),
                      "--no-progress"]) == 0
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     assert "warning: 2 samples could not be flown (status error;" in err
     assert "e.g. sample 1: " in err and "radius" in err
+    assert "4 of 4 samples done (none left to fly, 4 from before)" in out
+
+
+def test_a_resume_with_nothing_left_keeps_the_summarys_executor(tiny_run, tmp_path, capsys):
+    """A resume of a finished sweep flies nothing and rewrites summary.md: its 'ran on'
+    line stays the executor that flew the rows, and the CLI line says none was left."""
+    import shutil
+
+    spec, out, _ = tiny_run
+    copy = tmp_path / "done"
+    shutil.copytree(out.out_dir, copy)
+    before = [x for x in (copy / "summary.md").read_text().splitlines()
+              if x.startswith("- ran on: ")]
+    assert before and "nothing to fly" not in before[0]
+    again = run_sweep(spec, copy, thread_handle(), resume=True, progress=False, figures=False)
+    assert again.n_skipped == again.n_samples == 4
+    after = [x for x in (copy / "summary.md").read_text().splitlines()
+             if x.startswith("- ran on: ")]
+    assert after == before
 
 
 # --- slow: real processes, a real kill, a real Dask scheduler ------------------------------

@@ -107,10 +107,11 @@ def cmd_sweep(args) -> int:
         table = pq.read_table(outcome.out_dir / "results.parquet")
         outcome.files.update(_figures(table, outcome.out_dir, spec.axes, args.figure_format))
     n_new = outcome.n_done - outcome.n_skipped
+    flown = ("none left to fly" if outcome.n_skipped == outcome.n_samples else
+             f"{n_new} flown now on {outcome.executor}")
     print(f"sweep {spec.name}: {outcome.n_done} of {outcome.n_samples} samples done "
-          f"({n_new} flown now on {outcome.executor}"
-          + (f", {outcome.n_skipped} from before" if outcome.n_skipped else "") + "), "
-          f"{outcome.n_failed} not completed")
+          f"({flown}" + (f", {outcome.n_skipped} from before" if outcome.n_skipped else "")
+          + "), " f"{outcome.n_failed} not completed")
     print(f"results in {outcome.out_dir}/: "
           + ", ".join(Path(p).name for p in outcome.files.values()))
     if outcome.errors:
