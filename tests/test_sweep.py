@@ -466,22 +466,25 @@ def test_a_sweep_with_error_rows_says_so_on_stderr(tiny_run, capsys, monkeypatch
     assert "4 of 4 samples done (none left to fly, 4 from before)" in out
 
 
-def test_a_resume_with_nothing_left_keeps_the_summarys_executor(tiny_run, tmp_path, capsys):
-    """A resume of a finished sweep flies nothing and rewrites summary.md: its 'ran on'
-    line stays the executor that flew the rows, and the CLI line says none was left."""
-    import shutil
+def test_a_resume_with_nothing_left_and_a_replot_keep_the_summarys_executor(tiny_run,
+                                                                            tmp_path):
+    """A replot, and a resume of a finished sweep, rewrite summary.md without flying:
+    its 'ran on' line stays the executor that flew the rows (they had written nothing, and
+    'nothing to fly')."""
+    spec = tiny_run[0]
+    out = tmp_path / "done"
+    run_sweep(spec, out, thread_handle(), progress=False, figures=False)
 
-    spec, out, _ = tiny_run
-    copy = tmp_path / "done"
-    shutil.copytree(out.out_dir, copy)
-    before = [x for x in (copy / "summary.md").read_text().splitlines()
-              if x.startswith("- ran on: ")]
-    assert before and "nothing to fly" not in before[0]
-    again = run_sweep(spec, copy, thread_handle(), resume=True, progress=False, figures=False)
+    def ran_on():
+        return [x for x in (out / "summary.md").read_text().splitlines()
+                if x.startswith("- ran on: ")]
+
+    assert ran_on() == ["- ran on: threads"]
+    assert cli.main(["sweep-plot", str(out)]) == 0
+    assert ran_on() == ["- ran on: threads"]
+    again = run_sweep(spec, out, thread_handle(), resume=True, progress=False, figures=False)
     assert again.n_skipped == again.n_samples == 4
-    after = [x for x in (copy / "summary.md").read_text().splitlines()
-             if x.startswith("- ran on: ")]
-    assert after == before
+    assert ran_on() == ["- ran on: threads"]
 
 
 # --- slow: real processes, a real kill, a real Dask scheduler ------------------------------

@@ -146,8 +146,10 @@ def _replot(out: Path, fmt: str = "png") -> int:
         files = sweep.replot(out)
     else:  # sweep.replot's steps, with the figures in ``fmt``
         spec, rd, table, n = _replot_table(Path(out))
+        from quadformation.sweeps.report import earlier_executor
+
         files = sweep.write_results(spec, rd, table, tables=False, figures=False,
-                                    n_samples=n)
+                                    n_samples=n, executor=earlier_executor(out))
         files.update(_figures(table, rd.path, spec.axes, fmt))
     print(f"re-plotted {out}/: " + ", ".join(Path(p).name for p in files.values()))
     return EXIT_OK

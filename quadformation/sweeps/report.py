@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from quadformation.files import write_atomic
-from quadformation.sweeps.spec import SETUP_METRICS, STATUSES, SweepError, SweepSpec, generate_samples, sweep_from_dict
+from quadformation.sweeps.spec import (SETUP_METRICS, STATUSES, SweepError, SweepSpec,
+                                       generate_samples, sweep_from_dict)
 from quadformation.sweeps.worker import _metric_fields
 from quadformation.sweeps.store import ResultsDir, row_schema
 
@@ -114,6 +115,18 @@ def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
     return "\n".join(lines)
 
 
+def earlier_executor(out_dir: Path) -> str:
+    """What flew a folder's rows, as its summary.md says ("" if it says nothing): a resume
+    with nothing left to fly, and a replot, rewrite the summary without replacing it."""
+    prefix = "- ran on: "
+    try:
+        lines = (Path(out_dir) / "summary.md").read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return ""
+    return next((line[len(prefix):] for line in lines if line.startswith(prefix)
+                 and line[len(prefix):] != "nothing to fly"), "")
+
+
 def replot(out_dir: Path) -> dict:
     """Rewrite summary.md and the figures of a results folder from its table, flying nothing."""
     out_dir = Path(out_dir)
@@ -132,4 +145,5 @@ def replot(out_dir: Path) -> dict:
     table = rd.read_rows()
     if table.num_rows == 0:
         raise SweepError(f"{out_dir}: no finished samples to plot yet")
-    return write_results(spec, rd, table, tables=False, n_samples=len(samples))
+    return write_results(spec, rd, table, tables=False, n_samples=len(samples),
+                         executor=earlier_executor(out_dir))

@@ -17,7 +17,7 @@ from quadformation.sweeps.spec import (DONE_STATUSES, Sample, SweepError, SweepS
 from quadformation.sweeps.worker import Task, run_samples
 from quadformation.sweeps.executors import ExecutorHandle
 from quadformation.sweeps.store import make_row, prepare_out_dir, start_out_dir
-from quadformation.sweeps.report import write_results
+from quadformation.sweeps.report import earlier_executor, write_results
 
 
 @dataclass(frozen=True)
@@ -79,18 +79,6 @@ def check_design(spec: SweepSpec, samples: list[Sample]) -> None:
                          f"({values}): {exc}") from None
 
 
-def _earlier_executor(out_dir: Path) -> str:
-    """What flew a folder's rows, as its summary.md says ("" if it says nothing): a resume
-    with nothing left to fly rewrites the summary without replacing it."""
-    prefix = "- ran on: "
-    try:
-        lines = (Path(out_dir) / "summary.md").read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError):
-        return ""
-    return next((line[len(prefix):] for line in lines if line.startswith(prefix)
-                 and line[len(prefix):] != "nothing to fly"), "")
-
-
 def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], ExecutorHandle], *,
               resume: bool = False, keep_logs: set[int] = frozenset(), progress: bool = True,
               flush_s: float = 1.0, figures: bool = True) -> SweepOutcome:
@@ -123,7 +111,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
     if keep_logs:
         rd.logs_dir.mkdir(exist_ok=True)
     interrupted = False
-    description = _earlier_executor(rd.path) or "nothing to fly"
+    description = earlier_executor(rd.path) or "nothing to fly"
     failed = sum(1 for v in status.values() if v in DONE_STATUSES and v != "completed")
     lost: list[tuple[list[Sample], str]] = []
     if todo:
