@@ -22,6 +22,14 @@ from typing import Any, ClassVar
 
 from quadformation.errors import ParameterError
 
+def suggest(name: str, accepted) -> str:
+    """``"; did you mean 'x'?"`` for the closest accepted name, or ""."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name), list(accepted), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
 #: Value kinds: numbers, NaN-able numbers (NaN = "computed"), whole numbers, booleans,
 #: strings (among ``choices``), [x, y, z], lists of [x, y, z], lists of numbers.
 KINDS = ("float", "optfloat", "int", "bool", "str", "vec3", "matrix3", "floats")

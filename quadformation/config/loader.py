@@ -10,7 +10,6 @@ even where a command-line option replaces it. Cross-section rules follow
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import re
 import tomllib
 from dataclasses import dataclass
@@ -18,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from quadformation.config import checks
-from quadformation.config.fields import FieldError, Section, check_value
+from quadformation.config.fields import FieldError, Section, check_value, suggest
 from quadformation.config.scenario import TOP_LEVEL, Scenario, sections
 from quadformation.config.sections import SimSection
 from quadformation.config.vehicle import (DEFAULT_VEHICLE, vehicle_names, vehicle_path,
@@ -72,12 +71,6 @@ class _WithVehicle(Origin):
                         and k.partition(".")[2] in self.vehicle_keys for k in keys):
             return f"{self.vehicle_file} (the vehicle of {self.source})"
         return super().of(*keys)
-
-
-def suggest(name: str, accepted) -> str:
-    """``"; did you mean 'x'?"`` for the closest accepted name, or ""."""
-    close = difflib.get_close_matches(str(name), list(accepted), n=1, cutoff=0.6)
-    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 def _unknown(origin: Origin, prefix: str, unknown: list[str], accepted: list[str],

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import tomllib
 from pathlib import Path
 
-from quadformation.config.fields import FieldError, Section, key
+from quadformation.config.fields import FieldError, Section, key, suggest
 from quadformation.errors import ParameterError
 
 #: Standard gravity, m/s^2 (world z up; docs/model.md, Errata and readings).
@@ -244,14 +244,7 @@ def vehicle_path(vehicle: str, *, relative_to: Path | None = None) -> Path:
         return path
     raise ParameterError(f"vehicle = {vehicle!r}: accepted values are "
                          f"{', '.join(map(repr, names))} (bundled), or the path of a "
-                         f"vehicle .toml file{_suggestion(vehicle, names)}")
-
-
-def _suggestion(name: str, accepted) -> str:
-    import difflib
-
-    close = difflib.get_close_matches(name, list(accepted), n=1, cutoff=0.6)
-    return f"; did you mean {close[0]!r}?" if close else ""
+                         f"vehicle .toml file{suggest(vehicle, names)}")
 
 
 def vehicle_values(vehicle: str, *, relative_to: Path | None = None) -> dict[str, float]:
@@ -279,7 +272,7 @@ def vehicle_values(vehicle: str, *, relative_to: Path | None = None) -> dict[str
         accepted = ("name", "description", *QuadrotorParams.field_names())
         raise ParameterError(f"vehicle = {vehicle!r}: {path}: unknown key(s) "
                              f"{', '.join(unknown)}; accepted: {', '.join(accepted)}"
-                             f"{_suggestion(unknown[0], accepted)}")
+                             f"{suggest(unknown[0], accepted)}")
     return values
 
 

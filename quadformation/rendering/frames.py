@@ -119,7 +119,7 @@ def _inset_caption(con, rect: mujoco.MjrRect, clear_of: int) -> str:
     (with a space's width for MuJoCo's overlay margin) left of px column ``clear_of``; the
     shortest when none does. At the videos' 720 px the long one fits (11 px to spare); at
     480 px it ran 6 px into the scale bar's label."""
-    pad = int(np.asarray(con.charWidth)[ord(" ")])
+    pad = text_width(con, " ")
     for caption in INSET_CAPTIONS:
         if rect.left + text_width(con, caption) + pad <= clear_of:
             return caption

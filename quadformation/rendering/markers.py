@@ -84,7 +84,7 @@ def failure_mark(p: np.ndarray, rect: mujoco.MjrRect, height: int, font, con,
         if clipped is not None:
             mujoco.mjr_rectangle(clipped, r, g, b, 1.0)
     if tag:
-        w = int(sum(np.asarray(con.charWidth)[ord(c)] for c in tag)) + _px(16, height)
+        w = text_width(con, tag) + _px(16, height)
         h = int(con.charHeight) + _px(6, height)
         box = _clip(int(round(p[0] - w / 2)), y0 + side + line, w, h, rect)
         if box is not None and box.width == w and box.height == h:
@@ -101,16 +101,18 @@ def scale_length(px_per_m: float, width_px: float) -> float:
 
 
 def _scale_layout(px_per_m: float, rect: mujoco.MjrRect, height: int, con, note: str):
-    """(length m, bar px, bar's left x, label, label width and height px, padding px) of
-    :func:`scale_bar` in ``rect``; length nan when no bar fits."""
+    """(length m, bar px, bar's left x, label, label width and height px, padding px, the
+    backing box's left x) of :func:`scale_bar` in ``rect``; length nan when no bar fits."""
     length = scale_length(px_per_m, rect.width)
     if not math.isfinite(length):
-        return length, 0, rect.left + rect.width, "", 0, 0, 0
+        return length, 0, rect.left + rect.width, "", 0, 0, 0, rect.left + rect.width
     bar = int(round(length * px_per_m))
     x = rect.left + rect.width - _px(10, height) - bar
     text = f"{length:g} m" + (f" {note}" if note else "")
     label_w = text_width(con, text) + _px(12, height)
-    return length, bar, x, text, label_w, int(con.charHeight) + _px(4, height), _px(3, height)
+    pad = _px(3, height)
+    return (length, bar, x, text, label_w, int(con.charHeight) + _px(4, height), pad,
+            min(x, x + bar - label_w) - pad)
 
 
 def text_width(con, text: str) -> int:
@@ -123,10 +125,8 @@ def scale_bar_left(px_per_m: float, rect: mujoco.MjrRect, height: int, con, *,
                    note: str = "") -> int:
     """The leftmost px column :func:`scale_bar` covers in ``rect`` (its right edge when it
     draws none): what a caption at the view's bottom left must stay clear of."""
-    length, bar, x, _, label_w, _, pad = _scale_layout(px_per_m, rect, height, con, note)
-    if not math.isfinite(length):
-        return rect.left + rect.width
-    return max(rect.left, min(x, x + bar - label_w) - pad)
+    box_left = _scale_layout(px_per_m, rect, height, con, note)[-1]
+    return max(rect.left, box_left)
 
 
 def scale_bar(px_per_m: float, rect: mujoco.MjrRect, height: int, font, con, *,
@@ -145,14 +145,14 @@ def scale_bar(px_per_m: float, rect: mujoco.MjrRect, height: int, font, con, *,
     -------
     float, m: the bar's length (nan: none drawn).
     """
-    length, bar, x, text, label_w, label_h, pad = _scale_layout(px_per_m, rect, height, con,
-                                                               note)
+    length, bar, x, text, label_w, label_h, pad, box_left = _scale_layout(
+        px_per_m, rect, height, con, note)
     if not math.isfinite(length):
         return length
     thick = _px(SCALE_THICK_720, height)
     y = rect.bottom + _px(10, height) if bottom is None else bottom
-    back = _clip(min(x, x + bar - label_w) - pad, y - pad, max(bar, label_w) + 2 * pad,
-                 thick + label_h + 2 * pad, rect)
+    back = _clip(box_left, y - pad, max(bar, label_w) + 2 * pad, thick + label_h + 2 * pad,
+                 rect)
     if back is not None:
         mujoco.mjr_rectangle(back, 1.0, 1.0, 1.0, 0.75)
     body = _clip(x, y, bar, thick, rect)
