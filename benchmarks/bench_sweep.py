@@ -233,6 +233,11 @@ def main() -> int:
     low = (make_spec(args.flights, args.duration, batch=args.batch, timestep=args.low_rate)
            if args.low_rate > 0 else None)
     base = load_scenario(single.base)
+    # what the parent imports to write a sweep's tables, imported before any sweep is timed:
+    # else the first sweep's wall time alone holds it (0.13 s), inflating T1 of the
+    # parallel efficiencies when it is a 1-worker sweep
+    import pyarrow.csv, pyarrow.ipc, pyarrow.parquet  # noqa: F401, E401
+    from quadformation.sweeps import report, store  # noqa: F401
     base_sim, base_drones = base.sim, 1 + base.n_followers
     physics_hz = round(1.0 / base_sim.timestep)
 

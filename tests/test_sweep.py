@@ -398,6 +398,23 @@ def test_replot_rewrites_figures_from_the_table(tiny_run, tmp_path, capsys):
     assert "re-plotted" in capsys.readouterr().out
 
 
+def test_tables_without_figures_leave_matplotlib_unimported(tiny_run):
+    """A --no-figures sweep's parent writes its tables and summary without importing
+    matplotlib (0.36 s at the end of every such sweep)."""
+    spec, out, _ = tiny_run
+    code = ("import sys, tomllib; from pathlib import Path\n"
+            "from quadformation.sweeps import report, spec as s, store\n"
+            f"d = Path({str(out.out_dir)!r})\n"
+            "sp = s.sweep_from_dict(tomllib.loads((d / 'sweep.toml').read_text()))\n"
+            "rd = store.ResultsDir(d, store.row_schema(sp, s.generate_samples(sp)))\n"
+            "files = report.write_results(sp, rd, rd.read_rows(), figures=False, tables=False)\n"
+            "print(sorted(files), 'matplotlib' in sys.modules)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["['summary']", "False"]
+
+
 def test_keep_logs_writes_the_chosen_samples(tmp_path):
     spec = spec_of(TINY, tmp_path)
     run_sweep(spec, tmp_path / "logs", thread_handle(), keep_logs={0, 2}, progress=False,

@@ -25,8 +25,6 @@ def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
-    from quadformation.sweeps import plots as sweep_plots
-
     files = {}
     if tables:
         files["parquet"] = write_atomic(rd.path / "results.parquet",
@@ -36,7 +34,9 @@ def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
     text = summary_markdown(spec, table, executor=executor, n_samples=n_samples)
     files["summary"] = write_atomic(rd.path / "summary.md",
                                      lambda tmp: tmp.write_text(text, encoding="utf-8"))
-    if figures:
+    if figures:  # matplotlib only then: its import is 0.8 s of a --no-figures sweep's end
+        from quadformation.sweeps import plots as sweep_plots
+
         for name, fig in sweep_plots.sweep_figures(table, axes=spec.axes).items():
             files[name] = write_atomic(rd.path / f"{name}.png",
                                         lambda tmp, f=fig: f.savefig(tmp, format="png", dpi=110))
