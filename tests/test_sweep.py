@@ -248,6 +248,24 @@ def test_the_documented_example_is_a_valid_sweep(tmp_path):
     load_scenario(spec.base, [o for o in s.overrides if not o.startswith("control.law=")])
 
 
+def test_a_vehicle_file_of_a_sweep_is_taken_from_the_sweep_files_folder(tmp_path,
+                                                                      monkeypatch):
+    from quadformation.scenario import load_scenario
+
+    study = tmp_path / "study"
+    study.mkdir()
+    (study / "heavy.toml").write_text('name = "heavy"\nmass = 0.55\n', encoding="utf-8")
+    grid = spec_of('base = "x"\n[grid]\nvehicle = ["heavy.toml", "crazyflie2"]\n', study, "g")
+    fixed = spec_of('base = "x"\n[set]\nvehicle = "heavy.toml"\n', study, "f")
+    monkeypatch.chdir(tmp_path)      # a worker's folder is not the sweep file's
+    heavy, named = generate_samples(grid)
+    absolute = f"vehicle={toml_value(str(study / 'heavy.toml'))}"
+    assert absolute in heavy.overrides and absolute in generate_samples(fixed)[0].overrides
+    assert f"vehicle={toml_value('crazyflie2')}" in named.overrides      # a bundled name stays
+    assert heavy.values == {"vehicle": "heavy.toml"}      # the row keeps what the file says
+    assert load_scenario(grid.base, list(heavy.overrides)).quadrotor.mass == 0.55
+
+
 def test_bundled_studies_are_valid():
     names = sorted(p.stem for p in sweep.SWEEP_DIR.glob("*.toml"))
     assert {"aggressiveness", "gains", "scatter", "robustness"} <= set(names)

@@ -112,6 +112,9 @@ class SweepSpec:
     samples : random draws per cell (1 without a ``[random]`` block).
     success : metric name -> upper bound for a completed sample to count as a success.
     source : the file read.
+    root : the sweep file's folder, which a relative vehicle path of ``vehicle`` (in
+        [set], [grid] or [zip]) is taken from, as ``base`` is; the samples' overrides
+        hold the absolute path, so every worker (a remote Dask one too) reads that file.
     batch : samples per MuJoCo model ("auto", or a whole number; 1 flies each sample alone).
         Batched samples fly with contacts off and the wrench path (recorded in every row's
         overrides, :data:`quadformation.batch.BATCH_SETTINGS`), each exactly as it would
@@ -130,6 +133,7 @@ class SweepSpec:
     success: dict
     source: str
     batch: int | str = "auto"
+    root: str = ""  #: the folder a vehicle file's relative path is taken from ("": cwd)
 
     @property
     def batched(self) -> bool:
@@ -333,7 +337,7 @@ def sweep_from_dict(raw: dict, *, source: str = "<sweep>", default_name: str = "
                          "(samples per MuJoCo model; 1 flies each sample alone)")
     return SweepSpec(name=name, description=description, base=base, seed=seed, fixed=fixed,
                      grid=grid, zip=zipped, random=random, samples=samples, success=success,
-                     source=src, batch=batch)
+                     source=src, batch=batch, root=str((root or Path.cwd()).resolve()))
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
@@ -360,13 +364,24 @@ def draw_seed_sequence(seed: int, draw: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(seed, spawn_key=(draw,))
 
 
+def override(spec: SweepSpec, key: str, value: Any) -> str:
+    """A sample's ``KEY=VALUE`` of a sweep file's value: a vehicle file's relative path
+    made absolute from the sweep file's folder (:attr:`SweepSpec.root`), as its base is."""
+    if key == "vehicle" and isinstance(value, str) and value.endswith(".toml"):
+        from quadformation.config.vehicle import vehicle_names
+
+        if value not in vehicle_names() and not Path(value).is_absolute() and spec.root:
+            value = str(Path(spec.root) / value)
+    return f"{key}={toml_value(value)}"
+
+
 def fixed_overrides(spec: SweepSpec) -> list[str]:
     """What every sample sets before its swept values: the batch settings when batched
     (first, so a key the file's [set] gives wins), then [set]."""
     from quadformation.batch import BATCH_SETTINGS
 
     batch = [f"{k}={toml_value(v)}" for k, v in BATCH_SETTINGS.items()] if spec.batched else []
-    return batch + [f"{k}={toml_value(v)}" for k, v in spec.fixed.items()]
+    return batch + [override(spec, k, v) for k, v in spec.fixed.items()]
 
 
 def batch_size(spec: SweepSpec, n_todo: int, workers: int) -> int:
@@ -424,7 +439,7 @@ def generate_samples(spec: SweepSpec) -> list[Sample]:
                 values = dict(zip(spec.grid, cell))
                 values.update({k: v[z] for k, v in spec.zip.items()})
                 values.update(rvalues)
-                overrides = tuple(fixed + [f"{k}={toml_value(v)}" for k, v in values.items()]
+                overrides = tuple(fixed + [override(spec, k, v) for k, v in values.items()]
                                   + [f"seed={seed}"])
                 out.append(Sample(sample_id=len(out), seed=seed, values=values,
                                   overrides=overrides))
