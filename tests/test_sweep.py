@@ -309,6 +309,9 @@ def test_failing_samples_are_rows_and_the_sweep_goes_on(tiny_run):
         assert name in table.column_names, name
     summary = (out.out_dir / "summary.md").read_text()
     assert "1 of 4 (25.0 %)" in summary and "1 completed, 1 diverged, 2 error" in summary
+    # a metric no completed sample has (no pre-flight check here) is said, not an empty row
+    assert "| preflight_max_eig |" not in summary
+    assert "No completed sample has a value of preflight_max_eig" in summary
     csv = (out.out_dir / "results.csv").read_text().splitlines()
     assert len(csv) == 5 and "formation.k_att" in csv[0]
 

@@ -96,13 +96,17 @@ def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
                   f"Quantiles over the {len(ok)} completed samples:", "",
                   "| metric | min | 5 % | 25 % | median | 75 % | 95 % | max |",
                   "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        unrecorded = []
         for m in outcome_metrics(table):
             vals = np.array([r[m] for r in ok if r[m] is not None and np.isfinite(r[m])], float)
             if vals.size == 0:
-                lines.append(f"| {m} |" + " |" * len(qs))
+                unrecorded.append(m)
                 continue
             lines.append(f"| {m} | " + " | ".join(f"{q:.4g}" for q in np.quantile(vals, qs))
                          + " |")
+        if unrecorded and ok:
+            lines += ["", f"No completed sample has a value of {', '.join(unrecorded)} "
+                      "(the metrics and when each is recorded: quadformation.metrics.Metrics)."]
         lines.append("")
     errors = [r for r in rows if r["status"] in ("error", "diverged")]
     if errors:
