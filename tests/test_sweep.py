@@ -316,6 +316,34 @@ def test_failing_samples_are_rows_and_the_sweep_goes_on(tiny_run):
     assert len(csv) == 5 and "formation.k_att" in csv[0]
 
 
+def test_the_summary_has_a_section_per_categorical_value_and_zipped_variant(tmp_path):
+    from quadformation.sweeps.report import summary_groups
+
+    spec = spec_of("""
+base = "x"
+[grid]
+"control.integral" = [false, true]
+"formation.k_att" = [1.0, 2.0]
+[zip]
+"control.law" = ["pdc", "lqr", "lqr"]
+"control.frame" = ["world", "world", "heading"]
+[random]
+samples = 2
+"wind.turbulence" = {dist = "choice", values = ["light", "severe"]}
+"quadrotor.mass" = {dist = "uniform", low = 0.48, high = 0.49}
+""", tmp_path)
+    rows = [dict(s.values) for s in generate_samples(spec)]
+    groups = {title: len(g) for title, g in summary_groups(spec, rows)}
+    turbulence = [r["wind.turbulence"] for r in rows]
+    assert groups == {
+        "control.law = pdc, control.frame = world": 8,
+        "control.law = lqr, control.frame = world": 8,
+        "control.law = lqr, control.frame = heading": 8,
+        "control.integral = false": 12, "control.integral = true": 12,
+        "wind.turbulence = light": turbulence.count("light"),
+        "wind.turbulence = severe": turbulence.count("severe")}      # numeric axes: none
+
+
 def test_one_sample_rerun_alone_reproduces_its_row(tiny_run, tmp_path, capsys):
     spec, out, table = tiny_run
     row = next(r for r in table.to_pylist() if r["status"] == "completed")

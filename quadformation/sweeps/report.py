@@ -12,7 +12,7 @@ import numpy as np
 
 from quadformation.files import write_atomic
 from quadformation.sweeps.spec import (SETUP_METRICS, STATUSES, SweepError, SweepSpec,
-                                       generate_samples, sweep_from_dict)
+                                       generate_samples, sweep_from_dict, toml_value)
 from quadformation.sweeps.worker import _metric_fields
 from quadformation.sweeps.store import ResultsDir, row_schema
 
@@ -53,6 +53,38 @@ def outcome_metrics(table) -> list[str]:
                  or pat.is_integer(table.schema.field(name).type))]
 
 
+MAX_GROUPS = 12  #: a categorical axis with more values than this gets no sections
+
+
+def summary_groups(spec: SweepSpec, rows: list[dict]) -> list[tuple[str, list[dict]]]:
+    """The summary's sections after "all samples": one per value of each categorical axis
+    (text or true/false: a law, a turbulence level; [grid] or a [random] choice), and one per
+    position of a [zip] block that holds such a value (its values together name a variant),
+    in the file's order. Numeric axes have their vs_ figures instead."""
+    def categorical(values) -> bool:
+        return all(isinstance(v, (str, bool)) for v in values)
+
+    def label(key, value) -> str:
+        return f"{key} = {value if isinstance(value, str) else toml_value(value)}"
+
+    out: list[tuple[str, list[dict]]] = []
+    if spec.zip and any(categorical(vals) for vals in spec.zip.values()):
+        n = len(next(iter(spec.zip.values())))
+        if n <= MAX_GROUPS:
+            for i in range(n):
+                variant = {k: vals[i] for k, vals in spec.zip.items()}
+                out.append((", ".join(label(k, v) for k, v in variant.items()),
+                            [r for r in rows if all(r[k] == v for k, v in variant.items())]))
+    axes = dict(spec.grid)
+    axes.update({k: d.params.get("values", []) for k, d in spec.random.items()
+                 if d.dist == "choice"})
+    for key, values in axes.items():
+        values = list(dict.fromkeys(values))
+        if values and categorical(values) and len(values) <= MAX_GROUPS:
+            out += [(label(key, v), [r for r in rows if r[key] == v]) for v in values]
+    return out
+
+
 def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
                      n_samples: int | None = None) -> str:
     """summary.md: counts, success rate, quantiles of each metric (per controller where
@@ -82,11 +114,7 @@ def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
         lines += ["", f"Rerun one sample alone, e.g. sample {example['sample_id']}: "
                   f"`quadformation run {shlex.quote(spec.base)} --no-video "
                   f"{example['overrides']}` (any row: its `overrides` column).", ""]
-    groups = [("all samples", rows)]
-    if "control.law" in spec.axes:
-        laws = list(dict.fromkeys(r["control.law"] for r in rows))
-        groups += [(f"control.law = {law}", [r for r in rows if r["control.law"] == law])
-                   for law in laws]
+    groups = [("all samples", rows)] + summary_groups(spec, rows)
     qs = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
     for title, group in groups:
         ok = [r for r in group if r["status"] == "completed"]
