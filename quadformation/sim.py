@@ -58,6 +58,9 @@ class Loop:
     controller: Controller
     mixer: Mixer
     followers: FollowerReferences
+    #: the registered law the controller was built from (``control.law``); "" for a law
+    #: given as ``law=``, which its own ``name`` names
+    law_name: str = ""
 
     @classmethod
     def build(cls, sc: Scenario, *, law=None) -> "Loop":
@@ -103,7 +106,8 @@ class Loop:
         else:
             controller = law if hasattr(law, "law") else host.as_host_law(law)
         followers = FollowerReferences(sc.formation_config(), sc.n_followers)
-        return cls(sc, scene, plant, controller, Mixer(p), followers)
+        return cls(sc, scene, plant, controller, Mixer(p), followers,
+                   law_name=sc.control.law if law is None else "")
 
 
 def build_controller(sc: Scenario) -> Controller:
@@ -207,11 +211,18 @@ class _Run:
         model, data = mjc.addresses(pl.model, pl.data)
         if self.host is not None:
             return self._host_chunk(k0, k1, k_last, model, data)
-        return self.fly(k0, k1, k_last, model, data, self.loop.scenario.substeps,
-                        pl.per_step_forces, pl.aero_update == "physics",
-                        pl.actuation == "wrench", pl.qpos, pl.qvel, self.update,
-                        self.law.params, self.law_state, self.consts, self.tables, self.log,
-                        self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+        try:
+            return self.fly(k0, k1, k_last, model, data, self.loop.scenario.substeps,
+                            pl.per_step_forces, pl.aero_update == "physics",
+                            pl.actuation == "wrench", pl.qpos, pl.qvel, self.update,
+                            self.law.params, self.law_state, self.consts, self.tables,
+                            self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+        except Exception as exc:  # noqa: BLE001 - a law's kernel raised (sim.engine = "reference")
+            # the flight ends at the update it raised in (its physics had not run): the rows
+            # before it are kept, as for a non-finite command
+            self.problem = f"a control update of law {self.law.name!r} raised {host.raised(exc)}"
+            rate = self.loop.scenario.sim.control_rate
+            return min(int(math.floor(pl.time * rate + 1e-6)), k_last), loop_kernel.BADCOMMAND, -1
 
     def _host_chunk(self, k0: int, k1: int, k_last: int, model, data
                     ) -> tuple[int, int, int]:
@@ -229,9 +240,12 @@ class _Run:
             x, ref = measured[k].view(), log.ref[k].view()
             x.flags.writeable = ref.flags.writeable = False
             try:
-                u, extra = host.checked_command(
-                    self.host.update(float(self.t[k]), x, ref, float(tab.thrust_ff[k])),
-                    n, size, name, k)
+                out = self.host.update(float(self.t[k]), x, ref, float(tab.thrust_ff[k]))
+            except Exception as exc:  # noqa: BLE001 - the user's law raised: the flight ends
+                self.problem = f"control law {name!r} raised {host.raised(exc)} at update {k}"
+                return k, loop_kernel.BADCOMMAND, -1
+            try:
+                u, extra = host.checked_command(out, n, size, name, k)
             except host.BadCommand as exc:
                 self.problem = str(exc)
                 return k, loop_kernel.BADCOMMAND, exc.drone
@@ -385,7 +399,7 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     n = 1 + sc.n_followers
     plain = host.is_host_law(loop.controller)
     if plain:
-        law = HostLawInfo(name=host.law_name(loop.controller),
+        law = HostLawInfo(name=loop.law_name or host.law_name(loop.controller),
                           log_name=str(getattr(loop.controller, "log_name", "law")),
                           log_size=host.log_size_of(loop.controller))
     else:

@@ -85,7 +85,14 @@ def test_a_plain_function_flies_the_x_case_and_holds_the_formation():
     assert res.law_log.shape[-1] == 0
 
 
+def explode(u):
+    raise RuntimeError("user law exploded")
+
+
 @pytest.mark.parametrize("bad,match,drone", [
+    # a law that raises: the exception and where, instead of a traceback and a lost flight
+    (explode, r"control law 'bad' raised RuntimeError: user law exploded "
+              r"\(test_host_laws.py:\d+, in explode\) at update 0 at t = 0.200 s", None),
     (lambda u: u[:, :3], r"command of shape \(4, 3\) at update 0; expected \(4, 4\)", None),
     (lambda u: "thrust", r"returned str, not a \(4, 4\) array", None),
     (lambda u: np.where(np.arange(4)[:, None] == 2, np.nan, u),
@@ -131,6 +138,49 @@ def test_a_compiled_law_with_a_non_finite_command_diverges_naming_the_drone():
     assert "drone 0 (leader) got a non-finite command from its control law at t = 0.000 s" \
         in res.message
     assert isinstance(pdc, PDCController)
+
+
+def test_a_registered_host_law_is_named_by_its_registered_name():
+    from quadformation.laws import HostLaw, Law, register, unregister
+
+    class Unnamed(HostLaw):      # no name of its own: it was reported as 'host'
+        def update(self, t, x, ref, thrust_ff):
+            raise RuntimeError("no command")
+
+    register(Law(name="unnamed_host", build=lambda sc: Unnamed()))
+    try:
+        res = simulate(load_scenario("x", ["sim.duration=0.2", "sim.final_window=0.1",
+                                           "control.law=unnamed_host"]), progress=False)
+    finally:
+        unregister("unnamed_host")
+    assert res.law == "unnamed_host" and res.status == "diverged"
+    assert res.message.startswith("control law 'unnamed_host' raised RuntimeError: no command")
+
+
+def test_a_compiled_law_that_raises_un_compiled_ends_the_flight_naming_the_error():
+    import dataclasses
+
+    sc = load_scenario("x", ["sim.duration=0.5", "sim.final_window=0.2",
+                             'sim.engine="reference"'])
+    law = build_controller(sc).law()
+    calls = []
+
+    def update(*args):
+        calls.append(1)
+        if len(calls) > 4 * 30:  # once per drone: update 30 of the flight
+            raise ZeroDivisionError("gain / 0")
+        return law.update(*args)
+
+    class Raising:
+        name = "pdc"
+
+        def law(self):
+            return dataclasses.replace(law, update=update)
+
+    res = simulate(sc, law=Raising(), progress=False)
+    assert res.status == "diverged" and len(res.t) == 30      # rows 0 .. 29 flew
+    assert ("a control update of law 'pdc' raised ZeroDivisionError: gain / 0 "
+            "(test_host_laws.py:") in res.message and "at t = 0.120 s" in res.message
 
 
 def test_host_laws_refuse_what_cannot_be_a_law():

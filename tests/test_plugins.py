@@ -202,3 +202,13 @@ def test_plugin_package_installs_into_a_fresh_environment_and_flies(tmp_path):
     table = pq.read_table(next((work / "sw").glob("*.parquet"))).to_pylist()
     assert [r["status"] for r in table] == ["completed", "completed"]
     assert {r["pd.kp_xy"] for r in table} == {1.5, 2.5}
+
+
+def test_extending_md_lists_every_key_kind():
+    import re
+
+    from quadformation.config.fields import KINDS
+
+    text = (REPO / "docs" / "extending.md").read_text()
+    para = text.split("`kind` is a name, one of", 1)[1].split("(`kind=", 1)[0]
+    assert tuple(re.findall(r'`"(\w+)"`', para)) == KINDS

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import inspect
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -104,6 +105,18 @@ class BadCommand(Exception):
     def __init__(self, drone: int, text: str):
         super().__init__(text)
         self.drone = drone
+
+
+def raised(exc: BaseException) -> str:
+    """``Type: text (file.py:LINE, in function)`` of an exception: where a law's own code
+    raised it, for a flight that ends on it instead of a traceback."""
+    import traceback
+
+    frames = traceback.extract_tb(exc.__traceback__)
+    where = (f" ({Path(frames[-1].filename).name}:{frames[-1].lineno}, in {frames[-1].name})"
+             if frames else "")
+    text = str(exc).strip().replace("\n", " ")
+    return f"{type(exc).__name__}{': ' + text[:300] if text else ''}{where}"
 
 
 def checked_command(out: Any, n: int, log_size: int, who: str, k: int
