@@ -34,6 +34,11 @@ LOG_READ = frozenset({"state", "ref", "saturated"})
 CHUNK = 1 << 18
 
 
+#: The fields of :class:`Metrics` that time the machine, not the flight: the rest are equal
+#: for equal flights.
+WALL_CLOCK = ("wall_time_s", "realtime_factor")
+
+
 @dataclass(frozen=True)
 class Metrics:
     """Scalar metrics of a run; distances in m, angles in deg, times in s.

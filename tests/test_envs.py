@@ -272,6 +272,40 @@ class _PlaceholderOptions:
         return super().reset(seed=seed, options=options)
 
 
+def test_parallel_seed_test_passes_to_the_episodes_end():
+    from pettingzoo.test import parallel_seed_test
+
+    from quadformation.envs.parallel import FormationParallelEnv
+
+    # gusty: wind, turbulence, sensor noise, link loss, all from the seed; 50 steps, so the
+    # last step's infos (status, message, metrics) are compared too
+    parallel_seed_test(lambda: FormationParallelEnv("gusty", overrides=SHORT,
+                                                    action_mode="thrust_torque"), num_cycles=60)
+
+
+def test_an_env_refuses_a_plain_python_law_when_it_is_made():
+    from quadformation.envs.vector import FormationVectorEnv
+    from quadformation.laws import HostLaw, Law, register, unregister
+
+    class Hover(HostLaw):
+        def update(self, t, x, ref, thrust_ff):
+            return np.zeros((x.shape[0], 4))
+
+    register(Law(name="hover_host", build=lambda sc: Hover()))
+    try:
+        for make in (lambda: FormationEnv("x", overrides=SHORT + ["control.law=hover_host"]),
+                     lambda: FormationVectorEnv(2, "x", overrides=SHORT
+                                                + ["control.law=hover_host"])):
+            with pytest.raises(ScenarioError, match=r"control.law = 'hover_host' is a "
+                                                    r"plain-Python law; an environment flies"):
+                make()
+        env = FormationEnv("x", overrides=SHORT)      # and at a reset that selects it
+        with pytest.raises(ScenarioError, match="'hover_host' is a plain-Python law"):
+            env.reset(options={"control.law": "hover_host"})
+    finally:
+        unregister("hover_host")
+
+
 def test_parallel_api_test_passes_and_rewards_are_per_agent():
     from pettingzoo.test import parallel_api_test
 

@@ -172,12 +172,24 @@ def build_commander(sc: Scenario, action_mode: str, base: str | None = None) -> 
     """The :class:`Commander` of an episode of ``sc``; its law (the leader's, and the
     followers' in ``reference`` mode) is the scenario's ``control.law``, or the registered
     law ``base`` designed for ``sc`` as a run of ``control.law = base`` would be."""
+    from quadformation.laws.host import is_host_law
     from quadformation.sim import build_controller
 
     try:
         if base is not None:
             sc = sc.replace(control=dataclasses.replace(sc.control, law=base))
-        return Commander(action_mode, sc, build_controller(sc))
+        controller = build_controller(sc)
+    except ParameterError as exc:
+        raise ScenarioError(f"{sc.source}: {exc}") from None
+    if is_host_law(controller):
+        raise ScenarioError(
+            f"{sc.source}: control.law = {sc.control.law!r} is a plain-Python law; an "
+            "environment flies its scenario's law (the leader's, and the baseline of every "
+            "action mode) as a compiled kernel, across worlds in the vector env: choose a "
+            "compiled law (pdc, lqr, pid, or a plug-in whose controller has law(): "
+            "docs/extending.md), or fly this one with quadformation run / simulate")
+    try:
+        return Commander(action_mode, sc, controller)
     except ParameterError as exc:
         raise ScenarioError(f"{sc.source}: {exc}") from None
 

@@ -73,6 +73,7 @@ class FormationEnv(gym.Env):
         self.render_mode = render_mode
         self.render_size = checked_render_size(render_size)
         sc = load_episode(scenario, self.overrides, None, None)
+        build_commander(sc, action_mode)  # a law it cannot fly is refused here, not at reset
         self.n_followers = sc.n_followers
         self.scenario = sc
         self.metadata = {**type(self).metadata, "render_fps": render_fps(sc)}
@@ -177,11 +178,12 @@ class FormationEnv(gym.Env):
         self._done = True
 
     def _final_info(self) -> dict:
-        from quadformation.metrics import compute_metrics
+        from quadformation.metrics import WALL_CLOCK, compute_metrics
 
-        m = compute_metrics(self.result())
+        m = dataclasses.asdict(compute_metrics(self.result()))
+        # without the wall-clock fields: two episodes of one seed give equal infos
         return {"status": self._status, "message": self._message,
-                "metrics": dataclasses.asdict(m)}
+                "metrics": {k: v for k, v in m.items() if k not in WALL_CLOCK}}
 
     def _observe(self, row: int) -> np.ndarray:
         log, c = self._run.log, self._run.consts

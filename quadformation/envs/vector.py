@@ -125,6 +125,7 @@ class FormationVectorEnv(VectorEnv):
         self.reward_weights = RewardWeights.of(reward_weights)
         self.render_mode = None
         sc = load_episode(scenario, self.overrides, None, None)
+        build_commander(sc, action_mode)  # a law it cannot fly is refused here, not at reset
         self._base_seed = sc.seed
         self._structure = (structure_key(sc), sc.sim.duration)
         self.n_followers = n = sc.n_followers
