@@ -107,6 +107,10 @@ def test_broken_plugins_are_reported_by_name_and_the_rest_keep_working(tmp_path)
         LAW = Law(name="faulty", build=build, log_size=0)
         """)
     _fake_plugin(site, "not-a-law", "notalaw = notalaw_mod:LAW", "notalaw_mod", "LAW = 42\n")
+    _fake_plugin(site, "misnamed", "alias = alias_mod:LAW", "alias_mod", """
+        from quadformation.laws import Law
+        LAW = Law(name="aliased", build=lambda sc: None)
+        """)
     _fake_plugin(site, "bad-defaults", "baddef = baddef_mod:LAW", "baddef_mod", """
         from dataclasses import dataclass
         from quadformation.config import Section, key
@@ -131,6 +135,8 @@ def test_broken_plugins_are_reported_by_name_and_the_rest_keep_working(tmp_path)
     assert "'broken'" in err and "broken-import" in err and "needs a library" in err
     assert "'pdc' is already taken by quadformation" in err and "greedy" in err
     assert "'notalaw'" in err and "expected a quadformation.laws.Law, got int" in err
+    assert ("plug-in 'alias' (alias_mod:LAW, from misnamed): the entry point is named 'alias' "
+            "but its law is 'aliased'") in err
     assert ("law 'baddef': section [baddef] refuses its own defaults ([baddef] gain = -1.0: "
             "must be > 0") in err
     # selecting a broken plug-in says why it is missing; a faulty design names its package

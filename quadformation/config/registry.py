@@ -143,7 +143,12 @@ def _load() -> None:
         dist = getattr(getattr(ep, "dist", None), "name", None) or "an unknown distribution"
         origin = f"plug-in {ep.name!r} ({ep.value}, from {dist})"
         try:
-            _add(ep.load(), origin, dist)
+            law = ep.load()
+            if isinstance(law, Law) and law.name != ep.name:  # the name a user selects
+                raise LawError(f"{origin}: the entry point is named {ep.name!r} but its law "
+                               f"is {law.name!r}; name it as the law "
+                               f"({law.name} = \"{ep.value}\"), as pdc, lqr and pid are")
+            _add(law, origin, dist)
         except Exception as exc:  # noqa: BLE001 - a broken plug-in must not stop the others
             text = str(exc) if isinstance(exc, LawError) else (
                 f"{origin} failed to load: {type(exc).__name__}: {exc}")
