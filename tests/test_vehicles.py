@@ -184,7 +184,7 @@ def test_default_weights_saturate_the_crazyflie():
     assert m.rotor_saturation_fraction > 0.1
 
 
-def test_vehicle_key_selects_a_parameter_set_that_other_keys_override(tmp_path):
+def test_vehicle_key_selects_a_parameter_set_that_other_keys_override(tmp_path, monkeypatch):
     from quadformation.errors import ScenarioError
     from quadformation.scenario import load_scenario
 
@@ -211,6 +211,22 @@ def test_vehicle_key_selects_a_parameter_set_that_other_keys_override(tmp_path):
         load_scenario(tmp_path / "s2.toml")
     # ... named in the file it is in
     assert str(bad.value).startswith(f"{tmp_path / 'bad.toml'} (the vehicle of ")
+    # a rule tying the file's values to defaults names the file too (the rotors cannot lift
+    # 2 kg at the default gravity); given by --set, it says so
+    (tmp_path / "lead.toml").write_text('mass = 2.0\n')
+    (tmp_path / "s3.toml").write_text('vehicle = "lead.toml"\n')
+    with pytest.raises(ScenarioError, match=r"quadrotor.mass, quadrotor.gravity.* together") \
+            as bad:
+        load_scenario(tmp_path / "s3.toml")
+    assert str(bad.value).startswith(f"{tmp_path / 'lead.toml'} (the vehicle of ")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ScenarioError, match=r"must be > 0") as bad:
+        load_scenario("x", ["vehicle=bad.toml"])
+    assert str(bad.value).startswith(f"{tmp_path / 'bad.toml'} (--set vehicle, on ")
+    # a key the scenario gave is the scenario's, with the file's
+    with pytest.raises(ScenarioError, match="together") as bad:
+        load_scenario(tmp_path / "s3.toml", ["quadrotor.gravity=9.81"])
+    assert str(bad.value).startswith("--set quadrotor.gravity")
 
 
 def test_a_run_with_a_vehicle_file_reloads_and_reruns_from_anywhere(tmp_path, monkeypatch):

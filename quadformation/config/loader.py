@@ -64,12 +64,18 @@ class _WithVehicle(Origin):
     an error about such keys alone names the file the values are in."""
 
     vehicle_file: str = ""
-    vehicle_keys: frozenset = frozenset()
+    vehicle_keys: frozenset = frozenset()  # what only the vehicle file gave
+    own_keys: frozenset = frozenset()  # what the scenario's [quadrotor] (or --set) gave
 
     def of(self, *keys: str) -> str:
-        if keys and all(k.partition(".")[0] == "quadrotor"
-                        and k.partition(".")[2] in self.vehicle_keys for k in keys):
-            return f"{self.vehicle_file} (the vehicle of {self.source})"
+        names = [k.partition(".")[2] for k in keys if k.partition(".")[0] == "quadrotor"]
+        # every key the error is about is the vehicle file's or a default (a rule tying the
+        # file's mass to the default gravity is about the file)
+        if (keys and len(names) == len(keys) and any(k in self.vehicle_keys for k in names)
+                and not any(k in self.own_keys for k in names)):
+            given = ("--set vehicle, on " if "vehicle" in self.overridden else
+                     "the vehicle of ")
+            return f"{self.vehicle_file} ({given}{self.source})"
         return super().of(*keys)
 
 
@@ -275,7 +281,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
             raw = {**raw, "quadrotor": {**values, **given}}
             quadrotor_origin = _WithVehicle(
                 origin.source, origin.overridden, vehicle_file=vehicle,
-                vehicle_keys=frozenset(values) - frozenset(given))
+                vehicle_keys=frozenset(values) - frozenset(given), own_keys=frozenset(given))
     built = {key: build_section(cls, raw.get(key, {}),
                                 quadrotor_origin if key == "quadrotor" else origin, key)
              for key, cls in tables.items()}
