@@ -231,3 +231,22 @@ def test_a_top_level_key_written_under_a_table_says_where_it_belongs(tmp_path):
     with pytest.raises(ScenarioError) as other:  # a key that is no top-level one: no such hint
         load_scenario("x", ["sim.vehicles=1"])
     assert "top-level" not in str(other.value)
+
+
+def test_a_law_table_no_flown_law_reads_is_warned_about():
+    from quadformation.config.checks import preflight_warnings
+
+    def warned(*sets):
+        return [w for w in preflight_warnings(load_scenario("x", list(sets)))
+                if "is set, but only" in w]
+
+    (only,) = warned("pid.pos_p_xy=9.0")
+    assert only.endswith("with --set pid.pos_p_xy: [pid] is set, but only control.law = "
+                         "'pid' reads it; this flight's law is 'pdc', which does not use "
+                         "those values")
+    assert warned("control.law=pid", "pid.pos_p_xy=9.0") == []      # read by the law flown
+    assert warned("lqr.pos_xy=2.0") == []      # [lqr] is the PDC's too
+    (only,) = warned("control.law=pid", "lqr.pos_xy=2.0")
+    assert "[lqr] is set, but only control.law = 'pdc' or 'lqr' reads it" in only
+    for name in bundled_scenarios():      # the bundled files set no table they do not read
+        assert [w for w in preflight_warnings(load_scenario(name)) if "is set" in w] == []

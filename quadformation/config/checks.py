@@ -150,9 +150,10 @@ def preflight_warnings(sc: Scenario) -> list[str]:
 
     Today: with n >= 4 followers in potential mode, followers that do not start in a plane
     through the leader may settle into a non-regular shape where the potential is already
-    zero (docs/formation.md), so the formation is not the polygon.
+    zero (docs/formation.md), so the formation is not the polygon; and a law's table
+    (``[pid]``) set away from its defaults while another law flies, which reads none of it.
     """
-    out = []
+    out = unread_law_tables(sc)
     n = sc.n_followers
     if sc.formation.mode == "potential" and n >= 4:
         rel = sc.follower_start - np.asarray(sc.leader.start, dtype=float)
@@ -165,4 +166,31 @@ def preflight_warnings(sc: Scenario) -> list[str]:
                        "into a shape that is not the regular polygon (docs/formation.md). Start "
                        "them in a plane through the leader, or use formation.mode = 'offsets'; "
                        "metrics.json's shape_residual_max_m tells how far the result is")
+    return out
+
+
+def unread_law_tables(sc: Scenario) -> list[str]:
+    """A warning for each law table (a registered law's section) that holds values other
+    than its defaults while ``control.law`` is a law that does not read it."""
+    from quadformation.config.registry import laws
+
+    registered = laws()
+    flown = registered.get(sc.control.law)
+    read = set(flown.sections) if flown is not None else set()
+    out, seen = [], set(read)
+    for law in registered.values():
+        for table, cls in law.sections.items():
+            if table in seen or table not in sc.tables:
+                continue
+            seen.add(table)
+            try:
+                default = bool(sc.tables[table] == cls())
+            except Exception:  # noqa: BLE001 - a section whose fields do not compare
+                continue
+            if not default:
+                readers = " or ".join(repr(n) for n, other in registered.items()
+                                      if table in other.sections)
+                out.append(f"{sc.source}: [{table}] is set, but only control.law = {readers} "
+                           f"reads it; this flight's law is {sc.control.law!r}, which does "
+                           "not use those values")
     return out
