@@ -344,6 +344,40 @@ samples = 2
         "wind.turbulence = severe": turbulence.count("severe")}      # numeric axes: none
 
 
+def test_resume_refuses_a_changed_base_or_vehicle_file_or_batch_setting(tmp_path):
+    import dataclasses
+
+    from quadformation.sweeps.store import prepare_out_dir, start_out_dir
+
+    (tmp_path / "mine.toml").write_text('[formation]\nradius = 1.5\n')
+    (tmp_path / "heavy.toml").write_text('mass = 0.55\n')
+    spec = spec_of('base = "mine.toml"\n[grid]\nvehicle = ["heavy.toml", "table1"]\n',
+                   tmp_path, "s")
+    samples, out = generate_samples(spec), tmp_path / "out"
+    start_out_dir(spec, samples, prepare_out_dir(spec, samples, out, resume=False))
+
+    def resume(spec=spec):
+        return prepare_out_dir(spec, generate_samples(spec), out, resume=True)
+
+    resume()      # nothing changed: resumes
+    (tmp_path / "mine.toml").write_text('# a comment changes no value\n[formation]\n'
+                                        'radius = 1.5\n')
+    resume()
+    (tmp_path / "mine.toml").write_text('[formation]\nradius = 1.8\n')
+    with pytest.raises(SweepError, match=r"the base scenario .*mine.toml is not the one this "
+                                         r"folder was started with"):
+        resume()
+    (tmp_path / "mine.toml").write_text('[formation]\nradius = 1.5\n')
+    (tmp_path / "heavy.toml").write_text('mass = 0.6\n')
+    with pytest.raises(SweepError, match=r"the vehicle file .*heavy.toml is not the one"):
+        resume()
+    (tmp_path / "heavy.toml").write_text('mass = 0.55\n')
+    with pytest.raises(SweepError, match=r"flew batched .*; resume them the same way "
+                                         r"\(without --batch 1\)"):
+        resume(dataclasses.replace(spec, batch=1))
+    resume()
+
+
 def test_one_sample_rerun_alone_reproduces_its_row(tiny_run, tmp_path, capsys):
     spec, out, table = tiny_run
     row = next(r for r in table.to_pylist() if r["status"] == "completed")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shlex
+import tomllib
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -70,7 +71,8 @@ class ResultsDir:
     """The output folder of a sweep::
 
         sweep.toml          the sweep file as run (for --resume and sweep-plot)
-        sweep.json          where it was read from, and its base scenario as resolved
+        sweep.json          where it was read from, its base, and fingerprints of what
+                            the samples read (the base's resolved values, vehicle files)
         samples.jsonl       the design: one line per sample (id, seed, values, overrides)
         rows/NNNNNN.arrow   finished rows, Arrow IPC chunks, each written atomically
         logs/               sample-NNNNNN.npz per kept sample (--keep-logs)
@@ -124,6 +126,58 @@ class ResultsDir:
         return t.take(keep)
 
 
+def input_fingerprints(spec: SweepSpec, samples: Sequence[Sample]) -> dict:
+    """What the samples read besides the sweep file, fingerprinted: the base scenario's
+    resolved values (its vehicle's included) and each vehicle file the samples name, by
+    SHA-256. A resume refuses a folder whose inputs changed since it was started: its rows
+    would mix two designs."""
+    import hashlib
+
+    from quadformation.config.vehicle import vehicle_names
+    from quadformation.errors import QuadformationError
+    from quadformation.scenario import load_scenario
+
+    def digest(data: bytes) -> str:
+        return hashlib.sha256(data).hexdigest()
+
+    try:
+        base = digest(tomli_w.dumps(load_scenario(spec.base).resolved()).encode())
+    except (QuadformationError, OSError, TypeError, ValueError) as exc:  # reported per row
+        base = f"not loadable: {type(exc).__name__}"
+    vehicles = {}
+    for s in samples:
+        for o in s.overrides:
+            key, _, value = o.partition("=")
+            if key != "vehicle":
+                continue
+            name = tomllib.loads(f"v = {value}")["v"]
+            if isinstance(name, str) and name not in vehicle_names() and name not in vehicles:
+                try:
+                    vehicles[name] = digest(Path(name).read_bytes())
+                except OSError as exc:
+                    vehicles[name] = f"not readable: {exc.strerror or type(exc).__name__}"
+    return {"base_values": base, "vehicle_files": vehicles}
+
+
+def _check_inputs(path: Path, spec: SweepSpec, samples: Sequence[Sample]) -> None:
+    try:
+        old = json.loads((path / "sweep.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return  # a folder started before sweep.json was written: nothing to compare
+    if "base_values" not in old:
+        return  # started before the inputs were fingerprinted
+    new = input_fingerprints(spec, samples)
+    if old["base_values"] != new["base_values"]:
+        raise SweepError(f"{path}: the base scenario {spec.base} is not the one this folder was "
+                         "started with (its resolved values differ: sweep.json); its rows "
+                         "would mix two designs. Restore it, or choose another --out")
+    for name, was in old.get("vehicle_files", {}).items():
+        if new["vehicle_files"].get(name) != was:
+            raise SweepError(f"{path}: the vehicle file {name} is not the one this folder was "
+                             "started with (sweep.json); its rows would mix two designs. "
+                             "Restore it, or choose another --out")
+
+
 def _write_manifest(path: Path, spec: SweepSpec, samples: Sequence[Sample]) -> None:
     lines = [json.dumps({"sample_id": s.sample_id, "seed": s.seed,
                          "overrides": list(s.overrides)}) for s in samples]
@@ -140,6 +194,21 @@ def _check_manifest(path: Path, samples: Sequence[Sample]) -> None:
                          f"({exc}); start again with another --out") from None
     new = [(s.sample_id, s.seed, s.overrides) for s in samples]
     if old != new:
+        from quadformation.batch import BATCH_SETTINGS
+
+        batch = {f"{k}={toml_value(v)}" for k, v in BATCH_SETTINGS.items()}
+
+        def unbatched(design):
+            return [(i, seed, tuple(o for o in ov if o not in batch)) for i, seed, ov in design]
+
+        if unbatched(old) == unbatched(new):  # the same samples, flown another way
+            was = any(o in batch for _, _, ov in old for o in ov)
+            raise SweepError(
+                f"{path}: this folder's samples flew "
+                + ("batched (worlds of one model: contacts off, the wrench path)" if was else
+                   "each alone (--batch 1: contacts on)")
+                + "; resume them the same way ("
+                + ("without --batch 1" if was else "--batch 1") + "), or choose another --out")
         raise SweepError(f"{path}: the sweep file's samples differ from those this folder was "
                          "started with (samples.jsonl); resume with the same file, or choose "
                          "another --out")
@@ -179,14 +248,13 @@ def prepare_out_dir(spec: SweepSpec, samples: Sequence[Sample], out_dir: Path, *
     if started:
         _check_manifest(out_dir, samples)
         _check_success(out_dir, spec)
+        _check_inputs(out_dir, spec, samples)
     return rd
 
 
 def _check_success(path: Path, spec: SweepSpec) -> None:
     """A resumed sweep judges its new rows by the folder's [success] bounds: the table's
     success column and the summary's counts would otherwise mix two of them."""
-    import tomllib
-
     stored = path / "sweep.toml"
     try:
         old = tomllib.loads(stored.read_text(encoding="utf-8")).get("success", {})
@@ -215,6 +283,7 @@ def start_out_dir(spec: SweepSpec, samples: Sequence[Sample], rd: ResultsDir) ->
         text = src.read_text(encoding="utf-8") if src.is_file() else tomli_w.dumps(
             {"base": spec.base, "success": dict(spec.success)})
         write_atomic(out_dir / "sweep.toml", lambda tmp: tmp.write_text(text, encoding="utf-8"))
-        info = json.dumps({"source": spec.source, "base": spec.base}) + "\n"
+        info = json.dumps({"source": spec.source, "base": spec.base,
+                           **input_fingerprints(spec, samples)}, indent=1) + "\n"
         write_atomic(out_dir / "sweep.json", lambda tmp: tmp.write_text(info, encoding="utf-8"))
         _write_manifest(out_dir, spec, samples)
