@@ -676,6 +676,12 @@ def test_cli_render_and_its_errors(flight, tmp_path, capsys):
     assert "trajectory.npz" in capsys.readouterr().err
     assert cli.main(["render", str(run), "--camera", "sideways", "--no-progress"]) == 2
     assert "'composite', 'chase'" in capsys.readouterr().err
+    (tmp_path / "afile").write_text("")      # --out inside a file: one line, exit 2
+    assert cli.main(["render", str(run), "--out", str(tmp_path / "afile" / "x.mp4"),
+                     "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "afile exists and is not a folder; choose another with --out" in err
+    assert "Traceback" not in err
 
 
 def test_trails_keep_the_last_seconds_and_fade(flight):

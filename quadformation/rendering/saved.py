@@ -149,5 +149,9 @@ def render_saved_run(run_dir: str | os.PathLike, *, camera: str | None = None,
     name = run.scenario.name
     if out is None:
         out = Path(run_dir) / (f"{name}.mp4" if camera is None else f"{name}-{camera}.mp4")
+    else:  # its folder, or why it cannot be made, before anything is rendered
+        from quadformation.files import prepare_dir
+
+        prepare_dir(Path(out).parent, flag="--out")
     return render_video(run.scene, run.times, run.qpos, out, options=options,
                         annotation=run.annotation, progress=progress)
