@@ -208,6 +208,13 @@ def test_override_values_read_back_exactly(value):
                                                           "normal", "choice"]),
     ('base = "x"\n[random]\n"a.b" = {dist = "normal", mean = 1}\n', ["missing std"]),
     ('base = "x"\n[random]\n"a.b" = {dist = "uniform", low = 2, high = 1}\n', ["low < high"]),
+    # a number written as text, or true for 1, is refused as everywhere else in the file
+    ('base = "x"\n[random]\n"a.b" = {dist = "uniform", low = 0.4, high = "0.6"}\n',
+     ["high = '0.6'", "expected a finite number"]),
+    ('base = "x"\n[random]\n"a.b" = {dist = "uniform", low = true, high = 2}\n',
+     ["low = True", "expected a finite number"]),
+    ('base = "x"\n[random]\n"a.b" = {dist = "normal", mean = [0.5, "1"], std = 0.1}\n',
+     ["mean = [0.5, '1']"]),
     ('base = "x"\n[random]\nsamples = 0\n"a.b" = {dist = "uniform", low = 0, high = 1}\n',
      ["samples", ">= 1"]),
     ('base = "x"\n[set]\n"a.b" = 1\n[grid]\n"a.b" = [1, 2]\n', ["'a.b'", "[set]", "[grid]"]),

@@ -216,10 +216,15 @@ def _check_dist(src: str, key: str, spec: Any) -> Distribution:
                                     or sum(weights) <= 0):
             raise SweepError(f"{where}: weights must be {len(values)} numbers >= 0, not all 0")
         return Distribution(dist, params)
+    def numeric(v) -> bool:  # TOML numbers only: no string, no true/false taken as one
+        if isinstance(v, list):
+            return all(numeric(x) for x in v)
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
     arrays = {}
     for k, v in params.items():
         try:
-            a = np.asarray(v, dtype=float)
+            a = np.asarray(v, dtype=float) if numeric(v) else None
         except (TypeError, ValueError):
             a = None
         if a is None or a.dtype == object or not np.isfinite(a).all() and k in required:
