@@ -351,6 +351,23 @@ samples = 2
         "wind.turbulence = severe": turbulence.count("severe")}      # numeric axes: none
 
 
+def test_a_choice_never_drawn_is_said_not_counted_as_failing(tmp_path):
+    import pyarrow as pa
+
+    from quadformation.sweeps.report import summary_markdown
+    from quadformation.sweeps.store import row_schema
+
+    spec = spec_of('base = "x"\n[random]\nsamples = 2\n"control.law" = {dist = "choice", '
+                   'values = ["pdc", "lqr"], weights = [0, 1]}\n', tmp_path)
+    samples = generate_samples(spec)
+    rows = [{"sample_id": s.sample_id, "seed": s.seed, **s.values, "overrides": "",
+             "status": "completed", "success": True} for s in samples]
+    summary = summary_markdown(spec, pa.Table.from_pylist(rows, schema=row_schema(spec, samples)))
+    assert "## control.law = lqr: 2 of 2 succeed (100.0 %)" in summary
+    assert "## control.law = pdc: no sample of it was drawn" in summary
+    assert "0 of 0" not in summary
+
+
 def test_resume_refuses_a_changed_base_or_vehicle_file_or_batch_setting(tmp_path):
     import dataclasses
 

@@ -87,8 +87,8 @@ def summary_groups(spec: SweepSpec, rows: list[dict]) -> list[tuple[str, list[di
 
 def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
                      n_samples: int | None = None) -> str:
-    """summary.md: counts, success rate, quantiles of each metric (per controller where
-    ``control.law`` is an axis)."""
+    """summary.md: counts, success rate, quantiles of each metric, over all samples and
+    per section of :func:`summary_groups`."""
     rows = table.to_pylist()
     n = len(rows)
     total = n_samples if n_samples is not None else spec.n_samples
@@ -117,6 +117,10 @@ def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
     groups = [("all samples", rows)] + summary_groups(spec, rows)
     qs = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
     for title, group in groups:
+        if not group:  # a choice never drawn, or a part of the design not flown yet
+            lines += [f"## {title}: no sample of it " + ("is done yet" if n < total else
+                                                         "was drawn"), ""]
+            continue
         ok = [r for r in group if r["status"] == "completed"]
         gs = sum(bool(r["success"]) for r in group)
         lines += [f"## {title}: {gs} of {len(group)} succeed "
