@@ -156,6 +156,10 @@ def check_overwrite(out_dir: Path, sc, *, force: bool = False) -> list[Path]:
     import tomllib
 
     out_dir = Path(out_dir)
+    if (out_dir / "samples.jsonl").exists():  # a sweep's folder: its files are not a run's
+        raise OutputError(f"output folder {out_dir} holds a sweep (samples.jsonl); a run's "
+                          "files would mix with its table and figures: choose another folder "
+                          "with --out DIR")
     if not any((out_dir / name).exists() for name in RUN_FILES):
         return []
     mine = tomllib.loads(tomli_w.dumps(sc.resolved()))

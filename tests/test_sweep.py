@@ -368,6 +368,25 @@ def test_a_choice_never_drawn_is_said_not_counted_as_failing(tmp_path):
     assert "0 of 0" not in summary
 
 
+def test_a_sweep_and_a_run_do_not_share_a_folder(tmp_path):
+    from quadformation.errors import OutputError
+    from quadformation.outputs import check_overwrite
+    from quadformation.scenario import load_scenario
+    from quadformation.sweeps.store import prepare_out_dir, start_out_dir
+
+    spec = spec_of('base = "x"\n[grid]\n"formation.radius" = [1.5, 2.0]\n', tmp_path)
+    samples = generate_samples(spec)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.json").write_text("{}")
+    with pytest.raises(SweepError, match=r"holds a run \(metrics.json\); a sweep's table"):
+        prepare_out_dir(spec, samples, run, resume=False)
+    swept = tmp_path / "swept"
+    start_out_dir(spec, samples, prepare_out_dir(spec, samples, swept, resume=False))
+    with pytest.raises(OutputError, match=r"holds a sweep \(samples.jsonl\); a run's files"):
+        check_overwrite(swept, load_scenario("x"))
+
+
 def test_resume_refuses_a_changed_base_or_vehicle_file_or_batch_setting(tmp_path):
     import dataclasses
 

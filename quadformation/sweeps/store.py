@@ -240,6 +240,12 @@ def prepare_out_dir(spec: SweepSpec, samples: Sequence[Sample], out_dir: Path, *
     if started and not resume:
         raise SweepError(f"{out_dir} already holds a sweep; pass --resume to continue it, or "
                          "choose another --out")
+    from quadformation.outputs import RUN_FILES
+
+    held = [name for name in RUN_FILES if (out_dir / name).exists()]
+    if not started and held:
+        raise SweepError(f"{out_dir} holds a run ({', '.join(held[:3])}); a sweep's table and "
+                         "figures would mix with its files: choose another --out")
     try:
         rd.rows_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
