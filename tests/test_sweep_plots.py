@@ -95,7 +95,8 @@ def test_write_sweep_figures_writes_the_format_asked(tmp_path, monkeypatch):
 
     fig = Figure(figsize=(2, 2))
     fig.add_subplot().plot([0, 1])
-    monkeypatch.setattr(sweep_plots, "sweep_figures", lambda table, axes: {"one": fig})
+    monkeypatch.setattr(sweep_plots, "sweep_figures",
+                        lambda table, axes, crossed=None: {"one": fig})
     for fmt, magic in (("pdf", b"%PDF"), ("svg", b"<svg"), ("png", b"\x89PNG")):
         files = sweep_plots.write_sweep_figures({}, tmp_path / "new", axes=[], fmt=fmt)
         assert files["one"].name == f"one.{fmt}" and magic in files["one"].read_bytes()[:200]
@@ -118,12 +119,12 @@ def test_figures_an_earlier_table_made_are_removed_with_the_new_ones(tmp_path, m
             out[name] = fig
         return out
 
-    monkeypatch.setattr(sweep_plots, "sweep_figures", lambda table, axes: figs(
+    monkeypatch.setattr(sweep_plots, "sweep_figures", lambda table, axes, crossed=None: figs(
         ["distributions", "vs_a", "heatmap_a_b"]))
     sweep_plots.write_sweep_figures({}, tmp_path, axes=[], fmt="png")
     sweep_plots.write_sweep_figures({}, tmp_path, axes=[], fmt="svg")
     (tmp_path / "notes.png").write_bytes(b"mine")
-    monkeypatch.setattr(sweep_plots, "sweep_figures", lambda table, axes: figs(
+    monkeypatch.setattr(sweep_plots, "sweep_figures", lambda table, axes, crossed=None: figs(
         ["distributions", "vs_c", "heatmap_c_d"]))
     sweep_plots.write_sweep_figures({}, tmp_path, axes=[], fmt="png")
     assert sorted(p.name for p in tmp_path.iterdir()) == [
@@ -180,3 +181,28 @@ def test_sweep_and_sweep_plot_write_the_chosen_format(tmp_path, monkeypatch, cap
     assert cli.main(["sweep-plot", str(out), "--figure-format", "pdf"]) == 0
     assert (out / "vs_formation_k_att.pdf").read_bytes().startswith(b"%PDF")
     assert (out / "summary.md").is_file() and not list(out.glob("*.png"))
+
+
+def test_a_heatmap_crosses_only_axes_that_vary_independently(tmp_path):
+    from quadformation.sweeps import load_sweep
+
+    tab = table(rmse_m=wide, radius_m=wide)
+    assert any(n.startswith("heatmap_") for n in _figures(tab))
+    # k_att as a zipped partner or a continuous draw: no cells to cross with k_rep
+    figs = sweep_plots.sweep_figures(tab, axes=["formation.k_att", "formation.k_rep"],
+                                     crossed=["formation.k_rep"])
+    assert not any(n.startswith("heatmap_") for n in figs) and "vs_formation_k_att" in figs
+    (tmp_path / "s.toml").write_text("""
+base = "x"
+[grid]
+"formation.radius" = [1.5, 2.0]
+[zip]
+"control.law" = ["pdc", "lqr"]
+"control.integral" = [false, true]
+[random]
+samples = 3
+"quadrotor.mass" = {dist = "uniform", low = 0.48, high = 0.49}
+"wind.turbulence" = {dist = "choice", values = ["light", "severe"]}
+""")
+    assert load_sweep(tmp_path / "s.toml").crossed_axes == ["formation.radius", "control.law",
+                                                            "wind.turbulence"]

@@ -105,7 +105,7 @@ def cmd_sweep(args) -> int:
         import pyarrow.parquet as pq
 
         table = pq.read_table(outcome.out_dir / "results.parquet")
-        outcome.files.update(_figures(table, outcome.out_dir, spec.axes, args.figure_format))
+        outcome.files.update(_figures(table, outcome.out_dir, spec, args.figure_format))
     n_new = outcome.n_done - outcome.n_skipped
     flown = ("none left to fly" if outcome.n_skipped == outcome.n_samples else
              f"{n_new} flown now on {outcome.executor}")
@@ -131,12 +131,12 @@ def cmd_sweep(args) -> int:
     return EXIT_OK
 
 
-def _figures(table, out: Path, axes, fmt: str) -> dict:
+def _figures(table, out: Path, spec, fmt: str) -> dict:
     from quadformation.files import write_atomic
     from quadformation.sweeps import plots as sweep_plots
 
-    return sweep_plots.write_sweep_figures(table, out, axes=list(axes), fmt=fmt,
-                                           write=write_atomic)
+    return sweep_plots.write_sweep_figures(table, out, axes=list(spec.axes), fmt=fmt,
+                                           write=write_atomic, crossed=spec.crossed_axes)
 
 
 def _replot(out: Path, fmt: str = "png") -> int:
@@ -150,7 +150,7 @@ def _replot(out: Path, fmt: str = "png") -> int:
 
         files = sweep.write_results(spec, rd, table, tables=False, figures=False,
                                     n_samples=n, executor=earlier_executor(out))
-        files.update(_figures(table, rd.path, spec.axes, fmt))
+        files.update(_figures(table, rd.path, spec, fmt))
     print(f"re-plotted {out}/: " + ", ".join(Path(p).name for p in files.values()))
     return EXIT_OK
 

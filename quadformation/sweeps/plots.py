@@ -233,12 +233,14 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_]+", "_", name)
 
 
-def sweep_figures(table, *, axes: list[str]) -> dict[str, Figure]:
+def sweep_figures(table, *, axes: list[str], crossed: list[str] | None = None
+                  ) -> dict[str, Figure]:
     """Every figure for a results table: name (file stem) -> Figure.
 
     ``distributions``; ``vs_<axis>`` for each numeric axis with more than one value (per
     controller where ``control.law`` is an axis); ``heatmap_<a>_<b>`` over the first two axes
-    with 2 to 40 distinct values each.
+    with 2 to 40 distinct values each among ``crossed`` (axes that vary independently:
+    :attr:`SweepSpec.crossed_axes`; None: every axis).
     """
     cols = _columns(table)
     if not cols.get("sample_id"):
@@ -248,7 +250,8 @@ def sweep_figures(table, *, axes: list[str]) -> dict[str, Figure]:
     for a in varied:
         if _numeric(cols[a]):
             figs[f"vs_{_safe(a)}"] = metric_vs_axis(table, a, axes=axes)
-    cells = [a for a in varied if len(set(map(str, cols[a]))) <= 40
+    cells = [a for a in varied if (crossed is None or a in crossed)
+             and len(set(map(str, cols[a]))) <= 40
              and all(isinstance(v, (int, float, str)) for v in cols[a])]
     if len(cells) >= 2:
         x, y = cells[1], cells[0]
@@ -260,7 +263,7 @@ def sweep_figures(table, *, axes: list[str]) -> dict[str, Figure]:
 
 
 def write_sweep_figures(table, out_dir: str | Path, *, axes: list[str], fmt: str = "png",
-                        write=None) -> dict[str, Path]:
+                        write=None, crossed: list[str] | None = None) -> dict[str, Path]:
     """Write every figure of :func:`sweep_figures` into ``out_dir`` (created) as ``<name>.<fmt>``
     (png, svg or pdf), and remove the ``vs_*`` and ``heatmap_*`` figures of that format it
     did not write (an earlier table's); returns name -> path. ``write(path, writer)``
@@ -271,7 +274,7 @@ def write_sweep_figures(table, out_dir: str | Path, *, axes: list[str], fmt: str
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     files = {}
-    for name, fig in sweep_figures(table, axes=axes).items():
+    for name, fig in sweep_figures(table, axes=axes, crossed=crossed).items():
         path = out_dir / f"{name}.{fmt}"
 
         def writer(tmp, f=fig):

@@ -37,7 +37,8 @@ def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
     if figures:  # matplotlib only then: its import is 0.8 s of a --no-figures sweep's end
         from quadformation.sweeps import plots as sweep_plots
 
-        for name, fig in sweep_plots.sweep_figures(table, axes=spec.axes).items():
+        for name, fig in sweep_plots.sweep_figures(
+                table, axes=spec.axes, crossed=spec.crossed_axes).items():
             files[name] = write_atomic(rd.path / f"{name}.png",
                                         lambda tmp, f=fig: f.savefig(tmp, format="png", dpi=110))
     return files

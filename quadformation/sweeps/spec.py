@@ -146,6 +146,14 @@ class SweepSpec:
         return list(self.grid) + list(self.zip) + list(self.random)
 
     @property
+    def crossed_axes(self) -> list[str]:
+        """The axes that vary independently of each other, whose values make cells (a
+        heatmap's candidates): each [grid] key, the first key of the [zip] block (its keys
+        move together) and each [random] choice (a continuous draw has no cells)."""
+        return (list(self.grid) + list(self.zip)[:1]
+                + [k for k, d in self.random.items() if d.dist == "choice"])
+
+    @property
     def n_samples(self) -> int:
         n_zip = len(next(iter(self.zip.values()))) if self.zip else 1
         return math.prod(len(v) for v in self.grid.values()) * n_zip * self.samples
