@@ -64,3 +64,25 @@ def prepare_dir(path: Path, *, flag: str = "--out") -> Path:
                           f"{getattr(exc, 'strerror', None) or exc}; choose another with "
                           f"{flag}") from None
     return path
+
+
+@contextmanager
+def removed_if_empty(*folders: Path):
+    """Run a block that may create ``folders``; when it raises, each of them that did not
+    exist before (with any parents made for it) and is still empty is removed: an error
+    before any output leaves none."""
+    new: dict[Path, None] = {}
+    for folder in folders:  # the folder and each parent it will have to make
+        f = Path(folder).absolute()
+        while not f.exists() and f != f.parent:
+            new[f] = None
+            f = f.parent
+    try:
+        yield
+    except BaseException:
+        for f in sorted(new, key=lambda p: len(p.parts), reverse=True):  # deepest first
+            try:
+                f.rmdir()  # only an empty folder; a folder with anything in it stays
+            except OSError:
+                pass
+        raise

@@ -123,11 +123,12 @@ def test_unwritable_output_is_refused_before_the_flight(cli_main, tmp_path):
     blocker = tmp_path / "afile"
     blocker.write_text("not a folder")
     for args in (["--out", str(blocker)], ["--out", str(blocker / "sub")],
-                 ["--out", str(tmp_path / "ok"), "--video", str(blocker / "v.mp4")]):
+                 ["--out", str(tmp_path / "ok" / "deep"), "--video", str(blocker / "v.mp4")]):
         out = cli_main("run", "x", "--duration", "1", "--no-progress", *args)
         assert out.returncode == 2, args
         assert "afile" in out.stderr and "Traceback" not in out.stderr
         assert "scenario x:" not in out.stdout  # refused before flying
+    assert not (tmp_path / "ok").exists()  # "none written": not even the --out folders made
 
 
 def test_malformed_file_names_the_file(cli_main, tmp_path):
@@ -230,3 +231,4 @@ def test_a_design_that_fails_says_its_error_alone(cli_main, tmp_path):
     assert out.returncode == 2, out
     assert out.stderr.startswith("error: "), out.stderr
     assert "note:" not in out.stderr and "unstable or too slow" in out.stderr, out.stderr
+    assert not (tmp_path / "run").exists()  # the folder made for it is gone again
