@@ -74,15 +74,18 @@ def removed_if_empty(*folders: Path):
     new: dict[Path, None] = {}
     for folder in folders:  # the folder and each parent it will have to make
         f = Path(folder).absolute()
-        while not f.exists() and f != f.parent:
-            new[f] = None
-            f = f.parent
+        try:
+            while not f.exists() and f != f.parent:
+                new[f] = None
+                f = f.parent
+        except (OSError, ValueError):  # a path that cannot be a folder: the block says why
+            continue
     try:
         yield
     except BaseException:
         for f in sorted(new, key=lambda p: len(p.parts), reverse=True):  # deepest first
             try:
                 f.rmdir()  # only an empty folder; a folder with anything in it stays
-            except OSError:
+            except (OSError, ValueError):  # ValueError: a NUL byte (never made)
                 pass
         raise

@@ -109,7 +109,7 @@ def test_a_log_the_output_folders_disk_cannot_hold_is_refused_before_the_flight(
     assert line.startswith("error: ") and "[sim] duration" in line
     assert f"would take 40.2 GiB and {out} has 40.0 GiB free" in line
     assert "--out" in line and seen[-1] == out
-    assert [p.name for p in out.iterdir()] == []  # nothing flown, nothing written
+    assert not (tmp_path / "new").exists()  # nothing flown, nothing written: not a folder
 
 
 def test_metrics_that_do_not_fit_keep_the_flight_on_disk_and_say_so(tmp_path, monkeypatch,
