@@ -157,6 +157,43 @@ def test_a_registered_host_law_is_named_by_its_registered_name():
     assert res.message.startswith("control law 'unnamed_host' raised RuntimeError: no command")
 
 
+def test_a_saved_run_of_a_law_not_registered_here_names_the_law_not_its_table(tmp_path):
+    from dataclasses import dataclass
+
+    from quadformation.config import Section, key
+    from quadformation.errors import RenderError
+    from quadformation.laws import HostLaw, Law, register, unregister
+    from quadformation.rendering.saved import load_saved_run
+
+    @dataclass(frozen=True)
+    class HoverGains(Section):
+        table = "hover_law"
+        scale: float = key(1.0, "-", "thrust scale", gt=0)
+
+    class Hover(HostLaw):
+        def update(self, t, x, ref, thrust_ff):
+            return np.zeros((len(x), 4))
+
+    law = Law(name="hover_law", build=lambda sc: Hover(), sections={"hover_law": HoverGains})
+    register(law)
+    try:
+        res = simulate(load_scenario("x", ["sim.duration=0.1", "sim.final_window=0.1",
+                                           "control.law=hover_law"]), progress=False)
+        res.save(tmp_path)
+    finally:
+        unregister("hover_law")
+    with pytest.raises(RenderError) as err:  # its [hover_law] table is no longer known
+        load_saved_run(tmp_path)
+    text = str(err.value)
+    assert "[control] law = 'hover_law'" in text and "unknown" not in text, text
+    assert "registered from Python" in text and "qf.render_result" in text, text
+    register(law)  # where it is registered, the run reads back
+    try:
+        assert load_saved_run(tmp_path).scenario.control.law == "hover_law"
+    finally:
+        unregister("hover_law")
+
+
 def test_a_compiled_law_that_raises_un_compiled_ends_the_flight_naming_the_error():
     import dataclasses
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from quadformation.config import checks
 from quadformation.config.fields import FieldError, Section, check_value, suggest
+from quadformation.config.registry import law_names
 from quadformation.config.scenario import TOP_LEVEL, Scenario, sections
 from quadformation.config.sections import SimSection
 from quadformation.config.vehicle import (DEFAULT_VEHICLE, vehicle_names, vehicle_path,
@@ -243,6 +244,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
     """
     origin = Origin(source, frozenset(overridden))
     tables = sections()
+    _check_law_first(raw, origin, tables)
     unknown = sorted(set(raw) - set(tables) - set(TOP_LEVEL))
     if unknown:
         raise _unknown(origin, "", unknown, list(TOP_LEVEL) + list(tables),
@@ -291,6 +293,21 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
                   vehicle=vehicle)
     checks.cross_checks(sc, lambda keys, text: _fail(origin, keys, text))
     return sc
+
+
+def _check_law_first(raw: dict, origin: Origin, tables: dict) -> None:
+    """A file flown with a law that is not registered here says so first: its own table
+    (``[numpy_pd]``) would otherwise be refused as an unknown table, hiding the cause."""
+    control = raw.get("control")
+    law = control.get("law") if isinstance(control, dict) else None
+    if not isinstance(law, str) or law in law_names():
+        return
+    try:
+        build_section(tables["control"], control, origin, "control")
+    except ScenarioError as exc:
+        raise ScenarioError(f"{exc} (`quadformation laws` lists the registered laws: an "
+                            "installed plug-in registers its own; a law registered from Python "
+                            "is known only in the process that registered it)") from None
 
 
 def _fail(origin: Origin, keys: tuple[str, ...], text: str):
