@@ -73,6 +73,17 @@ def test_no_offset_labels():
                 assert axis.get_offset_text().get_text() == "", (name, ax.get_ylabel())
 
 
+def test_a_numerically_zero_metric_has_short_tick_labels():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    figs = _figures(table(rmse_m=lambda n: np.full(n, 5.9e-18), radius_m=wide))
+    ax = _panel(figs["vs_formation_k_att"], "leader tracking RMSE")
+    FigureCanvasAgg(figs["vs_formation_k_att"]).draw()
+    labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+    assert labels and max(map(len, labels)) <= 8, labels  # were '0.000000000000000590'
+    assert ax.yaxis.get_offset_text().get_text().endswith("16")  # 1e-16, said once
+
+
 def test_heatmap_colour_bar_is_in_the_cells_unit():
     fig = _figures(table(rmse_m=nearly_equal, radius_m=wide))["heatmap_formation_k_rep_formation_k_att"]
     image = fig.axes[1].images[0]

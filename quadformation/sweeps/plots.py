@@ -56,9 +56,11 @@ def linear_limits(values, *, pad: float = 0.05) -> tuple[float, float] | None:
 
 
 def _plain_ticks(axis) -> None:
-    """Full numbers on the ticks: no offset or exponent label beside the axis."""
+    """Full numbers on the ticks: no offset label beside the axis, and no exponent label
+    for values from 1e-4 to 1e6; beyond (a metric of 6e-16 cm, numerically zero) one
+    exponent label, not ticks twenty digits long."""
     fmt = ScalarFormatter(useOffset=False)
-    fmt.set_scientific(False)
+    fmt.set_powerlimits((-4, 6))
     axis.set_major_formatter(fmt)
 
 
