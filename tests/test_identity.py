@@ -6,9 +6,11 @@ in tests/data/fingerprints*.json.
 The last bits of a flight depend on the machine too: numpy computes sin, cos, exp ... on
 the widest vector code path the processor has, and the paths round differently
 (scripts/fingerprint.py, ``platform``). So there is one recording per kind of machine, each
-made from that same commit: fingerprints.json on the machine of the first recording,
-fingerprints-x86-v3.json on an AVX2 machine without AVX-512 (numpy's X86_V3 paths). A run
-must equal one of them in full; a change of the code's arithmetic matches none.
+made from that same commit: fingerprints.json on the machine of the first recording (its
+paths were not written down), fingerprints-x86-v3.json on an AVX2 machine without AVX-512
+(numpy's X86_V3 paths), fingerprints-x86-v4.json on an AVX-512 machine where all eight
+functions take X86_V4 paths, arccos, arcsin and arctan2 included. A run must equal one of
+them in full; a change of the code's arithmetic matches none.
 """
 
 import json
