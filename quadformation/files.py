@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import secrets
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from quadformation.errors import OutputError
@@ -69,8 +69,8 @@ def prepare_dir(path: Path, *, flag: str = "--out") -> Path:
 @contextmanager
 def removed_if_empty(*folders: Path):
     """Run a block that may create ``folders``; when it raises, each of them that did not
-    exist before (with any parents made for it) and is still empty is removed: an error
-    before any output leaves none."""
+    exist before (with any parents made for it) is removed if nothing but empty folders is
+    in it: an error before any output leaves none."""
     new: dict[Path, None] = {}
     for folder in folders:  # the folder and each parent it will have to make
         f = Path(folder).absolute()
@@ -84,8 +84,10 @@ def removed_if_empty(*folders: Path):
         yield
     except BaseException:
         for f in sorted(new, key=lambda p: len(p.parts), reverse=True):  # deepest first
-            try:
-                f.rmdir()  # only an empty folder; a folder with anything in it stays
+            try:  # the empty folders made inside it too (a sweep's rows/); never a file
+                for sub, _, _ in os.walk(f, topdown=False):
+                    with suppress(OSError):
+                        os.rmdir(sub)
             except (OSError, ValueError):  # ValueError: a NUL byte (never made)
                 pass
         raise

@@ -19,6 +19,7 @@ import pytest
 from scipy.stats import truncnorm
 
 from quadformation import cli
+from quadformation.errors import QuadformationError
 from quadformation import sweeps as sweep
 from quadformation.sweeps import (Distribution, ExecutorHandle, SweepError, generate_samples,
                                  load_sweep, run_sweep, toml_value)
@@ -437,6 +438,23 @@ def test_one_sample_rerun_alone_reproduces_its_row(tiny_run, tmp_path, capsys):
             assert value == row[key], key
             compared += 1
     assert compared >= 12
+
+
+def test_a_sweep_whose_executor_cannot_start_leaves_no_folder(tiny_run, tmp_path):
+    spec = tiny_run[0]
+
+    def unreachable():
+        raise QuadformationError("cannot reach the Dask scheduler 'tcp://127.0.0.1:1'")
+
+    with pytest.raises(QuadformationError, match="cannot reach"):
+        run_sweep(spec, tmp_path / "new" / "out", unreachable, progress=False, figures=False,
+                  keep_logs={0})
+    assert not (tmp_path / "new").exists()  # not even the empty rows/ and logs/ it made
+    (tmp_path / "kept").mkdir()  # a folder that was there stays, and so does what is in it
+    (tmp_path / "kept" / "notes.txt").write_text("mine")
+    with pytest.raises(QuadformationError):
+        run_sweep(spec, tmp_path / "kept", unreachable, progress=False, figures=False)
+    assert (tmp_path / "kept" / "notes.txt").read_text() == "mine"
 
 
 def test_resume_flies_only_the_missing_samples(tiny_run, tmp_path):

@@ -12,6 +12,7 @@ from typing import Callable
 
 
 from quadformation.errors import QuadformationError
+from quadformation.files import removed_if_empty
 from quadformation.sweeps.spec import (DONE_STATUSES, Sample, SweepError, SweepSpec,
                                        batch_sizes, generate_samples, toml_value)
 from quadformation.sweeps.worker import Task, run_samples
@@ -102,20 +103,22 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
 
     samples = generate_samples(spec)
     check_design(spec, samples)
-    rd = prepare_out_dir(spec, samples, out_dir, resume=resume)
-    done_table = rd.read_rows()
-    status = dict(zip(done_table.column("sample_id").to_pylist(),
-                      done_table.column("status").to_pylist()))
-    todo = [s for s in samples if status.get(s.sample_id) not in DONE_STATUSES]
+    # a sweep that cannot start (its executor: no Dask scheduler there) leaves no folder
+    with removed_if_empty(out_dir):
+        rd = prepare_out_dir(spec, samples, out_dir, resume=resume)
+        done_table = rd.read_rows()
+        status = dict(zip(done_table.column("sample_id").to_pylist(),
+                          done_table.column("status").to_pylist()))
+        todo = [s for s in samples if status.get(s.sample_id) not in DONE_STATUSES]
+        if keep_logs:
+            rd.logs_dir.mkdir(exist_ok=True)
+        handle = handle_factory() if todo else None
     n_skipped = len(samples) - len(todo)
-    if keep_logs:
-        rd.logs_dir.mkdir(exist_ok=True)
     interrupted = False
     description = earlier_executor(rd.path) or "nothing to fly"
     failed = sum(1 for v in status.values() if v in DONE_STATUSES and v != "completed")
     lost: list[tuple[list[Sample], str]] = []
     if todo:
-        handle = handle_factory()
         start_out_dir(spec, samples, rd)
         description = handle.description
         pending: list[dict] = []
