@@ -194,6 +194,31 @@ def test_a_saved_run_of_a_law_not_registered_here_names_the_law_not_its_table(tm
         unregister("hover_law")
 
 
+def test_a_kernel_numba_cannot_compile_is_a_set_up_error_for_its_law():
+    from quadformation.errors import ParameterError
+    from quadformation.jit import kernel
+    from quadformation.laws import CompiledLaw
+
+    @kernel(cache=False)
+    def dict_update(p, state, x, ref, thrust_ff, u, log):
+        d = {"thrust": 1.0}  # a dict needs numba's reference counting: it cannot compile
+        u[0] = d["thrust"]
+
+    class Uncompilable:
+        name = "uncompilable"
+
+        def law(self):
+            return CompiledLaw(name="uncompilable", update=dict_update, params=(1.0,),
+                               state_size=0, log_name="none", log_size=0)
+
+    sc = load_scenario("x", ["sim.duration=0.2", "sim.final_window=0.1"])
+    with pytest.raises(ParameterError) as err:  # it flew as 'diverged' at t = 0 before
+        simulate(sc, law=Uncompilable(), progress=False)
+    text = str(err.value)
+    assert "'uncompilable'" in text and "does not compile with numba" in text, text
+    assert "sim.engine = 'reference'" in text, text
+
+
 def test_a_compiled_law_that_raises_un_compiled_ends_the_flight_naming_the_error():
     import dataclasses
 
