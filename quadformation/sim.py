@@ -122,12 +122,19 @@ def build_controller(sc: Scenario) -> Controller:
     """
     law = sc.law
     try:
-        return law.build(sc)
+        built = law.build(sc)
     except ParameterError:
         raise
     except Exception as exc:  # noqa: BLE001 - a plug-in's bug, reported as such
         raise ParameterError(f"control.law = {law.name!r} (from {law.package}): designing its "
                              f"gains raised {type(exc).__name__}: {exc}") from exc
+    if hasattr(built, "law"):
+        return built
+    try:  # a plain-Python law: an object with update(), or a function, as simulate(law=) takes
+        return host.as_host_law(built, name=law.name)
+    except TypeError as exc:
+        raise ParameterError(f"control.law = {law.name!r} (from {law.package}): its build() "
+                             f"returned {type(built).__name__}: {exc}") from None
 
 
 _WHY = {loop_kernel.NONFINITE: "has a non-finite state",

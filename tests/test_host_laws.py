@@ -157,6 +157,33 @@ def test_a_registered_host_law_is_named_by_its_registered_name():
     assert res.message.startswith("control law 'unnamed_host' raised RuntimeError: no command")
 
 
+def test_a_registered_law_may_build_a_plain_function():
+    from quadformation.errors import QuadformationError
+    from quadformation.laws import Law, register, unregister
+
+    sc0 = load_scenario("x")
+    hover = sc0.quadrotor.mass * sc0.quadrotor.gravity
+
+    def build(sc):
+        def update(t, x, ref, thrust_ff):  # hover thrust, no torques
+            return np.tile([hover, 0.0, 0.0, 0.0], (len(x), 1))
+        return update
+
+    register(Law(name="fn_law", build=build))
+    register(Law(name="not_a_law", build=lambda sc: 42))
+    try:
+        res = simulate(load_scenario("x", ["sim.duration=0.2", "sim.final_window=0.1",
+                                           "control.law=fn_law"]), progress=False)
+        with pytest.raises(QuadformationError, match="'not_a_law'.*build\\(\\) returned int"):
+            simulate(load_scenario("x", ["control.law=not_a_law"]), progress=False)
+    finally:
+        unregister("fn_law")
+        unregister("not_a_law")
+    # it flew (it raised AttributeError 'function' object has no attribute 'update' before)
+    assert res.status == "completed" and res.law == "fn_law", res.message
+    assert np.allclose(res.u[:, :, 0], hover) and not res.u[:, :, 1:].any()
+
+
 def test_a_saved_run_of_a_law_not_registered_here_names_the_law_not_its_table(tmp_path):
     from dataclasses import dataclass
 
