@@ -235,7 +235,8 @@ def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = Tr
         return w
     size = trajectory_bytes(res)
     keep_log = log_dir is not None and size > NPZ_MAX_BYTES
-    jobs = [("scenario", lambda: write_scenario(res.scenario, out_dir / "scenario.toml")),
+    jobs = [("scenario", lambda: write_scenario(res.scenario, out_dir / "scenario.toml",
+                                                    law=res.law)),
             ("metrics", lambda: write_metrics(res, metrics, out_dir / "metrics.json"))]
     if keep_log:
         jobs.append(("log", lambda: keep_streamed_log(res, Path(log_dir))))

@@ -132,7 +132,7 @@ class SimResult:
         """Write ``trajectory.npz`` and ``scenario.toml`` into out_dir; returns out_dir."""
         out_dir = prepare_dir(Path(out_dir))
         write_npz(self, out_dir / "trajectory.npz")
-        write_scenario(self.scenario, out_dir / "scenario.toml")
+        write_scenario(self.scenario, out_dir / "scenario.toml", law=self.law)
         return out_dir
 
     @classmethod
@@ -231,10 +231,20 @@ def _savez(res: SimResult, path: Path) -> None:
         scenario=np.array(json.dumps(jsonable(sc.resolved()))))
 
 
-def write_scenario(sc, path: Path) -> Path:
-    """The resolved Scenario ``sc`` as TOML (every default written out, re-runnable)."""
-    text = ("# Resolved scenario: every default written out. Re-run with\n"
-            f"#   quadformation run {path}\n")
+def write_scenario(sc, path: Path, *, law: str = "") -> Path:
+    """The resolved Scenario ``sc`` as TOML (every default written out, re-runnable).
+
+    ``law``: the name of the law that flew, when it was not ``[control] law`` (an object
+    given to ``simulate(law=...)``): the header says so, since running the file would fly
+    ``[control] law`` instead."""
+    if law and law != sc.control.law:
+        text = (f"# Resolved scenario: every default written out. Flown with the law object "
+                f"{law!r} given to\n# simulate(law=...), not [control] law = "
+                f"{sc.control.law!r} below: `quadformation run` on this file\n# flies "
+                f"[control] law; fly it again from Python, with the same law object.\n")
+    else:
+        text = ("# Resolved scenario: every default written out. Re-run with\n"
+                f"#   quadformation run {path}\n")
     if sc.vehicle.endswith(".toml"):
         text += (f"# [quadrotor]: every value, from the vehicle file {sc.vehicle} and the "
                  "scenario's own keys\n")

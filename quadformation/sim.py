@@ -426,7 +426,7 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
         from quadformation.results import write_scenario
 
         log_dir.mkdir(parents=True, exist_ok=True)
-        write_scenario(sc, log_dir / "scenario.toml")
+        write_scenario(sc, log_dir / "scenario.toml", law=law.name)
         if sc.wind.active:
             logstore.save_table(log_dir, "wind", tables.wind)
     compiled = sc.sim.engine == "fast"

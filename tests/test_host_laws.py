@@ -85,6 +85,21 @@ def test_a_plain_function_flies_the_x_case_and_holds_the_formation():
     assert res.law_log.shape[-1] == 0
 
 
+def test_a_saved_run_of_a_law_object_says_its_scenario_file_flies_another(tmp_path):
+    sc = load_scenario("x", ["sim.duration=0.2", "sim.final_window=0.1"])
+    simulate(sc, law=hover_pd, progress=False).save(tmp_path / "object")
+    def header(run):
+        lines = (tmp_path / run / "scenario.toml").read_text().splitlines()
+        return " ".join(line for line in lines if line.startswith("#"))
+
+    head = header("object")
+    assert "law object 'hover_pd'" in head and "not [control] law = 'pdc'" in head, head
+    assert "Re-run with" not in head  # it said so, and re-running flew the PDC
+    simulate(sc, progress=False).save(tmp_path / "named")
+    head = header("named")
+    assert "Re-run with" in head and "law object" not in head
+
+
 def explode(u):
     raise RuntimeError("user law exploded")
 
