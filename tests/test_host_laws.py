@@ -110,6 +110,9 @@ def explode(u):
               r"\(test_host_laws.py:\d+, in explode\) at update 0 at t = 0.200 s", None),
     (lambda u: u[:, :3], r"command of shape \(4, 3\) at update 0; expected \(4, 4\)", None),
     (lambda u: "thrust", r"returned str, not a \(4, 4\) array", None),
+    (lambda u: (u, np.zeros((4, 2))), r"returned \(u, log\) at update 0 but has log_size = 0",
+     None),  # it read "returned tuple, not a (4, 4) array"
+    (lambda u: u + 0j, r"returned complex commands at update 0", None),  # was cast, warning
     (lambda u: np.where(np.arange(4)[:, None] == 2, np.nan, u),
      r"drone 2 \(follower2\) got the non-finite command \[.*nan.*\] from control law 'bad' "
      r"at update 0 at t = 0.200 s", 2),

@@ -129,8 +129,15 @@ def checked_command(out: Any, n: int, log_size: int, who: str, k: int
         naming the law, the update and (for a non-finite entry) the drone.
     """
     log = None
-    if log_size and isinstance(out, tuple) and len(out) == 2:
+    if isinstance(out, tuple) and len(out) == 2 and (log_size or np.shape(out[0]) == (n, 4)):
+        if not log_size:
+            raise BadCommand(-1, f"control law {who!r} returned (u, log) at update {k} but "
+                             "has log_size = 0: give it a log_size (the log's width), or "
+                             "return u alone")
         out, log = out
+    if np.iscomplexobj(out):  # NumPy would drop the imaginary part with a warning
+        raise BadCommand(-1, f"control law {who!r} returned complex commands at update {k}; "
+                         f"expected a real ({n}, 4) array")
     try:
         u = np.asarray(out, dtype=float)
     except (TypeError, ValueError):
@@ -146,8 +153,11 @@ def checked_command(out: Any, n: int, log_size: int, who: str, k: int
                          f"{who!r} at update {k}")
     if log_size:
         log = np.asarray(log, dtype=float) if log is not None else None
-        if log is None or log.shape != (n, log_size):
+        if log is None:
             raise BadCommand(-1, f"control law {who!r} has log_size = {log_size} but returned "
                              f"no ({n}, {log_size}) log with its command at update {k}; return "
                              "(u, log)")
+        if log.shape != (n, log_size):
+            raise BadCommand(-1, f"control law {who!r} returned a log of shape {log.shape} at "
+                             f"update {k}; its log_size = {log_size} asks for ({n}, {log_size})")
     return u, log
