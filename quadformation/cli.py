@@ -285,9 +285,11 @@ def cmd_keys(_args) -> int:
 def cmd_laws(_args) -> int:
     from quadformation.config.registry import laws, problems
 
-    for law in laws().values():
-        tables = ", ".join(f"[{t}]" for t in law.sections) or "no table of its own"
-        print(f"{law.name:8s} {law.package:20s} {tables:14s} {law.doc}")
+    rows = [(law.name, law.package, ", ".join(f"[{t}]" for t in law.sections)
+             or "no table of its own", law.doc) for law in laws().values()]
+    widths = [max(len(row[i]) for row in rows) for i in range(3)]
+    for row in rows:  # columns as wide as their longest entry (a plug-in's long name)
+        print("  ".join(f"{v:{w}s}" for v, w in zip(row, widths)) + "  " + row[3])
     for name, why in problems().items():
         print(f"warning: plug-in {name!r} is not available: {why}", file=sys.stderr)
     return EXIT_OK

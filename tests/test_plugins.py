@@ -63,6 +63,25 @@ def test_plugin_section_is_validated_and_named_like_ours(pd_law):
     assert "pd" in load_scenario("x", ["control.law=pd"]).resolved()
 
 
+def test_a_section_registered_under_another_table_name_is_refused():
+    from dataclasses import dataclass
+
+    from quadformation.config import Section, key
+    from quadformation.errors import QuadformationError
+    from quadformation.laws import Law, laws, register
+
+    @dataclass(frozen=True)
+    class Gains(Section):
+        table = "gx"
+        k: float = key(1.0, "-", "a gain", gt=0)
+
+    # accepted before, its errors then read "--set gy.k: [gy] [gx] k = -2.0: must be > 0"
+    with pytest.raises(QuadformationError, match=r"section \[gy\] with Gains, whose table is "
+                                                 r"'gx'; set table = 'gy'"):
+        register(Law(name="gy_law", build=lambda sc: None, sections={"gy": Gains}))
+    assert "gy_law" not in laws()
+
+
 def test_plugin_kernel_flies_batched_worlds_bit_for_bit(pd_law):
     from quadformation.batch import BATCH_SETTINGS, simulate_batch
     from quadformation.scenario import load_scenario

@@ -99,6 +99,11 @@ def _check(law: Any, origin: str) -> Law:
                 and dataclasses.is_dataclass(cls)):
             raise LawError(f"{origin}: law {law.name!r}: section [{table}] must be a "
                            "quadformation.config.Section dataclass")
+        own = getattr(cls, "table", table)
+        if own != table:  # its errors would name [own] where the scenario has [table]
+            raise LawError(f"{origin}: law {law.name!r} declares section [{table}] with "
+                           f"{cls.__name__}, whose table is {own!r}; set table = {table!r} "
+                           "in the class (its errors name that table)")
         try:  # every scenario builds the table at its defaults: they must be valid
             cls()
         except Exception as exc:  # noqa: BLE001 - the plug-in's own validation
