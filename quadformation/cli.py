@@ -29,14 +29,15 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="fly a scenario; write logs, metrics, figures and video")
     run.add_argument("scenario", help="a scenario TOML file, or a bundled name ("
                      f"{names_for_help('scenarios')})")
-    run.add_argument("--out", metavar="DIR", help="output folder (default renders/<name>/)")
+    run.add_argument("--out", metavar="DIR", type=files.path_arg,
+                     help="output folder (default renders/<name>/)")
     run.add_argument("--duration", type=float, metavar="S", help="simulated seconds (sets "
                      "sim.duration, and shortens sim.final_window to fit)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a scenario key by its dotted path, "
                      "e.g. --set quadrotor.mass=0.5 (repeatable)")
     vid = run.add_mutually_exclusive_group()
-    vid.add_argument("--video", metavar="PATH", help="where to write the MP4 "
+    vid.add_argument("--video", metavar="PATH", type=files.path_arg, help="where to write the MP4 "
                      "(default <out>/<name>.mp4)")
     vid.add_argument("--no-video", action="store_true", help="skip rendering")
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -49,13 +50,14 @@ def _parser() -> argparse.ArgumentParser:
     ren.add_argument("run_dir", metavar="RUN_DIR", help="output folder of a run")
     ren.add_argument("--camera", help="composite, chase, tracking, overview or top "
                      "(default: the scenario's video.camera)")
-    ren.add_argument("--out", metavar="PATH", help="the MP4 to write (default "
+    ren.add_argument("--out", metavar="PATH", type=files.path_arg, help="the MP4 to write (default "
                      "RUN_DIR/<name>.mp4, or RUN_DIR/<name>-<camera>.mp4 with --camera)")
     ren.add_argument("--no-progress", action="store_true", help="no progress bar")
     sub.add_parser("list", help="list the bundled scenarios")
     val = sub.add_parser("validate", help="T-S model vs nonlinear model vs MuJoCo under PRBS "
                          "inputs (paper Fig. 4)")
-    val.add_argument("--out", metavar="DIR", help="output folder (default renders/validation/)")
+    val.add_argument("--out", metavar="DIR", type=files.path_arg,
+                     help="output folder (default renders/validation/)")
     sub.add_parser("keys", help="print every scenario key with default, unit and meaning")
     sub.add_parser("laws", help="list the control laws (built in and from installed plug-ins), "
                    "their packages and scenario tables; and plug-ins that failed to load")

@@ -51,6 +51,21 @@ def write_atomic(path: Path, writer: Callable[[Path], object]) -> Path:
     return Path(path)
 
 
+def path_arg(text: str) -> str:
+    """An output path given on the command line (argparse's ``type``): refused when empty
+    (it would mean the default folder, silently) or holding a control character (a newline
+    in a folder name), as ``[output] dir`` is."""
+    import argparse
+
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a path, got an empty one (leave the "
+                                         "option out for the default)")
+    if any(ord(c) < 32 or ord(c) == 127 for c in text):
+        raise argparse.ArgumentTypeError(f"{text[:60]!r} holds a NUL or control character; "
+                                         "give a plain path")
+    return text
+
+
 def prepare_dir(path: Path, *, flag: str = "--out") -> Path:
     """Create an output folder (and its parents), or say clearly why it cannot be."""
     path = Path(path)

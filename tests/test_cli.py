@@ -119,6 +119,23 @@ def test_bad_input_exits_nonzero_without_traceback(cli_main, args, fragment):
     assert "Traceback" not in out.stderr
 
 
+@pytest.mark.parametrize("args,fragment", [
+    (["run", "x", "--no-video", "--out", ""], "empty"),  # flew into renders/x/ before
+    (["run", "x", "--video", "a\nb.mp4"], "control character"),
+    (["sweep", "gains", "--out", ""], "empty"),
+    (["sweep", "gains", "--out", "a\nb"], "control character"),  # made that folder
+    (["render", "somewhere", "--out", ""], "empty"),
+])
+def test_an_empty_or_control_character_output_path_is_refused(capsys, tmp_path, monkeypatch,
+                                                              args, fragment):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_info:  # argparse's usage error
+        main(args)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and fragment in err and "Traceback" not in err, err
+    assert list(tmp_path.iterdir()) == []  # nothing flown, nothing made
+
+
 def test_unwritable_output_is_refused_before_the_flight(cli_main, tmp_path):
     blocker = tmp_path / "afile"
     blocker.write_text("not a folder")

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from quadformation.errors import QuadformationError
+from quadformation.files import path_arg
 from quadformation.resources import names_for_help
 from quadformation.signals import EXIT_INTERRUPTED
 
@@ -38,7 +39,8 @@ def add_parsers(sub) -> None:
                         "write a results table, summary and figures")
     sw.add_argument("sweep", nargs="?", help="a sweep TOML file, or a bundled study "
                     f"({names_for_help('sweeps')})")
-    sw.add_argument("--out", metavar="DIR", help="results folder (default renders/sweeps/<name>/)")
+    sw.add_argument("--out", metavar="DIR", type=path_arg,
+                    help="results folder (default renders/sweeps/<name>/)")
     sw.add_argument("--workers", type=_positive_int, metavar="N",
                     help="local worker processes (default: every core)")
     where = sw.add_mutually_exclusive_group()
