@@ -440,6 +440,23 @@ def test_one_sample_rerun_alone_reproduces_its_row(tiny_run, tmp_path, capsys):
     assert compared >= 12
 
 
+def test_a_resumed_sweep_removes_the_figures_its_earlier_rows_made(tiny_run, tmp_path):
+    spec, _, _ = tiny_run
+    out = tmp_path / "figs"
+    run_sweep(spec, out, thread_handle(), progress=False, figures=True)
+    made = {p.name for p in out.glob("*.png")}
+    assert "heatmap_formation_radius_formation_k_att.png" in made, made
+    # as an interrupted sweep leaves it: its first rows varied other axes than all of them
+    (out / "heatmap_quadrotor_mass_formation_k_att.png").write_bytes(b"stale")
+    (out / "vs_quadrotor_mass.png").write_bytes(b"stale")
+    run_sweep(spec, out, thread_handle(), resume=True, progress=False, figures=True)
+    assert {p.name for p in out.glob("*.png")} == made  # the stale two were kept before
+    # docs/sweeps.md: `sweep --replot --out DIR` re-plots a folder without its sweep file
+    (out / "summary.md").unlink()
+    assert cli.main(["sweep", "--replot", "--out", str(out)]) == 0  # "the sweep is missing"
+    assert (out / "summary.md").is_file()
+
+
 def test_a_sweep_whose_executor_cannot_start_leaves_no_folder(tiny_run, tmp_path):
     spec = tiny_run[0]
 

@@ -74,6 +74,8 @@ def _default_out(spec) -> Path:
 def cmd_sweep(args) -> int:
     from quadformation import sweeps as sweep
 
+    if args.sweep is None and args.replot and args.out and args.keep_logs is None:
+        return _replot(Path(args.out), args.figure_format)  # the folder holds its sweep.toml
     if args.sweep is None:
         # `sweep --keep-logs FILE`: the flag's optional IDS took the sweep file
         if args.keep_logs is not None and not re.fullmatch(r"all|[0-9,\s]*", args.keep_logs):

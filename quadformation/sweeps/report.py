@@ -37,10 +37,11 @@ def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
     if figures:  # matplotlib only then: its import is 0.8 s of a --no-figures sweep's end
         from quadformation.sweeps import plots as sweep_plots
 
-        for name, fig in sweep_plots.sweep_figures(
-                table, axes=spec.axes, crossed=spec.crossed_axes).items():
-            files[name] = write_atomic(rd.path / f"{name}.png",
-                                        lambda tmp, f=fig: f.savefig(tmp, format="png", dpi=110))
+        # the same writer as sweep-plot: it also removes the vs_ and heatmap_ figures an
+        # earlier table made (an interrupted sweep's first rows varied other axes)
+        files.update(sweep_plots.write_sweep_figures(
+            table, rd.path, axes=list(spec.axes), fmt="png", write=write_atomic,
+            crossed=spec.crossed_axes))
     return files
 
 
