@@ -142,6 +142,9 @@ class SimResult:
         from quadformation.scenario import load_scenario
 
         out_dir = Path(out_dir)
+        if not out_dir.is_dir():
+            raise OutputError(f"{out_dir} is not a saved run: "
+                              + ("no such folder" if not out_dir.exists() else "not a folder"))
         npz, toml = out_dir / "trajectory.npz", out_dir / "scenario.toml"
         if not npz.is_file() and (out_dir / STREAMED / "progress.json").is_file():
             return cls.from_log(out_dir / STREAMED)

@@ -673,7 +673,11 @@ def test_cli_render_and_its_errors(flight, tmp_path, capsys):
     assert video.shape == (21, 240, 320, 3)
     assert "again.mp4" in capsys.readouterr().out
     assert cli.main(["render", str(tmp_path / "nowhere")]) == 2
-    assert "trajectory.npz" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "trajectory.npz" in err and "nowhere is not a saved run: no such folder" in err
+    (tmp_path / "empty").mkdir()
+    assert cli.main(["render", str(tmp_path / "empty")]) == 2
+    assert "trajectory.npz is missing" in capsys.readouterr().err
     assert cli.main(["render", str(run), "--camera", "sideways", "--no-progress"]) == 2
     assert "'composite', 'chase'" in capsys.readouterr().err
     (tmp_path / "afile").write_text("")      # --out inside a file: one line, exit 2
