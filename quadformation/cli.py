@@ -65,6 +65,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _seconds(s: float) -> str:
+    """Wall seconds to one decimal, or to two significant digits under 0.1 s (a short
+    flight's 0.016 s read '0.0 s' beside its real-time factor)."""
+    return f"{s:.1f}" if s >= 0.1 or s == 0 else f"{s:.2g}"
+
+
 def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=None) -> str:
     """The run's one-screen summary; ``total_wall_s``: s from the command's start to the
     summary (scenario, gains, compiled kernels, flight, outputs, video)."""
@@ -75,7 +81,7 @@ def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=Non
                  if total_wall_s is not None else "")
     lines = [
         f"scenario {sc.name}: {m.status}  ({m.sim_time_s:.1f} s simulated in "
-        f"{m.wall_time_s:.1f} s, {m.realtime_factor:.1f}x real time{video_txt}{total_txt})",
+        f"{_seconds(m.wall_time_s)} s, {m.realtime_factor:.1f}x real time{video_txt}{total_txt})",
         f"  leader final error        {m.leader_final_error_m * 100:8.2f} cm",
         f"  leader tracking RMSE      {m.leader_tracking_rmse_m * 100:8.2f} cm",
         f"  formation radius error    {m.formation_radius_error_m * 100:8.2f} cm   "

@@ -220,6 +220,9 @@ def test_the_summary_reports_video_time_beside_flight_time():
                      seconds_wall=31.8)
     text = cli._summary(sc, M, outputs.Written(), Path("v.mp4"), info)
     assert "35.0 s simulated in 0.5 s" in text.splitlines()[0]
+    short = cli._summary(sc, type("Short", (M,), {"wall_time_s": 0.016})(), outputs.Written(),
+                         Path("v.mp4"), info)
+    assert "simulated in 0.016 s" in short.splitlines()[0]  # it read "simulated in 0.0 s"
     assert "video 1051 frames in 31.8 s" in text.splitlines()[0]
 
 
