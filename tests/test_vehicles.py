@@ -227,6 +227,10 @@ def test_vehicle_key_selects_a_parameter_set_that_other_keys_override(tmp_path, 
     with pytest.raises(ScenarioError, match="together") as bad:
         load_scenario(tmp_path / "s3.toml", ["quadrotor.gravity=9.81"])
     assert str(bad.value).startswith("--set quadrotor.gravity")
+    # its descriptive keys are strings (name = 5 was accepted)
+    (tmp_path / "num.toml").write_text('name = 5\nmass = 0.6\n')
+    with pytest.raises(ScenarioError, match=r"num.toml: name = 5: expected a string"):
+        load_scenario("x", ["vehicle=num.toml"])
 
 
 def test_a_run_with_a_vehicle_file_reloads_and_reruns_from_anywhere(tmp_path, monkeypatch):

@@ -266,6 +266,10 @@ def vehicle_values(vehicle: str, *, relative_to: Path | None = None) -> dict[str
                              f"({exc.strerror or exc})") from None
     except (ValueError, UnicodeDecodeError) as exc:
         raise ParameterError(f"vehicle = {vehicle!r}: {path} is not valid TOML ({exc})") from None
+    for info in VEHICLE_INFO:
+        if info in data and not isinstance(data[info], str):
+            raise ParameterError(f"vehicle = {vehicle!r}: {path}: {info} = "
+                                 f"{str(data[info])[:60]}: expected a string")
     values = {k: v for k, v in data.items() if k not in VEHICLE_INFO}
     unknown = sorted(set(values) - set(QuadrotorParams.field_names()))
     if unknown:
