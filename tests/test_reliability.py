@@ -22,8 +22,12 @@ QUICK = ["--no-video", "--no-progress", "--duration", "0.2", "--set", "output.fi
 
 
 def run(capsys, *args):
-    """cli.main in-process; any exception escaping it fails the test."""
-    code = cli.main(list(args))
+    """cli.main in-process; any exception escaping it fails the test (argparse's usage
+    errors exit through SystemExit: their code is returned)."""
+    try:
+        code = cli.main(list(args))
+    except SystemExit as exc:
+        code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
 
