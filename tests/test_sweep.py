@@ -221,6 +221,7 @@ def test_override_values_read_back_exactly(value):
     ('base = "x"\n[set]\n"a.b" = 1\n[grid]\n"a.b" = [1, 2]\n', ["'a.b'", "[set]", "[grid]"]),
     ('base = "x"\n[grid]\nseed = [1, 2]\n', ["seed", "derived"]),
     ('base = "nowhere.toml"\n', ["base", "nowhere.toml", "no such scenario file"]),
+    ('base = "gusti"\n', ["no such scenario file", "bundled: gusty,", "(did you mean 'gusty'?)"]),
     ('base = "x"\n[success]\nradius_error = 0.05\n', ["[success]", "radius_error",
                                                       "formation_radius_error_m"]),
     ('base = "x"\ngrids = 1\n', ["unknown", "grids", "accepted"]),

@@ -296,7 +296,9 @@ def sweep_from_dict(raw: dict, *, source: str = "<sweep>", default_name: str = "
     if not (SCENARIO_DIR / f"{base}.toml").exists() or Path(base).suffix:
         path = Path(base) if Path(base).is_absolute() else (root or Path.cwd()) / base
         if not path.is_file():
-            raise SweepError(f"{src}: base = {base!r}: no such scenario file ({path})")
+            bundled = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+            raise SweepError(f"{src}: base = {base!r}: no such scenario file ({path}; "
+                             f"bundled: {', '.join(bundled)}){did_you_mean(base, bundled)}")
         base = str(path.resolve())
     seed = raw.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
