@@ -666,6 +666,23 @@ def test_a_resume_with_nothing_left_and_a_replot_keep_the_summarys_executor(tiny
     assert ran_on() == ["- ran on: threads"]
 
 
+def test_resume_of_a_folder_holding_no_sweep_says_it_flies_everything(tmp_path, capsys,
+                                                                        monkeypatch):
+    (tmp_path / "tiny.toml").write_text(TINY, encoding="utf-8")
+    from quadformation.sweeps import plots
+
+    monkeypatch.setattr(sweep, "local_executor", lambda *a, **k: thread_handle()())
+    monkeypatch.setattr(plots, "write_sweep_figures", lambda *a, **k: {})  # not about them
+    out = tmp_path / "typo"  # a misspelt --out: it re-flew every sample without a word
+    assert cli.main(["sweep", str(tmp_path / "tiny.toml"), "--out", str(out), "--resume",
+                     "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert f"note: --resume: {out} holds no sweep yet; every sample is flown" in err, err
+    assert cli.main(["sweep", str(tmp_path / "tiny.toml"), "--out", str(out), "--resume",
+                     "--no-progress"]) == 0
+    assert "note: --resume" not in capsys.readouterr().err  # now it holds one
+
+
 # --- slow: real processes, a real kill, a real Dask scheduler ------------------------------
 
 def sweep_cmd(*args, **kw):

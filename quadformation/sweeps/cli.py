@@ -102,6 +102,9 @@ def cmd_sweep(args) -> int:
     else:
         def factory():
             return sweep.local_executor(args.workers, base=spec.base, overrides=fixed)
+    if args.resume and not (out / "sweep.toml").is_file():  # a misspelt --out re-flies all
+        print(f"note: --resume: {out} holds no sweep yet; every sample is flown",
+              file=sys.stderr)
     png = args.figure_format == "png"
     outcome = sweep.run_sweep(spec, out, factory, resume=args.resume, keep_logs=keep,
                               progress=not args.no_progress, figures=png)
