@@ -152,6 +152,7 @@ def test_broken_plugins_are_reported_by_name_and_the_rest_keep_working(tmp_path)
     assert names == ["pdc", "lqr", "pid", "faulty"]  # ours first, untouched by 'greedy'
     err = listed.stderr
     assert "'broken'" in err and "broken-import" in err and "needs a library" in err
+    assert f"(raised at {site / 'broken_mod.py'}:1)" in err, err  # the plug-in's own line
     assert "'pdc' is already taken by quadformation" in err and "greedy" in err
     assert "'notalaw'" in err and "expected a quadformation.laws.Law, got int" in err
     assert ("plug-in 'alias' (alias_mod:LAW, from misnamed): the entry point is named 'alias' "

@@ -156,8 +156,19 @@ def _load() -> None:
             _add(law, origin, dist)
         except Exception as exc:  # noqa: BLE001 - a broken plug-in must not stop the others
             text = str(exc) if isinstance(exc, LawError) else (
-                f"{origin} failed to load: {type(exc).__name__}: {exc}")
+                f"{origin} failed to load: {type(exc).__name__}: {exc}{_raised_at(exc)}")
             _PROBLEMS[ep.name] = text
+
+
+def _raised_at(exc: BaseException) -> str:
+    """" (raised at FILE:LINE)": the plug-in's own line an import error came from (a
+    SyntaxError names its file and line itself)."""
+    import traceback
+
+    frames = traceback.extract_tb(exc.__traceback__)
+    if isinstance(exc, SyntaxError) or not frames:
+        return ""
+    return f" (raised at {frames[-1].filename}:{frames[-1].lineno})"
 
 
 def register(law: Law, *, package: str = "") -> Law:
