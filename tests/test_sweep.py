@@ -225,6 +225,7 @@ def test_override_values_read_back_exactly(value):
     ('base = "x"\n[success]\nradius_error = 0.05\n', ["[success]", "radius_error",
                                                       "formation_radius_error_m"]),
     ('base = "x"\ngrids = 1\n', ["unknown", "grids", "accepted"]),
+    ('base = "x"\n[success]\nwall_time_s = 1.0\n', ["[success] wall_time_s", "machine"]),
     # "did you mean": difflib over the accepted names
     ('base = "x"\nsed = 3\n', ["'sed' (did you mean 'seed' or 'set'?)", "accepted"]),
     ('base = "x"\n[random]\nsamples = 2\n"quadrotor.mass" = {dist = "unifrom", low = 0.4, '

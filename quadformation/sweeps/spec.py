@@ -337,9 +337,14 @@ def sweep_from_dict(raw: dict, *, source: str = "<sweep>", default_name: str = "
             if k in seen:
                 raise SweepError(f"{src}: key {k!r} is in both [{seen[k]}] and [{tname}]")
             seen[k] = tname
-    metric_names = [f.name for f in dataclasses.fields(Metrics) if f.name != "status"]
+    metric_names = [f.name for f in dataclasses.fields(Metrics) if f.name != "status"
+                    and f.name not in TIMING_COLUMNS]  # the machine's speed, not an outcome
     success = table("success")
     for k, v in success.items():
+        if k in TIMING_COLUMNS:
+            raise SweepError(f"{src}: [success] {k}: the flight's wall time is the machine's "
+                             "speed, not an outcome; a sample's success must rerun the same "
+                             "anywhere")
         if k not in metric_names:
             raise SweepError(f"{src}: [success] {k!r}: not a metric"
                              f"{did_you_mean(k, metric_names)}; accepted: "
