@@ -84,25 +84,32 @@ def prepare_dir(path: Path, *, flag: str = "--out") -> Path:
 @contextmanager
 def removed_if_empty(*folders: Path):
     """Run a block that may create ``folders``; when it raises, each of them that did not
-    exist before (with any parents made for it) is removed if nothing but empty folders is
-    in it: an error before any output leaves none."""
-    new: dict[Path, None] = {}
-    for folder in folders:  # the folder and each parent it will have to make
-        f = Path(folder).absolute()
+    exist before is removed if nothing but empty folders is in it (a sweep's ``rows/``),
+    and so is each parent made for it that is empty: an error before any output leaves
+    none. A folder that existed before, and anything in a new parent besides the path to
+    ``folders``, is never touched."""
+    leaves: dict[Path, None] = {}
+    parents: dict[Path, None] = {}
+    for folder in folders:
         try:
-            while not f.exists() and f != f.parent:
-                new[f] = None
-                f = f.parent
+            f = Path(folder).resolve()  # '..' resolved: new/../run is ./run, not ./new/..
+            if f.exists():
+                continue
+            leaves[f] = None
+            p = f.parent
+            while not p.exists() and p != p.parent:  # the parents it will have to make
+                parents[p] = None
+                p = p.parent
         except (OSError, ValueError):  # a path that cannot be a folder: the block says why
             continue
     try:
         yield
     except BaseException:
-        for f in sorted(new, key=lambda p: len(p.parts), reverse=True):  # deepest first
-            try:  # the empty folders made inside it too (a sweep's rows/); never a file
-                for sub, _, _ in os.walk(f, topdown=False):
-                    with suppress(OSError):
-                        os.rmdir(sub)
-            except (OSError, ValueError):  # ValueError: a NUL byte (never made)
-                pass
+        for f in leaves:  # the empty folders made inside it too; never a file
+            for sub, _, _ in os.walk(f, topdown=False):
+                with suppress(OSError):
+                    os.rmdir(sub)
+        for p in sorted(parents, key=lambda q: len(q.parts), reverse=True):  # deepest first
+            with suppress(OSError):
+                os.rmdir(p)  # only if empty: another run's folder in it keeps it
         raise

@@ -126,6 +126,27 @@ def test_bad_output_paths_are_refused_before_the_flight(capsys, tmp_path, monkey
 
 # --- class 5: a wrong shape cannot read as right; the pre-flight warning ------------------
 
+def test_an_error_before_the_flight_removes_only_the_folders_it_made(tmp_path, monkeypatch):
+    from quadformation.files import removed_if_empty
+
+    monkeypatch.chdir(tmp_path)
+    for name in ("alpha", "beta", "omega"):  # a user's empty folders beside the output
+        (tmp_path / name / "empty_sub").mkdir(parents=True)
+    with pytest.raises(RuntimeError):  # new/../run is ./run: ./new/.. is the folder itself
+        with removed_if_empty(Path("new/../run")):
+            Path("new/../run").mkdir(parents=True)
+            raise RuntimeError("design failed")
+    assert not (tmp_path / "run").exists()
+    assert all((tmp_path / name / "empty_sub").is_dir() for name in ("alpha", "beta", "omega"))
+    # a new parent holding another run's (still empty) folder keeps it, and stays
+    with pytest.raises(RuntimeError):
+        with removed_if_empty(Path("batch/a")):
+            Path("batch/a/rows").mkdir(parents=True)
+            Path("batch/b").mkdir()  # another run, started meanwhile
+            raise RuntimeError("no scheduler")
+    assert not (tmp_path / "batch" / "a").exists() and (tmp_path / "batch" / "b").is_dir()
+
+
 def test_off_plane_start_of_four_followers_warns_before_the_flight(capsys, tmp_path):
     square = "[[2.5, 0, 2], [1, 1.5, 2], [-0.5, 0, 2], [1, -1.5, 2]]"
     code, out, err = run(capsys, "run", "x", *QUICK, "--out", str(tmp_path / "a"),
