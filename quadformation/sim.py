@@ -225,7 +225,8 @@ class _Run:
                             self.law.params, self.law_state, self.consts, self.tables,
                             self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
         except Exception as exc:  # noqa: BLE001 - a law's kernel raised (sim.engine = "reference")
-            if type(exc).__module__.startswith("numba"):
+            if (type(exc).__module__.startswith("numba")
+                    and self.loop.scenario.sim.engine == "fast"):
                 raise  # a kernel numba cannot compile: prepare_run reports it for its law
             # the flight ends at the update it raised in (its physics had not run): the rows
             # before it are kept, as for a non-finite command

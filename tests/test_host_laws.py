@@ -113,6 +113,8 @@ def explode(u):
     (lambda u: (u, np.zeros((4, 2))), r"returned \(u, log\) at update 0 but has log_size = 0",
      None),  # it read "returned tuple, not a (4, 4) array"
     (lambda u: u + 0j, r"returned complex commands at update 0", None),  # was cast, warning
+    (lambda u: [list(u[0])] + [[1.0]] * 3, r"returned list, not a \(4, 4\) array", None),
+    (lambda u: (list(u[0]), [1.0]), r"returned tuple, not a \(4, 4\) array", None),  # ragged
     (lambda u: np.where(np.arange(4)[:, None] == 2, np.nan, u),
      r"drone 2 \(follower2\) got the non-finite command \[.*nan.*\] from control law 'bad' "
      r"at update 0 at t = 0.200 s", 2),
@@ -262,6 +264,27 @@ def test_a_kernel_numba_cannot_compile_is_a_set_up_error_for_its_law():
     text = str(err.value)
     assert "'uncompilable'" in text and "does not compile with numba" in text, text
     assert "sim.engine = 'reference'" in text, text
+    # the reference engine it points to runs the kernel as Python: a numba function it
+    # still calls, failing to compile, ends that flight as diverged, naming the error
+    import numba
+
+    def with_helper():
+        bad = numba.njit(lambda: object())  # captured: uncompiled() leaves it compiled
+
+        @kernel(cache=False)
+        def helper_update(p, state, x, ref, thrust_ff, u, log):
+            u[0] = bad()
+        return helper_update
+
+    class Helper(Uncompilable):
+        def law(self):
+            return CompiledLaw(name="uncompilable", update=with_helper(), params=(1.0,),
+                               state_size=0, log_name="none", log_size=0)
+
+    ref = load_scenario("x", ["sim.duration=0.2", "sim.final_window=0.1",
+                              "sim.engine=reference"])
+    res = simulate(ref, law=Helper(), progress=False)  # a raw TypingError escaped here
+    assert res.status == "diverged" and "raised TypingError" in res.message, res.message
 
 
 def test_a_compiled_law_that_raises_un_compiled_ends_the_flight_naming_the_error():

@@ -68,7 +68,7 @@ def test_a_section_registered_under_another_table_name_is_refused():
 
     from quadformation.config import Section, key
     from quadformation.errors import QuadformationError
-    from quadformation.laws import Law, laws, register
+    from quadformation.laws import Law, laws, register, unregister
 
     @dataclass(frozen=True)
     class Gains(Section):
@@ -80,6 +80,13 @@ def test_a_section_registered_under_another_table_name_is_refused():
                                                  r"'gx'; set table = 'gy'"):
         register(Law(name="gy_law", build=lambda sc: None, sections={"gy": Gains}))
     assert "gy_law" not in laws()
+
+    @dataclass(frozen=True)
+    class Untabled(Section):  # no table of its own: registered under its key, as before
+        k: float = key(1.0, "-", "a gain", gt=0)
+
+    register(Law(name="gz_law", build=lambda sc: None, sections={"gz": Untabled}))
+    unregister("gz_law")
 
 
 def test_plugin_kernel_flies_batched_worlds_bit_for_bit(pd_law):

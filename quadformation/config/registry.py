@@ -19,6 +19,7 @@ import dataclasses
 import re
 from dataclasses import dataclass, field
 from importlib import metadata
+from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from quadformation.errors import ParameterError
@@ -99,8 +100,8 @@ def _check(law: Any, origin: str) -> Law:
                 and dataclasses.is_dataclass(cls)):
             raise LawError(f"{origin}: law {law.name!r}: section [{table}] must be a "
                            "quadformation.config.Section dataclass")
-        own = getattr(cls, "table", table)
-        if own != table:  # its errors would name [own] where the scenario has [table]
+        own = getattr(cls, "table", "")
+        if own and own != table:  # its errors would name [own] where the scenario has [table]
             raise LawError(f"{origin}: law {law.name!r} declares section [{table}] with "
                            f"{cls.__name__}, whose table is {own!r}; set table = {table!r} "
                            "in the class (its errors name that table)")
@@ -161,14 +162,21 @@ def _load() -> None:
 
 
 def _raised_at(exc: BaseException) -> str:
-    """" (raised at FILE:LINE)": the plug-in's own line an import error came from (a
-    SyntaxError names its file and line itself)."""
+    """" (raised at FILE:LINE)": the plug-in's own line an import error came from, the
+    first frame outside Python's library and this package (its `import torch`, not the
+    line deep inside torch that raised); a SyntaxError names its file and line itself."""
+    import sysconfig
     import traceback
 
-    frames = traceback.extract_tb(exc.__traceback__)
-    if isinstance(exc, SyntaxError) or not frames:
+    if isinstance(exc, SyntaxError):
         return ""
-    return f" (raised at {frames[-1].filename}:{frames[-1].lineno})"
+    skip = tuple(str(Path(p).resolve()) for p in
+                 {sysconfig.get_paths()["stdlib"], str(Path(__file__).parents[1])})
+    for frame in traceback.extract_tb(exc.__traceback__):
+        name = frame.filename
+        if not name.startswith("<") and not str(Path(name).resolve()).startswith(skip):
+            return f" (raised at {name}:{frame.lineno})"
+    return ""
 
 
 def register(law: Law, *, package: str = "") -> Law:

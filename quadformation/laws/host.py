@@ -119,6 +119,14 @@ def raised(exc: BaseException) -> str:
     return f"{type(exc).__name__}{': ' + text[:300] if text else ''}{where}"
 
 
+def _is_command(obj: Any, n: int) -> bool:
+    """``obj`` has the (n, 4) shape of a command (a ragged list has none)."""
+    try:
+        return np.shape(obj) == (n, 4)
+    except ValueError:
+        return False
+
+
 def checked_command(out: Any, n: int, log_size: int, who: str, k: int
                     ) -> tuple[np.ndarray, np.ndarray | None]:
     """(u (N, 4), log (N, log_size) or None) of a host law's return, checked.
@@ -129,18 +137,19 @@ def checked_command(out: Any, n: int, log_size: int, who: str, k: int
         naming the law, the update and (for a non-finite entry) the drone.
     """
     log = None
-    if isinstance(out, tuple) and len(out) == 2 and (log_size or np.shape(out[0]) == (n, 4)):
+    if isinstance(out, tuple) and len(out) == 2 and (log_size or _is_command(out[0], n)):
         if not log_size:
             raise BadCommand(-1, f"control law {who!r} returned (u, log) at update {k} but "
                              "has log_size = 0: give it a log_size (the log's width), or "
                              "return u alone")
         out, log = out
-    if np.iscomplexobj(out):  # NumPy would drop the imaginary part with a warning
-        raise BadCommand(-1, f"control law {who!r} returned complex commands at update {k}; "
-                         f"expected a real ({n}, 4) array")
     try:
-        u = np.asarray(out, dtype=float)
-    except (TypeError, ValueError):
+        u = np.asarray(out)
+        if np.iscomplexobj(u):  # a float cast would drop the imaginary part with a warning
+            raise BadCommand(-1, f"control law {who!r} returned complex commands at update "
+                             f"{k}; expected a real ({n}, 4) array")
+        u = np.asarray(u, dtype=float)
+    except (TypeError, ValueError):  # not numbers, or ragged
         raise BadCommand(-1, f"control law {who!r} returned {type(out).__name__}, not a "
                          f"({n}, 4) array of commands, at update {k}") from None
     if u.shape != (n, 4):
