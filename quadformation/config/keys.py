@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 
 from quadformation.config.registry import laws
-from quadformation.config.scenario import TOP_LEVEL, sections
+from quadformation.config.scenario import TOP_DEFAULTS, TOP_LEVEL, sections
 from quadformation.resources import scenario_dir
 
 README_MARKER = "<!-- generated: python -m quadformation.scenario --write-readme -->"
@@ -28,7 +28,8 @@ def describe_schema() -> str:
     """Markdown reference of every key: the body of scenarios/README.md."""
     lines = ["| key | default | unit | meaning |", "| --- | --- | --- | --- |"]
     for key, doc in TOP_LEVEL.items():
-        lines.append(f"| `{key}` | | | {doc} |")
+        shown = repr(TOP_DEFAULTS[key]).replace("'", '"') if key in TOP_DEFAULTS else ""
+        lines.append(f"| `{key}` | {shown} | - | {doc} |")
 
     def rows(prefix: str, cls: type, note: str = ""):
         inst = cls()

@@ -19,7 +19,7 @@ from typing import Any
 from quadformation.config import checks
 from quadformation.config.fields import FieldError, Section, check_value, suggest
 from quadformation.config.registry import law_names
-from quadformation.config.scenario import TOP_LEVEL, Scenario, sections
+from quadformation.config.scenario import TOP_DEFAULTS, TOP_LEVEL, Scenario, sections
 from quadformation.config.sections import SimSection
 from quadformation.config.vehicle import (DEFAULT_VEHICLE, vehicle_names, vehicle_path,
                                           vehicle_values)
@@ -254,16 +254,16 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
         raise ScenarioError(f"{origin.of('name')}: name = {str(name)[:60]!r}: expected a plain "
                             "name of letters, digits, '_', '-' and '.' (it names the output "
                             "folder renders/<name>/)")
-    description = raw.get("description", "")
+    description = raw.get("description", TOP_DEFAULTS["description"])
     if not isinstance(description, str):
         raise ScenarioError(f"{origin.of('description')}: description = "
                             f"{str(description)[:60]!r}: expected a string (one line shown by "
                             "`quadformation list`)")
-    seed = raw.get("seed", 0)
+    seed = raw.get("seed", TOP_DEFAULTS["seed"])
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
         raise ScenarioError(f"{origin.of('seed')}: seed = {str(seed)[:60]}: expected a whole "
                             "number in [0, 2**64)")
-    vehicle = raw.get("vehicle", DEFAULT_VEHICLE)
+    vehicle = raw.get("vehicle", TOP_DEFAULTS["vehicle"])
     if not isinstance(vehicle, str):
         raise ScenarioError(f"{origin.of('vehicle')}: vehicle = {str(vehicle)[:60]!r}: "
                             "expected a bundled vehicle's name or a vehicle .toml path")

@@ -19,7 +19,7 @@ from quadformation.config.disturbances import SECTIONS as DISTURBANCES
 from quadformation.config.registry import BUILTIN, get_law, law_sections, laws
 from quadformation.config.sections import (ControlSection, FormationSection, FuzzySection,
                                            LeaderSection, OutputSection, SimSection)
-from quadformation.config.vehicle import AeroSwitches, QuadrotorParams
+from quadformation.config.vehicle import DEFAULT_VEHICLE, AeroSwitches, QuadrotorParams
 from quadformation.config.video import VideoOptions
 from quadformation.layout import NX
 
@@ -31,6 +31,9 @@ CORE_HEAD: dict[str, type] = {"sim": SimSection, "quadrotor": QuadrotorParams,
 CORE_TAIL: dict[str, type] = {"control": ControlSection, "leader": LeaderSection,
                               "formation": FormationSection, "output": OutputSection,
                               "video": VideoOptions, **DISTURBANCES}
+#: Defaults of the top-level keys (the loader's, and the key table's "default" column); the
+#: name's is the scenario file's stem.
+TOP_DEFAULTS = {"description": "", "seed": 0, "vehicle": DEFAULT_VEHICLE}
 TOP_LEVEL = {"name": "scenario name (default: the file name)",
              "description": "one line shown by `quadformation list`",
              "seed": "seed of every random draw (int >= 0): each feature (wind, sensors, links) "
@@ -67,7 +70,7 @@ class Scenario:
     seed: int
     tables: Mapping[str, Any] = field(default_factory=dict)
     source: str = ""
-    vehicle: str = "table1"
+    vehicle: str = DEFAULT_VEHICLE
 
     def __getattr__(self, name: str):
         if name.startswith("_") or name == "tables":
