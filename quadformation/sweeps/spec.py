@@ -290,13 +290,13 @@ def sweep_from_dict(raw: dict, *, source: str = "<sweep>", default_name: str = "
         raise SweepError(f"{src}: name and description must be strings")
     base = raw.get("base")
     if not isinstance(base, str) or not base:
-        bundled = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
+        bundled = ", ".join(resources.bundled_names("scenarios"))
         raise SweepError(f"{src}: base = {base!r}: expected a scenario file path or a bundled "
                          f"name ({bundled})")
     if not (SCENARIO_DIR / f"{base}.toml").exists() or Path(base).suffix:
         path = Path(base) if Path(base).is_absolute() else (root or Path.cwd()) / base
         if not path.is_file():
-            bundled = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+            bundled = resources.bundled_names("scenarios")
             raise SweepError(f"{src}: base = {base!r}: no such scenario file ({path}; "
                              f"bundled: {', '.join(bundled)}){did_you_mean(base, bundled)}")
         base = str(path.resolve())
