@@ -51,6 +51,11 @@ def write_atomic(path: Path, writer: Callable[[Path], object]) -> Path:
     return Path(path)
 
 
+def has_control_character(text: str) -> bool:
+    """A NUL, newline or other control character (ASCII 0-31, 127): not in a usable path."""
+    return any(ord(c) < 32 or ord(c) == 127 for c in text)
+
+
 def path_arg(text: str) -> str:
     """An output path given on the command line (argparse's ``type``): refused when empty
     (it would mean the default folder, silently) or holding a control character (a newline
@@ -60,7 +65,7 @@ def path_arg(text: str) -> str:
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a path, got an empty one (leave the "
                                          "option out for the default)")
-    if any(ord(c) < 32 or ord(c) == 127 for c in text):
+    if has_control_character(text):
         raise argparse.ArgumentTypeError(f"{text[:60]!r} holds a NUL or control character; "
                                          "give a plain path")
     return text

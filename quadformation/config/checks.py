@@ -15,6 +15,7 @@ import numpy as np
 
 from quadformation.config.scenario import LOG_BUDGET_BYTES, Scenario, input_table_bytes
 from quadformation.errors import ParameterError
+from quadformation.files import has_control_character
 
 #: Bounds of derived quantities, checked at load (see docs/reliability.md).
 MAX_STEPS = 10_000          # waypoints of a steps path
@@ -63,7 +64,7 @@ def cross_checks(sc: Scenario, fail: Callable[[tuple[str, ...], str], None]) -> 
 
 def _check_output_dir(text: str, fail) -> None:
     """[output] dir must be a usable path: no NUL or control characters, not too long."""
-    if any(ord(c) < 32 or ord(c) == 127 for c in text):
+    if has_control_character(text):
         fail(("output.dir",), f"[output] dir = {text[:60]!r} holds a NUL or control "
              "character; give a plain folder path")
     if len(os.fsencode(text)) > 4000 or any(len(os.fsencode(part)) > 255
