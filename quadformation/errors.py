@@ -13,6 +13,11 @@ class ScenarioError(QuadformationError, ValueError):
     """A scenario file is malformed or holds an unknown key or bad value."""
 
 
+class UnregisteredLawError(ScenarioError):
+    """A scenario names a control law that is not registered in this process (a plug-in
+    not installed, or a law registered from Python in another process)."""
+
+
 class DivergenceError(QuadformationError, RuntimeError):
     """The simulation left the physically meaningful range (NaN, runaway state)."""
 

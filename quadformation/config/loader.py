@@ -23,7 +23,7 @@ from quadformation.config.scenario import TOP_DEFAULTS, TOP_LEVEL, Scenario, sec
 from quadformation.config.sections import SimSection
 from quadformation.config.vehicle import (DEFAULT_VEHICLE, vehicle_names, vehicle_path,
                                           vehicle_values)
-from quadformation.errors import ParameterError, ScenarioError
+from quadformation.errors import ParameterError, ScenarioError, UnregisteredLawError
 from quadformation.resources import scenario_dir
 
 #: Largest scenario file read, bytes, and deepest nesting of arrays and inline tables in
@@ -305,7 +305,7 @@ def _check_law_first(raw: dict, origin: Origin, tables: dict) -> None:
     try:
         build_section(tables["control"], control, origin, "control")
     except ScenarioError as exc:
-        raise ScenarioError(f"{exc} (`quadformation laws` lists the registered laws: an "
+        raise UnregisteredLawError(f"{exc} (`quadformation laws` lists the registered laws: an "
                             "installed plug-in registers its own; a law registered from Python "
                             "is known only in the process that registered it)") from None
 

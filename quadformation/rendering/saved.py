@@ -46,7 +46,7 @@ def load_saved_run(run_dir: str | os.PathLike) -> SavedRun:
     RenderError
         The folder holds no readable run.
     """
-    from quadformation.errors import OutputError, QuadformationError
+    from quadformation.errors import OutputError, QuadformationError, UnregisteredLawError
     from quadformation.results import SimResult
 
     run_dir = Path(run_dir)
@@ -55,29 +55,16 @@ def load_saved_run(run_dir: str | os.PathLike) -> SavedRun:
     except OutputError as err:
         raise RenderError(f"{err}; give the output folder of a run (`quadformation run ...` "
                           "writes trajectory.npz and scenario.toml into it)") from None
+    except UnregisteredLawError as err:
+        raise RenderError(f"{err}; to re-render a run of a law registered from Python, "
+                          "register it and call qf.render_result(qf.SimResult.load("
+                          f"{str(run_dir)!r}), 'video.mp4') there") from None
     except QuadformationError as err:
-        raise RenderError(f"{err}{_unregistered_law_hint(run_dir)}") from None
+        raise RenderError(str(err)) from None
     except Exception as err:  # noqa: BLE001 - a truncated or foreign file
         raise RenderError(f"{run_dir}: not a readable run ({type(err).__name__}: {err})"
                           ) from None
     return saved_run_of(res)
-
-
-def _unregistered_law_hint(run_dir: Path) -> str:
-    """How to render a run whose law is not registered in this process, if that is why its
-    scenario.toml did not load; else nothing."""
-    import tomllib
-
-    from quadformation.config.registry import law_names
-
-    try:
-        law = tomllib.loads((run_dir / "scenario.toml").read_text())["control"]["law"]
-    except Exception:  # noqa: BLE001 - the error itself has said what is wrong
-        return ""
-    if not isinstance(law, str) or law in law_names():
-        return ""
-    return (f"; to re-render a run of a law registered from Python, register it and call "
-            f"qf.render_result(qf.SimResult.load({str(run_dir)!r}), 'video.mp4') there")
 
 
 def scene_inputs(sc, render_size: tuple[int, int] | None = None) -> tuple:
