@@ -104,7 +104,7 @@ class Loop:
         if law is None:
             controller = build_controller(sc)
         else:
-            controller = law if hasattr(law, "law") else host.as_host_law(law)
+            controller = host.as_controller(law)
         followers = FollowerReferences(sc.formation_config(), sc.n_followers)
         return cls(sc, scene, plant, controller, Mixer(p), followers,
                    law_name=sc.control.law if law is None else "")
@@ -128,10 +128,8 @@ def build_controller(sc: Scenario) -> Controller:
     except Exception as exc:  # noqa: BLE001 - a plug-in's bug, reported as such
         raise ParameterError(f"control.law = {law.name!r} (from {law.package}): designing its "
                              f"gains raised {type(exc).__name__}: {exc}") from exc
-    if hasattr(built, "law"):
-        return built
-    try:  # a plain-Python law: an object with update(), or a function, as simulate(law=) takes
-        return host.as_host_law(built, name=law.name)
+    try:  # a compiled controller, or a plain-Python law, as simulate(law=) takes them
+        return host.as_controller(built, name=law.name)
     except TypeError as exc:
         raise ParameterError(f"control.law = {law.name!r} (from {law.package}): its build() "
                              f"returned {type(built).__name__}: {exc}") from None

@@ -86,6 +86,12 @@ def as_host_law(obj: Any, *, name: str | None = None) -> Any:
                     "update(t, x, ref, thrust_ff), or such a function")
 
 
+def as_controller(obj: Any, *, name: str | None = None) -> Any:
+    """What flies ``obj``: a compiled controller (one with ``law()``) as it is, anything else
+    as a host law (:func:`as_host_law`; TypeError for what cannot be a law)."""
+    return obj if hasattr(obj, "law") else as_host_law(obj, name=name)
+
+
 def is_host_law(obj: Any) -> bool:
     """True for what the host path flies (no compiled ``law()``)."""
     return not hasattr(obj, "law") and (hasattr(obj, "update") or callable(obj))
