@@ -190,7 +190,7 @@ def cmd_run(args) -> int:
         raise QuadformationError(f"--video {args.video}: the video is an H.264 MP4; give a "
                                  "path ending in .mp4")
     # Everything that can fail before the flight fails before it; a folder made for it
-    # that stays empty (an error before anything is written) is removed again.
+    # that stays empty (an error before the flight has written anything) is removed again.
     with files.removed_if_empty(out_dir, video_path.parent if video else out_dir):
         files.prepare_dir(out_dir)
         stale = outputs.check_overwrite(out_dir, sc, force=args.force)
@@ -217,44 +217,43 @@ def cmd_run(args) -> int:
             if not _is_out_of_memory(exc):
                 raise
             raise QuadformationError(_out_of_memory(sc, exc)) from None
+    try:
+        metrics = compute_metrics(res)
+    except MemoryError as exc:  # the metrics read the log piece by piece; the flight is on disk
+        print(f"error: {sc.source}: the flight ({res.status}, {len(res.t)} control updates) is "
+              f"kept in {log_dir}/ (SimResult.load reads it), but its metrics need more memory "
+              f"than there is ({str(exc) or 'MemoryError'}); raise the memory limit or fly a "
+              "shorter --duration", file=sys.stderr)
+        return EXIT_ERROR
+    written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
+                                figures=sc.output.figures, figure_format=args.figure_format,
+                                log_dir=log_dir)
+    if "npz" in written.files:  # trajectory.npz holds it all now
+        shutil.rmtree(log_dir, ignore_errors=True)
+    video_info = None
+    if video and len(res.t) > 1:
         try:
-            metrics = compute_metrics(res)
-        except MemoryError as exc:  # the metrics read the log piece by piece; the flight is on disk
-            print(f"error: {sc.source}: the flight ({res.status}, {len(res.t)} control updates) is "
-                  f"kept in {log_dir}/ (SimResult.load reads it), but its metrics need more memory "
-                  f"than there is ({str(exc) or 'MemoryError'}); raise the memory limit or fly a "
-                  "shorter --duration", file=sys.stderr)
-            return EXIT_ERROR
-        written = outputs.write_run(res, metrics, out_dir, csv=sc.output.csv,
-                                    figures=sc.output.figures, figure_format=args.figure_format,
-                                    log_dir=log_dir)
-        if "npz" in written.files:  # trajectory.npz holds it all now
-            shutil.rmtree(log_dir, ignore_errors=True)
-        video_info = None
-        if video and len(res.t) > 1:
-            try:
-                video_info = outputs.write_video(res, loop.scene, video_path, progress=progress)
-            except (QuadformationError, OSError) as exc:
-                written.errors["video"] = str(exc)
-                video_path = None
-        else:
-            if video:
-                written.errors["video"] = ("the run stopped before a second sample; nothing "
-                                           "to render")
+            video_info = outputs.write_video(res, loop.scene, video_path, progress=progress)
+        except (QuadformationError, OSError) as exc:
+            written.errors["video"] = str(exc)
             video_path = None
-        print(_summary(sc, metrics, written, video_path, video_info,
-                       total_wall_s=time.perf_counter() - started))
-        removed = outputs.remove_stale(stale, [*written.files.values(), video_path])
-        if removed:
-            print(f"note: removed the overwritten run's {', '.join(p.name for p in removed)}, "
-                  "which this run did not write again", file=sys.stderr)
-        if res.status == "diverged":
-            print(f"error: the simulation diverged: {res.message}", file=sys.stderr)
-            return EXIT_DIVERGED
-        if res.status == "interrupted":
-            print(f"interrupted: {res.message}; partial results written", file=sys.stderr)
-            return EXIT_INTERRUPTED
-        return EXIT_ERROR if written.errors else EXIT_OK
+    else:
+        if video:
+            written.errors["video"] = "the run stopped before a second sample; nothing to render"
+        video_path = None
+    print(_summary(sc, metrics, written, video_path, video_info,
+                   total_wall_s=time.perf_counter() - started))
+    removed = outputs.remove_stale(stale, [*written.files.values(), video_path])
+    if removed:
+        print(f"note: removed the overwritten run's {', '.join(p.name for p in removed)}, "
+              "which this run did not write again", file=sys.stderr)
+    if res.status == "diverged":
+        print(f"error: the simulation diverged: {res.message}", file=sys.stderr)
+        return EXIT_DIVERGED
+    if res.status == "interrupted":
+        print(f"interrupted: {res.message}; partial results written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_ERROR if written.errors else EXIT_OK
 
 
 def cmd_render(args) -> int:
