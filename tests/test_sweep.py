@@ -194,7 +194,8 @@ def test_uniform_and_choice_frequencies(tmp_path):
 
 
 @pytest.mark.parametrize("value", [0.1, 1 / 3, 1e-17, 2, True, "pdc", [1.0, -2.5, 1 / 7],
-                                   [[0.5, -1.4, 2.0], [0.1, 1.2, 2.0]]])
+                                   [[0.5, -1.4, 2.0], [0.1, 1.2, 2.0]],
+                                   {"law": "lqr", "a key": [1.0, {"b": 1 / 3}]}])
 def test_override_values_read_back_exactly(value):
     import tomllib
 

@@ -17,8 +17,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import operator
+import re
 from dataclasses import field
 from typing import Any, ClassVar
+
+import tomli_w
 
 from quadformation.errors import ParameterError
 
@@ -112,6 +115,29 @@ def key(default, unit: str, doc: str, *, kind: str = "float", choices=None, gt=N
     if isinstance(default, list):
         return field(default_factory=lambda d=default: list(d), metadata=meta)
     return field(default=default, metadata=meta)
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def toml_value(value: Any) -> str:
+    """A value as one line of TOML value text that reads back equal (floats keep every
+    digit; a mapping as an inline table), e.g. for ``--set KEY=VALUE``
+    (:func:`quadformation.config.loader.apply_override` reads it).
+
+    Raises
+    ------
+    TypeError
+        for a value TOML has no form of (None, an object).
+    """
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        keys = [k if isinstance(k, str) and _BARE_KEY.fullmatch(k) else toml_value(k)
+                for k in value]
+        items = (f"{k} = {toml_value(v)}" for k, v in zip(keys, value.values()))
+        return "{" + ", ".join(items) + "}"
+    return tomli_w.dumps({"v": value}).strip()[len("v = "):]
 
 
 def shown(value: Any) -> str:

@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from quadformation.config import checks
-from quadformation.config.fields import FieldError, Section, check_value, suggest
+from quadformation.config.fields import (FieldError, Section, check_value, suggest,
+                                         toml_value)
 from quadformation.config.registry import law_names
 from quadformation.config.scenario import TOP_DEFAULTS, TOP_LEVEL, Scenario, sections
 from quadformation.config.sections import SimSection

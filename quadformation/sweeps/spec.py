@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-import tomli_w
 
 from quadformation import resources
+from quadformation.config.fields import toml_value
 from quadformation.errors import QuadformationError
 
 
@@ -177,14 +177,6 @@ class Sample:
     values: dict
     overrides: tuple
 
-
-
-def toml_value(value: Any) -> str:
-    """A value as one line of TOML value text that reads back equal (floats keep every
-    digit), e.g. for ``--set KEY=VALUE``."""
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    return tomli_w.dumps({"v": value}).strip()[len("v = "):]
 
 
 def _check_key(src: str, table: str, key: Any) -> str:
