@@ -115,6 +115,68 @@ def test_options_override_scenario_keys_and_unknown_keys_are_refused():
         FormationEnv("x", action_mode="velocity")
 
 
+def test_nested_options_are_dotted_keys_and_change_only_those():
+    env = FormationEnv("x", overrides=SHORT)
+    env.reset(seed=1, options={"control": {"law": "lqr"}, "wind": {"mean": [1.0, 0.0, 0.0]}})
+    nested = env.unwrapped.scenario
+    env.reset(seed=1, options={"control.law": "lqr", "wind.mean": [1.0, 0.0, 0.0]})
+    dotted = env.unwrapped.scenario
+    x = load_scenario("x", SHORT)
+    assert nested.control.law == "lqr" and nested.wind.mean == [1.0, 0.0, 0.0]
+    assert nested.resolved() == dotted.resolved()
+    # the rest of [control] and [wind] as the scenario has them (not replaced tables)
+    assert dataclasses.replace(nested.control, law="pdc") == x.control
+    assert dataclasses.replace(nested.wind, mean=x.wind.mean) == x.wind
+    with pytest.raises(ScenarioError, match=r"reset options control.law: \[control\] law = "
+                                            r"'nope': accepted values are 'pdc'"):
+        env.reset(options={"control": {"law": "nope"}})
+    with pytest.raises(ValueError, match=r"control = \{\} names no key of \[control\]"):
+        env.reset(options={"control": {}})
+    with pytest.raises(ValueError, match="not a TOML value"):
+        env.reset(options={"wind.mean": None})
+
+
+def test_a_failed_reset_leaves_no_episode_to_step():
+    from quadformation.envs.parallel import FormationParallelEnv
+    from quadformation.envs.vector import FormationVectorEnv
+
+    env = FormationEnv("x", overrides=SHORT)
+    env.reset(seed=2)
+    env.step(np.zeros(env.action_space.shape))
+    with pytest.raises(ScenarioError, match="reset options sim.duration"):
+        env.reset(options={"sim.duration": -1.0})
+    for call in (lambda: env.step(np.zeros(env.action_space.shape)), env.result,
+                 env.law_action):
+        with pytest.raises(gym.error.ResetNeeded, match=r"the last reset\(\) raised"):
+            call()
+    obs, _ = env.reset(seed=2)  # and a reset that succeeds starts over, as the first did
+    assert np.array_equal(obs, FormationEnv("x", overrides=SHORT).reset(seed=2)[0])
+    env.step(np.zeros(env.action_space.shape))
+
+    par = FormationParallelEnv("x", overrides=SHORT)
+    par.reset(seed=2)
+    with pytest.raises(ScenarioError):
+        par.reset(options={"sim.duration": -1.0})
+    with pytest.raises(gym.error.ResetNeeded, match=r"FormationParallelEnv.step\(\) with no "
+                                                    r"live agent"):
+        par.step({a: np.zeros(3) for a in par.possible_agents})
+    with pytest.raises(TypeError, match=r"FormationParallelEnv: unknown argument\(s\) bogus"):
+        FormationParallelEnv("x", bogus=1)
+
+    venv = FormationVectorEnv(2, "x", overrides=SHORT)
+    with pytest.raises(gym.error.ResetNeeded, match=r"world_result\(\) before reset"):
+        venv.world_result(0)
+    venv.reset(seed=2)
+    with pytest.raises(ScenarioError, match=r"^world 1: reset options sim.duration"):
+        venv.reset(options=[None, {"sim.duration": -1.0}])
+    with pytest.raises(gym.error.ResetNeeded, match=r"the last reset\(\) raised"):
+        venv.step(np.zeros(venv.action_space.shape))
+    with pytest.raises(ValueError, match="a world is a whole number from 0 to 1"):
+        venv.world_result(2)
+    venv.reset(seed=2)
+    venv.step(np.zeros(venv.action_space.shape))
+
+
 def test_bad_actions_raise_naming_the_space_and_clipping_is_counted():
     env = FormationEnv("x", overrides=SHORT)
     with pytest.raises(gym.error.ResetNeeded):
@@ -299,8 +361,10 @@ def test_an_env_refuses_a_plain_python_law_when_it_is_made():
             with pytest.raises(ScenarioError, match=r"control.law = 'hover_host' is a "
                                                     r"plain-Python law; an environment flies"):
                 make()
-        env = FormationEnv("x", overrides=SHORT)      # and at a reset that selects it
-        with pytest.raises(ScenarioError, match="'hover_host' is a plain-Python law"):
+        env = FormationEnv("x", overrides=SHORT)      # and at a reset that selects it,
+        with pytest.raises(ScenarioError, match=r"x.toml with --set sim.duration, "  # named
+                           r"sim.final_window, reset options control.law: control.law = "
+                           r"'hover_host' is a plain-Python law"):      # as the reset's option
             env.reset(options={"control.law": "hover_host"})
     finally:
         unregister("hover_host")

@@ -12,8 +12,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import tomli_w
 
+from quadformation.config.fields import toml_value
 from quadformation.envs.actions import ACTION_DIM, MODES, Commander
 from quadformation.envs.observe import Observer, finite_or_zero
 from quadformation.errors import ParameterError, ScenarioError
@@ -21,24 +21,40 @@ from quadformation.layout import NX
 from quadformation.scenario import Scenario, load_scenario
 
 
-def option_overrides(options) -> list[str]:
-    """``--set`` strings of a reset's ``options`` mapping (dotted scenario keys to values),
-    validated by the scenario loader exactly as ``--set`` is."""
+def option_items(options) -> dict[str, object]:
+    """A reset's ``options`` as dotted scenario keys to values: a nested mapping's keys are
+    read as dotted (``{"control": {"law": "lqr"}}`` is ``control.law``), so an option
+    changes the keys it names and leaves the rest of their table as the scenario has it."""
     if options is None:
-        return []
+        return {}
     if not isinstance(options, dict):
         raise ValueError(f"reset(options=...) takes a dict of scenario keys (e.g. "
                          f"{{'wind.mean': [2.0, 0.0, 0.0]}}), got {type(options).__name__}")
-    out = []
+    out = {}
     for key, value in options.items():
-        if not isinstance(key, str):
+        if not isinstance(key, str) or not key:
             raise ValueError(f"reset options: key {key!r} is not a dotted scenario key")
+        if isinstance(value, dict):
+            if not value:
+                raise ValueError(f"reset options: {key} = {{}} names no key of [{key}]; give "
+                                 f"the keys to change, e.g. {{'{key}.NAME': value}}")
+            out.update({f"{key}.{k}": v for k, v in option_items(value).items()})
+        else:
+            out[key] = value
+    return out
+
+
+def option_overrides(options) -> list[str]:
+    """``--set`` strings of a reset's ``options`` (:func:`option_items`), validated by the
+    scenario loader exactly as ``--set`` is."""
+    out = []
+    for key, value in option_items(options).items():
         if isinstance(value, np.ndarray):
             value = value.tolist()
         elif isinstance(value, np.generic):
             value = value.item()
         try:
-            text = tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
+            text = toml_value(value)
         except TypeError:
             raise ValueError(f"reset options: {key} = {value!r} is not a TOML value "
                              "(number, bool, string or list of them)") from None
@@ -46,24 +62,48 @@ def option_overrides(options) -> list[str]:
     return out
 
 
+def _as_options(text: str, keys) -> str:
+    """A loader's error with the ``--set KEY`` of each option key named as the reset's
+    option it came from."""
+    for key in keys:
+        text = text.replace(f"--set {key}", f"reset options {key}")
+    return text
+
+
+def _label(source: str, overrides: list[str], keys) -> str:
+    """An episode's ``source`` (what errors found after loading name): the file, the env's
+    own overrides as ``--set`` and the reset's options as such; not the episode's seed,
+    which the env gives every episode. ``source`` is the loader's label, ``FILE with --set
+    KEYS`` (:func:`quadformation.config.loader.scenario_from_dict`)."""
+    label = source.split(" with --set ")[0]
+    own = sorted({item.split("=", 1)[0].strip() for item in overrides} - set(keys))
+    if own:
+        label += f" with --set {', '.join(own)}"
+    if keys:
+        label += f"{',' if own else ' with'} reset options {', '.join(sorted(keys))}"
+    return label
+
+
 def load_episode(scenario, overrides: list[str], options, seed: int | None) -> Scenario:
     """The scenario of one episode: the env's scenario and overrides, then the reset's
-    options, then its seed; errors name the key (``--set KEY``) and what is accepted."""
+    options, then its seed; errors name the key (``reset options KEY``, or ``--set KEY``
+    for the env's own overrides) and what is accepted, and so do the errors found after
+    loading (the scenario's ``source``: e.g. a law that cannot fly the action mode)."""
     items = list(overrides) + option_overrides(options)
+    keys = sorted(option_items(options), key=len, reverse=True)  # control.law before control
     if seed is not None:
         items.append(f"seed={int(seed)}")
     try:
-        return load_scenario(scenario, items)
+        sc = load_scenario(scenario, items)
     except ScenarioError as exc:
         if not options:
             raise
-        text = str(exc)
-        for key in options:  # the loader names what it was given as --set
-            text = text.replace(f"--set {key}", f"reset options {key}")
+        text = _as_options(str(exc), keys)
         if "options" in options and "'options'" in text:
             text += ("; {'options': 1} is the placeholder PettingZoo's parallel_api_test "
                      "resets with: drop it before the env's reset (docs/envs.md)")
         raise ScenarioError(text) from None
+    return sc.replace(source=_label(sc.source, overrides, keys))
 
 
 def check_mode(action_mode: str) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from quadformation.envs.single import RENDER_SIZE, FormationEnv
+from quadformation.envs.single import ARGS, RENDER_SIZE, FormationEnv
 
 
 class FormationParallelEnv(ParallelEnv):
@@ -27,8 +27,11 @@ class FormationParallelEnv(ParallelEnv):
     def __init__(self, scenario="x", overrides=(), action_mode: str = "reference",
                  reward_weights=None, render_mode: str | None = None,
                  render_size=RENDER_SIZE, **unknown):
+        if unknown:
+            raise TypeError(f"FormationParallelEnv: unknown argument(s) "
+                            f"{', '.join(sorted(unknown))}; accepted: {', '.join(ARGS)}")
         self.env = FormationEnv(scenario, overrides, action_mode, reward_weights, render_mode,
-                                render_size, **unknown)
+                                render_size)
         self.render_mode = render_mode
         self.metadata = {**type(self).metadata, "render_fps": self.env.metadata["render_fps"]}
         n = self.env.n_followers
@@ -48,6 +51,7 @@ class FormationParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         """As :meth:`FormationEnv.reset`; every agent is live again."""
+        self.agents = []  # a reset that raises leaves no episode to step
         obs, info = self.env.reset(seed=seed, options=options)
         self.metadata = {**self.metadata, "render_fps": self.env.metadata["render_fps"]}
         self.agents = list(self.possible_agents)
@@ -57,7 +61,11 @@ class FormationParallelEnv(ParallelEnv):
     def step(self, actions: dict):
         """Actions of every live agent (a dict by agent name) -> per-agent dicts."""
         if not self.agents:
-            return self.env.step(None)  # raises ResetNeeded, as the single env does
+            import gymnasium as gym
+
+            raise gym.error.ResetNeeded(
+                "FormationParallelEnv.step() with no live agent: call reset() first (the "
+                "episode ended, no reset() succeeded yet, or the last one raised)")
         missing = [a for a in self.agents if a not in actions]
         extra = [a for a in actions if a not in self.agents]
         if missing or extra:

@@ -84,6 +84,7 @@ class FormationEnv(gym.Env):
                                             (sc.n_followers, self.observer.size),
                                             dtype=np.float32)
         self._run = None
+        self._reset_failed = False
         self._episodes = 0
         self._renderer = None  # a rendering.FrameRenderer, made by the first render()
         self._render_scene = None  # (scene_inputs, Scene) of the last frame rendered
@@ -95,6 +96,8 @@ class FormationEnv(gym.Env):
         later ones draw theirs from the env's generator. ``options`` maps dotted scenario
         keys to values for this episode only (validated as ``--set``)."""
         super().reset(seed=seed)
+        # until this reset succeeds: one that raises (bad options) leaves no episode to step
+        self._run, self._reset_failed = None, True
         if seed is None and self._episodes > 0:
             seed = int(self.np_random.integers(2**63))
         sc = load_episode(self.scenario_name, self.overrides, options, seed)
@@ -118,11 +121,18 @@ class FormationEnv(gym.Env):
         status, drone = run.sense_row(0)
         if status != loop_kernel.OK:  # the scenario starts beyond a divergence check
             self._finish(1, status, drone, "")
+        self._reset_failed = False
         return self._observe(0), {"t": 0.0, "seed": sc.seed}
 
-    def step(self, action):
+    def _check_started(self, what: str) -> None:
+        """ResetNeeded before the first reset() that succeeded, or after one that raised."""
         if self._run is None:
-            raise gym.error.ResetNeeded("FormationEnv.step() before reset()")
+            after = (" (the last reset() raised, and the episode before it is gone: call "
+                     "reset() again)" if self._reset_failed else "")
+            raise gym.error.ResetNeeded(f"{type(self).__name__}.{what}() before reset(){after}")
+
+    def step(self, action):
+        self._check_started("step")
         if self._done:
             raise gym.error.ResetNeeded(
                 f"FormationEnv.step() after the episode ended ({self._status}); call reset()")
@@ -196,8 +206,7 @@ class FormationEnv(gym.Env):
         """The action (n, 4) with which the scenario's own law would fly the followers now
         (``thrust_torque`` and ``rotor_speeds`` modes; :meth:`Commander.law_actions`): the
         baseline a learned policy is compared with, on the same metrics."""
-        if self._run is None:
-            raise gym.error.ResetNeeded("FormationEnv.law_action() before reset()")
+        self._check_started("law_action")
         log, c, k = self._run.log, self._run.consts, self._k
         measured = log.measured if c.sensors_on else log.state
         return self._law.commander.law_actions(measured[k], log.ref[k],
@@ -208,8 +217,7 @@ class FormationEnv(gym.Env):
     def result(self):
         """The episode so far as the :class:`~quadformation.results.SimResult` that
         ``quadformation run`` writes (metrics, figures, ``quadformation render`` read it)."""
-        if self._run is None:
-            raise gym.error.ResetNeeded("FormationEnv.result() before reset()")
+        self._check_started("result")
         from quadformation.sim import result_of
 
         status = self._status if self._done else "interrupted"
@@ -229,8 +237,7 @@ class FormationEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("FormationEnv.render() without render_mode='rgb_array'")
             return None
-        if self._run is None:
-            raise gym.error.ResetNeeded("FormationEnv.render() before reset()")
+        self._check_started("render")
         from quadformation.rendering import (FrameRenderer, render_scene, saved_run_of,
                                              scene_inputs)
         from quadformation.rendering.annotation import FLYING

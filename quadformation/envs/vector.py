@@ -139,6 +139,7 @@ class FormationVectorEnv(VectorEnv):
         self._rngs = [None] * num_envs
         self._cache: dict = {}
         self._built = False
+        self._unbuilt = "no reset() yet"  # why step() needs a reset() (when not _built)
 
     # --- worlds -----------------------------------------------------------------------
     def _inputs(self, w: int, options, seed) -> _WorldInputs:
@@ -147,8 +148,11 @@ class FormationVectorEnv(VectorEnv):
         key = repr(options)
         hit = self._cache.get(key)
         if hit is None:  # scenario and gains once per distinct options; seeds per episode
-            sc = load_episode(self.scenario_name, self.overrides, options, 0)
             where = f"world {w}"
+            try:
+                sc = load_episode(self.scenario_name, self.overrides, options, 0)
+            except ValueError as exc:  # bad options (ScenarioError, ...): which world's
+                raise type(exc)(f"{where}: {exc}") from None
             check_same_structure(sc, self.n_followers, where)
             if (structure_key(sc), sc.sim.duration) != self._structure:
                 raise ValueError(f"{where}: its options change the batch's structure "
@@ -276,6 +280,8 @@ class FormationVectorEnv(VectorEnv):
     def reset(self, *, seed=None, options=None):
         """Every world starts a new episode (seeds and options: the module docstring)."""
         K = self.num_envs
+        # until this reset succeeds: one that raises (bad options) leaves no worlds to step
+        self._built, self._unbuilt = False, "the last reset() raised"
         seeds = self._per_world(seed, "seed", offset=True)
         opts = self._per_world(options, "options")
         if seed is not None:
@@ -308,7 +314,7 @@ class FormationVectorEnv(VectorEnv):
         if not self._built:
             from gymnasium.error import ResetNeeded
 
-            raise ResetNeeded("FormationVectorEnv.step() before reset()")
+            raise ResetNeeded(f"FormationVectorEnv.step() needs a reset(): {self._unbuilt}")
         K = self.num_envs
         shape = self.action_space.shape
         a, n_outside = checked_action(actions, shape, self.action_space)
@@ -322,9 +328,15 @@ class FormationVectorEnv(VectorEnv):
         if any_restart:
             for w in np.flatnonzero(restart):  # next-step autoreset
                 seed = self._episode_seed(w, None)
-                options = (self.episode_options(int(w), self._rngs[w])
-                           if self.episode_options is not None else None)
-                self._replace_world(w, self._inputs(w, options, seed))
+                try:
+                    options = (self.episode_options(int(w), self._rngs[w])
+                               if self.episode_options is not None else None)
+                    self._replace_world(w, self._inputs(w, options, seed))
+                except Exception:
+                    # worlds before w have started their next episodes and w has not
+                    self._built = False
+                    self._unbuilt = f"world {w}'s autoreset raised"
+                    raise
                 self._clipped_total[w] = 0
             batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
                                  self._log, self._seen, restart, self._status, self._drone)
@@ -349,7 +361,7 @@ class FormationVectorEnv(VectorEnv):
             from quadformation.sim import mujoco_warnings
 
             warned = mujoco_warnings(self._data)
-            self._built = False
+            self._built, self._unbuilt = False, "MuJoCo warned in the worlds' shared model"
             raise DivergenceError("MuJoCo warned (" + ", ".join(warned) + ") in the batched "
                                   "worlds' shared model: every world must be reset()")
         terminated |= active & (self._status != loop_kernel.OK)
@@ -413,9 +425,18 @@ class FormationVectorEnv(VectorEnv):
                                      "tilt": tilt_of(x)}
 
     def world_result(self, w: int):
-        """World w's current episode as a :class:`~quadformation.results.SimResult`."""
+        """World w's current episode as a :class:`~quadformation.results.SimResult` (its
+        last one, flown so far, after a step or reset that raised)."""
         from quadformation.sim import HostLawInfo, result_of
 
+        if getattr(self, "_worlds", None) is None:
+            from gymnasium.error import ResetNeeded
+
+            raise ResetNeeded("FormationVectorEnv.world_result() before reset()")
+        if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or \
+                not 0 <= w < self.num_envs:
+            raise ValueError(f"world_result({w!r}): a world is a whole number from 0 to "
+                             f"{self.num_envs - 1}")
         wi = self._worlds[w]
         run = dataclasses.make_dataclass("_W", ["log", "law", "tables", "consts"])(
             log=world_of(self._log, w), law=HostLawInfo(self._law.name, self._law.log_name,
@@ -432,7 +453,7 @@ class FormationVectorEnv(VectorEnv):
                                                              range(1, self.n_followers + 1)]))
 
     def close_extras(self, **kwargs):
-        self._built = False
+        self._built, self._unbuilt = False, "the env was closed"
 
 
 def _write_record(stacked, w: int, record) -> bool:
