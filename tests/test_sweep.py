@@ -629,6 +629,34 @@ def test_a_misspelt_axis_is_refused_before_anything_flies(tmp_path, capsys):
         assert "nothing was flown; sample 0 (" in only and "did you mean" in only
         assert ("'k_atr'" if table == "grid" else "'mas'") in only
         assert not out.exists()
+    # a bad [set] value: named as the file has it (was "--set sim.duration"), and a design
+    # with no swept values has no "()" after the sample
+    f = tmp_path / "set.toml"
+    f.write_text('base = "x"\n[set]\n"sim.duration" = -1.0\n')
+    assert cli.main(["sweep", str(f), "--no-progress", "--out", str(tmp_path / "o")]) == 2
+    (only,) = capsys.readouterr().err.strip().splitlines()
+    assert "nothing was flown; sample 0: [set] sim.duration: [sim] duration = -1.0" in only
+
+
+def test_sample_errors_name_the_sweep_files_tables():
+    from quadformation.sweeps.spec import in_file_terms
+
+    spec = sweep.sweep_from_dict({
+        "base": "x", "set": {"sim.duration": 1.0, "vehicle": "table1"},
+        "grid": {"formation.k_att": [1.0]}, "zip": {"wind.mean": [[1.0, 0.0, 0.0]]},
+        "random": {"samples": 1, "quadrotor.mass": {"dist": "uniform", "low": 0.4,
+                                                    "high": 0.5}}}, source="s.toml")
+    assert in_file_terms(spec, "--set sim.duration: bad; --set formation.k_att: bad; "
+                               "--set wind.mean: bad; --set quadrotor.mass: bad; "
+                               "--set vehicle: bad; --set sim.timestep: bad") == (
+        "[set] sim.duration: bad; [grid] formation.k_att: bad; [zip] wind.mean: bad; "
+        "[random] quadrotor.mass: bad; [set] vehicle: bad; --set sim.timestep: bad")
+    # a key that merely starts like one of the file's is left alone
+    assert in_file_terms(spec, "--set sim.duration_x: bad") == "--set sim.duration_x: bad"
+    # the label of an error found after loading lists every key the sample sets
+    assert in_file_terms(spec, "/x.toml with --set formation.k_att, seed, sim.duration: "
+                               "the scene could not be built") == (
+        "/x.toml with the sample's overrides: the scene could not be built")
 
 
 def test_a_sweep_with_error_rows_says_so_on_stderr(tiny_run, capsys, monkeypatch):

@@ -14,7 +14,8 @@ from typing import Callable
 from quadformation.errors import QuadformationError
 from quadformation.files import removed_if_empty
 from quadformation.sweeps.spec import (DONE_STATUSES, Sample, SweepError, SweepSpec,
-                                       batch_sizes, generate_samples, toml_value)
+                                       batch_sizes, generate_samples, in_file_terms,
+                                       toml_value)
 from quadformation.sweeps.worker import Task, run_samples
 from quadformation.sweeps.executors import ExecutorHandle
 from quadformation.sweeps.store import make_row, prepare_out_dir, start_out_dir
@@ -76,8 +77,9 @@ def check_design(spec: SweepSpec, samples: list[Sample]) -> None:
         sample, exc = first
         values = ", ".join(f"{k} = {toml_value(v)}" for k, v in sample.values.items())
         raise SweepError(f"{spec.source}: no sample of the design can be set up on base "
-                         f"{spec.base!r}, nothing was flown; sample {sample.sample_id} "
-                         f"({values}): {exc}") from None
+                         f"{spec.base!r}, nothing was flown; sample {sample.sample_id}"
+                         f"{f' ({values})' if values else ''}: "
+                         f"{in_file_terms(spec, str(exc))}") from None
 
 
 def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], ExecutorHandle], *,

@@ -13,7 +13,8 @@ import tomli_w
 
 from quadformation.errors import OutputError
 from quadformation.files import write_atomic
-from quadformation.sweeps.spec import Sample, SweepError, SweepSpec, _is_number, toml_value
+from quadformation.sweeps.spec import (Sample, SweepError, SweepSpec, _is_number,
+                                       in_file_terms, toml_value)
 from quadformation.sweeps.worker import _metric_fields
 
 
@@ -63,6 +64,8 @@ def make_row(spec: SweepSpec, sample: Sample, result: dict) -> dict:
     row = {"sample_id": sample.sample_id, "seed": sample.seed, **sample.values,
            "overrides": shlex.join(x for o in sample.overrides for x in ("--set", o))}
     row.update({k: v for k, v in result.items() if k != "sample_id"})
+    if row.get("status") == "error" and row.get("message"):
+        row["message"] = in_file_terms(spec, row["message"])
     row["success"] = _is_success(spec, row)
     return row
 
