@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import quadformation  # noqa: F401  (first: sets MUJOCO_GL before mujoco is imported)
 
@@ -399,6 +400,19 @@ def test_gl_failure_says_what_to_do(flight, tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []  # neither the video nor a partial file
     with pytest.raises(RenderError, match="--no-video"):
         check_gl()
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_a_folder_that_takes_no_file_is_named_before_ffmpeg_starts(flight, capfd):
+    """/proc exists but takes no new file (for root too): the error names the video and
+    the system's reason, instead of ffmpeg's own lines and a broken pipe."""
+    from quadformation.errors import OutputError
+
+    scene, _, times, qpos = flight
+    with pytest.raises(OutputError, match=r"^cannot write the video /proc/qf-test\.mp4: "):
+        render_video(scene, times, qpos, Path("/proc/qf-test.mp4"),
+                     options=VideoOptions(**SMALL), progress=False)
+    assert "ffmpeg" not in capfd.readouterr().err.lower()
 
 
 def test_failure_mid_video_leaves_no_file(flight, tmp_path, monkeypatch):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadformation.errors import RenderError
+from quadformation.errors import OutputError, RenderError
 from quadformation.rendering.annotation import Annotation
 from quadformation.rendering.frames import iter_frames, video_frame_times
 from quadformation.config.video import VideoOptions
@@ -103,11 +103,12 @@ def render_video(scene: Scene, times: np.ndarray, qpos: np.ndarray, path: str | 
             # The first frame starts OpenGL: a GL failure happens before any file exists.
             for image in frames:
                 if writer is None:
-                    writer = _open_writer(imageio, partial, options)
+                    writer = _open_writer(imageio, partial, options, path)
                 try:
                     writer.append_data(image)
-                except Exception as err:
-                    raise RenderError(f"ffmpeg failed while writing {partial}: {err}") from err
+                except Exception as err:  # its first line: ffmpeg printed its own reason
+                    raise RenderError(f"ffmpeg failed while writing {partial}: "
+                                      f"{str(err).strip().splitlines()[0]}") from err
                 written += 1
                 bar.update()
         if writer is not None:
@@ -131,7 +132,14 @@ def render_video(scene: Scene, times: np.ndarray, qpos: np.ndarray, path: str | 
                      fps=float(options.fps), seconds_wall=time.perf_counter() - t0)
 
 
-def _open_writer(imageio, path: Path, options: VideoOptions):
+def _open_writer(imageio, path: Path, options: VideoOptions, target: Path):
+    # the file first: a folder that takes no file (read-only, /proc) is told as such, not
+    # as ffmpeg's own lines on stderr and a broken pipe at the first frame
+    try:
+        with open(path, "wb"):
+            pass
+    except OSError as exc:
+        raise OutputError(f"cannot write the video {target}: {exc.strerror or exc}") from None
     output_params = ["-preset", options.preset, "-crf", str(options.crf)]
     try:
         return imageio.get_writer(
