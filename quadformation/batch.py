@@ -154,12 +154,13 @@ def _world(sc: Scenario) -> _World:
 
 
 @kernel(cache=False)
-def _park(w, k, qpos, qvel, log, weight, ctrl, qfrc, parked):
-    """Hold world w still at its last good logged state with its weight balanced."""
-    row = k - 1 if k > 0 else 0
+def _park(w, pose, qpos, qvel, weight, ctrl, qfrc, parked):
+    """Hold world w still at ``pose`` (N, 7: its drones' qpos) with its weight balanced: a
+    world whose flight ended takes no part in the others' physics (contacts are off), but
+    its state must stay finite, as MuJoCo's checks of the shared data see every world."""
     for i in range(qpos.shape[1]):
         for j in range(7):
-            qpos[w, i, j] = log.qpos[row, i, j]
+            qpos[w, i, j] = pose[i, j]
         for j in range(6):
             qvel[w, i, j] = 0.0
             qfrc[w, i, j] = 0.0
@@ -171,8 +172,8 @@ def _park(w, k, qpos, qvel, log, weight, ctrl, qfrc, parked):
 
 @kernel(cache=False)
 def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, params, state,
-                    consts, tables, log, seen, ctrl, aero, qfrc, weights, active, parked, rows,
-                    status, drone):
+                    consts, tables, log, seen, ctrl, aero, qfrc, weights, start, active, parked,
+                    rows, status, drone):
     """Control updates k0 .. k1 - 1 of every active world, then the physics of all at once.
 
     qpos (W, N, 7), qvel (W, N, 6) and qfrc (W, N, 6) are views of the one MjData (qfrc: the
@@ -180,8 +181,10 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, param
     worlds' thrust and held aerodynamic wrench; params, consts, tables, log the worlds' law
     constants, loop constants, tables and logs stacked (:func:`stack_records`; world w's
     own are :func:`world_of`), state (W, N, state_size) the laws' states; k_last (W,) the
-    last row of each world; weights (W,) N, m g of a drone of each world; active (W,) bool;
-    parked (W,) bool, held still with its weight balanced (:func:`_park`); rows, status,
+    last row of each world; weights (W,) N, m g of a drone of each world; start (W, N, 7)
+    the worlds' starting qpos; active (W,) bool; parked (W,) bool, held still at its start
+    with its weight balanced (:func:`_park`: no log row is read back, so a sweep's batch
+    need not keep the qpos log, :data:`quadformation.logstore.READ_BACK`); rows, status,
     drone (W,) are written when a world stops. Returns the next k.
     """
     W = qpos.shape[0]
@@ -198,11 +201,11 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, param
             if s != loop_kernel.OK:
                 active[w] = False
                 rows[w], status[w], drone[w] = k, s, d
-                _park(w, k, qpos, qvel, wlog, weights[w], ctrl, qfrc, parked)
+                _park(w, start[w], qpos, qvel, weights[w], ctrl, qfrc, parked)
             elif k == k_last[w]:
                 active[w] = False
                 rows[w], status[w], drone[w] = k + 1, loop_kernel.OK, -1
-                _park(w, k + 1, qpos, qvel, wlog, weights[w], ctrl, qfrc, parked)
+                _park(w, start[w], qpos, qvel, weights[w], ctrl, qfrc, parked)
             else:
                 flying += 1
         if flying == 0:
@@ -303,6 +306,7 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
         raise ParameterError("batched scene layout is not one block per drone")
     ctrl = np.zeros((W, n, 4))
     aero = np.zeros((W, n, 6))
+    start = qpos.copy()  # where a world whose flight ended is held (_park)
     law = worlds[0].law
     # The worlds' records stacked field by field (one compiled kernel whatever K; world w's
     # own record is rebuilt from views in the kernel, with nothing to count or copy)
@@ -334,7 +338,7 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     while k < end and active.any():
         k = fly_batch_chunk(k, min(k + 250, end), k_last, m_ptr, d_ptr, nsub, qpos, qvel,
                             law.update, params, law_state, consts, tables, log, seen, ctrl,
-                            aero, qfrc, weights, active, parked, rows, status, drone)
+                            aero, qfrc, weights, start, active, parked, rows, status, drone)
         warned = mujoco_warnings(data)
         if warned:  # MuJoCo's state is shared: no world can be trusted from here
             problem = "MuJoCo warned: " + ", ".join(warned)

@@ -31,9 +31,10 @@ LAYOUT = {"state": (NX, float), "measured": (NX, float), "qpos": (7, float),
           "rotor_speed_cmd": (4, float), "rotor_speed": (4, float), "saturated": (4, bool),
           "law_log": (None, float)}
 #: Log arrays the loop reads back at an earlier row than it writes: the states (a follower's
-#: link-delayed view of the others) and qpos (a parked world is held at its last good row);
-#: with ``[motors]`` also :data:`MOTOR_READ_BACK`.
-READ_BACK = frozenset({"state", "measured", "qpos"})
+#: link-delayed view of the others); with ``[motors]`` also :data:`MOTOR_READ_BACK`. (A
+#: batch's world whose flight ended is held at its start, not at a logged row:
+#: :func:`quadformation.batch.fly_batch_chunk`.)
+READ_BACK = frozenset({"state", "measured"})
 #: With ``[motors]`` the rotors' last command and speed are read back too
 #: (:func:`quadformation.loop.actuate_step`).
 MOTOR_READ_BACK = frozenset({"rotor_speed_cmd", "rotor_speed"})

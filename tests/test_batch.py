@@ -210,8 +210,9 @@ def test_a_batch_flown_for_its_metrics_keeps_only_what_they_read():
     lean = simulate_batch(scs, buffers=buffers, read=LOG_READ, consume=lambda i, r: (
         r.status, compute_metrics(r).as_dict(), {k: v.copy() for k, v in r.arrays().items()}))
     # a world with [motors] keeps the rotors' last command and speed: the loop reads them
-    assert unkept_arrays([True], LOG_READ) == {"qvel", "u", "thrust", "law_log"}
-    assert unkept_arrays([False], LOG_READ) == {"qvel", "u", "thrust", "law_log",
+    # (nor qpos: a world whose flight ended is held at its start, not at a logged row)
+    assert unkept_arrays([True], LOG_READ) == {"qpos", "qvel", "u", "thrust", "law_log"}
+    assert unkept_arrays([False], LOG_READ) == {"qpos", "qvel", "u", "thrust", "law_log",
                                                  "rotor_speed", "rotor_speed_cmd"}
     assert unkept_arrays([False], None) == frozenset()
     for f, (status, metrics, arrays) in zip(full, lean):
@@ -250,7 +251,7 @@ def test_only_batched_arrays_the_loop_never_reads_back_can_be_left_unkept():
     assert arrays["u"].shape == (2, 10, 2, 4) and arrays["u"].strides[1] == 0
     arrays["u"][0, 3, 1, 2] = 5.0  # every row is the one row
     assert arrays["u"][0, 7, 1, 2] == 5.0 and arrays["u"][1, 3, 1, 2] == 0.0
-    for bad in ({"qpos"}, {"state"}, {"nope"}):
+    for bad in ({"measured"}, {"state"}, {"nope"}):
         with pytest.raises(ValueError, match="unkept"):
             allocate(10, 2, 3, measured=False, worlds=2, unkept=frozenset(bad))
     with pytest.raises(ValueError, match="batched"):

@@ -157,4 +157,4 @@ def observe_worlds(rows, log, links, sensors, links_on, others, radius, d, rec, 
 @kernel(cache=False)
 def park_world(w, k, qpos, qvel, log, weight, ctrl, qfrc, parked):
     """Hold world w still at its logged row k - 1 (:func:`quadformation.batch._park`)."""
-    _park(w, k, qpos, qvel, world_of(log, w), weight, ctrl, qfrc, parked)
+    _park(w, log.qpos[w, k - 1 if k > 0 else 0], qpos, qvel, weight, ctrl, qfrc, parked)
