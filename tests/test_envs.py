@@ -136,6 +136,16 @@ def test_nested_options_are_dotted_keys_and_change_only_those():
         env.reset(options={"wind.mean": None})
 
 
+def test_only_the_options_own_keys_are_named_as_options():
+    from quadformation.envs.episode import _as_options
+
+    # a key of the env's own overrides that starts like an option's stays --set
+    assert _as_options("--set sensors.position_bias_std: x", ["sensors.position_bias"]) == (
+        "--set sensors.position_bias_std: x")
+    assert _as_options("--set sensors.position_bias: x", ["sensors.position_bias"]) == (
+        "reset options sensors.position_bias: x")
+
+
 def test_a_failed_reset_leaves_no_episode_to_step():
     from quadformation.envs.parallel import FormationParallelEnv
     from quadformation.envs.vector import FormationVectorEnv
@@ -175,6 +185,52 @@ def test_a_failed_reset_leaves_no_episode_to_step():
         venv.world_result(2)
     venv.reset(seed=2)
     venv.step(np.zeros(venv.action_space.shape))
+    # an error found after loading (the gains' check) names the world too
+    with pytest.raises(ScenarioError, match=r"^world 1: .*reset options leader.yaw_deg"):
+        venv.reset(options=[None, {"leader.yaw_deg": 150.0}])
+    # a reset that raises (a negative seed: Gymnasium's own check) leaves no episode either
+    env.reset(seed=2)
+    with pytest.raises(Exception, match="Seed must be"):
+        env.reset(seed=-1)
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(np.zeros(env.action_space.shape))
+
+
+def test_a_failed_vector_reset_or_autoreset_draws_nothing_and_keeps_the_last_episodes():
+    from quadformation.envs.vector import FormationVectorEnv
+
+    fresh = FormationVectorEnv(2, "x", overrides=SHORT)
+    expected = fresh.reset()[1]["seed"]  # the first episode: the scenario's seed + w
+    venv = FormationVectorEnv(2, "x", overrides=SHORT)
+    with pytest.raises(ScenarioError):
+        venv.reset(options=[None, {"sim.duration": -1.0}])
+    assert list(venv.reset()[1]["seed"]) == list(expected)
+
+    calls = {"n": 0}
+
+    def options(w, rng):  # world 1's second episode cannot be set up
+        calls["n"] += 1
+        return {"sim.duration": -1.0} if w == 1 else {"wind.mean": [float(rng.random()),
+                                                                     0.0, 0.0]}
+    venv = FormationVectorEnv(2, "x", overrides=SHORT, episode_options=options)
+    venv.reset(seed=3)
+    zero = np.zeros(venv.action_space.shape)
+    done = np.zeros(2, dtype=bool)
+    while not done.all():
+        _, _, term, trunc, _ = venv.step(zero)
+        done |= term | trunc
+    before = [venv.world_result(w) for w in range(2)]
+    rng_state = venv._rngs[0].bit_generator.state
+    with pytest.raises(ScenarioError, match=r"^world 1: reset options sim.duration"):
+        venv.step(zero)
+    for w in range(2):  # every world's last episode as it was, world 0's included
+        after = venv.world_result(w)
+        assert after.status == before[w].status == "completed"
+        assert after.scenario.seed == before[w].scenario.seed == 3 + w
+        np.testing.assert_array_equal(after.state, before[w].state)
+    assert venv._rngs[0].bit_generator.state == rng_state  # world 0 drew nothing
+    with pytest.raises(gym.error.ResetNeeded, match="world 1's autoreset raised"):
+        venv.step(zero)
 
 
 def test_bad_actions_raise_naming_the_space_and_clipping_is_counted():

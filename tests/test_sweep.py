@@ -651,8 +651,14 @@ def test_sample_errors_name_the_sweep_files_tables():
                                "--set vehicle: bad; --set sim.timestep: bad") == (
         "[set] sim.duration: bad; [grid] formation.k_att: bad; [zip] wind.mean: bad; "
         "[random] quadrotor.mass: bad; [set] vehicle: bad; --set sim.timestep: bad")
-    # a key that merely starts like one of the file's is left alone
+    # a key that merely starts like one of the file's is left alone, a key inside one of
+    # its tables and a table holding one of its keys are the file's
     assert in_file_terms(spec, "--set sim.duration_x: bad") == "--set sim.duration_x: bad"
+    assert in_file_terms(spec, "--set wind.mean.x: a; --set sim: b; --set formation: c") == (
+        "[zip] wind.mean.x: a; [set] sim: b; [grid] formation: c")
+    backslash = sweep.sweep_from_dict({"base": "x", "grid": {"formation.k\\q": [1.0]}},
+                                      source="s.toml")  # a quoted TOML key: no regex escape
+    assert in_file_terms(backslash, "--set formation.k\\q: bad") == "[grid] formation.k\\q: bad"
     # the label of an error found after loading lists every key the sample sets
     assert in_file_terms(spec, "/x.toml with --set formation.k_att, seed, sim.duration: "
                                "the scene could not be built") == (

@@ -60,6 +60,28 @@ class Origin:
         return self.source
 
 
+_KEY_TAIL = r"(?![A-Za-z0-9_.-])"
+
+
+def renamed_overrides(text: str, given: dict[str, str]) -> str:
+    """A loader's error with each ``--set KEY`` (:meth:`Origin.of`) named where a caller's
+    key came from: ``given`` maps a dotted key to its prefix there (a sweep file's
+    ``"[set] "``, an env's ``"reset options "``). Named too, as :meth:`Origin.of` names
+    them: a key inside a given one (``wind.mean`` of a given ``wind`` table) and a table
+    holding one (``leader`` for ``leader.sine.amplitude``); a key that only starts like one
+    (``sim.duration_x``, or ``sim.timestep`` beside a given ``sim.duration``) is left alone."""
+    patterns = []
+    for key, prefix in given.items():
+        patterns.append((key, rf"{re.escape(key)}(?:\.[A-Za-z0-9_-]+)*", prefix))
+        parts = key.split(".")
+        patterns += [(".".join(parts[:i]), re.escape(".".join(parts[:i])), prefix)
+                     for i in range(1, len(parts))]
+    for _, pattern, prefix in sorted(patterns, key=lambda p: len(p[0]), reverse=True):
+        text = re.sub(rf"--set ({pattern}){_KEY_TAIL}",
+                      lambda m, prefix=prefix: prefix + m.group(1), text)
+    return text
+
+
 @dataclass(frozen=True)
 class _WithVehicle(Origin):
     """An Origin whose ``[quadrotor]`` keys that only the vehicle file gave are that file's:

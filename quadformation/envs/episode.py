@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 
 from quadformation.config.fields import toml_value
+from quadformation.config.loader import renamed_overrides
 from quadformation.envs.actions import ACTION_DIM, MODES, Commander
 from quadformation.envs.observe import Observer, finite_or_zero
 from quadformation.errors import ParameterError, ScenarioError
@@ -64,10 +65,8 @@ def option_overrides(options) -> list[str]:
 
 def _as_options(text: str, keys) -> str:
     """A loader's error with the ``--set KEY`` of each option key named as the reset's
-    option it came from."""
-    for key in keys:
-        text = text.replace(f"--set {key}", f"reset options {key}")
-    return text
+    option it came from (:func:`quadformation.config.loader.renamed_overrides`)."""
+    return renamed_overrides(text, {key: "reset options " for key in keys})
 
 
 def _label(source: str, overrides: list[str], keys) -> str:
@@ -90,7 +89,7 @@ def load_episode(scenario, overrides: list[str], options, seed: int | None) -> S
     for the env's own overrides) and what is accepted, and so do the errors found after
     loading (the scenario's ``source``: e.g. a law that cannot fly the action mode)."""
     items = list(overrides) + option_overrides(options)
-    keys = sorted(option_items(options), key=len, reverse=True)  # control.law before control
+    keys = list(option_items(options))
     if seed is not None:
         items.append(f"seed={int(seed)}")
     try:

@@ -95,9 +95,10 @@ class FormationEnv(gym.Env):
         sensors, links); without one, the first episode keeps the scenario's own seed and
         later ones draw theirs from the env's generator. ``options`` maps dotted scenario
         keys to values for this episode only (validated as ``--set``)."""
-        super().reset(seed=seed)
-        # until this reset succeeds: one that raises (bad options) leaves no episode to step
+        # until this reset succeeds: one that raises (bad options, a negative seed) leaves
+        # no episode to step
         self._run, self._reset_failed = None, True
+        super().reset(seed=seed)
         if seed is None and self._episodes > 0:
             seed = int(self.np_random.integers(2**63))
         sc = load_episode(self.scenario_name, self.overrides, options, seed)

@@ -21,6 +21,7 @@ control rates, law, ``sim.duration``); each may change any other key, ``[plant]`
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import mujoco
@@ -151,21 +152,23 @@ class FormationVectorEnv(VectorEnv):
             where = f"world {w}"
             try:
                 sc = load_episode(self.scenario_name, self.overrides, options, 0)
+                check_same_structure(sc, self.n_followers, where)
+                if (structure_key(sc), sc.sim.duration) != self._structure:
+                    raise ValueError(f"{where}: its options change the batch's structure "
+                                     "(drones, sim.timestep, control_rate, integrator, law or "
+                                     "duration), which every world of one model shares")
+                p = sc.quadrotor
+                flown = plant_params(p, sc.plant)
+                hit = _Shared(
+                    sc=sc, controller=build_commander(sc, self.action_mode).controller,
+                    flown=flown, mixer=Mixer(p).constants,
+                    formation=FollowerReferences(sc.formation_config(),
+                                                 sc.n_followers).constants,
+                    plant=plant_constants(flown, aero=sc.aero,
+                                          controller_thrust_coeff=p.thrust_coeff))
             except ValueError as exc:  # bad options (ScenarioError, ...): which world's
-                raise type(exc)(f"{where}: {exc}") from None
-            check_same_structure(sc, self.n_followers, where)
-            if (structure_key(sc), sc.sim.duration) != self._structure:
-                raise ValueError(f"{where}: its options change the batch's structure "
-                                 "(drones, sim.timestep, control_rate, integrator, law or "
-                                 "duration), which every world of one model shares")
-            p = sc.quadrotor
-            flown = plant_params(p, sc.plant)
-            hit = _Shared(
-                sc=sc, controller=build_commander(sc, self.action_mode).controller,
-                flown=flown, mixer=Mixer(p).constants,
-                formation=FollowerReferences(sc.formation_config(), sc.n_followers).constants,
-                plant=plant_constants(flown, aero=sc.aero,
-                                      controller_thrust_coeff=p.thrust_coeff))
+                text = str(exc)
+                raise type(exc)(text if text.startswith(where) else f"{where}: {text}") from None
             if len(self._cache) >= _CACHE_SIZE:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = hit
@@ -175,6 +178,26 @@ class FormationVectorEnv(VectorEnv):
                                           plant=hit.plant)
         return _WorldInputs(sc=sc, commander=commander, consts=consts, tables=tables,
                             flown=hit.flown, t=t, shared=hit)
+
+    @contextlib.contextmanager
+    def _generators_kept_if_raising(self):
+        """The env's and the worlds' generators as they were if the block raises: a reset or
+        autoreset that fails draws nothing, so the next one's seeds are those it would
+        have had."""
+        env_rng = (self._np_random, self._np_random_seed,
+                   None if self._np_random is None else self._np_random.bit_generator.state)
+        worlds = [(g, None if g is None else g.bit_generator.state) for g in self._rngs]
+        try:
+            yield
+        except BaseException:
+            self._np_random, self._np_random_seed = env_rng[0], env_rng[1]
+            if env_rng[0] is not None:
+                env_rng[0].bit_generator.state = env_rng[2]
+            for w, (g, state) in enumerate(worlds):
+                self._rngs[w] = g
+                if g is not None:
+                    g.bit_generator.state = state
+            raise
 
     def _episode_seed(self, w: int, seed) -> int:
         if seed is not None:
@@ -284,11 +307,13 @@ class FormationVectorEnv(VectorEnv):
         self._built, self._unbuilt = False, "the last reset() raised"
         seeds = self._per_world(seed, "seed", offset=True)
         opts = self._per_world(options, "options")
-        if seed is not None:
-            self._np_random, self._np_random_seed = seeding.np_random(
-                seeds[0] if isinstance(seeds[0], int) else None)
-        worlds = [self._inputs(w, opts[w], self._episode_seed(w, seeds[w])) for w in range(K)]
-        self._build(worlds)
+        with self._generators_kept_if_raising():  # a failed reset draws nothing
+            if seed is not None:
+                self._np_random, self._np_random_seed = seeding.np_random(
+                    seeds[0] if isinstance(seeds[0], int) else None)
+            worlds = [self._inputs(w, opts[w], self._episode_seed(w, seeds[w]))
+                      for w in range(K)]
+            self._build(worlds)
         self._done = np.zeros(K, dtype=bool)
         self._fresh = np.zeros(K, dtype=bool)
         self._clipped_total = np.zeros(K, dtype=np.int64)
@@ -326,17 +351,22 @@ class FormationVectorEnv(VectorEnv):
         restart = self._done
         any_restart = bool(restart.any())
         if any_restart:
-            for w in np.flatnonzero(restart):  # next-step autoreset
-                seed = self._episode_seed(w, None)
-                try:
-                    options = (self.episode_options(int(w), self._rngs[w])
-                               if self.episode_options is not None else None)
-                    self._replace_world(w, self._inputs(w, options, seed))
-                except Exception:
-                    # worlds before w have started their next episodes and w has not
-                    self._built = False
-                    self._unbuilt = f"world {w}'s autoreset raised"
-                    raise
+            # next-step autoreset: every restarting world's inputs first, so that one that
+            # raises (its episode_options) leaves every world's last episode as it was
+            starts = {}
+            with self._generators_kept_if_raising():
+                for w in np.flatnonzero(restart):
+                    try:
+                        seed = self._episode_seed(w, None)
+                        options = (self.episode_options(int(w), self._rngs[w])
+                                   if self.episode_options is not None else None)
+                        starts[w] = self._inputs(w, options, seed)
+                    except Exception:
+                        self._built = False
+                        self._unbuilt = f"world {w}'s autoreset raised"
+                        raise
+            for w, inputs in starts.items():
+                self._replace_world(w, inputs)
                 self._clipped_total[w] = 0
             batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
                                  self._log, self._seen, restart, self._status, self._drone)

@@ -79,6 +79,8 @@ def render_video(scene: Scene, times: np.ndarray, qpos: np.ndarray, path: str | 
     RenderError
         Inputs of the wrong shape, a size beyond the scene's framebuffer (build the scene
         with ``render_size=(w, h)``), OpenGL that cannot start, or ffmpeg failing.
+    OutputError
+        ``path``'s folder cannot be made or takes no file (read-only, ``/proc``).
     """
     import imageio.v2 as imageio
     from tqdm import tqdm
@@ -93,7 +95,11 @@ def render_video(scene: Scene, times: np.ndarray, qpos: np.ndarray, path: str | 
     n_frames = len(video_frame_times(times, float(options.fps),
                                      annotation if annotation is not None else Annotation()))
 
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot make the folder of the video {path}: "
+                          f"{exc.strerror or exc}") from None
     partial = path.with_name(path.stem + ".partial.mp4")
     writer = None
     written = 0
@@ -107,8 +113,9 @@ def render_video(scene: Scene, times: np.ndarray, qpos: np.ndarray, path: str | 
                 try:
                     writer.append_data(image)
                 except Exception as err:  # its first line: ffmpeg printed its own reason
-                    raise RenderError(f"ffmpeg failed while writing {partial}: "
-                                      f"{str(err).strip().splitlines()[0]}") from err
+                    first = (str(err).strip().splitlines() or [repr(err)])[0]
+                    raise RenderError(f"ffmpeg failed while writing {partial}: {first}"
+                                      ) from err
                 written += 1
                 bar.update()
         if writer is not None:

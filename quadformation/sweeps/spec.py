@@ -382,17 +382,17 @@ _LABEL = re.compile(r" with --set [A-Za-z0-9_.-]+(?:, [A-Za-z0-9_.-]+)*")
 
 def in_file_terms(spec: SweepSpec, text: str) -> str:
     """A loader's error about a sample with each ``--set KEY`` named as the sweep file gave
-    the key (``[set] KEY``, ``[grid] KEY``, ``[zip] KEY``, ``[random] KEY``): a sweep's
-    samples are ``--set`` overrides, but its user wrote a file. The label of an error found
-    after loading (``FILE with --set KEY, KEY, ...``: every key the sample sets) reads
-    ``FILE with the sample's overrides`` (its row's ``overrides`` column)."""
+    the key (``[set] KEY``, ``[grid] KEY``, ``[zip] KEY``, ``[random] KEY``;
+    :func:`quadformation.config.loader.renamed_overrides`): a sweep's samples are ``--set``
+    overrides, but its user wrote a file. The label of an error found after loading
+    (``FILE with --set KEY, KEY, ...``: every key the sample sets) reads ``FILE with the
+    sample's overrides`` (its row's ``overrides`` column)."""
+    from quadformation.config.loader import renamed_overrides
+
     text = _LABEL.sub(" with the sample's overrides", text)
     tables = {"set": spec.fixed, "grid": spec.grid, "zip": spec.zip, "random": spec.random}
-    named = {key: table for table, keys in tables.items() for key in keys}
-    for key in sorted(named, key=len, reverse=True):
-        text = re.sub(rf"--set {re.escape(key)}(?![A-Za-z0-9_.-])", f"[{named[key]}] {key}",
-                      text)
-    return text
+    return renamed_overrides(text, {key: f"[{table}] " for table, keys in tables.items()
+                                    for key in keys})
 
 
 def override(spec: SweepSpec, key: str, value: Any) -> str:
