@@ -159,6 +159,14 @@ def test_a_failed_reset_leaves_no_episode_to_step():
                  env.law_action):
         with pytest.raises(gym.error.ResetNeeded, match=r"the last reset\(\) raised"):
             call()
+    # an unseeded reset that raises draws nothing from the env's generator: the next one
+    # gets the seed it would have had
+    twin = FormationEnv("x", overrides=SHORT)
+    for e in (env, twin):
+        e.reset(seed=7)
+    with pytest.raises(ScenarioError):
+        env.reset(options={"sim.duration": -1.0})
+    assert env.reset()[1]["seed"] == twin.reset()[1]["seed"]
     obs, _ = env.reset(seed=2)  # and a reset that succeeds starts over, as the first did
     assert np.array_equal(obs, FormationEnv("x", overrides=SHORT).reset(seed=2)[0])
     env.step(np.zeros(env.action_space.shape))

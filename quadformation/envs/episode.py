@@ -9,6 +9,7 @@ update per step) and the batched vector env (:mod:`quadformation.envs.vector`).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -103,6 +104,27 @@ def load_episode(scenario, overrides: list[str], options, seed: int | None) -> S
                      "resets with: drop it before the env's reset (docs/envs.md)")
         raise ScenarioError(text) from None
     return sc.replace(source=_label(sc.source, overrides, keys))
+
+
+@contextlib.contextmanager
+def draws_undone_if_raising(env, worlds: list | None = None):
+    """An env's generator (Gymnasium's ``_np_random`` and its seed) and the ``worlds``'
+    generators (a list, entries None or ``np.random.Generator``) as they were if the block
+    raises: a reset or autoreset that fails draws nothing, so the next one's seeds are
+    those it would have had."""
+    worlds = worlds if worlds is not None else []
+    own = (env._np_random, env._np_random_seed)
+    states = [None if g is None else g.bit_generator.state for g in (own[0], *worlds)]
+    kept = list(worlds)
+    try:
+        yield
+    except BaseException:
+        env._np_random, env._np_random_seed = own
+        worlds[:] = kept
+        for g, state in zip((own[0], *kept), states):
+            if g is not None:
+                g.bit_generator.state = state
+        raise
 
 
 def check_mode(action_mode: str) -> None:

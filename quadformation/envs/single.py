@@ -20,8 +20,9 @@ from quadformation import loop as loop_kernel
 from quadformation.envs.actions import ACTION_DIM
 from quadformation.envs.episode import (EpisodeLaw, build_commander, check_mode,
                                         check_same_structure, checked_action,
-                                        checked_render_size, episode_steps,
-                                        follower_observations, load_episode, render_fps)
+                                        checked_render_size, draws_undone_if_raising,
+                                        episode_steps, follower_observations, load_episode,
+                                        render_fps)
 from quadformation.envs.observe import Observer, RewardWeights
 
 #: Constructor arguments of the env (unknown ones are refused with these names).
@@ -98,17 +99,19 @@ class FormationEnv(gym.Env):
         # until this reset succeeds: one that raises (bad options, a negative seed) leaves
         # no episode to step
         self._run, self._reset_failed = None, True
-        super().reset(seed=seed)
-        if seed is None and self._episodes > 0:
-            seed = int(self.np_random.integers(2**63))
-        sc = load_episode(self.scenario_name, self.overrides, options, seed)
-        check_same_structure(sc, self.n_followers, "reset")
-        self.metadata = {**self.metadata, "render_fps": render_fps(sc)}  # options may set it
         from quadformation.sim import Loop, prepare_run
 
-        self._law = EpisodeLaw(build_commander(sc, self.action_mode))
-        loop = Loop.build(sc, law=self._law)
-        run, t = prepare_run(sc, loop)
+        with draws_undone_if_raising(self):  # and draws nothing from the env's generator
+            super().reset(seed=seed)
+            if seed is None and self._episodes > 0:
+                seed = int(self.np_random.integers(2**63))
+            sc = load_episode(self.scenario_name, self.overrides, options, seed)
+            check_same_structure(sc, self.n_followers, "reset")
+            law = EpisodeLaw(build_commander(sc, self.action_mode))
+            loop = Loop.build(sc, law=law)
+            run, t = prepare_run(sc, loop)
+        self._law = law
+        self.metadata = {**self.metadata, "render_fps": render_fps(sc)}  # options may set it
         self._law.ref_log = run.log.ref
         self.scenario, self._loop, self._run, self._t = sc, loop, run, t
         self._n_steps = episode_steps(sc)

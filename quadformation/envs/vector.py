@@ -21,7 +21,6 @@ control rates, law, ``sim.duration``); each may change any other key, ``[plant]`
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 
 import mujoco
@@ -40,7 +39,8 @@ from quadformation.errors import DivergenceError
 from quadformation.envs import batched
 from quadformation.envs.actions import ACTION_DIM, REFERENCE_SCALE, Commander
 from quadformation.envs.episode import (build_commander, check_mode, check_same_structure,
-                                        checked_action, episode_steps, load_episode)
+                                        checked_action, draws_undone_if_raising,
+                                        episode_steps, load_episode)
 from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero, tilt_of
 from quadformation.forces import plant_constants
 from quadformation.formation import FollowerReferences
@@ -179,26 +179,6 @@ class FormationVectorEnv(VectorEnv):
         return _WorldInputs(sc=sc, commander=commander, consts=consts, tables=tables,
                             flown=hit.flown, t=t, shared=hit)
 
-    @contextlib.contextmanager
-    def _generators_kept_if_raising(self):
-        """The env's and the worlds' generators as they were if the block raises: a reset or
-        autoreset that fails draws nothing, so the next one's seeds are those it would
-        have had."""
-        env_rng = (self._np_random, self._np_random_seed,
-                   None if self._np_random is None else self._np_random.bit_generator.state)
-        worlds = [(g, None if g is None else g.bit_generator.state) for g in self._rngs]
-        try:
-            yield
-        except BaseException:
-            self._np_random, self._np_random_seed = env_rng[0], env_rng[1]
-            if env_rng[0] is not None:
-                env_rng[0].bit_generator.state = env_rng[2]
-            for w, (g, state) in enumerate(worlds):
-                self._rngs[w] = g
-                if g is not None:
-                    g.bit_generator.state = state
-            raise
-
     def _episode_seed(self, w: int, seed) -> int:
         if seed is not None:
             self._rngs[w], _ = seeding.np_random(int(seed))
@@ -307,7 +287,7 @@ class FormationVectorEnv(VectorEnv):
         self._built, self._unbuilt = False, "the last reset() raised"
         seeds = self._per_world(seed, "seed", offset=True)
         opts = self._per_world(options, "options")
-        with self._generators_kept_if_raising():  # a failed reset draws nothing
+        with draws_undone_if_raising(self, self._rngs):  # a failed reset draws nothing
             if seed is not None:
                 self._np_random, self._np_random_seed = seeding.np_random(
                     seeds[0] if isinstance(seeds[0], int) else None)
@@ -354,7 +334,7 @@ class FormationVectorEnv(VectorEnv):
             # next-step autoreset: every restarting world's inputs first, so that one that
             # raises (its episode_options) leaves every world's last episode as it was
             starts = {}
-            with self._generators_kept_if_raising():
+            with draws_undone_if_raising(self, self._rngs):
                 for w in np.flatnonzero(restart):
                     try:
                         seed = self._episode_seed(w, None)
