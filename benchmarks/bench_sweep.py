@@ -29,6 +29,13 @@ printed and their median (of five, by default) is held against the target: one p
 ratio moves by several per cent on a 2-core machine between runs of the same code (0.99 to
 1.20 within one run, measured).
 
+The batched parallel efficiency (T1 / (2 T2), the one- and two-worker sweeps of the
+batched rows): ``--efficiency-pairs N`` (default 0) flies N more pairs of those two sweeps,
+their order swapped from pair to pair, and prints every pair's efficiency and the median of
+all (the rows' own pair included). A host whose speed drifts between the two sweeps of one
+pair moves one pair's figure by 10-20 % (1.10 and 0.88 in one sitting, measured); the
+median of alternated pairs is the figure to hold against the goal there.
+
 ``--skip-pool`` leaves out the one-world-per-flight rows (the slow part) and keeps the batched
 row and crazyflow, for a quick re-measurement.
 
@@ -204,6 +211,9 @@ def main() -> int:
     ap.add_argument("--dask-pairs", type=int, default=4, metavar="N",
                     help="extra pool / Dask pairs of sweeps, order alternated, for the "
                          "Dask ratios (default 4)")
+    ap.add_argument("--efficiency-pairs", type=int, default=0, metavar="N",
+                    help="extra pairs of the one- and two-worker batched sweeps, order "
+                         "alternated, for the median parallel efficiency (default 0)")
     ap.add_argument("--skip-pool", action="store_true",
                     help="skip the one-world-per-flight rows: only batched worlds and crazyflow")
     ap.add_argument("--low-rate", type=float, default=0.002, metavar="S",
@@ -291,6 +301,15 @@ def main() -> int:
                                    f"{label}, {n} workers")
         for pool_key, dask_key in comparisons:
             pairs[dask_key].append((results[pool_key]["wall_s"], results[dask_key]["wall_s"]))
+        effs = [(results["batched1"]["wall_s"], results["batched"]["wall_s"])]
+        for k in range(args.efficiency_pairs):
+            order = ("batched", "batched1") if k % 2 == 0 else ("batched1", "batched")
+            walls = {}
+            for key in order:
+                label, spec, n, make = by_key[key]
+                walls[key] = measure(spec, Path(tmp) / f"run{next(runs_done)}", make,
+                                     label)["wall_s"]
+            effs.append((walls["batched1"], walls["batched"]))
         for k in range(args.dask_pairs):
             for pool_key, dask_key in comparisons:
                 order = (dask_key, pool_key) if k % 2 == 0 else (pool_key, dask_key)
@@ -365,6 +384,12 @@ def main() -> int:
     b1 = results["batched1"]
     print(f"\nbatched worlds, parallel efficiency at 2 workers: "
           f"{b1['wall_s'] / (2 * b['wall_s']):.2f} (target >= {TARGETS['batched_efficiency']})")
+    if len(effs) > 1:
+        ratios = [one / (2 * two) for one, two in effs]
+        print(f"batched worlds, parallel efficiency at 2 workers, median of {len(ratios)} "
+              f"alternated pairs: {statistics.median(ratios):.2f} ("
+              f"{', '.join(f'{r:.2f}' for r in ratios)}; walls "
+              f"{', '.join(f'{one:.2f}/{two:.2f}' for one, two in effs)} s)")
     floor = floors[base_sim.timestep]
     print(f"batched worlds / bare MuJoCo floor on {cores} cores at {physics_hz} Hz: "
           f"{b['rtf']:.0f}x / {floor['rtf']:.0f}x = {b['rtf'] / floor['rtf']:.2f} (target >= "
