@@ -665,6 +665,34 @@ def test_sample_errors_name_the_sweep_files_tables():
         "/x.toml with the sample's overrides: the scene could not be built")
 
 
+def test_an_interrupt_while_writing_the_results_says_how_to_finish_them(tiny_run, tmp_path,
+                                                                       capsys, monkeypatch):
+    """Ctrl-C (or SIGTERM) in the closing figures: exit 130, every row kept, and the message
+    says what writes the rest; --resume then writes them without flying anything."""
+    from quadformation import sweeps
+    from quadformation.sweeps import report
+
+    spec = tiny_run[0]
+    out = tmp_path / "cut"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweeps, "load_sweep", lambda path: spec)
+    monkeypatch.setattr(sweeps, "local_executor", lambda *a, **k: thread_handle()())
+    monkeypatch.setattr(report, "summary_markdown", interrupted)
+    assert cli.main(["sweep", "tiny", "--out", str(out), "--no-progress"]) == 130
+    err = capsys.readouterr().err
+    assert f"interrupted while writing the results of {out}: every finished row is kept" in err
+    assert f"--resume --out {out}" in err
+    assert not (out / "summary.md").exists() and list((out / "rows").iterdir())
+    monkeypatch.undo()
+    monkeypatch.setattr(sweeps, "load_sweep", lambda path: spec)
+    assert cli.main(["sweep", "tiny", "--resume", "--out", str(out), "--no-progress"]) == 0
+    assert (out / "summary.md").is_file() and (out / "results.parquet").is_file()
+    assert "none left to fly, 4 from before" in capsys.readouterr().out
+
+
 def test_a_sweep_with_error_rows_says_so_on_stderr(tiny_run, capsys, monkeypatch):
     """The CLI's closing lines count the samples that could not be flown (status error) and
     show the first one's message, not only "N not completed"."""

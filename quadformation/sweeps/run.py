@@ -183,8 +183,14 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
             bar.close()
             handle.close()
     table = rd.read_rows()
-    files = write_results(spec, rd, table, executor=description, figures=figures,
-                          n_samples=len(samples))
+    try:
+        files = write_results(spec, rd, table, executor=description, figures=figures,
+                              n_samples=len(samples))
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM in the closing tables or figures
+        raise KeyboardInterrupt(
+            f"interrupted while writing the results of {rd.path}: every finished row is "
+            f"kept; write its tables, summary and figures with --resume --out {rd.path} "
+            "(it flies only what is not done)") from None
     statuses = table.column("status").to_pylist()
     errors = tuple((sid, msg) for sid, status, msg in zip(
         table.column("sample_id").to_pylist(), statuses, table.column("message").to_pylist())
