@@ -136,6 +136,39 @@ def test_nested_options_are_dotted_keys_and_change_only_those():
         env.reset(options={"wind.mean": None})
 
 
+def test_a_failed_block_leaves_the_generators_as_they_were():
+    import copy
+
+    from quadformation.envs.episode import draws_undone_if_raising
+
+    class Env:
+        _np_random, _np_random_seed = np.random.default_rng(1), 1
+
+    env, worlds = Env(), [np.random.default_rng(2), None]
+    twin_env, twin = copy.deepcopy(env._np_random), copy.deepcopy(worlds)
+    with pytest.raises(RuntimeError):
+        with draws_undone_if_raising(env, worlds):
+            worlds[0].spawn(1)  # advances the seed sequence, not the generator's state
+            worlds[0].random(), env._np_random.random()
+            env._np_random, env._np_random_seed = np.random.default_rng(9), 9
+            worlds[1] = np.random.default_rng(3)
+            raise RuntimeError
+    assert env._np_random_seed == 1 and worlds[1] is None
+    assert env._np_random.random() == twin_env.random()
+    assert worlds[0].spawn(1)[0].random() == twin[0].spawn(1)[0].random()
+    assert worlds[0].random() == twin[0].random()
+
+
+def test_vector_worlds_options_are_told_apart_at_full_precision():
+    from quadformation.envs.vector import FormationVectorEnv
+
+    venv = FormationVectorEnv(2, "x", overrides=SHORT)
+    with np.printoptions(precision=2):  # repr would print both as 1.
+        venv.reset(options=[{"wind.mean": np.array([1.001, 0.0, 0.0])},
+                            {"wind.mean": np.array([1.004, 0.0, 0.0])}])
+    assert [venv.world_result(w).scenario.wind.mean[0] for w in range(2)] == [1.001, 1.004]
+
+
 def test_only_the_options_own_keys_are_named_as_options():
     from quadformation.envs.episode import _as_options
 

@@ -656,6 +656,11 @@ def test_sample_errors_name_the_sweep_files_tables():
     assert in_file_terms(spec, "--set sim.duration_x: bad") == "--set sim.duration_x: bad"
     assert in_file_terms(spec, "--set wind.mean.x: a; --set sim: b; --set formation: c") == (
         "[zip] wind.mean.x: a; [set] sim: b; [grid] formation: c")
+    from quadformation.config.loader import renamed_overrides
+
+    # a given key wins over a table that merely holds another given key, at one length
+    assert renamed_overrides("--set control: x", {"control.law": "[grid] ",
+                                                  "control": "[set] "}) == "[set] control: x"
     backslash = sweep.sweep_from_dict({"base": "x", "grid": {"formation.k\\q": [1.0]}},
                                       source="s.toml")  # a quoted TOML key: no regex escape
     assert in_file_terms(backslash, "--set formation.k\\q: bad") == "[grid] formation.k\\q: bad"

@@ -70,13 +70,15 @@ def renamed_overrides(text: str, given: dict[str, str]) -> str:
     them: a key inside a given one (``wind.mean`` of a given ``wind`` table) and a table
     holding one (``leader`` for ``leader.sine.amplitude``); a key that only starts like one
     (``sim.duration_x``, or ``sim.timestep`` beside a given ``sim.duration``) is left alone."""
-    patterns = []
+    patterns = []  # (name, a given key itself?, pattern, prefix)
     for key, prefix in given.items():
-        patterns.append((key, rf"{re.escape(key)}(?:\.[A-Za-z0-9_-]+)*", prefix))
+        patterns.append((key, True, rf"{re.escape(key)}(?:\.[A-Za-z0-9_-]+)*", prefix))
         parts = key.split(".")
-        patterns += [(".".join(parts[:i]), re.escape(".".join(parts[:i])), prefix)
+        patterns += [(".".join(parts[:i]), False, re.escape(".".join(parts[:i])), prefix)
                      for i in range(1, len(parts))]
-    for _, pattern, prefix in sorted(patterns, key=lambda p: len(p[0]), reverse=True):
+    # longest first; at one length a given key before a table that merely holds another
+    for _, _, pattern, prefix in sorted(patterns, key=lambda p: (len(p[0]), p[1]),
+                                        reverse=True):
         text = re.sub(rf"--set ({pattern}){_KEY_TAIL}",
                       lambda m, prefix=prefix: prefix + m.group(1), text)
     return text

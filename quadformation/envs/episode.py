@@ -10,6 +10,7 @@ update per step) and the batched vector env (:mod:`quadformation.envs.vector`).
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 
 import numpy as np
@@ -111,19 +112,15 @@ def draws_undone_if_raising(env, worlds: list | None = None):
     """An env's generator (Gymnasium's ``_np_random`` and its seed) and the ``worlds``'
     generators (a list, entries None or ``np.random.Generator``) as they were if the block
     raises: a reset or autoreset that fails draws nothing, so the next one's seeds are
-    those it would have had."""
+    those it would have had. Copies are put back (a generator's state and its seed
+    sequence's count of spawned children: ``spawn`` advances the latter)."""
     worlds = worlds if worlds is not None else []
-    own = (env._np_random, env._np_random_seed)
-    states = [None if g is None else g.bit_generator.state for g in (own[0], *worlds)]
-    kept = list(worlds)
+    kept = (copy.deepcopy(env._np_random), env._np_random_seed, copy.deepcopy(list(worlds)))
     try:
         yield
     except BaseException:
-        env._np_random, env._np_random_seed = own
-        worlds[:] = kept
-        for g, state in zip((own[0], *kept), states):
-            if g is not None:
-                g.bit_generator.state = state
+        env._np_random, env._np_random_seed = kept[0], kept[1]
+        worlds[:] = kept[2]
         raise
 
 

@@ -35,12 +35,12 @@ from quadformation import mjc
 from quadformation.batch import (BATCH_SETTINGS, batched_scene, stack_records,
                                  structure_key, world_of)
 from quadformation.disturbances import plant_params
-from quadformation.errors import DivergenceError
+from quadformation.errors import DivergenceError, QuadformationError
 from quadformation.envs import batched
 from quadformation.envs.actions import ACTION_DIM, REFERENCE_SCALE, Commander
 from quadformation.envs.episode import (build_commander, check_mode, check_same_structure,
                                         checked_action, draws_undone_if_raising,
-                                        episode_steps, load_episode)
+                                        episode_steps, load_episode, option_overrides)
 from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero, tilt_of
 from quadformation.forces import plant_constants
 from quadformation.formation import FollowerReferences
@@ -146,7 +146,7 @@ class FormationVectorEnv(VectorEnv):
     def _inputs(self, w: int, options, seed) -> _WorldInputs:
         from quadformation.sim import flight_inputs
 
-        key = repr(options)
+        key = tuple(option_overrides(options))  # full precision, whatever numpy prints
         hit = self._cache.get(key)
         if hit is None:  # scenario and gains once per distinct options; seeds per episode
             where = f"world {w}"
@@ -167,6 +167,8 @@ class FormationVectorEnv(VectorEnv):
                     plant=plant_constants(flown, aero=sc.aero,
                                           controller_thrust_coeff=p.thrust_coeff))
             except ValueError as exc:  # bad options (ScenarioError, ...): which world's
+                if not isinstance(exc, QuadformationError) and type(exc) is not ValueError:
+                    raise  # another library's error, as it was raised
                 text = str(exc)
                 raise type(exc)(text if text.startswith(where) else f"{where}: {text}") from None
             if len(self._cache) >= _CACHE_SIZE:
@@ -341,13 +343,18 @@ class FormationVectorEnv(VectorEnv):
                         options = (self.episode_options(int(w), self._rngs[w])
                                    if self.episode_options is not None else None)
                         starts[w] = self._inputs(w, options, seed)
-                    except Exception:
+                    except BaseException:
                         self._built = False
                         self._unbuilt = f"world {w}'s autoreset raised"
                         raise
-            for w, inputs in starts.items():
-                self._replace_world(w, inputs)
-                self._clipped_total[w] = 0
+                try:
+                    for w, inputs in starts.items():
+                        self._replace_world(w, inputs)
+                        self._clipped_total[w] = 0
+                except BaseException:  # e.g. Ctrl-C in a world's new scene: some replaced
+                    self._built = False
+                    self._unbuilt = f"the autoreset of world {w} was cut short"
+                    raise
             batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
                                  self._log, self._seen, restart, self._status, self._drone)
         if self._fresh.any():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -131,7 +132,8 @@ def render_video(scene: Scene, times: np.ndarray, qpos: np.ndarray, path: str | 
                 writer.close()
             except Exception:  # already failing; the original error is the one to report
                 pass
-        partial.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # e.g. EROFS: the partial was never made
+            partial.unlink(missing_ok=True)
         raise
     finally:
         frames.close()
