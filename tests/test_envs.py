@@ -222,6 +222,8 @@ def test_a_failed_reset_leaves_no_episode_to_step():
         venv.reset(options=[None, {"sim.duration": -1.0}])
     with pytest.raises(gym.error.ResetNeeded, match=r"the last reset\(\) raised"):
         venv.step(np.zeros(venv.action_space.shape))
+    with pytest.raises(ValueError, match=r"^world 1: reset options: control = \{\}"):
+        venv.reset(options=[None, {"control": {}}])
     with pytest.raises(ValueError, match="a world is a whole number from 0 to 1"):
         venv.world_result(2)
     venv.reset(seed=2)

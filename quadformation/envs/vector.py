@@ -146,7 +146,10 @@ class FormationVectorEnv(VectorEnv):
     def _inputs(self, w: int, options, seed) -> _WorldInputs:
         from quadformation.sim import flight_inputs
 
-        key = tuple(option_overrides(options))  # full precision, whatever numpy prints
+        try:  # full precision, whatever numpy prints
+            key = tuple(option_overrides(options))
+        except ValueError as exc:  # not a mapping of TOML values
+            raise ValueError(f"world {w}: {exc}") from None
         hit = self._cache.get(key)
         if hit is None:  # scenario and gains once per distinct options; seeds per episode
             where = f"world {w}"
