@@ -180,11 +180,13 @@ def test_only_the_options_own_keys_are_named_as_options():
 
 
 def test_a_failed_reset_leaves_no_episode_to_step():
+    import copy
+
     from quadformation.envs.parallel import FormationParallelEnv
     from quadformation.envs.vector import FormationVectorEnv
 
     env = FormationEnv("x", overrides=SHORT)
-    env.reset(seed=2)
+    first, _ = env.reset(seed=2)
     env.step(np.zeros(env.action_space.shape))
     with pytest.raises(ScenarioError, match="reset options sim.duration"):
         env.reset(options={"sim.duration": -1.0})
@@ -194,14 +196,13 @@ def test_a_failed_reset_leaves_no_episode_to_step():
             call()
     # an unseeded reset that raises draws nothing from the env's generator: the next one
     # gets the seed it would have had
-    twin = FormationEnv("x", overrides=SHORT)
-    for e in (env, twin):
-        e.reset(seed=7)
+    env.reset(seed=7)
+    expected = int(copy.deepcopy(env.np_random).integers(2**63))  # the next unseeded one's
     with pytest.raises(ScenarioError):
         env.reset(options={"sim.duration": -1.0})
-    assert env.reset()[1]["seed"] == twin.reset()[1]["seed"]
+    assert env.reset()[1]["seed"] == expected
     obs, _ = env.reset(seed=2)  # and a reset that succeeds starts over, as the first did
-    assert np.array_equal(obs, FormationEnv("x", overrides=SHORT).reset(seed=2)[0])
+    assert np.array_equal(obs, first)
     env.step(np.zeros(env.action_space.shape))
 
     par = FormationParallelEnv("x", overrides=SHORT)
