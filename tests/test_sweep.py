@@ -698,6 +698,23 @@ def test_an_interrupt_while_writing_the_results_says_how_to_finish_them(tiny_run
     assert "none left to fly, 4 from before" in capsys.readouterr().out
 
 
+@pytest.mark.slow
+def test_sweep_figures_take_the_figure_format(tiny_run, tmp_path, capsys, monkeypatch):
+    """--figure-format reaches a sweep's closing figures and a replot's alike."""
+    from quadformation import sweeps
+
+    spec = tiny_run[0]
+    monkeypatch.setattr(sweeps, "load_sweep", lambda path: spec)
+    monkeypatch.setattr(sweeps, "local_executor", lambda *a, **k: thread_handle()())
+    out = tmp_path / "svg"
+    assert cli.main(["sweep", "tiny", "--out", str(out), "--no-progress",
+                     "--figure-format", "svg"]) == 0
+    assert (out / "distributions.svg").is_file() and not list(out.glob("*.png"))
+    assert cli.main(["sweep-plot", str(out), "--figure-format", "pdf"]) == 0
+    assert (out / "distributions.pdf").is_file() and (out / "summary.md").is_file()
+    assert "re-plotted" in capsys.readouterr().out
+
+
 def test_a_sweep_with_error_rows_says_so_on_stderr(tiny_run, capsys, monkeypatch):
     """The CLI's closing lines count the samples that could not be flown (status error) and
     show the first one's message, not only "N not completed"."""

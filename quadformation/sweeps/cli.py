@@ -105,14 +105,8 @@ def cmd_sweep(args) -> int:
     if args.resume and not (out / "sweep.toml").is_file():  # a misspelt --out re-flies all
         print(f"note: --resume: {out} holds no sweep yet; every sample is flown",
               file=sys.stderr)
-    png = args.figure_format == "png"
     outcome = sweep.run_sweep(spec, out, factory, resume=args.resume, keep_logs=keep,
-                              progress=not args.no_progress, figures=png)
-    if not png:  # the sweep writes PNG figures; another format is drawn from its table
-        import pyarrow.parquet as pq
-
-        table = pq.read_table(outcome.out_dir / "results.parquet")
-        outcome.files.update(_figures(table, outcome.out_dir, spec, args.figure_format))
+                              progress=not args.no_progress, figure_format=args.figure_format)
     n_new = outcome.n_done - outcome.n_skipped
     flown = ("none left to fly" if outcome.n_skipped == outcome.n_samples else
              f"{n_new} flown now on {outcome.executor}")
@@ -138,55 +132,12 @@ def cmd_sweep(args) -> int:
     return EXIT_OK
 
 
-def _figures(table, out: Path, spec, fmt: str) -> dict:
-    from quadformation.files import write_atomic
-    from quadformation.sweeps import plots as sweep_plots
-
-    return sweep_plots.write_sweep_figures(table, out, axes=list(spec.axes), fmt=fmt,
-                                           write=write_atomic, crossed=spec.crossed_axes)
-
-
 def _replot(out: Path, fmt: str = "png") -> int:
     from quadformation import sweeps as sweep
 
-    if fmt == "png":
-        files = sweep.replot(out)
-    else:  # sweep.replot's steps, with the figures in ``fmt``
-        spec, rd, table, n = _replot_table(Path(out))
-        from quadformation.sweeps.report import earlier_executor
-
-        files = sweep.write_results(spec, rd, table, tables=False, figures=False,
-                                    n_samples=n, executor=earlier_executor(out))
-        files.update(_figures(table, rd.path, spec, fmt))
+    files = sweep.replot(out, figure_format=fmt)
     print(f"re-plotted {out}/: " + ", ".join(Path(p).name for p in files.values()))
     return EXIT_OK
-
-
-def _replot_table(out: Path):
-    """(spec, results folder, table, sample count) of a sweep folder, as sweep.replot
-    reads them."""
-    import json
-    import tomllib
-
-    from quadformation import sweeps as sweep
-    from quadformation.sweeps import SweepError
-
-    src = out / "sweep.toml"
-    if not src.is_file():
-        raise SweepError(f"{out}: not a sweep folder (no sweep.toml); give the --out folder "
-                         "of a sweep")
-    raw = tomllib.loads(src.read_text(encoding="utf-8"))
-    try:
-        raw["base"] = json.loads((out / "sweep.json").read_text(encoding="utf-8"))["base"]
-    except (OSError, ValueError, KeyError):
-        pass
-    spec = sweep.sweep_from_dict(raw, source=str(src), default_name=out.name)
-    samples = sweep.generate_samples(spec)
-    rd = sweep.ResultsDir(out, sweep.row_schema(spec, samples))
-    table = rd.read_rows()
-    if table.num_rows == 0:
-        raise SweepError(f"{out}: no finished samples to plot yet")
-    return spec, rd, table, len(samples)
 
 
 def cmd_sweep_plot(args) -> int:

@@ -18,10 +18,10 @@ from quadformation.sweeps.store import ResultsDir, row_schema
 
 
 def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
-                  figures: bool = True, tables: bool = True, n_samples: int | None = None
-                  ) -> dict:
-    """results.parquet and results.csv (unless not ``tables``), summary.md and the figures,
-    each written atomically."""
+                  figures: bool = True, tables: bool = True, n_samples: int | None = None,
+                  figure_format: str = "png") -> dict:
+    """results.parquet and results.csv (unless not ``tables``), summary.md and the figures
+    (in ``figure_format``: png, svg or pdf), each written atomically."""
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
@@ -40,7 +40,7 @@ def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
         # the same writer as sweep-plot: it also removes the vs_ and heatmap_ figures an
         # earlier table made (an interrupted sweep's first rows varied other axes)
         files.update(sweep_plots.write_sweep_figures(
-            table, rd.path, axes=list(spec.axes), fmt="png", write=write_atomic,
+            table, rd.path, axes=list(spec.axes), fmt=figure_format, write=write_atomic,
             crossed=spec.crossed_axes))
     return files
 
@@ -165,8 +165,9 @@ def earlier_executor(out_dir: Path) -> str:
                  and line[len(prefix):] != "nothing to fly"), "")
 
 
-def replot(out_dir: Path) -> dict:
-    """Rewrite summary.md and the figures of a results folder from its table, flying nothing."""
+def replot(out_dir: Path, figure_format: str = "png") -> dict:
+    """Rewrite summary.md and the figures (in ``figure_format``) of a results folder from
+    its table, flying nothing."""
     out_dir = Path(out_dir)
     src = out_dir / "sweep.toml"
     if not src.is_file():
@@ -184,4 +185,4 @@ def replot(out_dir: Path) -> dict:
     if table.num_rows == 0:
         raise SweepError(f"{out_dir}: no finished samples to plot yet")
     return write_results(spec, rd, table, tables=False, n_samples=len(samples),
-                         executor=earlier_executor(out_dir))
+                         executor=earlier_executor(out_dir), figure_format=figure_format)

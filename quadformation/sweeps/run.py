@@ -84,7 +84,8 @@ def check_design(spec: SweepSpec, samples: list[Sample]) -> None:
 
 def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], ExecutorHandle], *,
               resume: bool = False, keep_logs: set[int] = frozenset(), progress: bool = True,
-              flush_s: float = 1.0, figures: bool = True) -> SweepOutcome:
+              flush_s: float = 1.0, figures: bool = True,
+              figure_format: str = "png") -> SweepOutcome:
     """Fly every sample not yet done on the executor that ``handle_factory`` makes.
 
     Parameters
@@ -96,7 +97,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
     keep_logs : sample ids whose trajectory.npz to keep in ``out_dir/logs``.
     progress : show a progress bar (done, failed, time left) on stderr.
     flush_s : s; pending rows are written as a chunk at least this often.
-    figures : write the figures at the end.
+    figures : write the figures at the end, in ``figure_format`` (png, svg or pdf).
 
     A Ctrl-C stops submitting, waits for the flights under way, writes every finished row and
     the result files, and returns with ``interrupted`` set.
@@ -185,7 +186,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
     table = rd.read_rows()
     try:
         files = write_results(spec, rd, table, executor=description, figures=figures,
-                              n_samples=len(samples))
+                              n_samples=len(samples), figure_format=figure_format)
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM in the closing tables or figures
         raise KeyboardInterrupt(
             f"interrupted while writing the results of {rd.path}: every finished row is "
