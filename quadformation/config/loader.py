@@ -14,7 +14,7 @@ import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from quadformation.config import checks
 from quadformation.config.fields import (FieldError, Section, check_value, suggest,
@@ -61,6 +61,22 @@ class Origin:
 
 
 _KEY_TAIL = r"(?![A-Za-z0-9_.-])"
+#: The part of a scenario's ``source`` (what errors found after loading name) that lists the
+#: keys ``--set`` gave: :func:`source_label` writes it, :func:`relabel_overrides` rewrites it.
+_OVERRIDES_LABEL = re.compile(r" with --set ([A-Za-z0-9_.-]+(?:, [A-Za-z0-9_.-]+)*)")
+
+
+def source_label(source: str, overridden) -> str:
+    """A scenario's ``source``: its file, and the keys ``--set`` gave (sorted), if any."""
+    return source + (f" with --set {', '.join(sorted(overridden))}" if overridden else "")
+
+
+def relabel_overrides(text: str, how: Callable[[list[str]], str]) -> str:
+    """``text`` (a scenario's ``source``, or an error that quotes it) with the
+    ``" with --set KEY, ..."`` of :func:`source_label` replaced by ``how(keys)``: a caller
+    whose keys came from elsewhere (a sweep's samples, an env's reset options) names them
+    its own way."""
+    return _OVERRIDES_LABEL.sub(lambda m: how(m.group(1).split(", ")), text)
 
 
 def renamed_overrides(text: str, given: dict[str, str]) -> str:
@@ -313,7 +329,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
                                 quadrotor_origin if key == "quadrotor" else origin, key)
              for key, cls in tables.items()}
     # errors found later (sim.Loop.build) name the file and the keys --set changed
-    label = source + (f" with --set {', '.join(sorted(overridden))}" if overridden else "")
+    label = source_label(source, overridden)
     sc = Scenario(name=name, description=description, seed=seed, tables=built, source=label,
                   vehicle=vehicle)
     checks.cross_checks(sc, lambda keys, text: _fail(origin, keys, text))

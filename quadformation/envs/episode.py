@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 
 from quadformation.config.fields import toml_value
-from quadformation.config.loader import renamed_overrides
+from quadformation.config.loader import relabel_overrides, renamed_overrides
 from quadformation.envs.actions import ACTION_DIM, MODES, Commander
 from quadformation.envs.observe import Observer, finite_or_zero
 from quadformation.errors import ParameterError, ScenarioError
@@ -71,18 +71,18 @@ def _as_options(text: str, keys) -> str:
     return renamed_overrides(text, {key: "reset options " for key in keys})
 
 
-def _label(source: str, overrides: list[str], keys) -> str:
+def _label(source: str, keys) -> str:
     """An episode's ``source`` (what errors found after loading name): the file, the env's
-    own overrides as ``--set`` and the reset's options as such; not the episode's seed,
-    which the env gives every episode. ``source`` is the loader's label, ``FILE with --set
-    KEYS`` (:func:`quadformation.config.loader.scenario_from_dict`)."""
-    label = source.split(" with --set ")[0]
-    own = sorted({item.split("=", 1)[0].strip() for item in overrides} - set(keys))
-    if own:
-        label += f" with --set {', '.join(own)}"
-    if keys:
-        label += f"{',' if own else ' with'} reset options {', '.join(sorted(keys))}"
-    return label
+    own overrides as ``--set`` and the reset's options (``keys``) as such; not the episode's
+    seed, which the env gives every episode."""
+    def named(given: list[str]) -> str:
+        own = sorted(set(given) - set(keys) - {"seed"})
+        label = f" with --set {', '.join(own)}" if own else ""
+        if keys:
+            label += f"{',' if own else ' with'} reset options {', '.join(sorted(keys))}"
+        return label
+
+    return relabel_overrides(source, named)
 
 
 def load_episode(scenario, overrides: list[str], options, seed: int | None) -> Scenario:
@@ -104,7 +104,7 @@ def load_episode(scenario, overrides: list[str], options, seed: int | None) -> S
             text += ("; {'options': 1} is the placeholder PettingZoo's parallel_api_test "
                      "resets with: drop it before the env's reset (docs/envs.md)")
         raise ScenarioError(text) from None
-    return sc.replace(source=_label(sc.source, overrides, keys))
+    return sc.replace(source=_label(sc.source, keys))
 
 
 @contextlib.contextmanager

@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import re
 import tomllib
 from dataclasses import dataclass, field
 from itertools import product
@@ -377,9 +376,6 @@ def draw_seed_sequence(seed: int, draw: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(seed, spawn_key=(draw,))
 
 
-_LABEL = re.compile(r" with --set [A-Za-z0-9_.-]+(?:, [A-Za-z0-9_.-]+)*")
-
-
 def in_file_terms(spec: SweepSpec, text: str) -> str:
     """A loader's error about a sample with each ``--set KEY`` named as the sweep file gave
     the key (``[set] KEY``, ``[grid] KEY``, ``[zip] KEY``, ``[random] KEY``;
@@ -387,9 +383,9 @@ def in_file_terms(spec: SweepSpec, text: str) -> str:
     overrides, but its user wrote a file. The label of an error found after loading
     (``FILE with --set KEY, KEY, ...``: every key the sample sets) reads ``FILE with the
     sample's overrides`` (its row's ``overrides`` column)."""
-    from quadformation.config.loader import renamed_overrides
+    from quadformation.config.loader import relabel_overrides, renamed_overrides
 
-    text = _LABEL.sub(" with the sample's overrides", text)
+    text = relabel_overrides(text, lambda keys: " with the sample's overrides")
     tables = {"set": spec.fixed, "grid": spec.grid, "zip": spec.zip, "random": spec.random}
     return renamed_overrides(text, {key: f"[{table}] " for table, keys in tables.items()
                                     for key in keys})
