@@ -139,8 +139,7 @@ class FormationVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._rngs = [None] * num_envs
         self._cache: dict = {}
-        self._built = False
-        self._unbuilt = "no reset() yet"  # why step() needs a reset() (when not _built)
+        self._unbuilt: str | None = "no reset() yet"  # why step() needs a reset(); None: built
 
     # --- worlds -----------------------------------------------------------------------
     def _inputs(self, w: int, options, seed) -> _WorldInputs:
@@ -172,7 +171,7 @@ class FormationVectorEnv(VectorEnv):
             except ValueError as exc:  # bad options (ScenarioError, ...): which world's
                 if not isinstance(exc, QuadformationError) and type(exc) is not ValueError:
                     raise  # another library's error, as it was raised
-                text = str(exc)
+                text = str(exc)  # (the structure checks name the world themselves)
                 raise type(exc)(text if text.startswith(where) else f"{where}: {text}") from None
             if len(self._cache) >= _CACHE_SIZE:
                 self._cache.pop(next(iter(self._cache)))
@@ -238,7 +237,7 @@ class FormationVectorEnv(VectorEnv):
         self._radius = np.array([wi.sc.formation.radius for wi in worlds])
         self._dist = np.array([wi.sc.d for wi in worlds])
         self._sensors = np.array([wi.consts.sensors_on for wi in worlds])
-        self._built = True
+        self._unbuilt = None
 
     def _replace_world(self, w: int, wi: _WorldInputs) -> None:
         """World w starts a new episode in place (autoreset): its drones' model rows, its
@@ -289,7 +288,7 @@ class FormationVectorEnv(VectorEnv):
         """Every world starts a new episode (seeds and options: the module docstring)."""
         K = self.num_envs
         # until this reset succeeds: one that raises (bad options) leaves no worlds to step
-        self._built, self._unbuilt = False, "the last reset() raised"
+        self._unbuilt = "the last reset() raised"
         seeds = self._per_world(seed, "seed", offset=True)
         opts = self._per_world(options, "options")
         with draws_undone_if_raising(self, self._rngs):  # a failed reset draws nothing
@@ -321,7 +320,7 @@ class FormationVectorEnv(VectorEnv):
                          f"{K} (one per world), got {type(value).__name__}")
 
     def step(self, actions):
-        if not self._built:
+        if self._unbuilt is not None:
             from gymnasium.error import ResetNeeded
 
             raise ResetNeeded(f"FormationVectorEnv.step() needs a reset(): {self._unbuilt}")
@@ -338,25 +337,21 @@ class FormationVectorEnv(VectorEnv):
         if any_restart:
             # next-step autoreset: every restarting world's inputs first, so that one that
             # raises (its episode_options) leaves every world's last episode as it was
+            # (a Ctrl-C in a world's new scene while replacing them leaves some replaced:
+            # either way the env then needs a reset)
             starts = {}
             with draws_undone_if_raising(self, self._rngs):
-                for w in np.flatnonzero(restart):
-                    try:
+                try:
+                    for w in np.flatnonzero(restart):
                         seed = self._episode_seed(w, None)
                         options = (self.episode_options(int(w), self._rngs[w])
                                    if self.episode_options is not None else None)
                         starts[w] = self._inputs(w, options, seed)
-                    except BaseException:
-                        self._built = False
-                        self._unbuilt = f"world {w}'s autoreset raised"
-                        raise
-                try:
                     for w, inputs in starts.items():
                         self._replace_world(w, inputs)
                         self._clipped_total[w] = 0
-                except BaseException:  # e.g. Ctrl-C in a world's new scene: some replaced
-                    self._built = False
-                    self._unbuilt = f"the autoreset of world {w} was cut short"
+                except BaseException:
+                    self._unbuilt = f"world {w}'s autoreset raised"
                     raise
             batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
                                  self._log, self._seen, restart, self._status, self._drone)
@@ -381,7 +376,7 @@ class FormationVectorEnv(VectorEnv):
             from quadformation.sim import mujoco_warnings
 
             warned = mujoco_warnings(self._data)
-            self._built, self._unbuilt = False, "MuJoCo warned in the worlds' shared model"
+            self._unbuilt = "MuJoCo warned in the worlds' shared model"
             raise DivergenceError("MuJoCo warned (" + ", ".join(warned) + ") in the batched "
                                   "worlds' shared model: every world must be reset()")
         terminated |= active & (self._status != loop_kernel.OK)
@@ -473,7 +468,7 @@ class FormationVectorEnv(VectorEnv):
                                                              range(1, self.n_followers + 1)]))
 
     def close_extras(self, **kwargs):
-        self._built, self._unbuilt = False, "the env was closed"
+        self._unbuilt = "the env was closed"
 
 
 def _write_record(stacked, w: int, record) -> bool:
