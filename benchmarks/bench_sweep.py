@@ -301,24 +301,22 @@ def main() -> int:
                                    f"{label}, {n} workers")
         for pool_key, dask_key in comparisons:
             pairs[dask_key].append((results[pool_key]["wall_s"], results[dask_key]["wall_s"]))
-        effs = [(results["batched1"]["wall_s"], results["batched"]["wall_s"])]
-        for k in range(args.efficiency_pairs):
-            order = ("batched", "batched1") if k % 2 == 0 else ("batched1", "batched")
+
+        def pair(k: int, first: str, second: str) -> tuple[float, float]:
+            """The walls of sweeps ``first`` and ``second`` flown once more, ``second``
+            first in even pairs: a drift of the machine's speed hits both alike."""
             walls = {}
-            for key in order:
+            for key in ((second, first) if k % 2 == 0 else (first, second)):
                 label, spec, n, make = by_key[key]
                 walls[key] = measure(spec, Path(tmp) / f"run{next(runs_done)}", make,
                                      label)["wall_s"]
-            effs.append((walls["batched1"], walls["batched"]))
+            return walls[first], walls[second]
+
+        effs = [(results["batched1"]["wall_s"], results["batched"]["wall_s"])]
+        effs += [pair(k, "batched1", "batched") for k in range(args.efficiency_pairs)]
         for k in range(args.dask_pairs):
             for pool_key, dask_key in comparisons:
-                order = (dask_key, pool_key) if k % 2 == 0 else (pool_key, dask_key)
-                walls = {}
-                for key in order:
-                    label, spec, n, make = by_key[key]
-                    walls[key] = measure(spec, Path(tmp) / f"run{next(runs_done)}", make,
-                                         label)["wall_s"]
-                pairs[dask_key].append((walls[pool_key], walls[dask_key]))
+                pairs[dask_key].append(pair(k, pool_key, dask_key))
     cores = os.cpu_count() or 1
     auto = sweep.batch_size(batched, args.flights, 2)
     floors = {base_sim.timestep: bare_floor(auto, args.duration, base_sim.timestep, cores)}
