@@ -346,13 +346,11 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     wall = time.perf_counter() - wall0
     results = []
     for wi, w in enumerate(worlds):
-        if unkept:  # what was not kept comes back with no rows, never as stale values
-            w.log = w.log._replace(**{name: getattr(w.log, name)[:0] for name in unkept})
         keep, code, who = int(rows[wi]), int(status[wi]), int(drone[wi])
         if active[wi]:  # stopped by a MuJoCo warning
             keep, code, who = k, -1, -1
         keep, state, message = outcome(w.names, w.t, keep, code, who, problem)
         res = result_of(w.sc, w.t, w, keep=keep, status=state, message=message,
-                        wall=wall / W, names=w.names)
+                        wall=wall / W, names=w.names, unkept=unkept)
         results.append(res if consume is None else consume(wi, res))
     return results

@@ -25,7 +25,9 @@ from quadformation.shapefit import (FIT_ROUNDS, RigidFit, _assign, _fit, _rotati
 TILT_MARGIN = 1e-6
 #: The log arrays :func:`compute_metrics` reads (besides the times): a flight flown only
 #: for its metrics keeps just these (:func:`quadformation.batch.simulate_batch`'s ``read``).
-LOG_READ = frozenset({"state", "ref", "saturated"})
+#: Of the references it reads the leader's only, :attr:`SimResult.leader_reference`, which
+#: an unkept ``ref`` leaves in the result as the flight's input table.
+LOG_READ = frozenset({"state", "saturated"})
 #: Control updates whose metrics are computed at once (1049 s at 250 Hz; about 100 MB of
 #: work arrays for 4 drones): a longer run's log, e.g. memory-mapped from disk, is read
 #: in pieces of this many and their extremes, sums and counts combined. The extremes are
@@ -272,7 +274,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
         phi, theta, c = _columns(res, rows)
         w = slice(max(w0 - rows.start, 0), None)             # the final window's part
         in_window = rows.stop > w0
-        tr = _squared_norm(c[:, 0] - res.ref[rows, 0, POS].T)
+        tr = _squared_norm(c[:, 0] - res.leader_reference[rows, POS].T)
         track.append(np.sum(np.square(np.sqrt(tr, out=tr), out=tr)))  # |p_0 - r_0|^2
         tilt.append(max_tilt_deg(phi, theta))
         min_z.append(c[2].min())

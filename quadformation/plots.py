@@ -279,7 +279,7 @@ def distances_figure(res: SimResult) -> Figure:
     a_h.axhline(0.0, color="k", ls="--", lw=1, label="leader's plane")
     a_h.set_ylabel("height vs leader (cm)")
     a_h.set_title("each follower's height above the leader's horizontal plane", fontsize=10)
-    err = np.linalg.norm(pos[:, 0] - res.ref[:, 0, POS], axis=-1)
+    err = np.linalg.norm(pos[:, 0] - res.leader_reference[:, POS], axis=-1)
     a3.plot(t, err * 100, color=_colour(0), label="leader tracking error")
     a3.set_ylabel("leader error (cm)")
     a3.set_xlabel("time (s)")

@@ -75,6 +75,10 @@ class SimResult:
     saturated : (T, N, 4) bool, rotor command outside [0, b w_max^2].
     law_log : (T, N, k) what the control law logged (the PDC: rule activations mu).
     wind : (T, N, 3) m/s world-frame wind at each drone, or None in still air.
+    leader_ref : (T, 12) the leader's reference, the flight's own input table, carried only
+        when ``ref`` was not kept (a batch flown for the arrays ``read`` names,
+        :func:`quadformation.batch.simulate_batch`; ``ref`` then has no rows); else None.
+        :attr:`leader_reference` reads whichever the result has.
     status : "completed", "diverged" or "interrupted".
     message : why the run stopped early ("" when completed).
     wall_time_s : s of wall-clock time spent in the loop.
@@ -103,6 +107,7 @@ class SimResult:
     law_log_name: str = "mu"
     measured: np.ndarray | None = None
     wind: np.ndarray | None = None
+    leader_ref: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:
@@ -112,6 +117,13 @@ class SimResult:
     def positions(self) -> np.ndarray:
         """(T, N, 3) m."""
         return self.state[:, :, POS]
+
+    @property
+    def leader_reference(self) -> np.ndarray:
+        """(T, 12) the reference the leader tracked: ``ref[:, 0]``, or :attr:`leader_ref`
+        where ``ref`` was not kept (the same values: the loop copies the table's row into
+        the leader's ``ref`` at every update)."""
+        return self.ref[:, 0] if self.leader_ref is None else self.leader_ref
 
     @property
     def sim_time_s(self) -> float:
@@ -171,15 +183,17 @@ class SimResult:
 
     @classmethod
     def from_log_arrays(cls, scenario: Scenario, t: np.ndarray, arrays: dict, *, rows: int,
-                        measured: bool, wind: np.ndarray | None, **facts) -> "SimResult":
+                        measured: bool, wind: np.ndarray | None,
+                        leader_ref: np.ndarray | None = None, **facts) -> "SimResult":
         """A result from a flight's log arrays, named as the log names them
-        (:data:`FROM_LOG`), cut to their first ``rows`` rows; ``facts`` are the other fields
-        (status, message, wall_time_s, drone_names, law, law_log_name)."""
+        (:data:`FROM_LOG`), cut to their first ``rows`` rows, as are ``wind`` and
+        ``leader_ref`` (:attr:`leader_ref`); ``facts`` are the other fields (status,
+        message, wall_time_s, drone_names, law, law_log_name)."""
         kw = {name: arrays[name][:rows] for name in FROM_LOG if name in arrays}
         if not measured:
             kw["measured"] = None  # the measured-state array is the true state itself
         return cls(scenario=scenario, t=t[:rows], wind=None if wind is None else wind[:rows],
-                   **kw, **facts)
+                   leader_ref=None if leader_ref is None else leader_ref[:rows], **kw, **facts)
 
     @classmethod
     def from_log(cls, log_dir: str | Path) -> "SimResult":

@@ -389,13 +389,21 @@ def outcome(names, t: np.ndarray, keep: int, code: int, drone: int, problem: str
 
 
 def result_of(sc: Scenario, t: np.ndarray, run, *, keep: int, status: str, message: str,
-              wall: float, names: tuple[str, ...]) -> SimResult:
+              wall: float, names: tuple[str, ...],
+              unkept: frozenset[str] = frozenset()) -> SimResult:
     """The SimResult of a flown log: ``run`` holds ``log``, ``law``, ``tables`` and
-    ``consts`` (a single flight's :class:`_Run` or a batched world)."""
+    ``consts`` (a single flight's :class:`_Run` or a batched world). The ``unkept`` log
+    arrays (a batch's, :func:`quadformation.batch.unkept_arrays`) come back with no rows,
+    never as stale values; without ``ref`` the result carries the leader's reference table
+    (:attr:`SimResult.leader_ref`), the same values the leader's ``ref`` would hold."""
+    arrays = run.log._asdict()
+    for name in unkept:
+        arrays[name] = arrays[name][:0]
     return SimResult.from_log_arrays(
-        sc, t, run.log._asdict(), rows=keep, measured=run.consts.sensors_on,
-        wind=run.tables.wind if sc.wind.active else None, status=status, message=message,
-        wall_time_s=wall, drone_names=names, law=run.law.name,
+        sc, t, arrays, rows=keep, measured=run.consts.sensors_on,
+        wind=run.tables.wind if sc.wind.active else None,
+        leader_ref=run.tables.leader_ref if "ref" in unkept else None, status=status,
+        message=message, wall_time_s=wall, drone_names=names, law=run.law.name,
         law_log_name=run.law.log_name)
 
 

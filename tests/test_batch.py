@@ -208,15 +208,20 @@ def test_a_batch_flown_for_its_metrics_keeps_only_what_they_read():
     full = simulate_batch(scs)
     buffers = LogBuffers()
     lean = simulate_batch(scs, buffers=buffers, read=LOG_READ, consume=lambda i, r: (
-        r.status, compute_metrics(r).as_dict(), {k: v.copy() for k, v in r.arrays().items()}))
+        r.status, compute_metrics(r).as_dict(), {k: v.copy() for k, v in r.arrays().items()},
+        r.leader_reference.copy()))
     # a world with [motors] keeps the rotors' last command and speed: the loop reads them
-    # (nor qpos: a world whose flight ended is held at its start, not at a logged row)
-    assert unkept_arrays([True], LOG_READ) == {"qpos", "qvel", "u", "thrust", "law_log"}
-    assert unkept_arrays([False], LOG_READ) == {"qpos", "qvel", "u", "thrust", "law_log",
-                                                 "rotor_speed", "rotor_speed_cmd"}
+    # (nor qpos: a world whose flight ended is held at its start, not at a logged row; nor
+    # ref: the leader's is the flight's input table, which the result carries instead)
+    assert unkept_arrays([True], LOG_READ) == {"qpos", "qvel", "ref", "u", "thrust",
+                                                "law_log"}
+    assert unkept_arrays([False], LOG_READ) == {"qpos", "qvel", "ref", "u", "thrust",
+                                                 "law_log", "rotor_speed", "rotor_speed_cmd"}
     assert unkept_arrays([False], None) == frozenset()
-    for f, (status, metrics, arrays) in zip(full, lean):
+    for f, (status, metrics, arrays, leader_ref) in zip(full, lean):
         assert status == f.status
+        assert f.leader_ref is None and len(leader_ref) == len(f.t) > 0
+        np.testing.assert_array_equal(leader_ref, f.ref[:, 0])  # the logged rows, to the bit
         mf = compute_metrics(f).as_dict()
         for key in ("wall_time_s", "realtime_factor"):
             mf.pop(key), metrics.pop(key)
@@ -230,7 +235,8 @@ def test_a_batch_flown_for_its_metrics_keeps_only_what_they_read():
 
 def test_metrics_read_only_the_log_arrays_they_declare():
     """compute_metrics of a result whose every other log array is emptied is unchanged:
-    what metrics.LOG_READ declares is all a flight flown for its metrics must keep."""
+    what metrics.LOG_READ declares is all a flight flown for its metrics must keep, with
+    the leader's reference table in place of ``ref`` (as a batch leaves it)."""
     import dataclasses
 
     from quadformation.logstore import LAYOUT
@@ -239,7 +245,9 @@ def test_metrics_read_only_the_log_arrays_they_declare():
     res = simulate(load_scenario("x", ["sim.duration=1", "sim.final_window=0.5",
                                        "sensors.position_noise=0.01"]), progress=False)
     stripped = dataclasses.replace(res, **{k: getattr(res, k)[:0] for k in LAYOUT
-                                           if k not in LOG_READ and getattr(res, k) is not None})
+                                           if k not in LOG_READ and getattr(res, k) is not None},
+                                   leader_ref=res.ref[:, 0].copy())
+    assert "ref" not in LOG_READ and len(stripped.ref) == 0
     a, b = compute_metrics(res).as_dict(), compute_metrics(stripped).as_dict()
     assert a == b
 
