@@ -296,7 +296,7 @@ def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):
     from quadformation.render import annotation_for, render_video
 
     annotation = annotation_for(res.scenario, status=res.status, message=res.message,
-                                names=res.drone_names, leader_ref=res.ref[:, 0, POS],
+                                names=res.drone_names, leader_ref=res.leader_reference[:, POS],
                                 wind=res.wind)
     path = Path(path)
     prepare_dir(path.parent, flag="--video")
