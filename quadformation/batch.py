@@ -270,9 +270,10 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     read : the names of the log arrays (:data:`quadformation.logstore.LAYOUT`) the results
         are read for, e.g. :data:`quadformation.metrics.LOG_READ` for a sweep's rows; the
         others are not kept (:func:`unkept_arrays`: each world writes one row of them over
-        and over instead of streaming a log nobody reads) and come back with no rows. The
-        flight and the kept arrays are the same bits either way. None (default): every
-        array is kept.
+        and over instead of streaming a log nobody reads) and come back with no rows; a
+        result without ``ref`` carries the leader's reference table instead
+        (:attr:`SimResult.leader_ref`). The flight and the kept arrays are the same bits
+        either way. None (default): every array is kept.
 
     Returns
     -------
