@@ -85,8 +85,10 @@ def drawn_view(res: SimResult) -> tuple[SimResult, int]:
     rows = np.arange(0, T, stride)
     if rows[-1] != T - 1:
         rows = np.append(rows, T - 1)
-    thinned = {name: (a[rows] if name in DRAWN else a[:0])
+    thinned = {name: (a[rows] if name in DRAWN and len(a) else a[:0])  # kept, or no rows
                for name, a in res.arrays().items()}
+    if res.leader_ref is not None:  # the leader's reference where ref was not kept
+        thinned["leader_ref"] = res.leader_ref[rows]
     return dataclasses.replace(res, **thinned), stride
 
 

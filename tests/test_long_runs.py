@@ -192,6 +192,15 @@ def test_a_long_run_is_drawn_from_every_kth_sample_and_its_last(monkeypatch):
     assert "1 sample in 9 drawn" in fig.get_suptitle()
     end = [ln for ln in fig.axes[1].get_lines() if ln.get_marker() == "s"][0]
     assert np.array_equal(end.get_xydata()[0], res.positions[-1, 0, :2])  # the last sample
+    # a result whose ref was not kept (a batch flown for its rows) carries the leader's
+    # table: thinned with the rest, and the leader's error drawn as from ref itself
+    import dataclasses
+
+    lean = dataclasses.replace(res, ref=res.ref[:0], leader_ref=res.ref[:, 0].copy())
+    view, _ = plots.drawn_view(lean)
+    assert np.array_equal(view.leader_reference, res.ref[rows, 0]) and len(view.ref) == 0
+    drawn = [plots.distances_figure(r).axes[-1].get_lines()[0].get_ydata() for r in (res, lean)]
+    assert len(drawn[0]) == len(rows) and np.array_equal(drawn[0], drawn[1])
 
 
 def test_rotor_lag_is_found_piece_by_piece(monkeypatch):
