@@ -60,7 +60,8 @@ NOTE_LINE_IN = 0.16
 #: more points only cost memory and time (a day at 250 Hz is 21.6 million).
 PLOT_MAX_SAMPLES = 100_000
 #: The arrays the figures read (:func:`drawn_view` thins these and leaves out the others).
-DRAWN = ("t", "state", "measured", "ref", "u", "rotor_speed", "rotor_speed_cmd", "wind")
+DRAWN = ("t", "state", "measured", "ref", "u", "rotor_speed", "rotor_speed_cmd", "wind",
+         "leader_ref")
 #: Bytes of each array compared at once by :func:`has_disturbances`.
 COMPARE_BYTES = 1 << 24
 
@@ -87,8 +88,6 @@ def drawn_view(res: SimResult) -> tuple[SimResult, int]:
         rows = np.append(rows, T - 1)
     thinned = {name: (a[rows] if name in DRAWN and len(a) else a[:0])  # kept, or no rows
                for name, a in res.arrays().items()}
-    if res.leader_ref is not None:  # the leader's reference where ref was not kept
-        thinned["leader_ref"] = res.leader_ref[rows]
     return dataclasses.replace(res, **thinned), stride
 
 

@@ -28,8 +28,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: Arrays of a result, in the order they are saved; optional ones may be None.
 ARRAYS = ("t", "state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_speed",
-          "rotor_speed_cmd", "saturated", "law_log", "wind")
-OPTIONAL = ("measured", "wind")
+          "rotor_speed_cmd", "saturated", "law_log", "wind", "leader_ref")
+OPTIONAL = ("measured", "wind", "leader_ref")
 #: The arrays of a flight's log (quadformation.loop.LogArrays and quadformation.logstore.LAYOUT
 #: use these same names).
 FROM_LOG = ("state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_speed_cmd",

@@ -233,7 +233,7 @@ def test_a_batch_flown_for_its_metrics_keeps_only_what_they_read():
                 np.testing.assert_array_equal(arrays[key], arr, err_msg=key)
 
 
-def test_metrics_read_only_the_log_arrays_they_declare():
+def test_metrics_read_only_the_log_arrays_they_declare(tmp_path):
     """compute_metrics of a result whose every other log array is emptied is unchanged:
     what metrics.LOG_READ declares is all a flight flown for its metrics must keep, with
     the leader's reference table in place of ``ref`` (as a batch leaves it)."""
@@ -250,6 +250,13 @@ def test_metrics_read_only_the_log_arrays_they_declare():
     assert "ref" not in LOG_READ and len(stripped.ref) == 0
     a, b = compute_metrics(res).as_dict(), compute_metrics(stripped).as_dict()
     assert a == b
+    # saved and read back, such a result keeps the leader's table (its metrics are the same)
+    from quadformation.results import SimResult
+
+    again = SimResult.load(stripped.save(tmp_path / "lean"))
+    np.testing.assert_array_equal(again.leader_ref, res.ref[:, 0])
+    assert compute_metrics(again).as_dict() == a
+    assert SimResult.load(res.save(tmp_path / "full")).leader_ref is None
 
 
 def test_only_batched_arrays_the_loop_never_reads_back_can_be_left_unkept():
