@@ -47,8 +47,10 @@ def platform() -> dict:
 def array_digest(res) -> str:
     from quadformation.results import ARRAYS
 
+    # the recordings hash these names, absent arrays included; ``leader_ref`` (a batch's
+    # result without ``ref``) came later and is ``ref[:, 0]``'s values where present
     h = hashlib.sha256()
-    for name in ARRAYS:
+    for name in (n for n in ARRAYS if n != "leader_ref"):
         a = getattr(res, name)
         h.update(name.encode())
         if a is not None:
