@@ -47,10 +47,11 @@ def option_items(options) -> dict[str, object]:
     return out
 
 
-def option_overrides(options) -> list[str]:
-    """``--set`` strings of a reset's ``options`` (:func:`option_items`), validated by the
-    scenario loader exactly as ``--set`` is."""
-    out = []
+def option_overrides(options) -> dict[str, str]:
+    """A reset's ``options`` (:func:`option_items`) as dotted keys to the TOML text of
+    their values: ``--set KEY=TEXT`` each, validated by the scenario loader exactly as
+    ``--set`` is."""
+    out = {}
     for key, value in option_items(options).items():
         if isinstance(value, np.ndarray):
             value = value.tolist()
@@ -61,7 +62,7 @@ def option_overrides(options) -> list[str]:
         except TypeError:
             raise ValueError(f"reset options: {key} = {value!r} is not a TOML value "
                              "(number, bool, string or list of them)") from None
-        out.append(f"{key}={text}")
+        out[key] = text
     return out
 
 
@@ -90,8 +91,9 @@ def load_episode(scenario, overrides: list[str], options, seed: int | None) -> S
     options, then its seed; errors name the key (``reset options KEY``, or ``--set KEY``
     for the env's own overrides) and what is accepted, and so do the errors found after
     loading (the scenario's ``source``: e.g. a law that cannot fly the action mode)."""
-    items = list(overrides) + option_overrides(options)
-    keys = list(option_items(options))
+    given = option_overrides(options)
+    items = list(overrides) + [f"{key}={text}" for key, text in given.items()]
+    keys = list(given)
     if seed is not None:
         items.append(f"seed={int(seed)}")
     try:

@@ -146,7 +146,7 @@ class FormationVectorEnv(VectorEnv):
         from quadformation.sim import flight_inputs
 
         try:  # full precision, whatever numpy prints
-            key = tuple(option_overrides(options))
+            key = tuple(option_overrides(options).items())
         except ValueError as exc:  # not a mapping of TOML values
             raise ValueError(f"world {w}: {exc}") from None
         hit = self._cache.get(key)
