@@ -337,9 +337,11 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     k, end = 0, int(k_last.max()) + 1
     problem = ""
     while k < end and active.any():
-        k = fly_batch_chunk(k, min(k + 250, end), k_last, m_ptr, d_ptr, nsub, qpos, qvel,
-                            law.update, params, law_state, consts, tables, log, seen, ctrl,
-                            aero, qfrc, weights, start, active, parked, rows, status, drone)
+        with mjc.untimed:
+            k = fly_batch_chunk(k, min(k + 250, end), k_last, m_ptr, d_ptr, nsub, qpos, qvel,
+                                law.update, params, law_state, consts, tables, log, seen,
+                                ctrl, aero, qfrc, weights, start, active, parked, rows, status,
+                                drone)
         warned = mujoco_warnings(data)
         if warned:  # MuJoCo's state is shared: no world can be trusted from here
             problem = "MuJoCo warned: " + ", ".join(warned)

@@ -6,6 +6,13 @@ compiled call (:func:`quadformation.loop.fly_chunk`), so it calls the C function
 package ships and has already loaded (the same library, the same process-wide state),
 with the ``_address`` of the Python ``MjModel`` and ``MjData``. It is the very function
 ``mujoco.mj_step`` calls; ``mujoco.mj_step(m, d, n)`` is n calls of it.
+
+:data:`untimed` turns MuJoCo's stage timers off while a flight's compiled code runs. The
+``mujoco`` package installs a default ``mjcb_time`` (a steady clock) when it makes an
+``MjData``, and ``mj_step`` then reads the clock about thirty times per step to fill
+``mjData.timer``, which nothing here reads: a microsecond per step, more than the whole
+bare step of a 4-drone world (docs/performance.md). The timers only count and time; no
+state depends on them, so a flight is the same to the bit with them off.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
+import threading
 
 import mujoco
 
@@ -42,3 +50,45 @@ mj_step.restype = None
 def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
     """The C addresses of a model and its data, as :data:`mj_step` takes them."""
     return int(model._address), int(data._address)
+
+
+#: MuJoCo's process-wide timer callback, ``mjtNum (*mjcb_time)(void)``.
+_timer = ctypes.c_void_p.in_dll(_lib, "mjcb_time")
+
+
+class _Untimed:
+    """``with untimed:`` MuJoCo's ``mjcb_time`` is NULL inside, and the callback there before
+    (the ``mujoco`` package's default clock, or one a user set) is back after; nested and
+    concurrent uses (threads) share one saving, restored when the last one leaves. Only
+    ``mjData.timer`` sees the difference: the timers count and time, nothing else reads
+    them."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._inside = 0
+        self._saved: int | None = None
+
+    def __enter__(self) -> None:
+        with self._lock:
+            if self._inside == 0:
+                self._saved = _timer.value
+            # an MjData made meanwhile (here or on another thread) installs the default
+            # clock again whenever the callback is NULL: clear it at every entry
+            _timer.value = None
+            self._inside += 1
+
+    def __exit__(self, *exc) -> None:
+        with self._lock:
+            self._inside -= 1
+            if self._inside == 0:
+                if _timer.value is None:  # else set meanwhile (by a user or a new MjData)
+                    _timer.value = self._saved
+                self._saved = None
+
+    def _after_fork(self) -> None:
+        self._lock = threading.Lock()
+
+
+#: The context in which flights call :data:`mj_step` (:class:`_Untimed`).
+untimed = _Untimed()
+os.register_at_fork(after_in_child=untimed._after_fork)

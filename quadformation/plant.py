@@ -188,10 +188,11 @@ class MujocoPlant:
         aerodynamic wrench into :attr:`aero_buffer`: the closed loop's own physics kernel
         (:func:`quadformation.loop.physics_steps`)."""
         model, data = mjc.addresses(self.model, self.data)
-        physics_steps(model, data, int(nstep), self.per_step_forces,
-                      self.aero_update == "physics", self.actuation == "wrench", self._qpos,
-                      self._qvel, self._rotor_speed, self.wind, self._c, self._aero_held,
-                      self._ctrl, self._qfrc)
+        with mjc.untimed:
+            physics_steps(model, data, int(nstep), self.per_step_forces,
+                          self.aero_update == "physics", self.actuation == "wrench",
+                          self._qpos, self._qvel, self._rotor_speed, self.wind, self._c,
+                          self._aero_held, self._ctrl, self._qfrc)
 
 
 def record_open_loop(plant: MujocoPlant, thrust: np.ndarray, seconds: float, *,

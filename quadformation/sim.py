@@ -211,7 +211,12 @@ class _Run:
     sense: object = None  # loop.sense_step, or its un-compiled self (host laws)
 
     def chunk(self, k0: int, k1: int, k_last: int) -> tuple[int, int, int]:
-        """Fly control updates k0 .. k1 - 1 (see :func:`loop.fly_chunk`)."""
+        """Fly control updates k0 .. k1 - 1 (see :func:`loop.fly_chunk`), MuJoCo's stage
+        timers off (:data:`quadformation.mjc.untimed`)."""
+        with mjc.untimed:
+            return self._chunk(k0, k1, k_last)
+
+    def _chunk(self, k0: int, k1: int, k_last: int) -> tuple[int, int, int]:
         pl = self.loop.plant
         model, data = mjc.addresses(pl.model, pl.data)
         if self.host is not None:

@@ -368,10 +368,11 @@ class FormationVectorEnv(VectorEnv):
         if terminated.any():
             active &= ~terminated
             self._status[terminated] = loop_kernel.BADCOMMAND
-        batched.advance_worlds(self._k, self._m, self._d, self._nsub, self._qpos, self._qvel,
-                               self._consts, self._tables, self._log, self._seen, self._ctrl,
-                               self._aero, self._qfrc, active, self._parked, self._status,
-                               self._drone)
+        with mjc.untimed:
+            batched.advance_worlds(self._k, self._m, self._d, self._nsub, self._qpos,
+                                   self._qvel, self._consts, self._tables, self._log,
+                                   self._seen, self._ctrl, self._aero, self._qfrc, active,
+                                   self._parked, self._status, self._drone)
         if self._warnings[self._fatal].any():  # the worlds' shared state cannot be trusted
             from quadformation.sim import mujoco_warnings
 

@@ -1,0 +1,91 @@
+"""MuJoCo's C entry points as the compiled loop calls them (quadformation.mjc): a flight runs
+with MuJoCo's stage timers off and leaves the process's timer callback as it found it, and
+the timers change no bit of a flight."""
+
+import contextlib
+
+import mujoco
+import numpy as np
+import pytest
+
+from quadformation import batch, mjc
+from quadformation.scenario import load_scenario
+from quadformation.sim import simulate
+
+SHORT = ["sim.duration=0.4", "sim.final_window=0.2"]
+
+
+@pytest.fixture
+def own_timer():
+    """A Python timer callback installed for the test (and the package's state after)."""
+    calls = []
+
+    def timer():
+        calls.append(1)
+        return float(len(calls))
+
+    before = mjc._timer.value
+    mujoco.set_mjcb_time(timer)
+    yield calls
+    mujoco.set_mjcb_time(None)
+    mjc._timer.value = before
+
+
+def test_the_package_installs_a_clock_that_mj_step_reads_and_untimed_turns_it_off():
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>")
+    data = mujoco.MjData(model)  # installs the package's default clock if none is set
+    assert mjc._timer.value  # what untimed exists for
+    mujoco.mj_step(model, data)
+    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0
+    data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration = 0.0
+    before = mjc._timer.value
+    with mjc.untimed:
+        with mjc.untimed:  # nested (a flight inside a flight's caller)
+            assert mjc._timer.value is None
+        assert mjc._timer.value is None
+        mujoco.mj_step(model, data)
+    assert mjc._timer.value == before
+    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration == 0.0
+
+
+def test_a_flight_calls_no_timer_and_gives_back_the_one_it_found(own_timer):
+    law_saw = []
+
+    def hover(t, x, ref, thrust_ff):  # a host law: it runs between the flight's kernels
+        law_saw.append(mjc._timer.value)
+        u = np.zeros((len(x), 4))
+        u[:, 0] = 0.486 * 9.81 + thrust_ff
+        return u
+
+    def timer_calls(seconds, **kw):
+        """The user's timer's calls in flights of ``seconds``: the set-up's few mj_forward
+        calls read it (outside the flight), the flight's mj_steps must not."""
+        own_timer.clear()
+        sets = [f"sim.duration={seconds}", "sim.final_window=0.1"]
+        simulate(load_scenario("x", sets), progress=False)
+        simulate(load_scenario("x", sets), law=hover, progress=False)
+        sc = load_scenario("x", sets + [f"{k}={v}" for k, v in batch.BATCH_SETTINGS.items()])
+        batch.simulate_batch([sc, sc])
+        return len(own_timer)
+
+    before = mjc._timer.value
+    assert timer_calls(0.2) == timer_calls(1.0)  # 4 x 800 more mj_steps, no more calls
+    assert law_saw and set(law_saw) == {None}
+    assert mjc._timer.value == before
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    own_timer.clear()
+    mujoco.mj_step(model, mujoco.MjData(model))
+    assert own_timer  # still the process's timer
+
+
+@pytest.mark.parametrize("name", ["x", "gusty"])
+def test_the_timers_change_no_bit_of_a_flight(monkeypatch, name):
+    sets = ["sim.duration=2", "sim.final_window=1"]
+    untimed = simulate(load_scenario(name, sets), progress=False)
+    monkeypatch.setattr(mjc, "untimed", contextlib.nullcontext())
+    assert mjc._timer.value  # the default clock: mj_step times every stage
+    timed = simulate(load_scenario(name, sets), progress=False)
+    for a, b in ((untimed.state, timed.state), (untimed.u, timed.u),
+                 (untimed.rotor_speed, timed.rotor_speed)):
+        assert a.shape == b.shape and a.tobytes() == b.tobytes()
