@@ -7,7 +7,8 @@ One process, one core, ``--worlds`` x-case samples (each its own mass, as in
 side in the same run:
 
 (a) bare ``mj_step`` of the same batched scene (the drones' weights balanced, small random
-    velocities), with the linear friction taken implicitly and explicitly (``sim.damping``);
+    velocities), with the linear friction taken implicitly and explicitly (``sim.damping``),
+    MuJoCo's stage timers off as in every flight (``quadformation.mjc.untimed``);
 (b) the whole control update of one 4-drone world (``loop.control_step``: states, checks,
     references, memberships, PDC, mixer, motors, aerodynamic wrench, logging) run alone in a
     compiled loop over a flight's rows;
@@ -39,7 +40,7 @@ from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from quadformation import batch, loop, riccati  # noqa: E402
+from quadformation import batch, loop, mjc, riccati  # noqa: E402
 from quadformation.jit import kernel  # noqa: E402
 from quadformation.layout import NX  # noqa: E402
 from quadformation.logstore import LogBuffers  # noqa: E402
@@ -82,7 +83,8 @@ def bare_step(scs, damping: str, steps: int, repeat: int) -> float:
     d.qfrc_applied.reshape(-1, 6)[:, 2] = [p.hover_thrust for p in per_drone]
     d.qvel[:] = np.random.default_rng(0).normal(scale=0.05, size=m.nv)
     nstep = min(steps, 5000)
-    return best(lambda: mujoco.mj_step(m, d, nstep=nstep), repeat) / nstep / len(scs)
+    with mjc.untimed:  # MuJoCo's stage timers off, as in the batched loop
+        return best(lambda: mujoco.mj_step(m, d, nstep=nstep), repeat) / nstep / len(scs)
 
 
 def main() -> None:

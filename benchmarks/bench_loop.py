@@ -5,7 +5,8 @@
 For N = 4 (the paper's x scenario) and N = 10, 30, 100 drones (a circle of N - 1 followers
 around the leader, flying the x path), on the same scene and integrator:
 
-(a) bare ``mj_step`` with constant hover controls: the floor;
+(a) bare ``mj_step`` with constant hover controls, MuJoCo's stage timers off as in every
+    flight (``quadformation.mjc.untimed``): the floor;
 (b) the full quadformation closed loop (T-S PDC with all rules, formation layer, friction
     and gyroscopic terms, logging), compiled engine;
 and, for N = 4, (c) the same loop on the NumPy reference engine.
@@ -31,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from quadformation import forces, formation, frames, fuzzy, mixer  # noqa: E402
+from quadformation import forces, formation, frames, fuzzy, mixer, mjc  # noqa: E402
 from quadformation.laws import base as law_module  # noqa: E402
 from quadformation.jit import kernel  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
@@ -64,10 +65,11 @@ def bare_rate(sc, loop: Loop, sim_seconds: float) -> float:
     else:
         d.xfrc_applied[loop.scene.body_ids, 2] = hover
     steps = int(round(sim_seconds / m.opt.timestep))
-    mujoco.mj_step(m, d, 50)
-    t0 = time.perf_counter()
-    mujoco.mj_step(m, d, steps)
-    wall = time.perf_counter() - t0
+    with mjc.untimed:  # MuJoCo's stage timers off, as in the closed loop
+        mujoco.mj_step(m, d, 50)
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d, steps)
+        wall = time.perf_counter() - t0
     assert d.qpos.reshape(n, 7)[:, 2].min() > 1.0  # still hovering: a fair floor
     return steps * m.opt.timestep / wall
 
@@ -131,8 +133,9 @@ def stage_costs(sc, repeat: int) -> dict[str, float]:
             repeat)
     out["whole control_step (one kernel, with logging)"] = per_call_us(run.call, (0,), repeat)
     out["  of which: numba dispatch of 8 arrays"] = per_call_us(_empty, (x,) * 8, repeat)
-    out["mj_step, one control period"] = per_call_us(
-        lambda: mujoco.mj_step(pl.model, pl.data, sc.substeps), (), max(repeat // 10, 50))
+    with mjc.untimed:
+        out["mj_step, one control period"] = per_call_us(
+            lambda: mujoco.mj_step(pl.model, pl.data, sc.substeps), (), max(repeat // 10, 50))
     return out
 
 

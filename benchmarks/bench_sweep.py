@@ -17,7 +17,8 @@ loop's own time. No test asserts on these numbers (timed tests only flake).
 Batched worlds fly on 1 and 2 workers (their parallel efficiency) and once more at a lower
 physics rate (``--low-rate``, default 500 Hz, crazyflow's default), beside the bare MuJoCo
 floor of the same worlds: ``bench_batch_steps.py --floor-only`` (bare ``mj_step`` of a
-scene of the auto batch size, explicit damping, hover forces) on every core at once, its
+scene of the auto batch size, explicit damping, hover forces, MuJoCo's stage timers off as
+in every flight) on every core at once, its
 real-time factors summed. The ratio of the batched aggregate to that floor is what the
 closed loop, the law, the logs, set-up, metrics and the sweep machinery leave of MuJoCo's
 own speed.
@@ -377,7 +378,7 @@ def main() -> int:
           "once | per core |")
     print("| --- | --- | --- | --- |")
     for dt, f in floors.items():
-        print(f"| mj_step, explicit damping, hover forces | {round(1 / dt)} Hz | "
+        print(f"| mj_step, explicit damping, hover forces, timers off | {round(1 / dt)} Hz | "
               f"{f['rtf']:.0f}x | {', '.join(f'{v:.0f}x' for v in f['per_core'])} |")
     b1 = results["batched1"]
     print(f"\nbatched worlds, parallel efficiency at 2 workers: "
