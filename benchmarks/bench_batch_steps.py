@@ -8,7 +8,8 @@ side in the same run:
 
 (a) bare ``mj_step`` of the same batched scene (the drones' weights balanced, small random
     velocities), with the linear friction taken implicitly and explicitly (``sim.damping``),
-    MuJoCo's stage timers off as in every flight (``quadformation.mjc.untimed``);
+    MuJoCo's stage timers off as in every flight (``quadformation.mjc.untimed``), and once
+    with them on (``mujoco.mj_step``'s default, the floor of the figures before 2026-12-25);
 (b) the whole control update of one 4-drone world (``loop.control_step``: states, checks,
     references, memberships, PDC, mixer, motors, aerodynamic wrench, logging) run alone in a
     compiled loop over a flight's rows;
@@ -29,6 +30,7 @@ core at once.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -70,9 +72,10 @@ def best(f, repeat: int) -> float:
     return min(out)
 
 
-def bare_step(scs, damping: str, steps: int, repeat: int) -> float:
+def bare_step(scs, damping: str, steps: int, repeat: int, timers: bool = False) -> float:
     """(a): s per physics step of one world, bare ``mj_step`` of the batched scene of
-    ``scs`` (the drones' weights balanced, small random velocities)."""
+    ``scs`` (the drones' weights balanced, small random velocities); MuJoCo's stage timers
+    off as in a flight, or (``timers``) on, as ``mujoco.mj_step`` runs them by default."""
     n = 1 + scs[0].n_followers
     per_drone = [batch.plant_params(sc.quadrotor, sc.plant) for sc in scs for _ in range(n)]
     positions = np.vstack([sc.initial_positions for sc in scs])
@@ -83,7 +86,7 @@ def bare_step(scs, damping: str, steps: int, repeat: int) -> float:
     d.qfrc_applied.reshape(-1, 6)[:, 2] = [p.hover_thrust for p in per_drone]
     d.qvel[:] = np.random.default_rng(0).normal(scale=0.05, size=m.nv)
     nstep = min(steps, 5000)
-    with mjc.untimed:  # MuJoCo's stage timers off, as in the batched loop
+    with contextlib.nullcontext() if timers else mjc.untimed:
         return best(lambda: mujoco.mj_step(m, d, nstep=nstep), repeat) / nstep / len(scs)
 
 
@@ -96,6 +99,9 @@ def main() -> None:
                     help="physics step, s (default the x case's 0.001)")
     ap.add_argument("--floor-only", action="store_true",
                     help="bare mj_step only (explicit damping): one JSON line")
+    ap.add_argument("--timers", action="store_true",
+                    help="with --floor-only: MuJoCo's stage timers on, as mujoco.mj_step "
+                         "runs them by default (the floor of the figures before 2026-12-25)")
     args = ap.parse_args()
     threadpool_limits(1)
     W = args.worlds
@@ -111,7 +117,7 @@ def main() -> None:
     steps = int(round(args.duration / scs[0].sim.timestep))
     updates = int(round(args.duration * scs[0].sim.control_rate))
     if args.floor_only:
-        per = bare_step(scs, "explicit", steps, args.repeat)
+        per = bare_step(scs, "explicit", steps, args.repeat, timers=args.timers)
         print(json.dumps({"worlds": W, "drones": n, "timestep": scs[0].sim.timestep,
                           "us_per_world_step": per * 1e6,
                           "rtf": scs[0].sim.timestep / per}))
@@ -120,6 +126,7 @@ def main() -> None:
     # (a) bare mj_step of the batched scene
     bare = {damping: bare_step(scs, damping, steps, args.repeat)
             for damping in ("implicit", "explicit")}
+    timed = bare_step(scs, "explicit", steps, args.repeat, timers=True)
 
     # (b) one world's control update alone
     w = batch._world(scs[0])
@@ -167,6 +174,7 @@ def main() -> None:
     rows_out = [
         ("MuJoCo mj_step, implicit damping (bare)", bare["implicit"]),
         ("MuJoCo mj_step, explicit damping (bare, the batch setting)", bare["explicit"]),
+        ("the same with MuJoCo's stage timers on (mujoco.mj_step's default)", timed),
         ("control update of 4 drones (alone, per step: / substeps)",
          control * updates / steps),
         ("batched loop, every log array kept", full_loop / W / steps),

@@ -19,6 +19,7 @@ core hits both alike. No test asserts on these numbers (timed tests only flake).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import os
 import platform
@@ -54,8 +55,10 @@ def scenario_for(n_drones: int, duration: float | None, extra=()):
     return load_scenario("x", over)
 
 
-def bare_rate(sc, loop: Loop, sim_seconds: float) -> float:
-    """Real-time factor of mj_step alone on the loop's scene, constant hover controls."""
+def bare_rate(sc, loop: Loop, sim_seconds: float, timers: bool = False) -> float:
+    """Real-time factor of mj_step alone on the loop's scene, constant hover controls;
+    MuJoCo's stage timers off as in a flight, or (``timers``) on, as ``mujoco.mj_step`` runs
+    them by default (the floor of the figures before 2026-12-25)."""
     m = loop.plant.model
     d = mujoco.MjData(m)
     n = loop.scene.n_drones
@@ -65,7 +68,7 @@ def bare_rate(sc, loop: Loop, sim_seconds: float) -> float:
     else:
         d.xfrc_applied[loop.scene.body_ids, 2] = hover
     steps = int(round(sim_seconds / m.opt.timestep))
-    with mjc.untimed:  # MuJoCo's stage timers off, as in the closed loop
+    with contextlib.nullcontext() if timers else mjc.untimed:
         mujoco.mj_step(m, d, 50)
         t0 = time.perf_counter()
         mujoco.mj_step(m, d, steps)
@@ -168,12 +171,14 @@ def main() -> int:
         sc = scenario_for(n, duration)
         loop = Loop.build(sc)
         sim_s = sc.sim.duration
-        bare, full = [], []
+        bare, timed, full = [], [], []
         for _ in range(3):
             bare.append(bare_rate(sc, loop, sim_s))
+            timed.append(bare_rate(sc, loop, sim_s, timers=True))
             full.append(loop_rate(sc)[0])
         row = dict(n=n, actuation=resolve_actuation(sc), sim_s=sim_s,
-                   bare=statistics.median(bare), full=statistics.median(full))
+                   bare=statistics.median(bare), timed=statistics.median(timed),
+                   full=statistics.median(full))
         if n == 4:
             ref_sc = load_scenario("x", ["sim.duration=2", "sim.final_window=1",
                                          "sim.engine=reference"])
@@ -196,12 +201,16 @@ def main() -> int:
         print(f"  N = {n:3d} done", flush=True)
 
     print()
-    print("| drones | actuation | bare mj_step (a) | closed loop (b) | (b)/(a) | per control update (b) |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| drones | actuation | bare mj_step (a) | closed loop (b) | (b)/(a) | per control "
+          "update (b) | bare mj_step, timers on (a') | (b)/(a') |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         per = 1e6 / (r["full"] * 250.0)
         print(f"| {r['n']} | {r['actuation']} | {r['bare']:.1f}x | {r['full']:.1f}x | "
-              f"{r['full'] / r['bare']:.2f} | {per:.0f} us |")
+              f"{r['full'] / r['bare']:.2f} | {per:.0f} us | {r['timed']:.1f}x | "
+              f"{r['full'] / r['timed']:.2f} |")
+    print("(a) MuJoCo's stage timers off, as in every flight; (a') on, as mujoco.mj_step runs "
+          "them by default: the floor of the figures before 2026-12-25)")
     r4 = rows[0]
     print(f"\nN = 4, (b)/(a) with every disturbance feature on: {r4['features']:.2f}; "
           f"single LQR: {r4['lqr']:.2f}; cascaded PID: {r4['pid']:.2f}")

@@ -141,13 +141,16 @@ def measure(spec, out: Path, make_handle, label: str) -> dict:
             "total_overhead": (wall * n - sum(loop)) / sum(loop)}
 
 
-def bare_floor(worlds: int, duration: float, timestep: float, cores: int) -> dict:
+def bare_floor(worlds: int, duration: float, timestep: float, cores: int,
+               timers: bool = False) -> dict:
     """The bare MuJoCo floor of batched worlds on ``cores`` cores at once: ``cores`` copies
     of ``bench_batch_steps.py --floor-only`` (bare ``mj_step`` of a ``worlds``-world scene
     of the same samples, explicit damping, one thread each) started together; their
-    real-time factors summed (``rtf``) and each one's (``per_core``)."""
+    real-time factors summed (``rtf``) and each one's (``per_core``). MuJoCo's stage timers
+    off, as in every flight, or (``timers``) on, as ``mujoco.mj_step`` runs them by default."""
     cmd = [sys.executable, str(STEPS_SCRIPT), "--floor-only", "--worlds", str(worlds),
            "--duration", f"{duration:g}", "--timestep", f"{timestep:g}", "--repeat", "5"]
+    cmd += ["--timers"] if timers else []
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(cores)]
     outs = [json.loads(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
     per_core = [o["rtf"] for o in outs]
@@ -323,6 +326,7 @@ def main() -> int:
     floors = {base_sim.timestep: bare_floor(auto, args.duration, base_sim.timestep, cores)}
     if low is not None:
         floors[args.low_rate] = bare_floor(auto, args.duration, args.low_rate, cores)
+    timed_floor = bare_floor(auto, args.duration, base_sim.timestep, cores, timers=True)
     crazy = [] if args.skip_crazyflow else run_crazyflow(args, physics_hz)
     print("| executor | start-up | wall | flights/s | flights per core-s | aggregate RTF | "
           "RTF per core | parallel eff. | loop per flight | overhead in worker | "
@@ -377,9 +381,10 @@ def main() -> int:
     print(f"\n| bare MuJoCo floor, batched scene of {auto} worlds | physics | on {cores} cores at "
           "once | per core |")
     print("| --- | --- | --- | --- |")
-    for dt, f in floors.items():
-        print(f"| mj_step, explicit damping, hover forces, timers off | {round(1 / dt)} Hz | "
-              f"{f['rtf']:.0f}x | {', '.join(f'{v:.0f}x' for v in f['per_core'])} |")
+    for dt, f, timers in [(dt, f, "off") for dt, f in floors.items()] + [
+            (base_sim.timestep, timed_floor, "on (mujoco.mj_step's default)")]:
+        print(f"| mj_step, explicit damping, hover forces, timers {timers} | {round(1 / dt)} Hz "
+              f"| {f['rtf']:.0f}x | {', '.join(f'{v:.0f}x' for v in f['per_core'])} |")
     b1 = results["batched1"]
     print(f"\nbatched worlds, parallel efficiency at 2 workers: "
           f"{b1['wall_s'] / (2 * b['wall_s']):.2f} (target >= {TARGETS['batched_efficiency']})")
@@ -392,7 +397,8 @@ def main() -> int:
     floor = floors[base_sim.timestep]
     print(f"batched worlds / bare MuJoCo floor on {cores} cores at {physics_hz} Hz: "
           f"{b['rtf']:.0f}x / {floor['rtf']:.0f}x = {b['rtf'] / floor['rtf']:.2f} (target >= "
-          f"{TARGETS['batched_vs_floor']})")
+          f"{TARGETS['batched_vs_floor']}); against the floor with MuJoCo's timers on (the "
+          f"figures before 2026-12-25): {b['rtf'] / timed_floor['rtf']:.2f}")
     if "batched_low" in results:
         bl, fl = results["batched_low"], floors[args.low_rate]
         print(f"at {round(1 / args.low_rate)} Hz: batched {bl['rtf']:.0f}x, floor "
