@@ -52,8 +52,21 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
     return int(model._address), int(data._address)
 
 
-#: MuJoCo's process-wide timer callback, ``mjtNum (*mjcb_time)(void)``.
-_timer = ctypes.c_void_p.in_dll(_lib, "mjcb_time")
+class _NoTimer:
+    """Stands in for the callback's pointer where the library does not export it."""
+
+    value = None
+
+
+def _timer_pointer():
+    """MuJoCo's process-wide timer callback, ``mjtNum (*mjcb_time)(void)``."""
+    try:
+        return ctypes.c_void_p.in_dll(_lib, "mjcb_time")
+    except ValueError:  # not exported by this build: nothing to turn off
+        return _NoTimer()
+
+
+_timer = _timer_pointer()
 
 
 class _Untimed:

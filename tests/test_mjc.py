@@ -3,6 +3,8 @@ with MuJoCo's stage timers off and leaves the process's timer callback as it fou
 the timers change no bit of a flight."""
 
 import contextlib
+import ctypes
+import ctypes.util
 
 import mujoco
 import numpy as np
@@ -89,3 +91,16 @@ def test_the_timers_change_no_bit_of_a_flight(monkeypatch, name):
     for a, b in ((untimed.state, timed.state), (untimed.u, timed.u),
                  (untimed.rotor_speed, timed.rotor_speed)):
         assert a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def test_a_library_without_the_timer_symbol_leaves_nothing_to_turn_off(monkeypatch):
+    libc = ctypes.util.find_library("c")
+    if libc is None:
+        pytest.skip("no C library to stand in for a MuJoCo without mjcb_time")
+    monkeypatch.setattr(mjc, "_lib", ctypes.CDLL(libc))
+    missing = mjc._timer_pointer()
+    assert missing.value is None
+    monkeypatch.setattr(mjc, "_timer", missing)
+    with mjc.untimed:
+        assert missing.value is None
+    assert missing.value is None
