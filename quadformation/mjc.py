@@ -8,11 +8,12 @@ with the ``_address`` of the Python ``MjModel`` and ``MjData``. It is the very f
 ``mujoco.mj_step`` calls; ``mujoco.mj_step(m, d, n)`` is n calls of it.
 
 :data:`untimed` turns MuJoCo's stage timers off while a flight's compiled code runs. The
-``mujoco`` package installs a default ``mjcb_time`` (a steady clock) when it makes an
-``MjData``, and ``mj_step`` then reads the clock about thirty times per step to fill
-``mjData.timer``, which nothing here reads: a microsecond per step, more than the whole
-bare step of a 4-drone world (docs/performance.md). The timers only count and time; no
-state depends on them, so a flight is the same to the bit with them off.
+``mujoco`` package sets a steady clock as MuJoCo's timer callback ``mjcb_time`` (mujoco 4.2
+when it is imported; 3.5 to 3.12 when it makes an ``MjData`` and none is set), and
+``mj_step`` then reads the clock about thirty times per step to time its stages in
+``mjData.timer``, which nothing here reads: a microsecond per step, more than the whole bare
+step of a 4-drone world (docs/performance.md). The timers only count and time; no state
+depends on them, so a flight is the same to the bit with them off.
 """
 
 from __future__ import annotations
@@ -70,23 +71,26 @@ _timer = _timer_pointer()
 
 
 class _Untimed:
-    """``with untimed:`` MuJoCo's ``mjcb_time`` is NULL inside, and the callback there before
-    (the ``mujoco`` package's default clock, or one a user set) is back after; nested and
-    concurrent uses (threads) share one saving, restored when the last one leaves. Only
-    ``mjData.timer`` sees the difference: the timers count and time, nothing else reads
-    them."""
+    """``with untimed:`` MuJoCo's ``mjcb_time`` is NULL inside; after it, the callback is the
+    one the process had before (the ``mujoco`` package's clock, or one a user set), or, if
+    ``mujoco.set_mjcb_time`` was called meanwhile (by a host law, or on another thread), the
+    one that call set. Nested and concurrent uses (threads) share one saving, given back when
+    the last one leaves; a process forked inside one gets it back at once. Only
+    ``mjData.timer`` sees the difference: its durations stay zero (its counts still count).
+    """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._inside = 0
-        self._saved: int | None = None
+        self._saved: int | None = None  # the C pointer found on the first entry
+        self._set: object = None  # what mujoco.get_mjcb_time() returned then
 
     def __enter__(self) -> None:
         with self._lock:
             if self._inside == 0:
-                self._saved = _timer.value
-            # an MjData made meanwhile (here or on another thread) installs the default
-            # clock again whenever the callback is NULL: clear it at every entry
+                self._saved, self._set = _timer.value, _registered()
+            # cleared at every entry: a callback installed meanwhile (mujoco 3.5-3.12 put
+            # their clock back when an MjData is made with none set) is off again
             _timer.value = None
             self._inside += 1
 
@@ -94,12 +98,26 @@ class _Untimed:
         with self._lock:
             self._inside -= 1
             if self._inside == 0:
-                if _timer.value is None:  # else set meanwhile (by a user or a new MjData)
-                    _timer.value = self._saved
-                self._saved = None
+                self._give_back()
+
+    def _give_back(self) -> None:
+        now = _registered()
+        if now is self._set:
+            _timer.value = self._saved
+        else:  # set meanwhile: what that call made it (its Python object, or the default)
+            mujoco.set_mjcb_time(now)
+        self._saved = self._set = None
 
     def _after_fork(self) -> None:
         self._lock = threading.Lock()
+        if self._inside:  # forked while a thread flew: no flight runs in this process
+            self._inside = 0
+            self._give_back()
+
+
+def _registered():
+    """The Python object of ``mujoco.set_mjcb_time`` (None for the package's own or none)."""
+    return mujoco.get_mjcb_time()
 
 
 #: The context in which flights call :data:`mj_step` (:class:`_Untimed`).

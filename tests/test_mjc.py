@@ -36,8 +36,8 @@ def own_timer():
 def test_the_package_installs_a_clock_that_mj_step_reads_and_untimed_turns_it_off():
     model = mujoco.MjModel.from_xml_string(
         "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>")
-    data = mujoco.MjData(model)  # installs the package's default clock if none is set
-    assert mjc._timer.value  # what untimed exists for
+    data = mujoco.MjData(model)
+    assert mjc._timer.value  # the package's clock (set on import, or by MjData): untimed's why
     mujoco.mj_step(model, data)
     assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0
     data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration = 0.0
@@ -104,3 +104,65 @@ def test_a_library_without_the_timer_symbol_leaves_nothing_to_turn_off(monkeypat
     with mjc.untimed:
         assert missing.value is None
     assert missing.value is None
+
+
+def test_env_and_plant_steps_call_no_timer(own_timer):
+    pytest.importorskip("gymnasium")
+    from quadformation.envs.single import FormationEnv
+    from quadformation.envs.vector import FormationVectorEnv
+    from quadformation.plant import MujocoPlant
+    from quadformation.scene import build_scene
+    from quadformation.config.vehicle import QuadrotorParams
+
+    env = FormationEnv("x", overrides=SHORT)
+    env.reset(seed=0)
+    venv = FormationVectorEnv(2, "x", overrides=SHORT)
+    venv.reset(seed=0)
+    plant = MujocoPlant(build_scene([QuadrotorParams()], np.array([[0.0, 0.0, 1.0]])))
+    own_timer.clear()
+    for _ in range(20):  # 80 physics steps each
+        env.step(env.action_space.sample())
+        venv.step(venv.action_space.sample())
+    plant.step(50)
+    assert own_timer == []
+
+
+def test_a_timer_set_during_a_flight_is_the_one_left_after_it(own_timer):
+    mine = []
+
+    def my_timer():
+        mine.append(1)
+        return 0.0
+
+    for set_to in (my_timer, None):
+        def law(t, x, ref, thrust_ff, _set_to=set_to):
+            if t == 0.0:  # a host law that sets (or unsets) the process's timer mid-flight
+                mujoco.set_mjcb_time(_set_to)
+            u = np.zeros((len(x), 4))
+            u[:, 0] = 0.486 * 9.81 + thrust_ff
+            return u
+
+        package_clock = None
+        if set_to is None:
+            mujoco.set_mjcb_time(None)
+            package_clock = mjc._timer.value  # mujoco 4.2: the package's own clock
+            mujoco.set_mjcb_time(my_timer)
+        simulate(load_scenario("x", SHORT), law=law, progress=False)
+        assert mujoco.get_mjcb_time() is set_to
+        model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+        mine.clear()
+        mujoco.mj_step(model, mujoco.MjData(model))  # raised when the pointer was stale
+        if set_to is None:
+            assert not mine and mjc._timer.value == package_clock
+        else:
+            assert mine
+
+
+def test_a_process_forked_inside_gets_the_timer_back():
+    before = mjc._timer.value
+    u = mjc._Untimed()
+    u.__enter__()
+    u.__enter__()
+    assert mjc._timer.value is None
+    u._after_fork()  # what the child of a fork made while another thread flew runs
+    assert u._inside == 0 and mjc._timer.value == before
