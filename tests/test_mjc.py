@@ -17,6 +17,19 @@ from quadformation.sim import simulate
 SHORT = ["sim.duration=0.4", "sim.final_window=0.2"]
 
 
+def hover_command(x, thrust_ff):
+    """A host law's commands: the nominal drone's weight plus the feed-forward, no feedback."""
+    u = np.zeros((len(x), 4))
+    u[:, 0] = 0.486 * 9.81 + thrust_ff
+    return u
+
+
+def step_an_empty_model():
+    """One mj_step of a model of its own, outside any flight."""
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    mujoco.mj_step(model, mujoco.MjData(model))
+
+
 @pytest.fixture
 def own_timer():
     """A Python timer callback installed for the test (and the package's state after)."""
@@ -56,11 +69,9 @@ def test_a_flight_calls_no_timer_and_gives_back_the_one_it_found(own_timer):
 
     def hover(t, x, ref, thrust_ff):  # a host law: it runs between the flight's kernels
         law_saw.append(mjc._timer.value)
-        u = np.zeros((len(x), 4))
-        u[:, 0] = 0.486 * 9.81 + thrust_ff
-        return u
+        return hover_command(x, thrust_ff)
 
-    def timer_calls(seconds, **kw):
+    def timer_calls(seconds):
         """The user's timer's calls in flights of ``seconds``: the set-up's few mj_forward
         calls read it (outside the flight), the flight's mj_steps must not."""
         own_timer.clear()
@@ -75,9 +86,8 @@ def test_a_flight_calls_no_timer_and_gives_back_the_one_it_found(own_timer):
     assert timer_calls(0.2) == timer_calls(1.0)  # 4 x 800 more mj_steps, no more calls
     assert law_saw and set(law_saw) == {None}
     assert mjc._timer.value == before
-    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
     own_timer.clear()
-    mujoco.mj_step(model, mujoco.MjData(model))
+    step_an_empty_model()
     assert own_timer  # still the process's timer
 
 
@@ -138,9 +148,7 @@ def test_a_timer_set_during_a_flight_is_the_one_left_after_it(own_timer):
         def law(t, x, ref, thrust_ff, _set_to=set_to):
             if t == 0.0:  # a host law that sets (or unsets) the process's timer mid-flight
                 mujoco.set_mjcb_time(_set_to)
-            u = np.zeros((len(x), 4))
-            u[:, 0] = 0.486 * 9.81 + thrust_ff
-            return u
+            return hover_command(x, thrust_ff)
 
         package_clock = None
         if set_to is None:
@@ -149,9 +157,8 @@ def test_a_timer_set_during_a_flight_is_the_one_left_after_it(own_timer):
             mujoco.set_mjcb_time(my_timer)
         simulate(load_scenario("x", SHORT), law=law, progress=False)
         assert mujoco.get_mjcb_time() is set_to
-        model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
         mine.clear()
-        mujoco.mj_step(model, mujoco.MjData(model))  # raised when the pointer was stale
+        step_an_empty_model()  # raised when the pointer was stale
         if set_to is None:
             assert not mine and mjc._timer.value == package_clock
         else:
