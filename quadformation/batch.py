@@ -36,7 +36,6 @@ from quadformation import logstore, mjc
 from quadformation.disturbances import plant_params
 from quadformation.errors import ParameterError
 from quadformation.forces import joint_forces
-from quadformation.formation import FollowerReferences
 from quadformation.forces import plant_constants
 from quadformation.jit import kernel
 from quadformation.layout import NX
@@ -45,8 +44,8 @@ from quadformation.config.vehicle import QuadrotorParams
 from quadformation.scenario import Scenario
 from quadformation.scene import build_scene
 from quadformation.logstore import LogBuffers
-from quadformation.sim import (allocate_log, build_controller, flight_inputs, mujoco_warnings,
-                               outcome, result_of)
+from quadformation.sim import (allocate_log, build_controller, build_formation, flight_inputs,
+                               mujoco_warnings, outcome, result_of)
 
 #: Keys every sample of a batch must share, and the value each batched flight uses.
 BATCH_SETTINGS = {"sim.actuation": "wrench", "sim.contacts": "off", "sim.damping": "explicit"}
@@ -59,7 +58,7 @@ def structure_key(sc: Scenario) -> tuple:
     return (1 + sc.n_followers, sc.sim.timestep, sc.sim.control_rate, sc.sim.integrator,
             sc.sim.damping,
             sc.sim.aero_update, sc.sim.engine, sc.control.law, law_log_size(sc),
-            sc.quadrotor.gravity)
+            sc.quadrotor.gravity, sc.formation.mode)
 
 
 def _is_record(value) -> bool:
@@ -126,6 +125,7 @@ class _World:
 
     sc: Scenario
     law: object
+    formation: object  #: the formation strategy (a CompiledFormation)
     law_state: np.ndarray
     consts: loop_kernel.LoopConstants
     tables: loop_kernel.Tables
@@ -143,13 +143,13 @@ def _world(sc: Scenario) -> _World:
         raise ParameterError(f"control.law = {sc.control.law!r} is a plain-Python law: it flies "
                              "one world at a time (batched worlds run compiled laws)")
     law = controller.law()
-    followers = FollowerReferences(sc.formation_config(), sc.n_followers)
+    formation = build_formation(sc)
     n = 1 + sc.n_followers
     t, tables, consts = flight_inputs(
-        sc, mixer=Mixer(p).constants, formation=followers.constants,
+        sc, mixer=Mixer(p).constants, formation=formation,
         plant=plant_constants(flown, aero=sc.aero, controller_thrust_coeff=p.thrust_coeff))
     names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
-    return _World(sc=sc, law=law, law_state=law.new_state(n), consts=consts, tables=tables,
+    return _World(sc=sc, law=law, formation=formation, law_state=law.new_state(n), consts=consts, tables=tables,
                   log=None, t=t, names=names, flown=flown)
 
 
@@ -172,13 +172,14 @@ def _park(w, pose, qpos, qvel, weight, ctrl, qfrc, parked):
 
 @kernel(cache=False)
 def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, params, state,
-                    consts, tables, log, seen, ctrl, aero, qfrc, weights, start, active, parked,
-                    rows, status, drone):
+                    formation, consts, tables, log, seen, ctrl, aero, qfrc, weights, start,
+                    active, parked, rows, status, drone):
     """Control updates k0 .. k1 - 1 of every active world, then the physics of all at once.
 
     qpos (W, N, 7), qvel (W, N, 6) and qfrc (W, N, 6) are views of the one MjData (qfrc: the
     drones' free-joint rows of ``qfrc_applied``); ctrl (W, N, 4) and aero (W, N, 6) the
-    worlds' thrust and held aerodynamic wrench; params, consts, tables, log the worlds' law
+    worlds' thrust and held aerodynamic wrench; formation the strategy's kernel (its
+    constants and states are each world's consts and tables); params, consts, tables, log the worlds' law
     constants, loop constants, tables and logs stacked (:func:`stack_records`; world w's
     own are :func:`world_of`), state (W, N, state_size) the laws' states; k_last (W,) the
     last row of each world; weights (W,) N, m g of a drone of each world; start (W, N, 7)
@@ -195,7 +196,7 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, param
                 continue
             wlog = world_of(log, w)
             s, d = loop_kernel.control_step(k, qpos[w], qvel[w], update, world_of(params, w),
-                                            state[w], world_of(consts, w),
+                                            state[w], formation, world_of(consts, w),
                                             world_of(tables, w), wlog, seen, ctrl[w],
                                             aero[w])
             if s != loop_kernel.OK:
@@ -309,6 +310,10 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     aero = np.zeros((W, n, 6))
     start = qpos.copy()  # where a world whose flight ended is held (_park)
     law = worlds[0].law
+    formation = worlds[0].formation.update
+    if any(w.formation.update is not formation for w in worlds):
+        raise ParameterError("batched worlds fly one formation kernel: formation.mode = "
+                             f"{sc0.formation.mode!r} built different kernels for the samples")
     # The worlds' records stacked field by field (one compiled kernel whatever K; world w's
     # own record is rebuilt from views in the kernel, with nothing to count or copy)
     # the measured states only where some world measures with noise (else the true-state
@@ -339,7 +344,8 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     while k < end and active.any():
         with mjc.untimed:
             k = fly_batch_chunk(k, min(k + 250, end), k_last, m_ptr, d_ptr, nsub, qpos, qvel,
-                                law.update, params, law_state, consts, tables, log, seen,
+                                law.update, params, law_state, formation, consts, tables, log,
+                                seen,
                                 ctrl, aero, qfrc, weights, start, active, parked, rows, status,
                                 drone)
         warned = mujoco_warnings(data)

@@ -7,8 +7,9 @@ Per drone, in order (each piece a kernel of its own module, :mod:`quadformation.
    the ground check's altitude;
 3. what the drone measures: the true state plus the sensor-noise table's row (``[sensors]``);
 4. its reference: the leader's from the precomputed table; a follower's from the states it
-   has *received* of the others (link-delay table, ``[links]``) through
-   :func:`formation.follower_ref_of`;
+   has *received* of its graph neighbours (``[graph]``'s table, rebuilt here for knn and
+   range graphs: :func:`formations.graph.rebuild`; link-delay table, ``[links]``, per
+   edge) through the formation strategy's kernel (:mod:`quadformation.formations.base`);
 5. the control law, whichever it is (:mod:`quadformation.laws.base`): commands u, which
    must be finite (else the flight ends as diverged, naming the law and the drone);
 6. the mixer with reported saturation (:func:`mixer.mix_of`): commanded rotor speeds;
@@ -33,7 +34,7 @@ import numpy as np
 
 from quadformation.forces import (PlantConstants, aero_wrench_of, aero_wrenches, joint_forces,
                                   motor_speed_of)
-from quadformation.formation import FormationParams, follower_ref_of
+from quadformation.formations.graph import GraphArrays, GraphParams, rebuild
 from quadformation.frames import paper_state_of
 from quadformation.jit import kernel
 from quadformation.mixer import MixerParams, mix_of
@@ -48,7 +49,9 @@ class LoopConstants(NamedTuple):
     """Everything constant over a run that the control update needs."""
 
     mixer: MixerParams  #: the controller's inverse mixer
-    formation: FormationParams
+    formation: NamedTuple  #: the formation strategy's constants (its ``params``)
+    graph: GraphParams  #: the communication graph's rule
+    dt_control: float  #: s, control period (update k is at t = k dt_control)
     plant: PlantConstants  #: the plant's own constants
     max_cos_tilt: float  #: cos of sim.max_tilt_deg
     max_distance: float  #: m, sim.max_distance
@@ -68,6 +71,8 @@ class Tables(NamedTuple):
     sensor_error: np.ndarray  #: (T, N, 12) measured - true state ((0, N, 12) when off)
     links: np.ndarray  #: (T, N, N) int: update index of drone j's state that i uses
     wind: np.ndarray  #: (T, N, 3) m/s world-frame wind at each drone ((1, N, 3) zeros when off)
+    graph: GraphArrays  #: the neighbour table (rewritten every update for knn and range)
+    formation_state: np.ndarray  #: (N, state_size) the formation strategy's memory per drone
 
 
 class LogArrays(NamedTuple):
@@ -103,10 +108,12 @@ def state_status(x, max_cos_tilt, max_distance, min_altitude):
     return OK
 
 
-@kernel
-def sense_step(k, qpos, qvel, c, tab, log, seen):
+@kernel(cache=False)
+def sense_step(k, qpos, qvel, formation, c, tab, log, seen):
     """Steps 1-4 of control update ``k`` for every drone: state (logged), checks, what each
-    drone measures, its reference; rows k of x, xm, qpos, qvel and ref written.
+    drone measures, its reference (``formation``: the strategy's kernel,
+    :class:`~quadformation.formations.base.CompiledFormation`); rows k of x, xm, qpos, qvel
+    and ref written.
 
     Returns
     -------
@@ -139,15 +146,23 @@ def sense_step(k, qpos, qvel, c, tab, log, seen):
     ref = log.ref[k]
     for j in range(12):
         ref[0, j] = tab.leader_ref[k, j]
+    g = tab.graph
+    if c.graph.dynamic:  # who hears whom, from where the drones truly are
+        rebuild(x, c.graph, g)
+    t = k * c.dt_control
     for i in range(1, n):
-        if c.links_on:
-            for s in range(n):
+        nbr = g.nbr[i, :g.count[i]]
+        if c.links_on:  # its own state, and its neighbours' as their links delivered them
+            for j in range(12):
+                seen[i, j] = measured[tab.links[k, i, i], i, j]
+            for q in range(nbr.shape[0]):
+                s = nbr[q]
                 row = tab.links[k, i, s]
                 for j in range(12):
                     seen[s, j] = measured[row, s, j]
-            follower_ref_of(i, seen, c.formation, ref[i])
+            formation(c.formation, i, t, seen, nbr, tab.formation_state[i], ref[i])
         else:
-            follower_ref_of(i, xm, c.formation, ref[i])
+            formation(c.formation, i, t, xm, nbr, tab.formation_state[i], ref[i])
     return OK, -1
 
 
@@ -189,8 +204,8 @@ def actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero):
 
 
 @kernel(cache=False)
-def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen, ctrl,
-                 aero):
+def control_step(k, qpos, qvel, update, law_params, law_state, formation, c, tab, log, seen,
+                 ctrl, aero):
     """Control update ``k`` of every drone; row k of every log written, outputs in place.
 
     Parameters
@@ -199,6 +214,8 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
     qpos (N, 7), qvel (N, 6) : MuJoCo free-joint state (views into MjData).
     update, law_params, law_state : the control law (:class:`law.CompiledLaw`), its
         constants and its (N, state_size) per-drone states.
+    formation : the formation strategy's kernel (its constants are ``c.formation``, its
+        states ``tab.formation_state``).
     c : LoopConstants.  tab : Tables.  log : LogArrays.
     seen : (N, 12) scratch: the states a follower has received (links on).
     ctrl : (N, 4) receives the rotor thrusts, N (a view of ``data.ctrl``, or the plant's
@@ -211,7 +228,7 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
     (status, drone): OK, or the first drone's failed check (then only the state rows of
     row k are written), or BADCOMMAND for the first drone whose command is not finite.
     """
-    status, drone = sense_step(k, qpos, qvel, c, tab, log, seen)
+    status, drone = sense_step(k, qpos, qvel, formation, c, tab, log, seen)
     if status != OK:
         return status, drone
     xm = log.measured[k] if c.sensors_on else log.state[k]
@@ -248,8 +265,8 @@ def physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
 
 
 @kernel(cache=False)
-def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, c,
-                 tab, log, seen, ctrl, aero, qfrc):
+def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
+                 formation, c, tab, log, seen, ctrl, aero, qfrc):
     """The rest of update ``k`` after a plain-Python law wrote every command into
     ``log.u[k]`` (:mod:`quadformation.laws.host`): steps 6-8 for every drone, then, unless
     k is ``k_last``, the physics steps and steps 1-4 of update k + 1.
@@ -265,12 +282,12 @@ def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, q
     w_row = 0 if tab.wind.shape[0] == 1 else k
     physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.rotor_speed[k],
                   tab.wind[w_row], c.plant, aero, ctrl, qfrc)
-    return sense_step(k + 1, qpos, qvel, c, tab, log, seen)
+    return sense_step(k + 1, qpos, qvel, formation, c, tab, log, seen)
 
 
 @kernel(cache=False)
 def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
-              update, law_params, law_state, c, tab, log, seen, ctrl, aero, qfrc):
+              update, law_params, law_state, formation, c, tab, log, seen, ctrl, aero, qfrc):
     """Control updates k0 .. k1 - 1, each but row ``k_last`` followed by its physics steps.
 
     Returns
@@ -279,8 +296,8 @@ def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench,
     the row whose state check failed, its status and the drone.
     """
     for k in range(k0, k1):
-        status, drone = control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log,
-                                     seen, ctrl, aero)
+        status, drone = control_step(k, qpos, qvel, update, law_params, law_state, formation,
+                                     c, tab, log, seen, ctrl, aero)
         if status != OK:
             return k, status, drone
         if k == k_last:

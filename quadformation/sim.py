@@ -22,7 +22,7 @@ from tqdm import tqdm
 from quadformation import disturbances, logstore, mjc
 from quadformation import loop as loop_kernel
 from quadformation.errors import ParameterError, ScenarioError
-from quadformation.formation import FollowerReferences
+from quadformation.formations.base import CompiledFormation
 from quadformation.forces import plant_constants
 from quadformation.frames import NX
 from quadformation.jit import uncompiled
@@ -57,7 +57,8 @@ class Loop:
     plant: MujocoPlant
     controller: Controller
     mixer: Mixer
-    followers: FollowerReferences
+    #: the formation strategy (``formation.mode``), built by its registered builder
+    formation: CompiledFormation
     #: the registered law the controller was built from (``control.law``); "" for a law
     #: given as ``law=``, which its own ``name`` names
     law_name: str = ""
@@ -105,9 +106,41 @@ class Loop:
             controller = build_controller(sc)
         else:
             controller = host.as_controller(law)
-        followers = FollowerReferences(sc.formation_config(), sc.n_followers)
-        return cls(sc, scene, plant, controller, Mixer(p), followers,
+        return cls(sc, scene, plant, controller, Mixer(p), build_formation(sc),
                    law_name=sc.control.law if law is None else "")
+
+    @property
+    def followers(self):
+        """The strategy over the complete graph for NumPy callers
+        (:class:`~quadformation.formations.base.FollowerReferences`)."""
+        from quadformation.formations.base import FollowerReferences
+
+        return FollowerReferences(self.formation, self.scenario.n_followers)
+
+
+def build_formation(sc: Scenario) -> CompiledFormation:
+    """The scenario's formation strategy (``formation.mode``), built by its own builder from
+    the registry (:mod:`quadformation.formations`).
+
+    Raises
+    ------
+    ParameterError
+        what the builder refuses; a plug-in that raises anything else, or returns something
+        that is not a CompiledFormation, is reported with its name and package.
+    """
+    strategy = sc.strategy
+    try:
+        built = strategy.build(sc)
+    except ParameterError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a plug-in's bug, reported as such
+        raise ParameterError(f"formation.mode = {strategy.name!r} (from {strategy.package}): "
+                             f"building it raised {type(exc).__name__}: {exc}") from exc
+    if not isinstance(built, CompiledFormation):
+        raise ParameterError(f"formation.mode = {strategy.name!r} (from {strategy.package}): "
+                             f"its build() returned {type(built).__name__}, not a "
+                             "quadformation.formations.CompiledFormation")
+    return built
 
 
 def build_controller(sc: Scenario) -> Controller:
@@ -198,6 +231,7 @@ class _Run:
     law: CompiledLaw | HostLawInfo
     fly: object  # loop.fly_chunk (loop.host_advance for a host law), or its un-compiled self
     update: object  # the law's kernel, or its un-compiled self (None for a host law)
+    formation: object  # the formation strategy's kernel, or its un-compiled self
     law_state: np.ndarray
     consts: loop_kernel.LoopConstants
     tables: loop_kernel.Tables
@@ -225,8 +259,8 @@ class _Run:
             return self.fly(k0, k1, k_last, model, data, self.loop.scenario.substeps,
                             pl.per_step_forces, pl.aero_update == "physics",
                             pl.actuation == "wrench", pl.qpos, pl.qvel, self.update,
-                            self.law.params, self.law_state, self.consts, self.tables,
-                            self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                            self.law.params, self.law_state, self.formation, self.consts,
+                            self.tables, self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
         except Exception as exc:  # noqa: BLE001 - a law's kernel raised (sim.engine = "reference")
             if (type(exc).__module__.startswith("numba")
                     and self.loop.scenario.sim.engine == "fast"):
@@ -267,8 +301,8 @@ class _Run:
                 log.law_log[k] = extra
             status, drone = self.fly(k, k_last, model, data, self.loop.scenario.substeps,
                                      pl.per_step_forces, pl.aero_update == "physics",
-                                     pl.actuation == "wrench", pl.qpos, pl.qvel, c, tab, log,
-                                     self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                                     pl.actuation == "wrench", pl.qpos, pl.qvel, self.formation,
+                                     c, tab, log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
             if k == k_last:
                 return k + 1, loop_kernel.OK, -1
             self.sensed = k + 1
@@ -282,8 +316,8 @@ class _Run:
         (status, drone). For a caller that needs row k before choosing the commands (the
         environments of :mod:`quadformation.envs`)."""
         pl = self.loop.plant
-        status, drone = self.sense(k, pl.qpos, pl.qvel, self.consts, self.tables, self.log,
-                                   self.seen)
+        status, drone = self.sense(k, pl.qpos, pl.qvel, self.formation, self.consts,
+                                   self.tables, self.log, self.seen)
         self.sensed = k
         return status, drone
 
@@ -429,7 +463,7 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     if log_dir is not None:
         logstore.clear(log_dir, subfolders=(INPUTS,))
     t, tables, consts = flight_inputs(sc, mixer=loop.mixer.constants,
-                                      formation=loop.followers.constants,
+                                      formation=loop.formation,
                                       plant=loop.plant.constants,
                                       directory=None if log_dir is None else log_dir / INPUTS)
     log = allocate_log(len(t), n, law.log_size, measured=consts.sensors_on,
@@ -448,22 +482,24 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
 
     if plain:
         run = _Run(loop=loop, law=law, fly=made(loop_kernel.host_advance), update=None,
-                   law_state=np.zeros((n, 0)), consts=consts, tables=tables, log=log,
+                   formation=made(loop.formation.update), law_state=np.zeros((n, 0)), consts=consts, tables=tables, log=log,
                    seen=np.zeros((n, NX)), log_dir=log_dir, host=loop.controller, t=t,
                    sense=made(loop_kernel.sense_step))
         if compiled:  # compile both kernels on row 0 (no physics step, no call of the law)
             pl = loop.plant
             model, data = mjc.addresses(pl.model, pl.data)
-            run.sense(0, pl.qpos, pl.qvel, consts, tables, log, run.seen)
+            run.sense(0, pl.qpos, pl.qvel, run.formation, consts, tables, log, run.seen)
             run.fly(0, 0, model, data, sc.substeps, pl.per_step_forces,
                     pl.aero_update == "physics", pl.actuation == "wrench", pl.qpos, pl.qvel,
-                    consts, tables, log, run.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                    run.formation, consts, tables, log, run.seen, pl.ctrl, pl.aero_buffer,
+                    pl.qfrc)
+            tables.formation_state[:] = loop.formation.new_state(n)
         reset = getattr(loop.controller, "reset", None)
         if callable(reset):
             reset(n, 1.0 / sc.sim.control_rate)
         return run, t
     run = _Run(loop=loop, law=law, fly=made(loop_kernel.fly_chunk), update=made(law.update),
-               law_state=law.new_state(n), consts=consts, tables=tables, log=log,
+               formation=made(loop.formation.update), law_state=law.new_state(n), consts=consts, tables=tables, log=log,
                seen=np.zeros((n, NX)), log_dir=log_dir)
     if compiled:
         # Compile (or load numba's cache) outside the timed loop; row 0 and the law's
@@ -480,6 +516,7 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
                 f"({' '.join(first[:3])[:400]} ...); run it with sim.engine = 'reference' to "
                 "find the line in plain Python") from None
         run.law_state[:] = law.new_state(n)
+        tables.formation_state[:] = loop.formation.new_state(n)
     return run, t
 
 
@@ -573,10 +610,13 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
                   ) -> tuple[np.ndarray, loop_kernel.Tables, loop_kernel.LoopConstants]:
     """What a flight reads at every update, computed ahead of it: the control times t (T,),
     the tables (the leader's reference and thrust feedforward; the disturbance tables drawn
-    from the scenario seed's generators, one per feature) and the loop's constants, from the
-    mixer's, formation's and plant's constants. A feature that is off gets no table and its
+    from the scenario seed's generators, one per feature; the graph's neighbour table and
+    the formation strategy's fresh states) and the loop's constants, from the mixer's and
+    plant's constants and the formation strategy (a
+    :class:`~quadformation.formations.base.CompiledFormation`). A feature that is off gets no table and its
     switch off. With ``directory`` (a streamed flight longer than :data:`INPUT_CHUNK`
     updates) the time and the leader's table are files there, the same values."""
+    from quadformation.formations.graph import graph_arrays, graph_params
     from quadformation.scenario import control_updates
 
     dt = 1.0 / sc.sim.control_rate
@@ -598,10 +638,12 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
     wind = (disturbances.wind_table(sc.wind, t, n, rng["wind"]) if sc.wind.active
             else np.zeros((1, n, 3)))
     tables = loop_kernel.Tables(leader_ref=leader_refs, thrust_ff=thrust_ff,
-                                sensor_error=sensor_error, links=links, wind=wind)
+                                sensor_error=sensor_error, links=links, wind=wind,
+                                graph=graph_arrays(sc.graph, n),
+                                formation_state=formation.new_state(n))
     m = sc.motors
     consts = loop_kernel.LoopConstants(
-        mixer=mixer, formation=formation,
+        mixer=mixer, formation=formation.params, graph=graph_params(sc.graph), dt_control=dt,
         plant=plant, max_cos_tilt=math.cos(math.radians(sc.sim.max_tilt_deg)),
         max_distance=float(sc.sim.max_distance), min_altitude=float(sc.sim.min_altitude),
         sensors_on=sensors_on, links_on=links_on,

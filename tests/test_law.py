@@ -113,11 +113,13 @@ def test_follower_references(x, offsets_mode, plane_gain):
                                     k_rep=1.2, k_damp=0.3,
                                     offsets=formation.polygon_offsets(1.5, 3),
                                     plane_gain=plane_gain)
-    p = formation.FollowerReferences(cfg, 3).constants
+    refs = formation.FollowerReferences(cfg, 3)
+    p, update = refs.constants, refs.strategy.update
+    nbr, count = formation.complete_neighbours(4)
     for i in range(1, 4):
         a, b = np.zeros(12), np.zeros(12)
-        formation.follower_ref_of(i, x, p, a)
-        uncompiled(formation.follower_ref_of)(i, x, p, b)
+        update(p, i, 0.0, x, nbr[i, :count[i]], np.zeros(0), a)
+        uncompiled(update)(p, i, 0.0, x, nbr[i, :count[i]], np.zeros(0), b)
         same(a, b)
 
 
@@ -435,7 +437,8 @@ def test_a_failed_state_check_names_the_first_drone_with_every_state_logged(comp
     qpos[2, 0] = np.nan                                          # and a later NaN
     qvel = np.full((4, 6), 0.01)
     sense = loop.sense_step if compiled else uncompiled(loop.sense_step)
-    status, drone = sense(3, qpos, qvel, w.consts, w.tables, log, np.zeros((4, NX)))
+    status, drone = sense(3, qpos, qvel, w.formation.update, w.consts, w.tables, log,
+                          np.zeros((4, NX)))
     assert (status, drone) == (loop.TILTED, 1)
     x3 = np.zeros(12)
     frames.paper_state_of(qpos[3], qvel[3], x3)

@@ -35,7 +35,7 @@ def suggest(name: str, accepted) -> str:
 
 #: Value kinds: numbers, NaN-able numbers (NaN = "computed"), whole numbers, booleans,
 #: strings (among ``choices``), [x, y, z], lists of [x, y, z], lists of numbers.
-KINDS = ("float", "optfloat", "int", "bool", "str", "vec3", "matrix3", "floats")
+KINDS = ("float", "optfloat", "int", "bool", "str", "vec3", "matrix3", "floats", "pairs")
 _NUMERIC = ("float", "optfloat", "int")
 
 
@@ -240,6 +240,14 @@ def check_value(table: str, name: str, value: Any, meta, *, default: Any = None)
         if not isinstance(value, (list, tuple)):
             _fail(where, name, name, value, f"expected a list of numbers{unit_txt}")
         return [_number(v, f"{name}[{i}]", *ctx) for i, v in enumerate(value)]
+    if kind == "pairs":
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(r, (list, tuple)) and len(r) == 2 and all(
+                    isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in r)
+                for r in value):
+            _fail(where, name, name, value, "expected a list of [i, j] pairs of whole numbers "
+                  ">= 0")
+        return [[int(v) for v in r] for r in value]
     # matrix3
     if not isinstance(value, (list, tuple)) or not all(
             isinstance(r, (list, tuple)) and len(r) == 3 for r in value):

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadformation.config.sections import MODES
 from quadformation.errors import ParameterError
 
 
@@ -18,7 +17,7 @@ class FormationConfig:
 
     Attributes
     ----------
-    mode : "potential" (Eq. 30-36) or "offsets" (Eq. 27).
+    mode : the strategy: "potential" (Eq. 30-36), "offsets" (Eq. 27) or another registered.
     radius : R, m, leader-follower distance.
     neighbour_distance : d, m, desired distance between adjacent followers.
     k_att : attraction gain (dimensionless: metres of reference shift per metre of
@@ -40,8 +39,11 @@ class FormationConfig:
     plane_gain: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ParameterError(f"formation.mode must be one of {MODES}, got {self.mode!r}")
+        from quadformation.config.strategies import formation_names
+
+        if self.mode not in formation_names():
+            raise ParameterError(f"formation.mode must be one of {formation_names()}, got "
+                                 f"{self.mode!r}")
         for name in ("radius", "neighbour_distance"):
             if not getattr(self, name) > 0:
                 raise ParameterError(f"formation.{name} must be > 0 m")

@@ -33,7 +33,7 @@ _NAME = re.compile(r"[a-z][a-z0-9_]*\Z")
 #: Scenario tables a law may not declare: the scenario's own.
 RESERVED = frozenset({"name", "description", "seed", "sim", "quadrotor", "aero", "fuzzy",
                       "control", "leader", "formation", "output", "video", "wind",
-                      "sensors", "plant", "motors", "links"})
+                      "sensors", "plant", "motors", "links", "graph"})
 
 
 @dataclass(frozen=True)
@@ -76,89 +76,169 @@ class LawError(ParameterError):
     """A law that cannot be registered, found or built."""
 
 
-_LAWS: dict[str, Law] = {}
-_PROBLEMS: dict[str, str] = {}
-_LOADED = False
+class Registry:
+    """One kind of plug-in (laws, formation strategies): declarations of one frozen class,
+    found through the entry points of one group, read once and lazily; built-ins first
+    (their entry points, or :attr:`builtin` where the installed metadata lacks them), a
+    broken plug-in left out and reported with its reason while the others keep working.
 
+    Parameters
+    ----------
+    kind : what an item is called in errors ("law", "formation").
+    cls : the declaration class (:class:`Law`); items must be instances of it, with
+        ``name``, ``build``, ``sections`` and ``package`` fields.
+    public : the class's public name in errors ("quadformation.laws.Law").
+    group : the entry-point group.
+    builtin : this package's own entry points, {name: "module:object"}.
+    selector : the scenario key that selects an item ("control.law").
+    error : the exception class raised (a :class:`ParameterError`).
+    """
 
-def _check(law: Any, origin: str) -> Law:
-    if not isinstance(law, Law):
-        raise LawError(f"{origin}: expected a quadformation.laws.Law, got "
-                       f"{type(law).__name__}")
-    if not isinstance(law.name, str) or not _NAME.match(law.name):
-        raise LawError(f"{origin}: law name {law.name!r} must be lower case letters, digits "
-                       "and underscores, starting with a letter")
-    if not callable(law.build):
-        raise LawError(f"{origin}: law {law.name!r}: build must be callable")
-    from quadformation.config.fields import Section
+    #: every registry, so that a table is declared by one class whichever kind declares it
+    _ALL: list["Registry"] = []
 
-    for table, cls in law.sections.items():
-        if table in RESERVED or not _NAME.match(table):
-            raise LawError(f"{origin}: law {law.name!r} declares section [{table}], which is "
-                           "the scenario's own or not a valid table name")
-        if not (isinstance(cls, type) and issubclass(cls, Section)
-                and dataclasses.is_dataclass(cls)):
-            raise LawError(f"{origin}: law {law.name!r}: section [{table}] must be a "
-                           "quadformation.config.Section dataclass")
-        own = getattr(cls, "table", "")
-        if own and own != table:  # its errors would name [own] where the scenario has [table]
-            raise LawError(f"{origin}: law {law.name!r} declares section [{table}] with "
-                           f"{cls.__name__}, whose table is {own!r}; set table = {table!r} "
-                           "in the class (its errors name that table)")
-        try:  # every scenario builds the table at its defaults: they must be valid
-            cls()
-        except Exception as exc:  # noqa: BLE001 - the plug-in's own validation
-            raise LawError(f"{origin}: law {law.name!r}: section [{table}] refuses its own "
-                           f"defaults ({exc})") from None
-        for other in _LAWS.values():
-            if table in other.sections and other.sections[table] is not cls:
-                raise LawError(f"{origin}: law {law.name!r} declares section [{table}], "
-                               f"already declared by law {other.name!r} "
-                               f"({other.package}) with another class")
-    return law
+    def __init__(self, *, kind: str, cls: type, public: str, group: str,
+                 builtin: Mapping[str, str], selector: str, error: type):
+        self.kind, self.cls, self.public, self.group = kind, cls, public, group
+        self.builtin, self.selector, self.error = dict(builtin), selector, error
+        self.items: dict[str, Any] = {}
+        self.broken: dict[str, str] = {}
+        self.loaded = False
+        Registry._ALL.append(self)
 
+    def _check(self, item: Any, origin: str):
+        kind, err = self.kind, self.error
+        if not isinstance(item, self.cls):
+            raise err(f"{origin}: expected a {self.public}, got {type(item).__name__}")
+        if not isinstance(item.name, str) or not _NAME.match(item.name):
+            raise err(f"{origin}: {kind} name {item.name!r} must be lower case letters, digits "
+                      "and underscores, starting with a letter")
+        if not callable(item.build):
+            raise err(f"{origin}: {kind} {item.name!r}: build must be callable")
+        from quadformation.config.fields import Section
 
-def _add(law: Law, origin: str, package: str) -> None:
-    law = _check(law, origin)
-    if law.name in _LAWS:
-        have = _LAWS[law.name]
-        if have is law:
+        for table, cls in item.sections.items():
+            if table in RESERVED or not _NAME.match(table):
+                raise err(f"{origin}: {kind} {item.name!r} declares section [{table}], which "
+                          "is the scenario's own or not a valid table name")
+            if not (isinstance(cls, type) and issubclass(cls, Section)
+                    and dataclasses.is_dataclass(cls)):
+                raise err(f"{origin}: {kind} {item.name!r}: section [{table}] must be a "
+                          "quadformation.config.Section dataclass")
+            own = getattr(cls, "table", "")
+            if own and own != table:  # its errors would name [own] where the file has [table]
+                raise err(f"{origin}: {kind} {item.name!r} declares section [{table}] with "
+                          f"{cls.__name__}, whose table is {own!r}; set table = {table!r} "
+                          "in the class (its errors name that table)")
+            try:  # every scenario builds the table at its defaults: they must be valid
+                cls()
+            except Exception as exc:  # noqa: BLE001 - the plug-in's own validation
+                raise err(f"{origin}: {kind} {item.name!r}: section [{table}] refuses its own "
+                          f"defaults ({exc})") from None
+            for registry in Registry._ALL:
+                for other in registry.items.values():
+                    if table in other.sections and other.sections[table] is not cls:
+                        raise err(f"{origin}: {kind} {item.name!r} declares section "
+                                  f"[{table}], already declared by {registry.kind} "
+                                  f"{other.name!r} ({other.package}) with another class")
+        return item
+
+    def _add(self, item, origin: str, package: str) -> None:
+        item = self._check(item, origin)
+        if item.name in self.items:
+            have = self.items[item.name]
+            if have is item:
+                return
+            raise self.error(f"{origin}: {self.kind} name {item.name!r} is already taken by "
+                             f"{have.package or 'another registration'}; choose another name")
+        self.items[item.name] = dataclasses.replace(item, package=package)
+
+    def load(self) -> None:
+        """Read the entry points (once)."""
+        if self.loaded:
             return
-        raise LawError(f"{origin}: law name {law.name!r} is already taken by "
-                       f"{have.package or 'another registration'}; choose another name")
-    _LAWS[law.name] = dataclasses.replace(law, package=package)
-
-
-def _load() -> None:
-    global _LOADED
-    if _LOADED:
-        return
-    _LOADED = True
-    try:
-        found = list(metadata.entry_points(group=GROUP))
-    except Exception as exc:  # noqa: BLE001 - broken metadata of another distribution
-        _PROBLEMS["<metadata>"] = f"the installed entry points could not be read ({exc})"
-        found = []
-    ours = {ep.name: ep for ep in found if ep.value in BUILTIN.values()}
-    for name, value in BUILTIN.items():  # ours first, so a plug-in cannot take their names
-        ep = ours.get(name) or metadata.EntryPoint(name=name, value=value, group=GROUP)
-        _add(ep.load(), f"entry point {name} = {value!r}", "quadformation")
-    for ep in found:
-        if ep.value in BUILTIN.values():
-            continue
-        dist = getattr(getattr(ep, "dist", None), "name", None) or "an unknown distribution"
-        origin = f"plug-in {ep.name!r} ({ep.value}, from {dist})"
+        self.loaded = True
+        group, builtin = self.group, self.builtin
         try:
-            law = ep.load()
-            if isinstance(law, Law) and law.name != ep.name:  # the name a user selects
-                raise LawError(f"{origin}: the entry point is named {ep.name!r} but its law "
-                               f"is {law.name!r}; name it as the law "
-                               f"({law.name} = \"{ep.value}\"), as pdc, lqr and pid are")
-            _add(law, origin, dist)
-        except Exception as exc:  # noqa: BLE001 - a broken plug-in must not stop the others
-            text = str(exc) if isinstance(exc, LawError) else (
-                f"{origin} failed to load: {type(exc).__name__}: {exc}{_raised_at(exc)}")
-            _PROBLEMS[ep.name] = text
+            found = list(metadata.entry_points(group=group))
+        except Exception as exc:  # noqa: BLE001 - broken metadata of another distribution
+            self.broken["<metadata>"] = f"the installed entry points could not be read ({exc})"
+            found = []
+        ours = {ep.name: ep for ep in found if ep.value in builtin.values()}
+        for name, value in builtin.items():  # ours first: a plug-in cannot take their names
+            ep = ours.get(name) or metadata.EntryPoint(name=name, value=value, group=group)
+            self._add(ep.load(), f"entry point {name} = {value!r}", "quadformation")
+        names = list(builtin)
+        as_ours = ", ".join(names[:-1]) + (" and " if len(names) > 1 else "") + names[-1]
+        for ep in found:
+            if ep.value in builtin.values():
+                continue
+            dist = getattr(getattr(ep, "dist", None), "name", None) or "an unknown distribution"
+            origin = f"plug-in {ep.name!r} ({ep.value}, from {dist})"
+            try:
+                item = ep.load()
+                if isinstance(item, self.cls) and item.name != ep.name:  # the name selected
+                    raise self.error(
+                        f"{origin}: the entry point is named {ep.name!r} but its {self.kind} "
+                        f"is {item.name!r}; name it as the {self.kind} "
+                        f"({item.name} = \"{ep.value}\"), as {as_ours} are")
+                self._add(item, origin, dist)
+            except Exception as exc:  # noqa: BLE001 - a broken plug-in must not stop others
+                text = str(exc) if isinstance(exc, self.error) else (
+                    f"{origin} failed to load: {type(exc).__name__}: {exc}{_raised_at(exc)}")
+                self.broken[ep.name] = text
+
+    def register(self, item, *, package: str = ""):
+        """Register an item from Python (what an entry point does at install time)."""
+        self.load()
+        self._add(item, f"register({item.name!r})" if isinstance(item, self.cls)
+                  else "register()", package or "a Python caller")
+        return self.items[item.name]
+
+    def unregister(self, name: str) -> None:
+        """Remove an item registered from Python (tests, notebooks); built-ins stay."""
+        self.load()
+        if name in self.builtin:
+            raise self.error(f"{self.kind} {name!r} is built in and cannot be removed")
+        self.items.pop(name, None)
+
+    def names(self) -> tuple[str, ...]:
+        """Every registered name, built-ins first."""
+        self.load()
+        return tuple(self.items)
+
+    def all(self) -> dict:
+        """Every registered item by name."""
+        self.load()
+        return dict(self.items)
+
+    def problems(self) -> dict[str, str]:
+        """Plug-ins that could not be registered, by entry-point name: why."""
+        self.load()
+        return dict(self.broken)
+
+    def get(self, name: str):
+        """The registered item ``name``; else the error naming the accepted values, and why a
+        plug-in of that name is missing if it failed."""
+        self.load()
+        if name in self.items:
+            return self.items[name]
+        if name in self.broken:
+            raise self.error(f"{self.selector} = {name!r}: {self.broken[name]}")
+        raise self.error(f"{self.selector} = {name!r}: accepted values are "
+                         f"{', '.join(map(repr, self.items))}")
+
+    def sections(self) -> dict[str, type]:
+        """Every table the registered items declare, in registration order."""
+        out: dict[str, type] = {}
+        for item in self.all().values():
+            for table, cls in item.sections.items():
+                out.setdefault(table, cls)
+        return out
+
+    def why_missing(self, name: str) -> str | None:
+        """Why a plug-in of that name is not registered, if one failed; else None."""
+        return self.problems().get(name)
 
 
 def _raised_at(exc: BaseException) -> str:
@@ -179,6 +259,11 @@ def _raised_at(exc: BaseException) -> str:
     return ""
 
 
+#: The registry of control laws.
+LAWS = Registry(kind="law", cls=Law, public="quadformation.laws.Law", group=GROUP,
+                builtin=BUILTIN, selector="control.law", error=LawError)
+
+
 def register(law: Law, *, package: str = "") -> Law:
     """Register a law from Python (what an entry point does at install time).
 
@@ -187,36 +272,27 @@ def register(law: Law, *, package: str = "") -> Law:
     LawError
         when ``law`` is not a valid :class:`Law`, or its name or a section is taken.
     """
-    _load()
-    _add(law, f"register({law.name!r})" if isinstance(law, Law) else "register()",
-         package or "a Python caller")
-    return _LAWS[law.name]
+    return LAWS.register(law, package=package)
 
 
 def unregister(name: str) -> None:
     """Remove a law registered from Python (tests, notebooks); built-ins stay."""
-    _load()
-    if name in BUILTIN:
-        raise LawError(f"law {name!r} is built in and cannot be removed")
-    _LAWS.pop(name, None)
+    LAWS.unregister(name)
 
 
 def law_names() -> tuple[str, ...]:
     """Every registered law's name, built-ins first."""
-    _load()
-    return tuple(_LAWS)
+    return LAWS.names()
 
 
 def laws() -> dict[str, Law]:
     """Every registered law by name."""
-    _load()
-    return dict(_LAWS)
+    return LAWS.all()
 
 
 def problems() -> dict[str, str]:
     """Plug-ins that could not be registered, by entry-point name: why."""
-    _load()
-    return dict(_PROBLEMS)
+    return LAWS.problems()
 
 
 def get_law(name: str) -> Law:
@@ -227,22 +303,12 @@ def get_law(name: str) -> Law:
     LawError
         naming the accepted laws, and why a plug-in of that name is missing if it failed.
     """
-    _load()
-    if name in _LAWS:
-        return _LAWS[name]
-    if name in _PROBLEMS:
-        raise LawError(f"control.law = {name!r}: {_PROBLEMS[name]}")
-    raise LawError(f"control.law = {name!r}: accepted values are "
-                   f"{', '.join(map(repr, _LAWS))}")
+    return LAWS.get(name)
 
 
 def law_sections() -> dict[str, type]:
     """Every table the registered laws declare, in registration order."""
-    out: dict[str, type] = {}
-    for law in laws().values():
-        for table, cls in law.sections.items():
-            out.setdefault(table, cls)
-    return out
+    return LAWS.sections()
 
 #: The public name of :func:`register` (``quadformation.register_law``).
 register_law = register
@@ -250,4 +316,4 @@ register_law = register
 
 def why_missing(name: str) -> str | None:
     """Why a plug-in law of that name is not registered, if one failed; else None."""
-    return problems().get(name)
+    return LAWS.why_missing(name)

@@ -16,7 +16,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from quadformation.config.disturbances import SECTIONS as DISTURBANCES
+from quadformation.config.graph import GraphSection
 from quadformation.config.registry import BUILTIN, get_law, law_sections, laws
+from quadformation.config.strategies import BUILTIN as BUILTIN_FORMATIONS
+from quadformation.config.strategies import formation_sections, formations, get_formation
 from quadformation.config.sections import (ControlSection, FormationSection, FuzzySection,
                                            LeaderSection, OutputSection, SimSection)
 from quadformation.config.vehicle import DEFAULT_VEHICLE, AeroSwitches, QuadrotorParams
@@ -29,7 +32,8 @@ LOG_BUDGET_BYTES = 4 * 2**30
 CORE_HEAD: dict[str, type] = {"sim": SimSection, "quadrotor": QuadrotorParams,
                               "aero": AeroSwitches, "fuzzy": FuzzySection}
 CORE_TAIL: dict[str, type] = {"control": ControlSection, "leader": LeaderSection,
-                              "formation": FormationSection, "output": OutputSection,
+                              "formation": FormationSection, "graph": GraphSection,
+                              "output": OutputSection,
                               "video": VideoOptions, **DISTURBANCES}
 #: Defaults of the top-level keys (the loader's, and the key table's "default" column); the
 #: name's is the scenario file's stem.
@@ -49,8 +53,8 @@ TOP_LEVEL = {"name": "scenario name (default: the file name)",
 
 def sections() -> dict[str, type]:
     """Every scenario table and its Section class, in file order: the scenario's own and
-    those of every registered law (plug-ins included)."""
-    return {**CORE_HEAD, **law_sections(), **CORE_TAIL}
+    those of every registered law and formation strategy (plug-ins included)."""
+    return {**CORE_HEAD, **law_sections(), **formation_sections(), **CORE_TAIL}
 
 
 @dataclass(frozen=True)
@@ -93,6 +97,12 @@ class Scenario:
     def law(self):
         """The registered :class:`~quadformation.config.registry.Law` of ``control.law``."""
         return get_law(self.control.law)
+
+    @property
+    def strategy(self):
+        """The registered :class:`~quadformation.config.strategies.Formation` of
+        ``formation.mode``."""
+        return get_formation(self.formation.mode)
 
     # Derived values --------------------------------------------------------------
     @property
@@ -195,12 +205,16 @@ class Scenario:
         return Path("renders") / self.name
 
     def written_tables(self) -> list[str]:
-        """The tables a resolved scenario writes: the scenario's own, the built-in laws',
-        and a plug-in law's when it is selected or not at its defaults."""
-        registered = laws()
-        own = {t for name in BUILTIN if name in registered for t in registered[name].sections}
-        law = registered.get(self.control.law)
-        selected = set(law.sections) if law is not None else set()
+        """The tables a resolved scenario writes: the scenario's own, the built-in laws' and
+        strategies', and a plug-in's when it is selected or not at its defaults."""
+        own, selected = set(), set()
+        for registered, builtin, chosen in ((laws(), BUILTIN, self.control.law),
+                                            (formations(), BUILTIN_FORMATIONS,
+                                             self.formation.mode)):
+            own |= {t for name in builtin if name in registered
+                    for t in registered[name].sections}
+            item = registered.get(chosen)
+            selected |= set(item.sections) if item is not None else set()
         return [t for t in self.tables if t in CORE_HEAD or t in CORE_TAIL or t in own
                 or t in selected or self.tables[t] != type(self.tables[t])()]
 

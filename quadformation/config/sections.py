@@ -13,12 +13,15 @@ from dataclasses import dataclass
 
 from quadformation.config.fields import LazyChoices, Section, key, subsection
 from quadformation.config.registry import law_names, why_missing
+from quadformation.config.strategies import formation_names
+from quadformation.config.strategies import why_missing as why_formation_missing
 
 #: MuJoCo integrators by scenario name (quadformation.scene maps them to MuJoCo's enum).
 INTEGRATORS = ("euler", "rk4", "implicit", "implicitfast")
 #: Leader path kinds.
 PATHS = ("steps", "waypoints", "sine")
-#: Formation modes: potential fields (Eq. 30-36) or fixed offsets (Eq. 27).
+#: The paper's formation modes: potential fields (Eq. 30-36) or fixed offsets (Eq. 27);
+#: ``formation.mode`` accepts every registered strategy (:mod:`quadformation.config.strategies`).
 MODES = ("potential", "offsets")
 #: Trim of the PDC's thrust: the rules' own trims, or the attitude's exact hover thrust.
 TRIMS = ("rules", "attitude")
@@ -212,8 +215,10 @@ class LeaderSection(Section):
 class FormationSection(Section):
     table = "formation"
 
-    mode: str = key("potential", "-", "potential: Eq. (30)-(36); offsets: Eq. (27)", kind="str",
-                   choices=MODES)
+    mode: str = key("potential", "-", "the formation strategy (`quadformation formations`): "
+                   "potential: Eq. (30)-(36), the paper's; offsets: Eq. (27); or another "
+                   "registered one", kind="str",
+                   choices=LazyChoices(formation_names, why_formation_missing))
     radius: float = key(1.5, "m", "R, leader-follower distance", gt=0)
     n_followers: int = key(3, "-", "followers placed on a polygon when `followers` is empty",
                           kind="int", gt=0, le=MAX_FOLLOWERS)

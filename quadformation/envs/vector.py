@@ -43,7 +43,6 @@ from quadformation.envs.episode import (build_commander, check_mode, check_same_
                                         episode_steps, load_episode, option_overrides)
 from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero, tilt_of
 from quadformation.forces import plant_constants
-from quadformation.formation import FollowerReferences
 from quadformation.layout import NX
 from quadformation.mixer import Mixer
 
@@ -143,7 +142,7 @@ class FormationVectorEnv(VectorEnv):
 
     # --- worlds -----------------------------------------------------------------------
     def _inputs(self, w: int, options, seed) -> _WorldInputs:
-        from quadformation.sim import flight_inputs
+        from quadformation.sim import build_formation, flight_inputs
 
         try:  # full precision, whatever numpy prints
             key = tuple(option_overrides(options).items())
@@ -164,8 +163,7 @@ class FormationVectorEnv(VectorEnv):
                 hit = _Shared(
                     sc=sc, controller=build_commander(sc, self.action_mode).controller,
                     flown=flown, mixer=Mixer(p).constants,
-                    formation=FollowerReferences(sc.formation_config(),
-                                                 sc.n_followers).constants,
+                    formation=build_formation(sc),
                     plant=plant_constants(flown, aero=sc.aero,
                                           controller_thrust_coeff=p.thrust_coeff))
             except ValueError as exc:  # bad options (ScenarioError, ...): which world's
@@ -214,6 +212,7 @@ class FormationVectorEnv(VectorEnv):
         law = worlds[0].commander.law
         self._law = law
         self._law_commands = batched.commands_of(law.update)
+        self._formation = worlds[0].shared.formation.update
         self._T = len(worlds[0].t)
         self._log = allocate_log(self._T, N, law.log_size, measured=True, worlds=K)
         self._worlds = worlds
@@ -302,8 +301,8 @@ class FormationVectorEnv(VectorEnv):
         self._fresh = np.zeros(K, dtype=bool)
         self._clipped_total = np.zeros(K, dtype=np.int64)
         every = np.ones(K, dtype=bool)
-        batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
-                             self._log, self._seen, every, self._status, self._drone)
+        batched.sense_worlds(self._k, self._qpos, self._qvel, self._formation, self._consts,
+                             self._tables, self._log, self._seen, every, self._status, self._drone)
         obs, _ = self._observe(self._k.copy())
         return obs, {"seed": np.array([wi.sc.seed for wi in self._worlds])}
 
@@ -353,8 +352,8 @@ class FormationVectorEnv(VectorEnv):
                 except BaseException:
                     self._unbuilt = f"world {w}'s autoreset raised"
                     raise
-            batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
-                                 self._log, self._seen, restart, self._status, self._drone)
+            batched.sense_worlds(self._k, self._qpos, self._qvel, self._formation,
+                                 self._consts, self._tables, self._log, self._seen, restart, self._status, self._drone)
         if self._fresh.any():
             for w in np.flatnonzero(self._fresh & ~restart):  # reset last step: fly from row 0
                 self._hold_at_start(w)
@@ -370,7 +369,8 @@ class FormationVectorEnv(VectorEnv):
             self._status[terminated] = loop_kernel.BADCOMMAND
         with mjc.untimed:
             batched.advance_worlds(self._k, self._m, self._d, self._nsub, self._qpos,
-                                   self._qvel, self._consts, self._tables, self._log,
+                                   self._qvel, self._formation, self._consts, self._tables,
+                                   self._log,
                                    self._seen, self._ctrl, self._aero, self._qfrc, active,
                                    self._parked, self._status, self._drone)
         if self._warnings[self._fatal].any():  # the worlds' shared state cannot be trusted
