@@ -1,4 +1,5 @@
-"""Command line: ``quadformation run | render | list | validate | keys | laws | sweep | sweep-plot``."""
+"""Command line: ``quadformation run | render | list | validate | keys | laws | formations |
+sweep | sweep-plot``."""
 
 from __future__ import annotations
 
@@ -61,6 +62,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("keys", help="print every scenario key with default, unit and meaning")
     sub.add_parser("laws", help="list the control laws (built in and from installed plug-ins), "
                    "their packages and scenario tables; and plug-ins that failed to load")
+    sub.add_parser("formations", help="list the formation strategies (formation.mode: built in "
+                   "and from installed plug-ins), their packages and scenario tables; and "
+                   "plug-ins that failed to load")
     sweep_cli.add_parsers(sub)
     return p
 
@@ -290,14 +294,26 @@ def cmd_keys(_args) -> int:
 
 
 def cmd_laws(_args) -> int:
-    from quadformation.config.registry import laws, problems
+    from quadformation.config.registry import LAWS
 
-    rows = [(law.name, law.package, ", ".join(f"[{t}]" for t in law.sections)
-             or "no table of its own", law.doc) for law in laws().values()]
+    return _print_registered(LAWS)
+
+
+def cmd_formations(_args) -> int:
+    from quadformation.config.strategies import FORMATIONS
+
+    return _print_registered(FORMATIONS)
+
+
+def _print_registered(registry) -> int:
+    """One line per registered law or strategy: name, package, tables, doc; the plug-ins
+    that failed to load on stderr."""
+    rows = [(item.name, item.package, ", ".join(f"[{t}]" for t in item.sections)
+             or "no table of its own", item.doc) for item in registry.all().values()]
     widths = [max(len(row[i]) for row in rows) for i in range(3)]
     for row in rows:  # columns as wide as their longest entry (a plug-in's long name)
         print("  ".join(f"{v:{w}s}" for v, w in zip(row, widths)) + "  " + row[3])
-    for name, why in problems().items():
+    for name, why in registry.problems().items():
         print(f"warning: plug-in {name!r} is not available: {why}", file=sys.stderr)
     return EXIT_OK
 
@@ -332,7 +348,8 @@ def _dispatch(args) -> int:
         print(f"error: {problem}", file=sys.stderr)
         return EXIT_INPUT
     handler = {"run": cmd_run, "render": cmd_render, "list": cmd_list, "validate": cmd_validate,
-               "keys": cmd_keys, "laws": cmd_laws, **sweep_cli.COMMANDS}[args.command]
+               "keys": cmd_keys, "laws": cmd_laws, "formations": cmd_formations,
+               **sweep_cli.COMMANDS}[args.command]
     try:
         return handler(args)
     except DivergenceError as exc:

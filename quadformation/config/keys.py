@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 
 from quadformation.config.registry import laws
+from quadformation.config.strategies import formations
 from quadformation.config.scenario import TOP_DEFAULTS, TOP_LEVEL, sections
 from quadformation.resources import scenario_dir
 
@@ -19,9 +20,13 @@ README_MARKER = "<!-- generated: python -m quadformation.scenario --write-readme
 
 
 def _owner(table: str) -> str:
-    """", read by law(s) ..." for a law's table."""
-    names = [law.name for law in laws().values() if table in law.sections]
-    return f" (read by control.law = {' / '.join(names)})" if names else ""
+    """", read by law(s) ..." for a law's table, ", read by formation.mode = ..." for a
+    formation strategy's."""
+    for key, registered in (("control.law", laws()), ("formation.mode", formations())):
+        names = [item.name for item in registered.values() if table in item.sections]
+        if names:
+            return f" (read by {key} = {' / '.join(names)})"
+    return ""
 
 
 def describe_schema() -> str:

@@ -208,9 +208,10 @@ def _cell_size(x, want, capacity):
 
 
 @kernel
-def _knn_size(x, N_target, capacity):
-    """Cell size of a knn grid: the smallest (halving from the box's largest extent) with
-    at most N_target cells, so a cell holds a few drones on average."""
+def _knn_size(x, target, capacity):
+    """Cell size of a knn grid: about the smallest (bisected between the box's largest extent
+    and a millionth of it) whose grid has at most ``target`` cells, so a cell holds a
+    couple of drones on average whatever the swarm's shape (a line, a plane, a cloud)."""
     N = x.shape[0]
     lox = loy = loz = math.inf
     hix = hiy = hiz = -math.inf
@@ -219,13 +220,17 @@ def _knn_size(x, N_target, capacity):
         loy, hiy = min(loy, x[i, 8]), max(hiy, x[i, 8])
         loz, hiz = min(loz, x[i, 10]), max(hiz, x[i, 10])
     ext = (hix - lox, hiy - loy, hiz - loz)
-    h = max(ext[0], ext[1], ext[2], 1e-6) * (1.0 + GRID_MARGIN)
-    for _ in range(200):
-        nx, ny, nz = _cells(ext, 0.5 * h)
-        if nx * ny * nz > min(N_target, capacity):
-            return h
-        h *= 0.5
-    return h
+    hi = max(ext[0], ext[1], ext[2], 1e-6) * (1.0 + GRID_MARGIN)
+    lo = hi * 1e-6
+    want = min(target, capacity)
+    for _ in range(40):  # cells(h) falls as h grows: keep cells(hi) <= want
+        mid = math.sqrt(lo * hi)
+        cells = ((ext[0] / mid + 1.0) * (ext[1] / mid + 1.0) * (ext[2] / mid + 1.0))
+        if cells <= want:
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 @kernel
@@ -260,12 +265,13 @@ def _d2(x, i, j):
 def _nearest_of(i, x, k, leader, h, grid, a, best_j):
     """Follower i's k nearest candidates into best_j (k,) (ordered by distance, then
     index), searching rings of cells outward until no farther cell can hold a nearer one;
-    returns how many were found (fewer than k only when there are fewer candidates)."""
+    returns how many were found (fewer than k only when there are fewer candidates) and how
+    many distances were evaluated."""
     nx, ny, nz, lox, loy, loz = grid
     best_d2 = a.nearest_d2
     c = a.cell_of[i]
     cx, cy, cz = c % nx, (c // nx) % ny, c // (nx * ny)
-    filled = 0
+    filled = examined = 0
     rmax = max(nx, ny, nz)
     for r in range(rmax + 1):
         for dz in range(-r, r + 1):
@@ -287,12 +293,28 @@ def _nearest_of(i, x, k, leader, h, grid, a, best_j):
                             j = a.cell_items[q]
                             if _candidate(j, i, leader):
                                 filled = _insert(best_j, best_d2, filled, k, j, _d2(x, i, j))
+                                examined += 1
                     dx += step if step > 0 else 1
-        if filled == k:
-            reach = r * h * (1.0 - GRID_MARGIN)
-            if best_d2[k - 1] < reach * reach:
+        if filled == k:  # done when no drone outside the cells searched can be nearer
+            reach = _outside(x[i, 6], cx, nx, lox, r, h)
+            reach = min(reach, _outside(x[i, 8], cy, ny, loy, r, h))
+            reach = min(reach, _outside(x[i, 10], cz, nz, loz, r, h))
+            if reach == math.inf or best_d2[k - 1] < reach * reach:
                 break
-    return filled
+    return filled, examined
+
+
+@kernel
+def _outside(p, c, n, lo, r, h):
+    """m, distance from coordinate p (in cell c of n along its axis, grid origin lo, cell
+    size h) to the nearest cell beyond the 2 r + 1 around c, less a margin for rounding;
+    inf when those cells reach both ends of the grid."""
+    d = math.inf
+    if c - r > 0:
+        d = p - (lo + (c - r) * h)
+    if c + r + 1 < n:
+        d = min(d, lo + (c + r + 1) * h - p)
+    return max(d - GRID_MARGIN * h, 0.0)
 
 
 @kernel
@@ -313,12 +335,15 @@ def _add_sorted(nbr, count, i, j):
 @kernel
 def rebuild(x, g, a):
     """The knn or range table of the drones' states x (N, 12) into a.nbr, a.count
-    (:class:`GraphArrays`) by the rule g (:class:`GraphParams`), with a uniform grid."""
+    (:class:`GraphArrays`) by the rule g (:class:`GraphParams`), with a uniform grid.
+    Returns the number of pair distances evaluated (the cost the grid saves: an all-pairs
+    scan evaluates N (N - 1))."""
     N = x.shape[0]
     for i in range(N):
         a.count[i] = 0
+    examined = 0
     if N < 2:
-        return
+        return examined
     capacity = a.cell_start.shape[0] - 1
     if g.knn:
         k = a.nearest.shape[1]
@@ -326,7 +351,8 @@ def rebuild(x, g, a):
         grid = _grid(x, h, a)
         for i in range(1, N):
             best = a.nearest[i]
-            got = _nearest_of(i, x, k, g.leader, h, grid, a, best)
+            got, seen = _nearest_of(i, x, k, g.leader, h, grid, a, best)
+            examined += seen
             for q in range(got):
                 _add_sorted(a.nbr, a.count, i, best[q])
                 if not g.directed and best[q] != 0:
@@ -345,13 +371,16 @@ def rebuild(x, g, a):
                         cell = xx + nx * (y + ny * z)
                         for q in range(a.cell_start[cell], a.cell_start[cell + 1]):
                             j = a.cell_items[q]
-                            if _candidate(j, i, g.leader) and _d2(x, i, j) <= r2:
-                                _add_sorted(a.nbr, a.count, i, j)
+                            if _candidate(j, i, g.leader):
+                                examined += 1
+                                if _d2(x, i, j) <= r2:
+                                    _add_sorted(a.nbr, a.count, i, j)
     if g.leader == LEADER_ALL:
         for i in range(1, N):
             _add_sorted(a.nbr, a.count, i, 0)
     elif g.leader == LEADER_FIRST:
         _add_sorted(a.nbr, a.count, 1, 0)
+    return examined
 
 
 # --- connectivity --------------------------------------------------------------------------
