@@ -1,5 +1,6 @@
 """Every example in examples/ runs (examples/plugin_law is built, installed and flown by
-tests/test_plugins.py); train_formation.py's evaluation through the sweep machinery is
+tests/test_plugins.py, examples/plugin_formation registered and flown by
+tests/test_formation_plugins.py); train_formation.py's evaluation through the sweep machinery is
 checked without stable-baselines3, with fake policies."""
 
 import dataclasses
@@ -164,6 +165,6 @@ def test_train_formation_evaluates_a_policy_through_the_sweep_machinery(tmp_path
 
 
 def test_every_example_is_tested():
-    tested = {"host_law_vs_pdc.py", "plugin_law", "train_formation.py"}
+    tested = {"host_law_vs_pdc.py", "plugin_law", "plugin_formation", "train_formation.py"}
     here = {p.name for p in (REPO / "examples").iterdir() if not p.name.startswith((".", "_"))}
     assert here <= tested | {"README.md"}, f"untested examples: {here - tested}"
