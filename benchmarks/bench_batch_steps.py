@@ -53,12 +53,12 @@ from quadformation.sim import allocate_log  # noqa: E402
 
 
 @kernel(cache=False)
-def _control_only(rows, qpos, qvel, update, params, state, formation, c, tab, log, seen, ctrl,
-                  aero):
+def _control_only(rows, qpos, qvel, update, params, state, formation, formation_params, c, tab,
+                  log, seen, ctrl, aero):
     bad = 0
     for k in range(rows):
-        s, _ = loop.control_step(k, qpos, qvel, update, params, state, formation, c, tab, log,
-                                 seen, ctrl, aero)
+        s, _ = loop.control_step(k, qpos, qvel, update, params, state, formation,
+                                 formation_params, c, tab, log, seen, ctrl, aero)
         bad += s != loop.OK
     return bad
 
@@ -137,7 +137,8 @@ def main() -> None:
     qvel = np.full((n, 6), 0.01)
     rows = len(w.t) - 1
     control = best(lambda: _control_only(rows, qpos, qvel, w.law.update, w.law.params,
-                                         w.law_state, w.formation.update, w.consts,
+                                         w.law_state, w.formation.update,
+                                         w.formation.params, w.consts,
                                          w.tables, wlog,
                                          np.zeros((n, NX)), np.zeros((n, 4)),
                                          np.zeros((n, 6))), args.repeat) / rows

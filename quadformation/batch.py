@@ -172,14 +172,15 @@ def _park(w, pose, qpos, qvel, weight, ctrl, qfrc, parked):
 
 @kernel(cache=False)
 def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, params, state,
-                    formation, consts, tables, log, seen, ctrl, aero, qfrc, weights, start,
-                    active, parked, rows, status, drone):
+                    formation, formation_params, consts, tables, log, seen, ctrl, aero, qfrc,
+                    weights, start, active, parked, rows, status, drone):
     """Control updates k0 .. k1 - 1 of every active world, then the physics of all at once.
 
     qpos (W, N, 7), qvel (W, N, 6) and qfrc (W, N, 6) are views of the one MjData (qfrc: the
     drones' free-joint rows of ``qfrc_applied``); ctrl (W, N, 4) and aero (W, N, 6) the
-    worlds' thrust and held aerodynamic wrench; formation the strategy's kernel (its
-    constants and states are each world's consts and tables); params, consts, tables, log the worlds' law
+    worlds' thrust and held aerodynamic wrench; formation the strategy's kernel,
+    formation_params its worlds' constants stacked (their states are in the tables);
+    params, consts, tables, log the worlds' law
     constants, loop constants, tables and logs stacked (:func:`stack_records`; world w's
     own are :func:`world_of`), state (W, N, state_size) the laws' states; k_last (W,) the
     last row of each world; weights (W,) N, m g of a drone of each world; start (W, N, 7)
@@ -196,7 +197,8 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, param
                 continue
             wlog = world_of(log, w)
             s, d = loop_kernel.control_step(k, qpos[w], qvel[w], update, world_of(params, w),
-                                            state[w], formation, world_of(consts, w),
+                                            state[w], formation,
+                                            world_of(formation_params, w), world_of(consts, w),
                                             world_of(tables, w), wlog, seen, ctrl[w],
                                             aero[w])
             if s != loop_kernel.OK:
@@ -325,6 +327,7 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     for wi, w in enumerate(worlds):
         w.log = world_of(log, wi)
     params = stack_records([w.law.params for w in worlds])
+    formation_params = stack_records([w.formation.params for w in worlds])
     consts = stack_records([w.consts for w in worlds])
     tables = stack_records([w.tables for w in worlds])
     law_state = np.stack([w.law_state for w in worlds])
@@ -344,8 +347,8 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
     while k < end and active.any():
         with mjc.untimed:
             k = fly_batch_chunk(k, min(k + 250, end), k_last, m_ptr, d_ptr, nsub, qpos, qvel,
-                                law.update, params, law_state, formation, consts, tables, log,
-                                seen,
+                                law.update, params, law_state, formation, formation_params,
+                                consts, tables, log, seen,
                                 ctrl, aero, qfrc, weights, start, active, parked, rows, status,
                                 drone)
         warned = mujoco_warnings(data)

@@ -49,7 +49,6 @@ class LoopConstants(NamedTuple):
     """Everything constant over a run that the control update needs."""
 
     mixer: MixerParams  #: the controller's inverse mixer
-    formation: NamedTuple  #: the formation strategy's constants (its ``params``)
     graph: GraphParams  #: the communication graph's rule
     dt_control: float  #: s, control period (update k is at t = k dt_control)
     plant: PlantConstants  #: the plant's own constants
@@ -109,11 +108,11 @@ def state_status(x, max_cos_tilt, max_distance, min_altitude):
 
 
 @kernel(cache=False)
-def sense_step(k, qpos, qvel, formation, c, tab, log, seen):
+def sense_step(k, qpos, qvel, formation, formation_params, c, tab, log, seen):
     """Steps 1-4 of control update ``k`` for every drone: state (logged), checks, what each
-    drone measures, its reference (``formation``: the strategy's kernel,
-    :class:`~quadformation.formations.base.CompiledFormation`); rows k of x, xm, qpos, qvel
-    and ref written.
+    drone measures, its reference (``formation``, ``formation_params``: the strategy's
+    kernel and constants, :class:`~quadformation.formations.base.CompiledFormation`); rows k
+    of x, xm, qpos, qvel and ref written.
 
     Returns
     -------
@@ -160,9 +159,9 @@ def sense_step(k, qpos, qvel, formation, c, tab, log, seen):
                 row = tab.links[k, i, s]
                 for j in range(12):
                     seen[s, j] = measured[row, s, j]
-            formation(c.formation, i, t, seen, nbr, tab.formation_state[i], ref[i])
+            formation(formation_params, i, t, seen, nbr, tab.formation_state[i], ref[i])
         else:
-            formation(c.formation, i, t, xm, nbr, tab.formation_state[i], ref[i])
+            formation(formation_params, i, t, xm, nbr, tab.formation_state[i], ref[i])
     return OK, -1
 
 
@@ -204,8 +203,8 @@ def actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero):
 
 
 @kernel(cache=False)
-def control_step(k, qpos, qvel, update, law_params, law_state, formation, c, tab, log, seen,
-                 ctrl, aero):
+def control_step(k, qpos, qvel, update, law_params, law_state, formation, formation_params, c,
+                 tab, log, seen, ctrl, aero):
     """Control update ``k`` of every drone; row k of every log written, outputs in place.
 
     Parameters
@@ -214,8 +213,10 @@ def control_step(k, qpos, qvel, update, law_params, law_state, formation, c, tab
     qpos (N, 7), qvel (N, 6) : MuJoCo free-joint state (views into MjData).
     update, law_params, law_state : the control law (:class:`law.CompiledLaw`), its
         constants and its (N, state_size) per-drone states.
-    formation : the formation strategy's kernel (its constants are ``c.formation``, its
-        states ``tab.formation_state``).
+    formation, formation_params : the formation strategy's kernel and constants (its
+        per-drone states are ``tab.formation_state``). The strategy's constants travel
+        beside its kernel, as the law's do, never inside ``c``: a cached kernel that takes
+        ``c`` (actuate_step) would otherwise record a plug-in's own types in numba's cache.
     c : LoopConstants.  tab : Tables.  log : LogArrays.
     seen : (N, 12) scratch: the states a follower has received (links on).
     ctrl : (N, 4) receives the rotor thrusts, N (a view of ``data.ctrl``, or the plant's
@@ -228,7 +229,7 @@ def control_step(k, qpos, qvel, update, law_params, law_state, formation, c, tab
     (status, drone): OK, or the first drone's failed check (then only the state rows of
     row k are written), or BADCOMMAND for the first drone whose command is not finite.
     """
-    status, drone = sense_step(k, qpos, qvel, formation, c, tab, log, seen)
+    status, drone = sense_step(k, qpos, qvel, formation, formation_params, c, tab, log, seen)
     if status != OK:
         return status, drone
     xm = log.measured[k] if c.sensors_on else log.state[k]
@@ -266,7 +267,7 @@ def physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
 
 @kernel(cache=False)
 def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
-                 formation, c, tab, log, seen, ctrl, aero, qfrc):
+                 formation, formation_params, c, tab, log, seen, ctrl, aero, qfrc):
     """The rest of update ``k`` after a plain-Python law wrote every command into
     ``log.u[k]`` (:mod:`quadformation.laws.host`): steps 6-8 for every drone, then, unless
     k is ``k_last``, the physics steps and steps 1-4 of update k + 1.
@@ -282,12 +283,13 @@ def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, q
     w_row = 0 if tab.wind.shape[0] == 1 else k
     physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.rotor_speed[k],
                   tab.wind[w_row], c.plant, aero, ctrl, qfrc)
-    return sense_step(k + 1, qpos, qvel, formation, c, tab, log, seen)
+    return sense_step(k + 1, qpos, qvel, formation, formation_params, c, tab, log, seen)
 
 
 @kernel(cache=False)
 def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
-              update, law_params, law_state, formation, c, tab, log, seen, ctrl, aero, qfrc):
+              update, law_params, law_state, formation, formation_params, c, tab, log, seen, ctrl,
+              aero, qfrc):
     """Control updates k0 .. k1 - 1, each but row ``k_last`` followed by its physics steps.
 
     Returns
@@ -297,7 +299,7 @@ def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench,
     """
     for k in range(k0, k1):
         status, drone = control_step(k, qpos, qvel, update, law_params, law_state, formation,
-                                     c, tab, log, seen, ctrl, aero)
+                                     formation_params, c, tab, log, seen, ctrl, aero)
         if status != OK:
             return k, status, drone
         if k == k_last:

@@ -27,7 +27,7 @@ TILT_MARGIN = 1e-6
 #: for its metrics keeps just these (:func:`quadformation.batch.simulate_batch`'s ``read``).
 #: Of the references it reads the leader's only, :attr:`SimResult.leader_reference`, which
 #: an unkept ``ref`` leaves in the result as the flight's input table.
-LOG_READ = frozenset({"state", "saturated"})
+LOG_READ = frozenset({"state", "saturated", "u"})
 #: Control updates whose metrics are computed at once (1049 s at 250 Hz; about 100 MB of
 #: work arrays for 4 drones): a longer run's log, e.g. memory-mapped from disk, is read
 #: in pieces of this many and their extremes, sums and counts combined. The extremes are
@@ -80,6 +80,12 @@ class Metrics:
     preflight_max_eig : 1/s, with control.preflight = "warn" (pdc, lqr): the largest real
         part of the design's blend linearized at hover at the leader's heading (> -0.1: the
         pre-flight check would have refused it); absent from :meth:`as_dict` otherwise.
+    convergence_time_s, hausdorff_m, edge_length_error_max, min_connectivity, near_miss_s,
+    control_effort, isolated_followers : the formation-control literature's metrics,
+        defined in :mod:`quadformation.formation_metrics` (formation error: the slot error
+        to the target shape; convergence below 5 cm); None (null in JSON) where there is
+        nothing to measure (a formation that never converged, no links between followers,
+        no follower).
     """
 
     status: str
@@ -107,6 +113,13 @@ class Metrics:
     neighbour_distance_m: float
     n_followers: int
     preflight_max_eig: float | None = None
+    convergence_time_s: float | None = None
+    hausdorff_m: float | None = None
+    edge_length_error_max: float | None = None
+    min_connectivity: float | None = None
+    near_miss_s: float = 0.0
+    control_effort: float = 0.0
+    isolated_followers: str = ""
 
     def __post_init__(self):
         # numpy scalars (np.float64, np.bool_, np.int64) become the Python floats, bools and
@@ -269,6 +282,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
     nan = float("nan")
     # the whole flight, piece by piece: extremes, sums and counts of each piece
     track, tilt, min_z, saturated = [], [], [], 0
+    pair_min2 = np.full(T, np.inf)  # m^2, each sample's closest pair of drones
     near2, r_win, r_all, r_sq, nn_win, nn_all, nn_sq, largest = ([] for _ in range(8))
     for rows in _chunks(0, T):
         phi, theta, c = _columns(res, rows)
@@ -282,6 +296,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
         if n == 0:
             continue
         to_leader2, nearest2 = _squared_distances_from(c, 0), _nearest_squared(c[:, 1:])
+        pair_min2[rows] = np.minimum(to_leader2.min(axis=0), nearest2.min(axis=0))
         near2.append(np.minimum(to_leader2.min(), nearest2.min()))
         r_err = np.sqrt(to_leader2, out=to_leader2)          # (n, rows)
         r_err -= R
@@ -328,6 +343,10 @@ def _compute_metrics(res: SimResult) -> Metrics:
     wall = res.wall_time_s
     min_z = float(np.min(np.array(min_z)))
     reach = bounding_radius(plant_params(sc.quadrotor, sc.plant).arm_length)
+    from quadformation.formation_metrics import formation_measures
+
+    measures = formation_measures(res, target_shape(res), w0=w0, near_rows=pair_min2,
+                                  contact=2 * reach)
     return Metrics(
         status=res.status,
         leader_final_error_m=final_err,
@@ -354,6 +373,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
         neighbour_distance_m=float(d),
         n_followers=int(n),
         preflight_max_eig=_preflight_max_eig(sc),
+        **measures,
     )
 
 

@@ -259,8 +259,8 @@ class _Run:
             return self.fly(k0, k1, k_last, model, data, self.loop.scenario.substeps,
                             pl.per_step_forces, pl.aero_update == "physics",
                             pl.actuation == "wrench", pl.qpos, pl.qvel, self.update,
-                            self.law.params, self.law_state, self.formation, self.consts,
-                            self.tables, self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                            self.law.params, self.law_state, self.formation,
+                            self.loop.formation.params, self.consts, self.tables, self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
         except Exception as exc:  # noqa: BLE001 - a law's kernel raised (sim.engine = "reference")
             if (type(exc).__module__.startswith("numba")
                     and self.loop.scenario.sim.engine == "fast"):
@@ -302,7 +302,7 @@ class _Run:
             status, drone = self.fly(k, k_last, model, data, self.loop.scenario.substeps,
                                      pl.per_step_forces, pl.aero_update == "physics",
                                      pl.actuation == "wrench", pl.qpos, pl.qvel, self.formation,
-                                     c, tab, log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                                     self.loop.formation.params, c, tab, log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
             if k == k_last:
                 return k + 1, loop_kernel.OK, -1
             self.sensed = k + 1
@@ -316,8 +316,9 @@ class _Run:
         (status, drone). For a caller that needs row k before choosing the commands (the
         environments of :mod:`quadformation.envs`)."""
         pl = self.loop.plant
-        status, drone = self.sense(k, pl.qpos, pl.qvel, self.formation, self.consts,
-                                   self.tables, self.log, self.seen)
+        status, drone = self.sense(k, pl.qpos, pl.qvel, self.formation,
+                                   self.loop.formation.params, self.consts, self.tables,
+                                   self.log, self.seen)
         self.sensed = k
         return status, drone
 
@@ -488,10 +489,11 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
         if compiled:  # compile both kernels on row 0 (no physics step, no call of the law)
             pl = loop.plant
             model, data = mjc.addresses(pl.model, pl.data)
-            run.sense(0, pl.qpos, pl.qvel, run.formation, consts, tables, log, run.seen)
+            fp = loop.formation.params
+            run.sense(0, pl.qpos, pl.qvel, run.formation, fp, consts, tables, log, run.seen)
             run.fly(0, 0, model, data, sc.substeps, pl.per_step_forces,
                     pl.aero_update == "physics", pl.actuation == "wrench", pl.qpos, pl.qvel,
-                    run.formation, consts, tables, log, run.seen, pl.ctrl, pl.aero_buffer,
+                    run.formation, fp, consts, tables, log, run.seen, pl.ctrl, pl.aero_buffer,
                     pl.qfrc)
             tables.formation_state[:] = loop.formation.new_state(n)
         reset = getattr(loop.controller, "reset", None)
@@ -643,7 +645,7 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
                                 formation_state=formation.new_state(n))
     m = sc.motors
     consts = loop_kernel.LoopConstants(
-        mixer=mixer, formation=formation.params, graph=graph_params(sc.graph), dt_control=dt,
+        mixer=mixer, graph=graph_params(sc.graph), dt_control=dt,
         plant=plant, max_cos_tilt=math.cos(math.radians(sc.sim.max_tilt_deg)),
         max_distance=float(sc.sim.max_distance), min_altitude=float(sc.sim.min_altitude),
         sensors_on=sensors_on, links_on=links_on,

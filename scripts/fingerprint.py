@@ -63,10 +63,15 @@ def array_digest(res) -> str:
 
 #: Columns of a sweep row that time the flight (they differ between any two runs).
 TIMING = ("sample_wall_time_s", "wall_time_s", "realtime_factor")
+#: Metrics added after the recordings (the formation-control literature's): a row's
+#: digest covers the columns the recording had, so these are left out of it (their values
+#: are tested on their own, tests/test_formation_metrics.py).
+LATER = ("convergence_time_s", "hausdorff_m", "edge_length_error_max", "min_connectivity",
+         "near_miss_s", "control_effort", "isolated_followers")
 
 
 def row_digest(row: dict) -> str:
-    kept = {k: v for k, v in row.items() if k not in TIMING}
+    kept = {k: v for k, v in row.items() if k not in TIMING and k not in LATER}
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=repr).encode()).hexdigest()
 
 

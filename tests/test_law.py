@@ -437,8 +437,8 @@ def test_a_failed_state_check_names_the_first_drone_with_every_state_logged(comp
     qpos[2, 0] = np.nan                                          # and a later NaN
     qvel = np.full((4, 6), 0.01)
     sense = loop.sense_step if compiled else uncompiled(loop.sense_step)
-    status, drone = sense(3, qpos, qvel, w.formation.update, w.consts, w.tables, log,
-                          np.zeros((4, NX)))
+    status, drone = sense(3, qpos, qvel, w.formation.update, w.formation.params, w.consts,
+                          w.tables, log, np.zeros((4, NX)))
     assert (status, drone) == (loop.TILTED, 1)
     x3 = np.zeros(12)
     frames.paper_state_of(qpos[3], qvel[3], x3)

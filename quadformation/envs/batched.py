@@ -34,13 +34,16 @@ from quadformation.jit import kernel
 
 
 @kernel(cache=False)
-def sense_worlds(k, qpos, qvel, formation, consts, tables, log, seen, active, status, drone):
+def sense_worlds(k, qpos, qvel, formation, formation_params, consts, tables, log, seen, active,
+                 status, drone):
     """Steps 1-4 of update k[w] for every active world (``formation``: the strategy's
-    kernel); a failed check's status and drone go into status[w], drone[w] (OK: 0, -1)."""
+    kernel, ``formation_params`` its worlds' constants stacked); a failed check's status
+    and drone go into status[w], drone[w] (OK: 0, -1)."""
     for w in range(qpos.shape[0]):
         if not active[w]:
             continue
-        s, d = loop_kernel.sense_step(k[w], qpos[w], qvel[w], formation, world_of(consts, w),
+        s, d = loop_kernel.sense_step(k[w], qpos[w], qvel[w], formation,
+                                      world_of(formation_params, w), world_of(consts, w),
                                       world_of(tables, w), world_of(log, w), seen)
         status[w], drone[w] = s, d
 
@@ -106,8 +109,8 @@ def actuate_worlds(k, qpos, qvel, consts, tables, log, ctrl, aero, active):
 
 
 @kernel(cache=False)
-def advance_worlds(k, model, data, nsub, qpos, qvel, formation, consts, tables, log, seen,
-                   ctrl, aero, qfrc, active, parked, status, drone):
+def advance_worlds(k, model, data, nsub, qpos, qvel, formation, formation_params, consts,
+                   tables, log, seen, ctrl, aero, qfrc, active, parked, status, drone):
     """Actuation of update k[w] for every active world, ``nsub`` physics steps of all
     worlds (parked ones held), then the sensing of update k[w] + 1 (status, drone as
     :func:`sense_worlds`). A world that is active is not parked."""
@@ -121,7 +124,8 @@ def advance_worlds(k, model, data, nsub, qpos, qvel, formation, consts, tables, 
     for w in range(W):
         if active[w]:
             k[w] += 1
-    sense_worlds(k, qpos, qvel, formation, consts, tables, log, seen, active, status, drone)
+    sense_worlds(k, qpos, qvel, formation, formation_params, consts, tables, log, seen, active,
+                 status, drone)
 
 
 @kernel

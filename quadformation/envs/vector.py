@@ -57,7 +57,8 @@ _DOF_FIELDS = ("dof_damping", "dof_armature", "dof_invweight0", "dof_frictionlos
 #: The stacked records of the worlds and where each world's comes from; all but the tables
 #: (drawn from the episode's seed) are its options' own (:class:`_Shared`).
 _RECORDS = {"_params": lambda wi: wi.commander.law.params, "_consts": lambda wi: wi.consts,
-            "_tables": lambda wi: wi.tables}
+            "_tables": lambda wi: wi.tables,
+            "_formation_params": lambda wi: wi.shared.formation.params}
 _SEEDED = ("_tables",)
 #: Distinct options whose :class:`_Shared` pieces are kept.
 _CACHE_SIZE = 16
@@ -217,6 +218,7 @@ class FormationVectorEnv(VectorEnv):
         self._log = allocate_log(self._T, N, law.log_size, measured=True, worlds=K)
         self._worlds = worlds
         self._params = stack_records([wi.commander.law.params for wi in worlds])
+        self._formation_params = stack_records([wi.shared.formation.params for wi in worlds])
         self._consts = stack_records([wi.consts for wi in worlds])
         self._tables = stack_records([wi.tables for wi in worlds])
         self._state = np.stack([wi.commander.law_state for wi in worlds])
@@ -301,8 +303,9 @@ class FormationVectorEnv(VectorEnv):
         self._fresh = np.zeros(K, dtype=bool)
         self._clipped_total = np.zeros(K, dtype=np.int64)
         every = np.ones(K, dtype=bool)
-        batched.sense_worlds(self._k, self._qpos, self._qvel, self._formation, self._consts,
-                             self._tables, self._log, self._seen, every, self._status, self._drone)
+        batched.sense_worlds(self._k, self._qpos, self._qvel, self._formation,
+                             self._formation_params, self._consts, self._tables, self._log,
+                             self._seen, every, self._status, self._drone)
         obs, _ = self._observe(self._k.copy())
         return obs, {"seed": np.array([wi.sc.seed for wi in self._worlds])}
 
@@ -353,7 +356,8 @@ class FormationVectorEnv(VectorEnv):
                     self._unbuilt = f"world {w}'s autoreset raised"
                     raise
             batched.sense_worlds(self._k, self._qpos, self._qvel, self._formation,
-                                 self._consts, self._tables, self._log, self._seen, restart, self._status, self._drone)
+                                 self._formation_params, self._consts, self._tables,
+                                 self._log, self._seen, restart, self._status, self._drone)
         if self._fresh.any():
             for w in np.flatnonzero(self._fresh & ~restart):  # reset last step: fly from row 0
                 self._hold_at_start(w)
@@ -369,7 +373,8 @@ class FormationVectorEnv(VectorEnv):
             self._status[terminated] = loop_kernel.BADCOMMAND
         with mjc.untimed:
             batched.advance_worlds(self._k, self._m, self._d, self._nsub, self._qpos,
-                                   self._qvel, self._formation, self._consts, self._tables,
+                                   self._qvel, self._formation, self._formation_params,
+                                   self._consts, self._tables,
                                    self._log,
                                    self._seen, self._ctrl, self._aero, self._qfrc, active,
                                    self._parked, self._status, self._drone)

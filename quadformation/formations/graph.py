@@ -441,3 +441,96 @@ def brute_force_rows(positions: np.ndarray, section) -> list[list[int]]:
         if lead == "all" or (lead == "first" and i == 1):
             hears[i].add(0)
     return [sorted(h) for h in hears]
+
+
+# --- a flight's graph, after it -------------------------------------------------------------
+#: Largest formation whose neighbour table :func:`history` keeps at every change (to redraw
+#: the edges); larger ones keep the edge counts only.
+TABLES_KEPT_MAX = 50
+#: Budget of the connectivity evaluations of a time-varying graph, in n^3 operations: at
+#: every change of the table up to this cost, else at that many changes spread evenly over
+#: the flight (the first always), at most :data:`CONNECTIVITY_SAMPLES_MAX`.
+CONNECTIVITY_BUDGET = 2e10
+CONNECTIVITY_SAMPLES_MAX = 200
+
+
+class GraphHistory(NamedTuple):
+    """Who heard whom over a flight (:func:`history`).
+
+    Attributes
+    ----------
+    edges : (T,) int, the links heard at each control update (sum of the followers'
+        neighbour counts; the leader counts as a neighbour of each follower hearing it).
+    changes : (C,) int, the updates at which the table changed (0 first).
+    tables : the neighbour table (nbr, count) at each change, for formations of at most
+        :data:`TABLES_KEPT_MAX` followers (else empty).
+    connectivity_at : (E,) int, the updates whose connectivity was evaluated (all changes,
+        or a sample of them: :data:`CONNECTIVITY_BUDGET`).
+    connectivity : (E,) the smallest eigenvalue of L + B there (:func:`connectivity`).
+    isolated : {follower index: first update at which it heard nobody}.
+    """
+
+    edges: np.ndarray
+    changes: np.ndarray
+    tables: list
+    connectivity_at: np.ndarray
+    connectivity: np.ndarray
+    isolated: dict
+
+
+@kernel
+def _same_table(nbr, count, nbr_b, count_b):
+    """Whether two neighbour tables list the same neighbours (padding ignored): O(N k)."""
+    for i in range(count.shape[0]):
+        if count[i] != count_b[i]:
+            return False
+        for q in range(count[i]):
+            if nbr[i, q] != nbr_b[i, q]:
+                return False
+    return True
+
+
+def history(section, state: np.ndarray) -> GraphHistory:
+    """The graph of a flight from its logged true states (T, N, 12): the same tables the
+    loop flew (a static topology's, or :func:`rebuild` of each row's positions for knn and
+    range). Rows with a non-finite position (a diverged flight's last) keep the table
+    before them."""
+    T, N = state.shape[:2]
+    arrays = graph_arrays(section, N)
+    params = graph_params(section)
+    edges = np.zeros(T, dtype=np.int64)
+    changes: list[int] = []
+    tables: list = []
+    isolated: dict[int, int] = {}
+    last = None
+    for k in range(T if params.dynamic else min(T, 1)):
+        if params.dynamic:
+            x = np.ascontiguousarray(state[k])
+            if not np.isfinite(x[:, [6, 8, 10]]).all():
+                edges[k:] = edges[k - 1] if k else 0
+                break
+            rebuild(x, params, arrays)
+        count = arrays.count
+        edges[k] = int(count[1:].sum())
+        if last is None or not _same_table(arrays.nbr, count, *last):
+            last = (arrays.nbr.copy(), count.copy())
+            changes.append(k)
+            if N - 1 <= TABLES_KEPT_MAX:
+                tables.append(last)
+            for i in np.flatnonzero(count[1:] == 0) + 1:
+                isolated.setdefault(int(i), k)
+    if not params.dynamic:
+        edges[:] = edges[0] if T else 0
+    changes_a = np.array(changes, dtype=np.int64)
+    n = max(N - 1, 1)
+    budget = max(1, min(CONNECTIVITY_SAMPLES_MAX, int(CONNECTIVITY_BUDGET / n**3)))
+    pick = (np.arange(len(changes_a)) if len(changes_a) <= budget else
+            np.unique(np.linspace(0, len(changes_a) - 1, budget).round().astype(int)))
+    at = changes_a[pick]
+    values = []
+    for k in at:
+        if params.dynamic:
+            rebuild(np.ascontiguousarray(state[k]), params, arrays)
+        values.append(connectivity(arrays.nbr, arrays.count))
+    return GraphHistory(edges=edges, changes=changes_a, tables=tables, connectivity_at=at,
+                        connectivity=np.array(values, dtype=float), isolated=isolated)
