@@ -27,7 +27,8 @@ min_connectivity           the smallest eigenvalue of L + B over the flight (the
 near_miss_s                s, the time during which some pair of drones is closer than
                            :data:`NEAR_MISS_FACTOR` x the contact distance (twice the
                            drones' bounding radius, arm plus rotor: 1.3 m for Table 1)
-control_effort             N^2 s, sum over followers of the integral of |u - u_hover|^2 dt,
+control_effort             N^2 s, sum over followers of the integral of |u - u_hover|^2 dt
+                           (each command held over its control period),
                            u the law's commands (u1 N, u2 N, u3 N, u4 N m, before the
                            mixer's saturation) and u_hover = (m g, 0, 0, 0): the effort
                            beyond holding the drone up
@@ -112,7 +113,8 @@ def formation_measures(res, target: np.ndarray, *, w0: int, near_rows: np.ndarra
     T, n = len(res.t), res.n_drones - 1
     out = dict.fromkeys(NAMES)
     out.update(isolated_followers="", control_effort=0.0)
-    dt = 1.0 / sc.sim.control_rate
+    # each sample stands for one control period (a command is held over it)
+    dt = float(res.t[1] - res.t[0]) if T > 1 else 1.0 / sc.sim.control_rate
     out["near_miss_s"] = float(np.count_nonzero(near_rows < (NEAR_MISS_FACTOR * contact) ** 2)
                                * dt) if n else 0.0
     if res.u is not None and len(res.u):

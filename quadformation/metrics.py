@@ -195,11 +195,13 @@ def nearest_follower_distances(pos: np.ndarray) -> np.ndarray:
 
 
 def target_shape(res: SimResult) -> np.ndarray:
-    """(n, 3) m: the shape the followers should hold around the leader: the offsets in
-    offsets mode, else the regular polygon of radius R."""
+    """(n, 3) m: the shape the followers should hold around the leader: the strategy's own
+    (its Formation's ``target``: the offsets in offsets mode), else the regular polygon of
+    radius R."""
     sc = res.scenario
-    if sc.formation.mode == "offsets":
-        return np.asarray(sc.formation_config().offsets, dtype=float)
+    target = sc.strategy.target
+    if target is not None:
+        return np.asarray(target(sc), dtype=float).reshape(-1, 3)
     return polygon_offsets(sc.formation.radius, res.n_drones - 1)
 
 

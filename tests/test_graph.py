@@ -142,3 +142,72 @@ def test_the_grid_search_visits_a_few_cells_not_every_pair():
     sec = GraphSection(topology="range", range=2.0)
     arrays = graph.graph_arrays(sec, len(p))
     assert graph.rebuild(x, graph.graph_params(sec), arrays) < 20 * len(p)
+
+
+# --- the graph in the loop ------------------------------------------------------------------
+def _fly(over):
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    # five followers starting on a circle of 0.8 m, closer than d: the repulsion acts
+    a = 2 * np.pi * np.arange(5) / 5
+    start = [[1 + 0.8 * math.cos(v), 0.8 * math.sin(v), 2.0] for v in a]
+    return simulate(load_scenario("x", ["sim.duration=2", "sim.final_window=1",
+                                        f"formation.followers={start}", *over]), progress=False)
+
+
+def test_a_knn_or_range_graph_that_holds_everyone_flies_the_complete_graphs_bits():
+    """Rebuilt every update, the same neighbour sets in the same order: the same sums."""
+    complete = _fly([])
+    for over in (["graph.topology=knn", "graph.k=4"],
+                 ["graph.topology=range", "graph.range=100"],
+                 ["graph.topology=edges", "graph.edges=[[1, 2], [1, 3], [1, 4], [1, 5], "
+                  "[2, 3], [2, 4], [2, 5], [3, 4], [3, 5], [4, 5]]"]):
+        got = _fly(over)
+        assert got.status == "completed"
+        np.testing.assert_array_equal(got.state, complete.state)
+    sparse = _fly(["graph.topology=knn", "graph.k=1"])
+    assert not np.array_equal(sparse.ref, complete.ref)
+
+
+def test_a_follower_reads_only_its_neighbours_rows_as_their_links_delivered_them():
+    """sense_step (un-compiled, with a plain-Python strategy that records what it is given):
+    follower i gets its own row and its neighbours' from the link table, every other row
+    untouched; its neighbour list is the graph's."""
+    from quadformation import batch, loop
+    from quadformation.jit import uncompiled
+    from quadformation.layout import NX
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import allocate_log
+
+    sc = load_scenario("x", ["sim.duration=1", "sim.final_window=0.5", "formation.followers=[]",
+                             "formation.n_followers=4", "graph.topology=ring",
+                             "graph.leader=first", "links.neighbour_delay=0.02",
+                             "links.neighbour_loss=0.3", "links.leader_delay=0.04"])
+    w = batch._world(sc)
+    N = 5
+    log = allocate_log(len(w.t), N, w.law.log_size, measured=False)
+    log.state[:] = np.random.default_rng(1).normal(size=log.state.shape)  # earlier rows
+    qpos = np.zeros((N, 7))
+    qpos[:, 3] = 1.0
+    qpos[:, :3] = sc.initial_positions
+    qvel = np.zeros((N, 6))
+    seen = np.full((N, NX), np.nan)
+    calls = []
+
+    def recorder(params, i, t, x, nbr, state, ref):
+        calls.append((i, t, x.copy(), list(nbr)))
+        ref[:] = 0.0
+
+    k = 20
+    status, _ = uncompiled(loop.sense_step)(k, qpos, qvel, recorder, w.formation.params,
+                                            w.consts, w.tables, log, seen)
+    assert status == loop.OK
+    rows = {1: [0, 2, 4], 2: [1, 3], 3: [2, 4], 4: [1, 3]}
+    links = w.tables.links
+    for i, t, x, nbr in calls:
+        assert nbr == rows[i] and t == pytest.approx(k / sc.sim.control_rate)
+        for s in [i] + nbr:
+            np.testing.assert_array_equal(x[s], log.state[links[k, i, s], s])
+    assert len({int(links[k, 1, s]) for s in (0, 2, 4)}) > 1  # delays and losses differ
+    assert np.isnan(calls[0][2][3]).all()  # follower 1 never saw follower 3's row

@@ -44,6 +44,9 @@ class Formation:
         ``[graph]``, by table name (``{"consensus": ConsensusGains}``); each a Section
         dataclass.
     doc : one line for ``quadformation formations`` and the key table.
+    target : ``target(scenario) -> (n, 3)`` m, the slots about the leader the metrics hold
+        the followers to (shape residual, formation error, convergence time); None: the
+        regular polygon of radius R (:func:`quadformation.metrics.target_shape`).
     package : the distribution that registered it (set by the registry).
     """
 
@@ -51,6 +54,7 @@ class Formation:
     build: Callable[[Any], Any]
     sections: Mapping[str, type] = field(default_factory=dict)
     doc: str = ""
+    target: Callable[[Any], Any] | None = None
     package: str = ""
 
 

@@ -34,6 +34,10 @@ def _build(sc):
 POTENTIAL = Formation(name="potential", build=_build,
                       doc="the paper's potential fields (Eq. 30-36): attraction to the "
                           "leader at R, repulsion from neighbours closer than d")
-OFFSETS = Formation(name="offsets", build=_build,
+def _offsets(sc):
+    return sc.formation_config().offsets
+
+
+OFFSETS = Formation(name="offsets", build=_build, target=_offsets,
                     doc="fixed offsets from the leader (Eq. 27): each follower tracks the "
                         "leader's state moved by its offset")
