@@ -1,6 +1,7 @@
 """Closed-loop speed against MuJoCo's own stepping cost, measured side by side in one run.
 
     python benchmarks/bench_loop.py [--quick] [--figure docs/figures/scaling.png]
+    python benchmarks/bench_loop.py --strategies all [--sizes 10,100,1000] [--k 6]
 
 For N = 4 (the paper's x scenario) and N = 10, 30, 100 drones (a circle of N - 1 followers
 around the leader, flying the x path), on the same scene and integrator:
@@ -12,6 +13,13 @@ around the leader, flying the x path), on the same scene and integrator:
 and, for N = 4, (c) the same loop on the NumPy reference engine.
 
 Prints real-time factors, the ratio (b)/(a), and the cost per control update of each stage.
+
+With ``--strategies`` (names of ``quadformation formations``, or ``all``): for each strategy
+on a k-nearest graph (``[graph] topology = "knn"``, k = 6), at 10, 100 and 1000 drones
+(wrench actuation, 1 s flights of the x path by default), (a) and (b) as above and the
+formation layer's share of an update: the graph's rebuild plus every follower's strategy
+kernel, per control update, against the wall time of one control period of the closed
+loop (its control update and its physics steps).
 Measurements alternate (a), (b) three times and report the median, so a load on the other
 core hits both alike. No test asserts on these numbers (timed tests only flake).
 """
@@ -33,7 +41,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from quadformation import forces, formation, frames, fuzzy, mixer, mjc  # noqa: E402
+from quadformation import forces, frames, fuzzy, mixer, mjc  # noqa: E402
+from quadformation.formations import base as formation_base  # noqa: E402
+from quadformation.formations import graph as graph_module  # noqa: E402
 from quadformation.laws import base as law_module  # noqa: E402
 from quadformation.jit import kernel  # noqa: E402
 from quadformation.scenario import load_scenario  # noqa: E402
@@ -48,8 +58,8 @@ def scenario_for(n_drones: int, duration: float | None, extra=()):
     if n_drones != 4:
         n = n_drones - 1
         radius = max(1.5, 1.2 / (2 * np.sin(np.pi / n)))  # neighbours >= 1.2 m apart
-        over = ["formation.followers=[]", f"formation.n_followers={n}",
-                f"formation.radius={radius:.4f}"]
+        over += ["formation.followers=[]", f"formation.n_followers={n}",
+                 f"formation.radius={radius:.4f}"]
     if duration is not None:
         over += [f"sim.duration={duration}", f"sim.final_window={min(5.0, duration)}"]
     return load_scenario("x", over)
@@ -114,8 +124,7 @@ def stage_costs(sc, repeat: int) -> dict[str, float]:
     xi = np.ascontiguousarray(x[:, frames.ANGLES])
     out = {
         "state conversion": per_call_us(frames._paper_rows, (pl.qpos, pl.qvel, x), repeat),
-        "formation": per_call_us(formation._follower_rows,
-                                 (x, loop.followers.constants, ref[1:]), repeat),
+        **formation_costs(run, x, ref, repeat),
     }
     if rules is not None:
         out["memberships"] = per_call_us(fuzzy._membership_rows,
@@ -142,6 +151,69 @@ def stage_costs(sc, repeat: int) -> dict[str, float]:
     return out
 
 
+@kernel(cache=False)
+def _formation_layer(reps, rebuild, x, g, a, update, params, state, ref):
+    """``reps`` control updates' worth of the formation layer, compiled as the loop runs it:
+    the graph's rebuild (when ``rebuild``) and every follower's strategy kernel."""
+    for _ in range(reps):
+        if rebuild:
+            graph_module.rebuild(x, g, a)
+        for i in range(1, x.shape[0]):
+            update(params, i, 0.0, x, a.nbr[i, :a.count[i]], state[i], ref[i])
+
+
+def formation_costs(run, x, ref, repeat: int) -> dict[str, float]:
+    """us per control update of the formation layer of a prepared run, timed inside one
+    compiled call (no per-call dispatch): the graph's rebuild (knn and range graphs) and
+    every follower's strategy kernel over its neighbours."""
+    c, tab, strategy = run.consts, run.tables, run.loop.formation
+    out = {}
+
+    def timed(rebuild: bool) -> float:
+        args = (rebuild, x, c.graph, tab.graph, strategy.update, strategy.params,
+                tab.formation_state, ref)
+        _formation_layer(1, *args)
+        t0 = time.perf_counter()
+        _formation_layer(repeat, *args)
+        return (time.perf_counter() - t0) / repeat * 1e6
+
+    both = timed(c.graph.dynamic)
+    kernels = timed(False)
+    if c.graph.dynamic:
+        out["graph rebuild (grid)"] = max(both - kernels, 0.0)
+    out[f"formation ({strategy.name})"] = kernels
+    return out
+
+
+def strategy_table(names: list[str], sizes: list[int], duration: float, k: int,
+                   repeat: int) -> None:
+    """The per-strategy table of ``--strategies`` (module docstring)."""
+    print(f"\nformation strategies on a k-nearest graph (k = {k}), {duration:g} s flights of "
+          "the x path, wrench actuation:")
+    print("| strategy | drones | bare mj_step (a) | closed loop (b) | (b)/(a) | formation "
+          "layer per update | its share of an update |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for name in names:
+        for n in sizes:
+            extra = [f"formation.mode={name}", "graph.topology=knn", f"graph.k={k}",
+                     "sim.actuation=wrench"]
+            sc = scenario_for(n, duration, extra)
+            loop = Loop.build(sc)
+            simulate(sc, progress=False, loop=Loop.build(sc))  # compiled outside the timing
+            bare, full = [], []
+            for _ in range(repeat):
+                bare.append(bare_rate(sc, loop, duration))
+                full.append(loop_rate(sc)[0])
+            b, f = statistics.median(bare), statistics.median(full)
+            run, _ = prepare_run(sc, Loop.build(sc))
+            x, ref = run.log.state[0], run.log.ref[0]
+            frames._paper_rows(run.loop.plant.qpos, run.loop.plant.qvel, x)
+            layer = sum(formation_costs(run, x, ref, 200 if n <= 100 else 20).values())
+            period_us = 1e6 / (f * sc.sim.control_rate)  # wall time of one control period
+            print(f"| {name} | {n} | {b:.2f}x | {f:.2f}x | {f / b:.2f} | {layer:.1f} us | "
+                  f"{layer / period_us:.1%} |", flush=True)
+
+
 #: Every disturbance feature on (the bundled gusty scenario's levels) for the speed row.
 ALL_FEATURES = ["aero.body_drag=true", "wind.mean=[3, 0, 0]", "wind.turbulence='moderate'",
                 "wind.airspeed=3.0", "sensors.position_noise=0.005",
@@ -155,7 +227,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (noisier)")
     ap.add_argument("--figure", type=Path, help="write a log-log scaling figure here")
+    ap.add_argument("--strategies", help="only the per-strategy table: comma-separated "
+                    "formation.mode names, or 'all' (every registered strategy)")
+    ap.add_argument("--sizes", default="10,100,1000", help="--strategies: drone counts")
+    ap.add_argument("--duration", type=float, default=1.0, help="--strategies: flight, s")
+    ap.add_argument("--k", type=int, default=6, help="--strategies: neighbours per follower")
+    ap.add_argument("--repeat", type=int, default=3, help="--strategies: timed runs each")
     args = ap.parse_args()
+    if args.strategies:
+        from quadformation.formations import formation_names
+
+        names = (list(formation_names()) if args.strategies == "all"
+                 else args.strategies.split(","))
+        strategy_table(names, [int(v) for v in args.sizes.split(",")], args.duration,
+                       args.k, args.repeat)
+        return 0
 
     print(f"quadformation closed-loop benchmark, {datetime.date.today()}")
     print(f"machine: {platform.platform()}, {os.cpu_count()} cores, Python "

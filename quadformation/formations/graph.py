@@ -18,6 +18,7 @@ not whether information flows from the leader to all.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -123,6 +124,18 @@ def graph_params(section) -> GraphParams:
                        leader=_LEADER_CODES[section.leader], directed=bool(section.directed))
 
 
+@functools.lru_cache(maxsize=16)
+def _static_table(key: tuple, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """A static topology's table, built once per section and size (a sweep's or an
+    environment's episodes share it; every caller gets a copy)."""
+    from quadformation.config.graph import GraphSection
+
+    topology, edges, directed, leader = key
+    section = GraphSection(topology=topology, edges=[list(e) for e in edges],
+                           directed=directed, leader=leader)
+    return _table(static_rows(section, N))
+
+
 def graph_arrays(section, n_drones: int) -> GraphArrays:
     """The flight's :class:`GraphArrays`: a static topology's table, or room for a dynamic
     one's (filled by :func:`rebuild` at every update)."""
@@ -130,7 +143,9 @@ def graph_arrays(section, n_drones: int) -> GraphArrays:
 
     N = int(n_drones)
     if section.topology not in DYNAMIC:
-        nbr, count = _table(static_rows(section, N))
+        key = (section.topology, tuple(map(tuple, section.edges)), section.directed,
+               section.leader)
+        nbr, count = (a.copy() for a in _static_table(key, N))
         one = np.zeros(1, dtype=np.int64)
         return GraphArrays(nbr=nbr, count=count, cell_start=one, cell_items=one, cell_of=one,
                            nearest=np.zeros((1, 1), dtype=np.int64), nearest_d2=np.zeros(1))
