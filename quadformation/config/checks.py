@@ -154,7 +154,7 @@ def preflight_warnings(sc: Scenario) -> list[str]:
     zero (docs/formation.md), so the formation is not the polygon; and a law's table
     (``[pid]``) set away from its defaults while another law flies, which reads none of it.
     """
-    out = unread_law_tables(sc)
+    out = unread_law_tables(sc) + unread_strategy_tables(sc)
     n = sc.n_followers
     if sc.formation.mode == "potential" and n >= 4:
         rel = sc.follower_start - np.asarray(sc.leader.start, dtype=float)
@@ -168,6 +168,29 @@ def preflight_warnings(sc: Scenario) -> list[str]:
                        "them in a plane through the leader, or use formation.mode = 'offsets'; "
                        "metrics.json's shape_residual_max_m tells how far the result is")
     return out
+
+
+def unread_strategy_tables(sc: Scenario) -> list[str]:
+    """A warning for each formation strategy's table that holds values other than its
+    defaults while ``formation.mode`` is a strategy that does not read it."""
+    from quadformation.config.strategies import formations
+
+    registered = formations()
+    flown = registered.get(sc.formation.mode)
+    read = set(flown.sections) if flown is not None else set()
+    out = []
+    for table in {t for s in registered.values() for t in s.sections} - read:
+        cls = next(s.sections[table] for s in registered.values() if table in s.sections)
+        try:
+            default = table not in sc.tables or bool(sc.tables[table] == cls())
+        except Exception:  # noqa: BLE001 - a section whose fields do not compare
+            continue
+        if not default:
+            readers = " or ".join(repr(n) for n, s in registered.items() if table in s.sections)
+            out.append(f"{sc.source}: [{table}] is set, but only formation.mode = {readers} "
+                       f"reads it; this flight's strategy is {sc.formation.mode!r}, which does "
+                       "not use those values")
+    return sorted(out)
 
 
 def unread_law_tables(sc: Scenario) -> list[str]:

@@ -286,6 +286,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
     origin = Origin(source, frozenset(overridden))
     tables = sections()
     _check_law_first(raw, origin, tables)
+    _check_strategy_first(raw, origin, tables)
     unknown = sorted(set(raw) - set(tables) - set(TOP_LEVEL))
     if unknown:
         raise _unknown(origin, "", unknown, list(TOP_LEVEL) + list(tables),
@@ -349,6 +350,24 @@ def _check_law_first(raw: dict, origin: Origin, tables: dict) -> None:
         raise UnregisteredLawError(f"{exc} (`quadformation laws` lists the registered laws: an "
                             "installed plug-in registers its own; a law registered from Python "
                             "is known only in the process that registered it)") from None
+
+
+def _check_strategy_first(raw: dict, origin: Origin, tables: dict) -> None:
+    """As :func:`_check_law_first`, for a formation strategy (``formation.mode``) that is not
+    registered here: said before its own table is refused as unknown."""
+    from quadformation.config.strategies import formation_names
+
+    formation = raw.get("formation")
+    mode = formation.get("mode") if isinstance(formation, dict) else None
+    if not isinstance(mode, str) or mode in formation_names():
+        return
+    try:
+        build_section(tables["formation"], formation, origin, "formation")
+    except ScenarioError as exc:
+        raise ScenarioError(f"{exc} (`quadformation formations` lists the registered "
+                            "strategies: an installed plug-in registers its own; one "
+                            "registered from Python is known only in the process that "
+                            "registered it)") from None
 
 
 def _fail(origin: Origin, keys: tuple[str, ...], text: str):

@@ -33,8 +33,8 @@ def _column_type(values: list):
 def _cell(value: Any, kind) -> Any:
     import pyarrow as pa
 
-    if kind == pa.string() and not isinstance(value, str):
-        return toml_value(value)
+    if kind == pa.string() and value is not None and not isinstance(value, str):
+        return toml_value(value)  # (None: a cell the row has no value for, e.g. an error's)
     return value
 
 
