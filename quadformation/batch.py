@@ -144,6 +144,10 @@ def _world(sc: Scenario) -> _World:
                              "one world at a time (batched worlds run compiled laws)")
     law = controller.law()
     formation = build_formation(sc)
+    if not hasattr(formation, "params"):
+        raise ParameterError(f"formation.mode = {sc.formation.mode!r} is a plain-Python "
+                             "strategy: it flies one world at a time (batched worlds run "
+                             "compiled strategies)")
     n = 1 + sc.n_followers
     t, tables, consts = flight_inputs(
         sc, mixer=Mixer(p).constants, formation=formation,

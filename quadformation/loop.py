@@ -232,6 +232,18 @@ def control_step(k, qpos, qvel, update, law_params, law_state, formation, format
     status, drone = sense_step(k, qpos, qvel, formation, formation_params, c, tab, log, seen)
     if status != OK:
         return status, drone
+    return command_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, ctrl, aero)
+
+
+@kernel(cache=False)
+def command_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, ctrl, aero):
+    """Steps 5-8 of control update ``k`` for every drone, from row k's measured states and
+    references: the law's commands (checked), mixer, rotors, forces.
+
+    Returns
+    -------
+    (status, drone): OK, or BADCOMMAND for the first drone whose command is not finite.
+    """
     xm = log.measured[k] if c.sensors_on else log.state[k]
     ref = log.ref[k]
     thrust_ff = tab.thrust_ff[k]
@@ -280,6 +292,29 @@ def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, q
         actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero)
     if k == k_last:
         return OK, -1
+    w_row = 0 if tab.wind.shape[0] == 1 else k
+    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.rotor_speed[k],
+                  tab.wind[w_row], c.plant, aero, ctrl, qfrc)
+    return sense_step(k + 1, qpos, qvel, formation, formation_params, c, tab, log, seen)
+
+
+@kernel(cache=False)
+def law_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, update,
+                law_params, law_state, formation, formation_params, c, tab, log, seen, ctrl,
+                aero, qfrc):
+    """The rest of update ``k`` after a plain-Python formation strategy wrote the followers'
+    references into ``log.ref[k]`` (:mod:`quadformation.formations.host`): steps 5-8 for
+    every drone with the compiled law, then, unless k is ``k_last``, the physics steps and
+    steps 1-4 of update k + 1 (whose followers' references the strategy writes next).
+
+    Returns
+    -------
+    (status, drone) of update k's commands, or of update k + 1's checks.
+    """
+    status, drone = command_step(k, qpos, qvel, update, law_params, law_state, c, tab, log,
+                                 ctrl, aero)
+    if status != OK or k == k_last:
+        return status, drone
     w_row = 0 if tab.wind.shape[0] == 1 else k
     physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.rotor_speed[k],
                   tab.wind[w_row], c.plant, aero, ctrl, qfrc)

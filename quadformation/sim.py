@@ -22,7 +22,8 @@ from tqdm import tqdm
 from quadformation import disturbances, logstore, mjc
 from quadformation import loop as loop_kernel
 from quadformation.errors import ParameterError, ScenarioError
-from quadformation.formations.base import CompiledFormation
+from quadformation.formations import host as host_formation
+from quadformation.formations.base import CompiledFormation, build_formation
 from quadformation.forces import plant_constants
 from quadformation.frames import NX
 from quadformation.jit import uncompiled
@@ -57,8 +58,9 @@ class Loop:
     plant: MujocoPlant
     controller: Controller
     mixer: Mixer
-    #: the formation strategy (``formation.mode``), built by its registered builder
-    formation: CompiledFormation
+    #: the formation strategy (``formation.mode``), built by its registered builder: a
+    #: CompiledFormation, or a plain-Python strategy (:mod:`quadformation.formations.host`)
+    formation: object
     #: the registered law the controller was built from (``control.law``); "" for a law
     #: given as ``law=``, which its own ``name`` names
     law_name: str = ""
@@ -116,31 +118,6 @@ class Loop:
         from quadformation.formations.base import FollowerReferences
 
         return FollowerReferences(self.formation, self.scenario.n_followers)
-
-
-def build_formation(sc: Scenario) -> CompiledFormation:
-    """The scenario's formation strategy (``formation.mode``), built by its own builder from
-    the registry (:mod:`quadformation.formations`).
-
-    Raises
-    ------
-    ParameterError
-        what the builder refuses; a plug-in that raises anything else, or returns something
-        that is not a CompiledFormation, is reported with its name and package.
-    """
-    strategy = sc.strategy
-    try:
-        built = strategy.build(sc)
-    except ParameterError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - a plug-in's bug, reported as such
-        raise ParameterError(f"formation.mode = {strategy.name!r} (from {strategy.package}): "
-                             f"building it raised {type(exc).__name__}: {exc}") from exc
-    if not isinstance(built, CompiledFormation):
-        raise ParameterError(f"formation.mode = {strategy.name!r} (from {strategy.package}): "
-                             f"its build() returned {type(built).__name__}, not a "
-                             "quadformation.formations.CompiledFormation")
-    return built
 
 
 def build_controller(sc: Scenario) -> Controller:
@@ -232,6 +209,7 @@ class _Run:
     fly: object  # loop.fly_chunk (loop.host_advance for a host law), or its un-compiled self
     update: object  # the law's kernel, or its un-compiled self (None for a host law)
     formation: object  # the formation strategy's kernel, or its un-compiled self
+    formation_params: object  # its constants
     law_state: np.ndarray
     consts: loop_kernel.LoopConstants
     tables: loop_kernel.Tables
@@ -243,6 +221,7 @@ class _Run:
     problem: str = ""  # why a host law's command could not be flown
     sensed: int = -1  # the last row a host flight has sensed (steps 1-4)
     sense: object = None  # loop.sense_step, or its un-compiled self (host laws)
+    strategy: object = None  # a plain-Python formation strategy, called once per update
 
     def chunk(self, k0: int, k1: int, k_last: int) -> tuple[int, int, int]:
         """Fly control updates k0 .. k1 - 1 (see :func:`loop.fly_chunk`), MuJoCo's stage
@@ -253,14 +232,14 @@ class _Run:
     def _chunk(self, k0: int, k1: int, k_last: int) -> tuple[int, int, int]:
         pl = self.loop.plant
         model, data = mjc.addresses(pl.model, pl.data)
-        if self.host is not None:
+        if self.host is not None or self.strategy is not None:
             return self._host_chunk(k0, k1, k_last, model, data)
         try:
             return self.fly(k0, k1, k_last, model, data, self.loop.scenario.substeps,
                             pl.per_step_forces, pl.aero_update == "physics",
                             pl.actuation == "wrench", pl.qpos, pl.qvel, self.update,
                             self.law.params, self.law_state, self.formation,
-                            self.loop.formation.params, self.consts, self.tables, self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                            self.formation_params, self.consts, self.tables, self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
         except Exception as exc:  # noqa: BLE001 - a law's kernel raised (sim.engine = "reference")
             if (type(exc).__module__.startswith("numba")
                     and self.loop.scenario.sim.engine == "fast"):
@@ -273,9 +252,9 @@ class _Run:
 
     def _host_chunk(self, k0: int, k1: int, k_last: int, model, data
                     ) -> tuple[int, int, int]:
-        """The host path: per update, the law in Python between two compiled calls' worth
-        of the same kernels the compiled loop runs (sensing; actuation, physics and the
-        next update's sensing)."""
+        """The host path: per update, the law (or the formation strategy, or both) in
+        Python between two compiled calls' worth of the same kernels the compiled loop runs
+        (sensing; the compiled law, actuation, physics and the next update's sensing)."""
         pl, c, tab, log = self.loop.plant, self.consts, self.tables, self.log
         if self.sensed != k0:
             status, drone = self.sense_row(k0)
@@ -284,6 +263,22 @@ class _Run:
         measured = log.measured if c.sensors_on else log.state
         n, size, name = pl.qpos.shape[0], self.law.log_size, self.law.name
         for k in range(k0, k1):
+            if self.host is None:  # a compiled law around a plain-Python strategy
+                status, drone = self.fly(
+                    k, k_last, model, data, self.loop.scenario.substeps, pl.per_step_forces,
+                    pl.aero_update == "physics", pl.actuation == "wrench", pl.qpos, pl.qvel,
+                    self.update, self.law.params, self.law_state, self.formation,
+                    self.formation_params, c, tab, log, self.seen, pl.ctrl, pl.aero_buffer,
+                    pl.qfrc)
+                if status == loop_kernel.OK and k != k_last:
+                    status, drone = self._references(k + 1)
+                if k == k_last and status == loop_kernel.OK:
+                    return k + 1, loop_kernel.OK, -1
+                self.sensed = k + 1
+                if status != loop_kernel.OK:
+                    return (k if status == loop_kernel.BADCOMMAND and drone >= 0 else k + 1,
+                            status, drone)
+                continue
             x, ref = measured[k].view(), log.ref[k].view()
             x.flags.writeable = ref.flags.writeable = False
             try:
@@ -302,13 +297,30 @@ class _Run:
             status, drone = self.fly(k, k_last, model, data, self.loop.scenario.substeps,
                                      pl.per_step_forces, pl.aero_update == "physics",
                                      pl.actuation == "wrench", pl.qpos, pl.qvel, self.formation,
-                                     self.loop.formation.params, c, tab, log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                                     self.formation_params, c, tab, log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
             if k == k_last:
                 return k + 1, loop_kernel.OK, -1
+            if status == loop_kernel.OK:
+                status, drone = self._references(k + 1)
             self.sensed = k + 1
             if status != loop_kernel.OK:
                 return k + 1, status, drone
         return k1, loop_kernel.OK, -1
+
+    def _references(self, k: int) -> tuple[int, int]:
+        """Row k's followers' references from a plain-Python strategy (after row k's
+        sensing); (OK, -1), or BADCOMMAND when they cannot be flown (``problem`` says why)."""
+        if self.strategy is None:
+            return loop_kernel.OK, -1
+        try:
+            host_formation.references(self.strategy, k, float(self.t[k]), self.consts,
+                                      self.tables, self.log)
+        except Exception as exc:  # noqa: BLE001 - the user's strategy raised: the flight ends
+            self.problem = (str(exc) if isinstance(exc, host_formation.BadReference) else
+                            f"formation strategy {getattr(self.strategy, 'name', 'host')!r} "
+                            f"raised {host.raised(exc)} at update {k}")
+            return loop_kernel.BADCOMMAND, -1
+        return loop_kernel.OK, -1
 
     def sense_row(self, k: int) -> tuple[int, int]:
         """Steps 1-4 of update k alone on the host path (state, checks, measurements,
@@ -317,8 +329,10 @@ class _Run:
         environments of :mod:`quadformation.envs`)."""
         pl = self.loop.plant
         status, drone = self.sense(k, pl.qpos, pl.qvel, self.formation,
-                                   self.loop.formation.params, self.consts, self.tables,
+                                   self.formation_params, self.consts, self.tables,
                                    self.log, self.seen)
+        if status == loop_kernel.OK:
+            status, drone = self._references(k)
         self.sensed = k
         return status, drone
 
@@ -463,8 +477,9 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     _check_log_room(sc, log_dir, law.log_size)
     if log_dir is not None:
         logstore.clear(log_dir, subfolders=(INPUTS,))
-    t, tables, consts = flight_inputs(sc, mixer=loop.mixer.constants,
-                                      formation=loop.formation,
+    strategy = loop.formation if host_formation.is_host_formation(loop.formation) else None
+    formation = host_formation.PLACEHOLDER if strategy is not None else loop.formation
+    t, tables, consts = flight_inputs(sc, mixer=loop.mixer.constants, formation=formation,
                                       plant=loop.plant.constants,
                                       directory=None if log_dir is None else log_dir / INPUTS)
     log = allocate_log(len(t), n, law.log_size, measured=consts.sensors_on,
@@ -481,28 +496,35 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
     def made(f):
         return f if compiled else uncompiled(f)
 
-    if plain:
-        run = _Run(loop=loop, law=law, fly=made(loop_kernel.host_advance), update=None,
-                   formation=made(loop.formation.update), law_state=np.zeros((n, 0)), consts=consts, tables=tables, log=log,
-                   seen=np.zeros((n, NX)), log_dir=log_dir, host=loop.controller, t=t,
-                   sense=made(loop_kernel.sense_step))
-        if compiled:  # compile both kernels on row 0 (no physics step, no call of the law)
+    pieces = dict(loop=loop, law=law, formation=made(formation.update),
+                  formation_params=formation.params, consts=consts, tables=tables, log=log,
+                  seen=np.zeros((n, NX)), log_dir=log_dir, t=t, strategy=strategy)
+    if plain or strategy is not None:  # Python between the compiled kernels, per update
+        run = _Run(**pieces, fly=made(loop_kernel.host_advance if plain else
+                                      loop_kernel.law_advance),
+                   update=None if plain else made(law.update),
+                   law_state=np.zeros((n, 0)) if plain else law.new_state(n),
+                   host=loop.controller if plain else None, sense=made(loop_kernel.sense_step))
+        if compiled:  # compile both kernels on row 0 (no physics step, no Python call)
             pl = loop.plant
             model, data = mjc.addresses(pl.model, pl.data)
-            fp = loop.formation.params
+            fp = formation.params
             run.sense(0, pl.qpos, pl.qvel, run.formation, fp, consts, tables, log, run.seen)
+            law_args = () if plain else (run.update, law.params, run.law_state)
             run.fly(0, 0, model, data, sc.substeps, pl.per_step_forces,
                     pl.aero_update == "physics", pl.actuation == "wrench", pl.qpos, pl.qvel,
-                    run.formation, fp, consts, tables, log, run.seen, pl.ctrl, pl.aero_buffer,
-                    pl.qfrc)
-            tables.formation_state[:] = loop.formation.new_state(n)
-        reset = getattr(loop.controller, "reset", None)
-        if callable(reset):
-            reset(n, 1.0 / sc.sim.control_rate)
+                    *law_args, run.formation, fp, consts, tables, log, run.seen, pl.ctrl,
+                    pl.aero_buffer, pl.qfrc)
+            tables.formation_state[:] = formation.new_state(n)
+            if not plain:
+                run.law_state[:] = law.new_state(n)
+        for obj in (loop.controller if plain else None, strategy):
+            reset = getattr(obj, "reset", None)
+            if callable(reset):
+                reset(n, 1.0 / sc.sim.control_rate)
         return run, t
-    run = _Run(loop=loop, law=law, fly=made(loop_kernel.fly_chunk), update=made(law.update),
-               formation=made(loop.formation.update), law_state=law.new_state(n), consts=consts, tables=tables, log=log,
-               seen=np.zeros((n, NX)), log_dir=log_dir)
+    run = _Run(**pieces, fly=made(loop_kernel.fly_chunk), update=made(law.update),
+               law_state=law.new_state(n))
     if compiled:
         # Compile (or load numba's cache) outside the timed loop; row 0 and the law's
         # state are computed again from the start.
@@ -518,7 +540,7 @@ def prepare_run(sc: Scenario, loop: Loop, *, log_dir: Path | None = None
                 f"({' '.join(first[:3])[:400]} ...); run it with sim.engine = 'reference' to "
                 "find the line in plain Python") from None
         run.law_state[:] = law.new_state(n)
-        tables.formation_state[:] = loop.formation.new_state(n)
+        tables.formation_state[:] = formation.new_state(n)
     return run, t
 
 

@@ -65,6 +65,19 @@ _CACHE_SIZE = 16
 
 
 @dataclasses.dataclass(eq=False)
+def _compiled_formation(sc):
+    """The scenario's formation strategy; a plain-Python one is refused (the batched
+    worlds run compiled strategies)."""
+    from quadformation.sim import build_formation
+
+    formation = build_formation(sc)
+    if not hasattr(formation, "params"):
+        raise ValueError(f"formation.mode = {sc.formation.mode!r} is a plain-Python strategy: "
+                         "the vector env's batched worlds fly compiled ones (use the "
+                         "single-world FormationEnv)")
+    return formation
+
+
 class _Shared:
     """What every episode of one set of options shares (none of it depends on the seed):
     the scenario before its seed, its controller (gains), the drone MuJoCo flies and the
@@ -143,7 +156,7 @@ class FormationVectorEnv(VectorEnv):
 
     # --- worlds -----------------------------------------------------------------------
     def _inputs(self, w: int, options, seed) -> _WorldInputs:
-        from quadformation.sim import build_formation, flight_inputs
+        from quadformation.sim import flight_inputs
 
         try:  # full precision, whatever numpy prints
             key = tuple(option_overrides(options).items())
@@ -164,7 +177,7 @@ class FormationVectorEnv(VectorEnv):
                 hit = _Shared(
                     sc=sc, controller=build_commander(sc, self.action_mode).controller,
                     flown=flown, mixer=Mixer(p).constants,
-                    formation=build_formation(sc),
+                    formation=_compiled_formation(sc),
                     plant=plant_constants(flown, aero=sc.aero,
                                           controller_thrust_coeff=p.thrust_coeff))
             except ValueError as exc:  # bad options (ScenarioError, ...): which world's
