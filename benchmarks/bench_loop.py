@@ -42,7 +42,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadformation import forces, frames, fuzzy, mixer, mjc  # noqa: E402
-from quadformation.formations import base as formation_base  # noqa: E402
 from quadformation.formations import graph as graph_module  # noqa: E402
 from quadformation.laws import base as law_module  # noqa: E402
 from quadformation.jit import kernel  # noqa: E402

@@ -153,7 +153,8 @@ def _world(sc: Scenario) -> _World:
         sc, mixer=Mixer(p).constants, formation=formation,
         plant=plant_constants(flown, aero=sc.aero, controller_thrust_coeff=p.thrust_coeff))
     names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
-    return _World(sc=sc, law=law, formation=formation, law_state=law.new_state(n), consts=consts, tables=tables,
+    return _World(sc=sc, law=law, formation=formation, law_state=law.new_state(n),
+                  consts=consts, tables=tables,
                   log=None, t=t, names=names, flown=flown)
 
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 from quadformation.config.formation import FormationConfig  # noqa: F401
 from quadformation.config.sections import MODES  # noqa: F401
 from quadformation.formations.base import (CompiledFormation,  # noqa: F401
-                                           FollowerReferences, complete_neighbours,
-                                           leader_entries)
+                                           complete_neighbours, leader_entries)
+from quadformation.formations.references import FollowerReferences  # noqa: F401
 from quadformation.formations.offsets import OffsetsParams  # noqa: F401
 from quadformation.formations.potential import (PotentialParams,  # noqa: F401
                                                 plane_gain_limit, position_gain_limit,

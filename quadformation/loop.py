@@ -293,8 +293,8 @@ def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, q
     if k == k_last:
         return OK, -1
     w_row = 0 if tab.wind.shape[0] == 1 else k
-    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.rotor_speed[k],
-                  tab.wind[w_row], c.plant, aero, ctrl, qfrc)
+    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
+                  log.rotor_speed[k], tab.wind[w_row], c.plant, aero, ctrl, qfrc)
     return sense_step(k + 1, qpos, qvel, formation, formation_params, c, tab, log, seen)
 
 
@@ -316,8 +316,8 @@ def law_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qp
     if status != OK or k == k_last:
         return status, drone
     w_row = 0 if tab.wind.shape[0] == 1 else k
-    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.rotor_speed[k],
-                  tab.wind[w_row], c.plant, aero, ctrl, qfrc)
+    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
+                  log.rotor_speed[k], tab.wind[w_row], c.plant, aero, ctrl, qfrc)
     return sense_step(k + 1, qpos, qvel, formation, formation_params, c, tab, log, seen)
 
 

@@ -23,7 +23,7 @@ from quadformation import disturbances, logstore, mjc
 from quadformation import loop as loop_kernel
 from quadformation.errors import ParameterError, ScenarioError
 from quadformation.formations import host as host_formation
-from quadformation.formations.base import CompiledFormation, build_formation
+from quadformation.formations.build import build_formation
 from quadformation.forces import plant_constants
 from quadformation.frames import NX
 from quadformation.jit import uncompiled
@@ -115,7 +115,7 @@ class Loop:
     def followers(self):
         """The strategy over the complete graph for NumPy callers
         (:class:`~quadformation.formations.base.FollowerReferences`)."""
-        from quadformation.formations.base import FollowerReferences
+        from quadformation.formations.references import FollowerReferences
 
         return FollowerReferences(self.formation, self.scenario.n_followers)
 
@@ -239,7 +239,8 @@ class _Run:
                             pl.per_step_forces, pl.aero_update == "physics",
                             pl.actuation == "wrench", pl.qpos, pl.qvel, self.update,
                             self.law.params, self.law_state, self.formation,
-                            self.formation_params, self.consts, self.tables, self.log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                            self.formation_params, self.consts, self.tables, self.log,
+                            self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
         except Exception as exc:  # noqa: BLE001 - a law's kernel raised (sim.engine = "reference")
             if (type(exc).__module__.startswith("numba")
                     and self.loop.scenario.sim.engine == "fast"):
@@ -297,7 +298,8 @@ class _Run:
             status, drone = self.fly(k, k_last, model, data, self.loop.scenario.substeps,
                                      pl.per_step_forces, pl.aero_update == "physics",
                                      pl.actuation == "wrench", pl.qpos, pl.qvel, self.formation,
-                                     self.formation_params, c, tab, log, self.seen, pl.ctrl, pl.aero_buffer, pl.qfrc)
+                                     self.formation_params, c, tab, log, self.seen, pl.ctrl,
+                                     pl.aero_buffer, pl.qfrc)
             if k == k_last:
                 return k + 1, loop_kernel.OK, -1
             if status == loop_kernel.OK:
@@ -637,8 +639,8 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
     from the scenario seed's generators, one per feature; the graph's neighbour table and
     the formation strategy's fresh states) and the loop's constants, from the mixer's and
     plant's constants and the formation strategy (a
-    :class:`~quadformation.formations.base.CompiledFormation`). A feature that is off gets no table and its
-    switch off. With ``directory`` (a streamed flight longer than :data:`INPUT_CHUNK`
+    :class:`~quadformation.formations.base.CompiledFormation`). A feature that is off gets
+    no table and its switch off. With ``directory`` (a streamed flight longer than :data:`INPUT_CHUNK`
     updates) the time and the leader's table are files there, the same values."""
     from quadformation.formations.graph import graph_arrays, graph_params
     from quadformation.scenario import control_updates

@@ -186,3 +186,13 @@ def test_broken_strategy_plugins_are_reported_by_name_and_the_rest_keep_working(
     assert "Traceback" not in run.stderr
     laws = cli("laws")  # the laws' registry is untouched by the strategies' plug-ins
     assert [line.split()[0] for line in laws.stdout.splitlines()] == ["pdc", "lqr", "pid"]
+
+
+def test_quadformation_formations_lists_the_builtins_with_their_docs(capsys):
+    from quadformation import cli
+
+    assert cli.main(["formations"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[:2] for line in lines[:2]] == [["potential", "quadformation"],
+                                                         ["offsets", "quadformation"]]
+    assert "Eq. 30-36" in lines[0] and "Eq. 27" in lines[1]

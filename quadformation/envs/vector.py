@@ -64,7 +64,6 @@ _SEEDED = ("_tables",)
 _CACHE_SIZE = 16
 
 
-@dataclasses.dataclass(eq=False)
 def _compiled_formation(sc):
     """The scenario's formation strategy; a plain-Python one is refused (the batched
     worlds run compiled strategies)."""
@@ -78,6 +77,7 @@ def _compiled_formation(sc):
     return formation
 
 
+@dataclasses.dataclass(eq=False)
 class _Shared:
     """What every episode of one set of options shares (none of it depends on the seed):
     the scenario before its seed, its controller (gains), the drone MuJoCo flies and the

@@ -7,8 +7,9 @@ Public names (light to import; the numba-backed ones load on first use):
   (:mod:`quadformation.config.strategies`); plug-ins add strategies through the
   entry-point group ``quadformation.formations``.
 - :class:`CompiledFormation`, :func:`leader_entries`, :func:`hears_leader`,
-  :class:`FollowerReferences` -- the compiled seam (:mod:`quadformation.formations.base`):
-  a per-follower numba kernel.
+  -- the compiled seam (:mod:`quadformation.formations.base`): a per-follower numba
+  kernel; :class:`FollowerReferences` runs one over a batch from NumPy.
+- :class:`HostFormation` -- plain-Python strategies (:mod:`quadformation.formations.host`).
 - :mod:`quadformation.formations.graph` -- the communication graph (``[graph]``).
 - :mod:`quadformation.formations.potential` (the paper's potential fields) and
   :mod:`quadformation.formations.offsets` (Eq. 27), declared in
@@ -28,7 +29,9 @@ from quadformation.config.strategies import (Formation, FormationError, formatio
 _LAZY = {"CompiledFormation": "quadformation.formations.base",
          "leader_entries": "quadformation.formations.base",
          "hears_leader": "quadformation.formations.base",
-         "FollowerReferences": "quadformation.formations.base",
+         "FollowerReferences": "quadformation.formations.references",
+         "HostFormation": "quadformation.formations.host",
+         "build_formation": "quadformation.formations.build",
          "complete_neighbours": "quadformation.formations.base",
          "kernel": "quadformation.jit"}
 

@@ -37,7 +37,6 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 
 from quadformation.jit import kernel
-from quadformation.layout import NX
 
 
 @dataclass(frozen=True)
@@ -66,36 +65,6 @@ class CompiledFormation:
         if self.initial_state is not None and self.state_size:
             s[:] = self.initial_state
         return s
-
-
-def build_formation(sc):
-    """The scenario's formation strategy (``formation.mode``), built by its own builder from
-    the registry (:mod:`quadformation.formations`): a :class:`CompiledFormation`, or a
-    plain-Python strategy (:mod:`quadformation.formations.host`).
-
-    Raises
-    ------
-    ParameterError
-        what the builder refuses; a plug-in that raises anything else, or returns something
-        that is neither, is reported with its name and package.
-    """
-    from quadformation.errors import ParameterError
-    from quadformation.formations.host import is_host_formation
-
-    strategy = sc.strategy
-    try:
-        built = strategy.build(sc)
-    except ParameterError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - a plug-in's bug, reported as such
-        raise ParameterError(f"formation.mode = {strategy.name!r} (from {strategy.package}): "
-                             f"building it raised {type(exc).__name__}: {exc}") from exc
-    if not (isinstance(built, CompiledFormation) or is_host_formation(built)):
-        raise ParameterError(f"formation.mode = {strategy.name!r} (from {strategy.package}): "
-                             f"its build() returned {type(built).__name__}, not a "
-                             "quadformation.formations.CompiledFormation nor an object with "
-                             "an update(t, x, nbr) method")
-    return built
 
 
 @kernel
@@ -136,43 +105,3 @@ def complete_neighbours(n_drones: int) -> tuple[np.ndarray, np.ndarray]:
         nbr[i, :len(row)] = row
         count[i] = len(row)
     return nbr, count
-
-
-@kernel(cache=False)
-def _follower_rows(update, params, t, x, nbr, count, state, out):
-    for i in range(1, x.shape[0]):
-        update(params, i, t, x, nbr[i, :count[i]], state[i], out[i - 1])
-
-
-class FollowerReferences:
-    """Every follower's 12-state reference from the current states (NumPy in, NumPy out).
-
-    Parameters
-    ----------
-    strategy : a :class:`CompiledFormation`, or a
-        :class:`~quadformation.config.formation.FormationConfig` of a built-in mode
-        (potential, offsets).
-    n_followers : int.
-    graph : (nbr (N, K), count (N,)) neighbour table; the complete graph by default.
-    """
-
-    def __init__(self, strategy, n_followers: int, *, graph=None):
-        if not isinstance(strategy, CompiledFormation):
-            from quadformation.formations.builtin import compile_config
-
-            strategy = compile_config(strategy, n_followers)
-        self.strategy = strategy
-        self.n = int(n_followers)
-        self.graph = complete_neighbours(1 + self.n) if graph is None else graph
-        #: the strategy's constants (the loop's ``LoopConstants.formation``)
-        self.constants = strategy.params
-        self.state = strategy.new_state(1 + self.n)
-
-    def __call__(self, x: np.ndarray, out: np.ndarray | None = None, *,
-                 t: float = 0.0) -> np.ndarray:
-        """References (n, 12) of followers given all states x (1 + n, 12), leader first."""
-        ref = np.zeros((self.n, NX)) if out is None else out
-        nbr, count = self.graph
-        _follower_rows(self.strategy.update, self.constants, float(t),
-                       np.ascontiguousarray(x, dtype=float), nbr, count, self.state, ref)
-        return ref
