@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import shlex
 import tomllib
+from itertools import product
 from pathlib import Path
 
 import numpy as np
@@ -87,10 +88,131 @@ def summary_groups(spec: SweepSpec, rows: list[dict]) -> list[tuple[str, list[di
     return out
 
 
+TIMES = " × "  #: joins the axes of a cell table's title
+
+
+def _cell_label(value) -> str:
+    return value if isinstance(value, str) else toml_value(value)
+
+
+def cell_axes(spec: SweepSpec) -> list[tuple[str, list]]:
+    """The axes whose values make a designed cell, in the file's order: each [grid] key with
+    its values, and the [zip] block as one axis (its keys joined by ", ", each value the
+    tuple of one position). [random] draws are samples within a cell, not an axis."""
+    axes = [(k, list(v)) for k, v in spec.grid.items()]
+    if spec.zip:
+        n = len(next(iter(spec.zip.values())))
+        axes.append((", ".join(spec.zip), [tuple(v[i] for v in spec.zip.values())
+                                           for i in range(n)]))
+    return axes
+
+
+def _cell_key(spec: SweepSpec, row: dict) -> tuple:
+    key = tuple(row[k] for k in spec.grid)
+    if spec.zip:
+        key += (tuple(row[k] for k in spec.zip),)
+    return key
+
+
+def _value_label(value) -> str:
+    if isinstance(value, tuple):
+        return ", ".join(_cell_label(v) for v in value)
+    return _cell_label(value)
+
+
+def _grid_tables(spec: SweepSpec, rows: list[dict], metrics: list[str]) -> list[str]:
+    """One table per metric over the cells: the last cell axis across, the others down.
+
+    A cell shows its completed sample's value (the median of its completed samples when a
+    [random] block draws several per cell), or the status of its samples when none
+    completed ("diverged", "error"; "not flown" for a cell not done yet)."""
+    axes = cell_axes(spec)
+    cells: dict[tuple, list[dict]] = {}
+    for r in rows:
+        cells.setdefault(_cell_key(spec, r), []).append(r)
+    # across: the last [grid] axis (short numbers or names); down: the rest, the [zip]
+    # variants (long labels) first
+    col = len(spec.grid) - 1 if spec.grid else 0
+    (col_name, col_values), row_axes = axes[col], axes[col + 1:] + axes[:col]
+    order = [len(axes) - 1] * bool(spec.zip and spec.grid) + list(range(col))
+    row_keys = list(product(*(v for _, v in row_axes))) or [()]
+
+    def key_of(rk: tuple, cv) -> tuple:  # back to the cell key's order (grid..., zip)
+        parts = dict(zip(order, rk))
+        parts[col] = cv
+        return tuple(parts[i] for i in range(len(axes)))
+
+    head_left = "; ".join(k for k, _ in row_axes) or "metric"
+    header = (f"| {head_left} \\ {col_name} | "
+              + " | ".join(_value_label(v) for v in col_values) + " |")
+    rule = "| --- " * (len(col_values) + 1) + "|"
+    per_cell = "" if spec.samples == 1 else (
+        f" (median of a cell's completed samples, of {spec.samples} per cell)")
+
+    def cell_text(group: list[dict] | None, metric: str | None) -> str:
+        if not group:
+            return "not flown"
+        ok = [r for r in group if r["status"] == "completed"]
+        if metric is None:  # the success row
+            gs = sum(bool(r["success"]) for r in group)
+            return ("yes" if gs else "no") if len(group) == 1 else f"{gs} of {len(group)}"
+        vals = [r[metric] for r in ok if r[metric] is not None and np.isfinite(r[metric])]
+        if vals:
+            return f"{float(np.median(vals)):.4g}"
+        if ok:
+            return "-"
+        return "/".join(dict.fromkeys(r["status"] for r in group))
+
+    def table(metric: str | None) -> list[str]:
+        out = [header, rule]
+        if not row_axes:  # one axis: a row per metric, in one table
+            return out + [f"| {m or 'success'} | " + " | ".join(
+                cell_text(cells.get((cv,)), m) for cv in col_values) + " |"
+                for m in [None, *metrics]]
+        for rk in row_keys:
+            label = "; ".join(_value_label(v) for v in rk)
+            out.append(f"| {label} | " + " | ".join(
+                cell_text(cells.get(key_of(rk, cv)), metric) for cv in col_values) + " |")
+        return out
+
+    crit = "".join(f", {k} <= {v:g}" for k, v in spec.success.items())
+    lines = [f"## By cell: {TIMES.join(k for k, _ in axes)}", "",
+             f"Each metric over the grid{per_cell}; a cell no sample of which completed "
+             "shows its status.", ""]
+    if not row_axes:
+        return lines + [f"success: completed{crit}", ""] + table(None) + [""]
+    lines += [f"### success (completed{crit})", ""] + table(None)
+    for m in metrics:
+        lines += ["", f"### {m}", ""] + table(m)
+    return lines + [""]
+
+
+def _quantile_section(title: str, group: list[dict], metrics: list[str], *,
+                      n_done: int, total: int) -> list[str]:
+    if not group:  # a choice never drawn, or a part of the design not flown yet
+        return [f"## {title}: no sample of it " + ("is done yet" if n_done < total else
+                                                   "was drawn"), ""]
+    qs = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
+    ok = [r for r in group if r["status"] == "completed"]
+    gs = sum(bool(r["success"]) for r in group)
+    lines = [f"## {title}: {gs} of {len(group)} succeed "
+             f"({100 * gs / max(len(group), 1):.1f} %)", "",
+             f"Quantiles over the {len(ok)} completed samples:", "",
+             "| metric | min | 5 % | 25 % | median | 75 % | 95 % | max |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for m in metrics:
+        vals = np.array([r[m] for r in ok if r[m] is not None and np.isfinite(r[m])], float)
+        lines.append(f"| {m} | " + (" | ".join(f"{q:.4g}" for q in np.quantile(vals, qs))
+                                     if vals.size else " | ".join("-" * 7)) + " |")
+    return lines + [""]
+
+
 def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
                      n_samples: int | None = None) -> str:
-    """summary.md: counts, success rate, quantiles of each metric, over all samples and
-    per section of :func:`summary_groups`."""
+    """summary.md: counts and success rate; for a sweep with [grid] or [zip] cells, each
+    metric as a table over the cells (:func:`cell_axes`); otherwise quantiles of each metric
+    over all samples and per section of :func:`summary_groups`; then the failed samples with
+    their swept values."""
     rows = table.to_pylist()
     n = len(rows)
     total = n_samples if n_samples is not None else spec.n_samples
@@ -116,39 +238,33 @@ def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
         lines += ["", f"Rerun one sample alone, e.g. sample {example['sample_id']}: "
                   f"`quadformation run {shlex.quote(spec.base)} --no-video "
                   f"{example['overrides']}` (any row: its `overrides` column).", ""]
-    groups = [("all samples", rows)] + summary_groups(spec, rows)
-    qs = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
+    ok = [r for r in rows if r["status"] == "completed"]
+    metrics, unrecorded = [], []
+    for m in outcome_metrics(table):
+        has = any(r[m] is not None and np.isfinite(r[m]) for r in ok)
+        (metrics if has else unrecorded).append(m)
+    if unrecorded and ok:  # said once, for the whole sweep
+        lines += [f"No completed sample has a value of {', '.join(unrecorded)} (the metrics "
+                  "and when each is recorded: quadformation.metrics.Metrics).", ""]
+    if cell_axes(spec):
+        lines += _grid_tables(spec, rows, metrics)
+        groups = ([(t, g) for t, g in summary_groups(spec, rows) if t.split(" = ")[0]
+                   in spec.random] if spec.samples > 1 else [])
+        if spec.samples > 1:
+            groups = [("all samples", rows)] + groups
+    else:
+        groups = [("all samples", rows)] + summary_groups(spec, rows)
     for title, group in groups:
-        if not group:  # a choice never drawn, or a part of the design not flown yet
-            lines += [f"## {title}: no sample of it " + ("is done yet" if n < total else
-                                                         "was drawn"), ""]
-            continue
-        ok = [r for r in group if r["status"] == "completed"]
-        gs = sum(bool(r["success"]) for r in group)
-        lines += [f"## {title}: {gs} of {len(group)} succeed "
-                  f"({100 * gs / max(len(group), 1):.1f} %)", "",
-                  f"Quantiles over the {len(ok)} completed samples:", "",
-                  "| metric | min | 5 % | 25 % | median | 75 % | 95 % | max |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-        unrecorded = []
-        for m in outcome_metrics(table):
-            vals = np.array([r[m] for r in ok if r[m] is not None and np.isfinite(r[m])], float)
-            if vals.size == 0:
-                unrecorded.append(m)
-                continue
-            lines.append(f"| {m} | " + " | ".join(f"{q:.4g}" for q in np.quantile(vals, qs))
-                         + " |")
-        if unrecorded and ok:
-            lines += ["", f"No completed sample has a value of {', '.join(unrecorded)} "
-                      "(the metrics and when each is recorded: quadformation.metrics.Metrics)."]
-        lines.append("")
+        lines += _quantile_section(title, group, metrics, n_done=n, total=total)
     errors = [r for r in rows if r["status"] in ("error", "diverged")]
     if errors:
-        lines += ["## Failed samples (first 20)", "", "| sample | status | message |",
-                  "| --- | --- | --- |"]
+        lines += [f"## Failed samples" + (f" (first 20 of {len(errors)})"
+                                          if len(errors) > 20 else ""), "",
+                  "| sample | swept values | status | message |", "| --- | --- | --- | --- |"]
         for r in errors[:20]:
             msg = (r["message"] or "").replace("|", "\\|").replace("\n", " ")
-            lines.append(f"| {r['sample_id']} | {r['status']} | {msg[:300]} |")
+            swept = ", ".join(f"{k} = {_cell_label(r[k])}" for k in spec.axes)
+            lines.append(f"| {r['sample_id']} | {swept} | {r['status']} | {msg[:300]} |")
         lines.append("")
     return "\n".join(lines)
 
