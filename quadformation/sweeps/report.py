@@ -246,14 +246,11 @@ def summary_markdown(spec: SweepSpec, table, *, executor: str = "",
     if unrecorded and ok:  # said once, for the whole sweep
         lines += [f"No completed sample has a value of {', '.join(unrecorded)} (the metrics "
                   "and when each is recorded: quadformation.metrics.Metrics).", ""]
+    groups = [("all samples", rows)] + summary_groups(spec, rows)
     if cell_axes(spec):
         lines += _grid_tables(spec, rows, metrics)
-        groups = ([(t, g) for t, g in summary_groups(spec, rows) if t.split(" = ")[0]
-                   in spec.random] if spec.samples > 1 else [])
-        if spec.samples > 1:
-            groups = [("all samples", rows)] + groups
-    else:
-        groups = [("all samples", rows)] + summary_groups(spec, rows)
+        if spec.samples == 1:  # a cell is one flight: its table says all, quantiles nothing
+            groups = []
     for title, group in groups:
         lines += _quantile_section(title, group, metrics, n_done=n, total=total)
     errors = [r for r in rows if r["status"] in ("error", "diverged")]
