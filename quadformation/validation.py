@@ -250,19 +250,114 @@ def run_validation(*, params: QuadrotorParams = QuadrotorParams(),
                             lqr_max_real_eig=gains.closed_loop_eigs.real.max(axis=1))
 
 
+#: Why a large unbounded error is expected, and where the docs explain it: (model, states)
+#: -> (sentence, docs section). Shown as the verdict of those checks.
+EXPECTED_LARGE = {
+    ("T-S", ("z", "z_dot")): (
+        "the T-S blend has a spurious +0.122 m/s^2 lift at level hover (each tilted rule's "
+        "affine model extrapolated to level), so its altitude climbs ~0.3 m in 2 s while "
+        "Eq. (2) sinks 5 cm: a property of the paper's rule base, not a broken model",
+        "docs/control.md, section 2 (A property of the blend) and section 6"),
+    ("MuJoCo", ("psi", "psi_dot")): (
+        "Eq. (2) integrates body rates as Euler rates while MuJoCo is the exact rigid body; "
+        "on a yaw signal of only ~0.02 rad that kinematic gap is a large fraction, so the "
+        "max |error| is bounded instead",
+        "docs/control.md, section 6"),
+}
+#: Where the docs explain the two design checks.
+DOCS_LQR, DOCS_LMI = "docs/control.md, section 3", "docs/control.md, section 7"
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check of a validation run and its verdict.
+
+    Attributes
+    ----------
+    name : what is checked, e.g. "T-S z NRMSE", "PDC LMI".
+    value : the measured number (NRMSE dimensionless, errors in ``unit``, decay rate 1/s),
+        or None if not measured.
+    bound : the acceptance bound ``value`` must not exceed (None: not bounded).
+    unit : the unit of ``value`` and ``bound`` ("" if dimensionless).
+    verdict : "pass", "fail" (counts for the exit code), "expected" (unbounded and large,
+        for the reason given), "info" (unbounded, reported only), "certified",
+        "not certified" or "not run" (the PDC LMI, which never sets the exit code).
+    reason : one sentence: why the verdict ("" for a plain pass).
+    docs : the docs section that explains it ("" if none).
+    gates : whether a "fail" sets ``quadformation validate``'s exit code (the ``ACCEPT_*``
+        bounds do; the LQR and LMI design checks are reported only).
+    """
+
+    name: str
+    value: float | None
+    bound: float | None
+    unit: str
+    verdict: str
+    reason: str = ""
+    docs: str = ""
+    gates: bool = False
+
+
+def checks(result: ValidationResult) -> tuple[Check, ...]:
+    """Every check of a run with its bound and verdict, in report order: the NRMSE of each
+    state for the T-S model then MuJoCo, the MuJoCo yaw error, the per-rule LQR loops and
+    the PDC LMI. Only the ``ACCEPT_*`` bounds decide the exit code (``Check.gates``)."""
+    out = []
+    for which, bounds in (("T-S", ACCEPT_NRMSE_TS), ("MuJoCo", ACCEPT_NRMSE_MUJOCO)):
+        for a in result.agreement:
+            v = a.nrmse_ts if which == "T-S" else a.nrmse_mujoco
+            bound = bounds.get(a.name)
+            name = f"{which} {a.name} NRMSE"
+            if bound is not None:
+                ok = v is not None and v <= bound
+                out.append(Check(name, v, bound, "", "pass" if ok else "fail",
+                                 "" if ok else f"exceeds its bound {bound:g}",
+                                 "docs/control.md, section 6", gates=True))
+                continue
+            why = next((w for (m, states), w in EXPECTED_LARGE.items()
+                        if m == which and a.name in states), None)
+            if why is not None:
+                out.append(Check(name, v, None, "", "expected", *why))
+            else:
+                out.append(Check(name, v, None, "", "info",
+                                 "a rate, not bounded: it follows its bounded angle or "
+                                 "position"))
+    psi = result.by_name("psi").max_abs_mujoco
+    ok = psi <= ACCEPT_MAX_ABS_MUJOCO_PSI
+    out.append(Check("MuJoCo psi max |error|", psi, ACCEPT_MAX_ABS_MUJOCO_PSI, "rad",
+                     "pass" if ok else "fail",
+                     "the yaw gap of Eq. (2)'s small-angle kinematics stays small" if ok
+                     else "the yaw differs more than Eq. (2)'s small-angle kinematics explain",
+                     "docs/control.md, section 6", gates=True))
+    eig = float(np.max(result.lqr_max_real_eig))
+    out.append(Check("LQR closed loop, max Re eig over rules", eig, 0.0, "1/s",
+                     "pass" if eig < 0 else "fail",
+                     "every rule's LQR loop is stable" if eig < 0 else
+                     "a rule's LQR loop is unstable: check the LQR weights", DOCS_LQR))
+    st = result.stability
+    if st.feasible is None:
+        lmi = Check("PDC LMI", st.decay_rate, None, "1/s", "not run", st.message, DOCS_LMI)
+    elif st.feasible:
+        lmi = Check("PDC LMI", st.decay_rate, None, "1/s", "certified",
+                    "a common quadratic Lyapunov function proves the blended PDC loop "
+                    "stable", DOCS_LMI)
+    else:
+        why = ("expected for the paper's rule base: no single quadratic Lyapunov function "
+               "fits its yaw rules 120 deg apart; " if result.rule_base in ("paper", "grid")
+               else "no common quadratic Lyapunov function was found; ")
+        lmi = Check("PDC LMI", st.decay_rate, None, "1/s", "not certified",
+                    why + "the test is only sufficient (it allows arbitrarily fast rule "
+                    "switching), it does not show instability, and the closed-loop flights "
+                    "are stable", DOCS_LMI)
+    out.append(lmi)
+    return tuple(out)
+
+
 def within_bounds(result: ValidationResult) -> list[str]:
     """The documented bounds (``ACCEPT_*``) the result violates, as sentences; [] if none."""
-    bad = []
-    for which, bounds in (("T-S", ACCEPT_NRMSE_TS), ("MuJoCo", ACCEPT_NRMSE_MUJOCO)):
-        for name, bound in bounds.items():
-            a = result.by_name(name)
-            v = a.nrmse_ts if which == "T-S" else a.nrmse_mujoco
-            if v is None or v > bound:
-                bad.append(f"{name}: {which} NRMSE {v} > {bound}")
-    psi = result.by_name("psi").max_abs_mujoco
-    if psi > ACCEPT_MAX_ABS_MUJOCO_PSI:
-        bad.append(f"psi: MuJoCo max abs error {psi:.3g} rad > {ACCEPT_MAX_ABS_MUJOCO_PSI}")
-    return bad
+    return [f"{c.name} {c.value if c.value is None else f'{c.value:.3g}'} > {c.bound:g}"
+            + (f" {c.unit}" if c.unit else "")
+            for c in checks(result) if c.verdict == "fail" and c.gates]
 
 
 def ts_hover_vertical_acceleration(model: TSModel) -> float:

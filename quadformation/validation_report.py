@@ -19,7 +19,8 @@ from matplotlib.figure import Figure
 
 from quadformation.errors import OutputError
 from quadformation.files import write_atomic
-from quadformation.validation import ValidationResult, run_validation, within_bounds
+from quadformation.validation import (ValidationResult, checks, run_validation,
+                                      within_bounds)
 
 #: Default output directory of ``quadformation validate``.
 DEFAULT_OUT_DIR = "renders/validation"
@@ -76,6 +77,10 @@ def validation_document(result: ValidationResult) -> dict:
         "nrmse_definition": "RMSE(model - nonlinear) / (max - min of nonlinear); null if "
                             "the nonlinear signal is flat",
         "states": {a.name: asdict(a) for a in result.agreement},
+        "verdict": "fail" if within_bounds(result) else "pass",
+        "verdict_rule": "pass when every check with gates = true holds its bound "
+                        "(validation.ACCEPT_*); the exit code of quadformation validate",
+        "checks": [asdict(c) for c in checks(result)],
         "pdc_lmi": result.stability.as_dict(),
         "lqr_closed_loop_max_real_eig": [float(v) for v in result.lqr_max_real_eig],
         "rule_centres_deg": np.rad2deg(result.rule_centres).tolist(),
@@ -109,21 +114,65 @@ def _fmt(v: float | None) -> str:
     return "   -    " if v is None or not math.isfinite(v) else f"{v:8.2e}"
 
 
+#: How a verdict reads in the terminal table's cells (short) and lines.
+_MARK = {"pass": "ok", "fail": "FAIL", "expected": "expected*", "info": "-"}
+
+
+def verdict_lines(result: ValidationResult) -> list[str]:
+    """The verdicts in words: the exit code's verdict first, then one line per check that
+    is not a plain pass (expected, failed, or a design check), with its bound, its reason
+    and the docs section that explains it."""
+    cs = checks(result)
+    gated = [c for c in cs if c.gates]
+    bad = [c for c in gated if c.verdict == "fail"]
+    lines = [f"Verdict: {'FAIL' if bad else 'PASS'}: {len(gated) - len(bad)} of {len(gated)} "
+             "acceptance bounds hold (validation.ACCEPT_*; they set the exit code)"]
+    shown = [c for c in cs if not (c.verdict == "info" or c.verdict == "pass"
+                                   and c.name.endswith("NRMSE"))]
+    said = set()
+    for c in shown:
+        key = (c.verdict, c.reason)
+        if key in said:  # T-S z and z_dot share one explanation: say it once
+            continue
+        said.add(key)
+        values = ", ".join(f"{d.name} {_num(d.value)}" for d in shown
+                           if (d.verdict, d.reason) == key)
+        bound = f" (bound {c.bound:g}{' ' + c.unit if c.unit else ''})" if c.bound is not None \
+            else ""
+        lines.append(f"  {values}{bound}: {c.verdict}" + (f": {c.reason}" if c.reason else "")
+                     + (f" ({c.docs})" if c.docs else "") + ".")
+    return lines
+
+
+def _num(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3g}"
+
+
 def summary_table(result: ValidationResult) -> str:
-    """The terminal summary: per-state agreement, LQR eigenvalues, PDC LMI result."""
+    """The terminal summary: per-state agreement with each bound and verdict, then the
+    verdicts in words (:func:`verdict_lines`): the LQR loops and the PDC LMI among them."""
+    by = {c.name: c for c in checks(result)}
+
+    def cell(which: str, name: str, v: float | None) -> str:
+        c = by[f"{which} {name} NRMSE"]
+        bound = f"{c.bound:g}" if c.bound is not None else "-"
+        return f"{_fmt(v):>9s} {bound:>5s} {_MARK[c.verdict]:9s}"
+
     lines = [f"PRBS validation over {result.horizon_s:g} s (dt {result.dt:g} s, seed "
              f"{result.seed}, amplitude {result.amplitude:g}); errors against the corrected "
              "Eq. (2)",
-             f"{'state':10s} {'unit':6s} {'range':>9s} | {'T-S nrmse':>9s} {'T-S max':>9s} | "
-             f"{'MJ nrmse':>9s} {'MJ max':>9s}"]
+             f"{'state':10s} {'unit':6s} {'range':>9s} | {'T-S nrmse':>9s} {'bound':>5s} "
+             f"{'verdict':9s} {'T-S max':>9s} | {'MJ nrmse':>9s} {'bound':>5s} "
+             f"{'verdict':9s} {'MJ max':>9s}"]
     for a in result.agreement:
-        lines.append(f"{a.name:10s} {a.unit:6s} {a.range:9.2e} | {_fmt(a.nrmse_ts):>9s} "
-                     f"{a.max_abs_ts:9.2e} | {_fmt(a.nrmse_mujoco):>9s} "
-                     f"{a.max_abs_mujoco:9.2e}")
+        lines.append(f"{a.name:10s} {a.unit:6s} {a.range:9.2e} | "
+                     f"{cell('T-S', a.name, a.nrmse_ts)} {a.max_abs_ts:9.2e} | "
+                     f"{cell('MuJoCo', a.name, a.nrmse_mujoco)} {a.max_abs_mujoco:9.2e}")
+    lines.append("(* expected: explained below; -: a rate, not bounded)")
     lines.append("LQR closed loop, max Re eig per rule: "
                  f"{', '.join(f'{v:.3f}' for v in result.lqr_max_real_eig)} 1/s")
     lines.append(f"PDC LMI: {result.stability.message}")
-    return "\n".join(lines)
+    return "\n".join(lines + verdict_lines(result))
 
 
 def run_validate_cli(out: str | None) -> int:
