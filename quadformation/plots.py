@@ -36,10 +36,13 @@ FIGURE_FORMATS = ("png", "svg", "pdf")
 #: The 3-D view's box keeps x and y to scale (the formation's shape) and gives z at least
 #: this fraction of their larger span, so a level flight is not drawn as a flat sheet.
 MIN_BOX_Z = 0.45
+#: A flight whose altitudes (every drone, every sample) span less than this is level, m:
+#: its y-z and x-z views would be flat lines, so altitude against time is drawn instead.
+LEVEL_SPAN_M = 0.05
 #: Ticks per axis of the 3-D view (matplotlib's MaxNLocator bins), and the zoom of its box
 #: in the panel (below 1 keeps the tick and axis labels inside the panel).
 TICKS_3D = 5
-BOX_ZOOM = 0.85
+BOX_ZOOM = 1.0
 #: What inputs.png calls each input (Eq. 3): total thrust and the three moments.
 INPUT_MEANING = ("total thrust", "roll force difference", "pitch force difference",
                  "yaw torque")
@@ -186,44 +189,31 @@ def box_aspect(limits) -> list[float]:
     return [sx, sy, max(sz, MIN_BOX_Z * max(sx, sy))]
 
 
-def trajectories_figure(res: SimResult) -> Figure:
-    """3-D view plus x-y, y-z and x-z views, start (o) and end (s) markers (Figs. 6-12).
+def is_level(pos: np.ndarray) -> bool:
+    """Whether a flight is level: every drone's altitude, over every sample, within
+    :data:`LEVEL_SPAN_M` of one value (its y-z and x-z views would be flat lines).
 
-    Every position axis spans at least :data:`MIN_SPAN_M`; the x-y view (the formation's
-    shape) has equal aspect, and so has the 3-D box in x and y (:func:`box_aspect`; its
-    title says when z is stretched).
+    Parameters
+    ----------
+    pos : (T, N, 3) m, world frame, z up.
     """
-    res, every = drawn_view(res)  # a long run: every k-th sample
-    pos = res.positions
-    names = ("x", "y", "z")
-    limits = [padded_limits(pos[..., a]) for a in range(3)]
-    fig = Figure(figsize=(13, 9.5), layout="constrained")
-    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
-    views = [(0, 1), (1, 2), (0, 2)]
-    axes2 = [fig.add_subplot(2, 2, k + 2) for k in range(3)]
-    for i in range(res.n_drones):
+    z = np.asarray(pos, dtype=float)[..., 2]
+    z = z[np.isfinite(z)]
+    return z.size == 0 or float(np.ptp(z)) < LEVEL_SPAN_M
+
+
+def _view_3d(ax3, pos: np.ndarray, limits) -> None:
+    """The 3-D view: trails, start and end markers, the formation at start and end, each
+    drone named at its end (the legend is then for the markers)."""
+    for i in range(pos.shape[1]):
         c = _colour(i)
-        lw = 2.0 if i == 0 else 1.3
-        ax3.plot(pos[:, i, 0], pos[:, i, 1], pos[:, i, 2], color=c, lw=lw, label=_label(i))
+        ax3.plot(pos[:, i, 0], pos[:, i, 1], pos[:, i, 2], color=c,
+                 lw=2.0 if i == 0 else 1.3, label=_label(i))
         ax3.scatter(*pos[0, i], color="white", edgecolor=c, marker="o", s=30)
         ax3.scatter(*pos[-1, i], color=c, marker="s", s=30)
-        for ax, (a, b) in zip(axes2, views):
-            ax.plot(pos[:, i, a], pos[:, i, b], color=c, lw=lw, label=_label(i))
-            ax.plot(pos[0, i, a], pos[0, i, b], "o", color=c, ms=6, mfc="white")
-            ax.plot(pos[-1, i, a], pos[-1, i, b], "s", color=c, ms=6)
+        ax3.text(*pos[-1, i], f"  {_label(i)}", color=c, fontsize=8, zorder=10)
     _formation_polygon(ax3, pos[0], (0, 1, 2), "--", 0.6)
     _formation_polygon(ax3, pos[-1], (0, 1, 2), "-", 0.9)
-    for ax, (a, b) in zip(axes2, views):
-        _formation_polygon(ax, pos[0], (a, b), "--", 0.6)
-        _formation_polygon(ax, pos[-1], (a, b), "-", 0.9)
-        ax.set_xlim(*limits[a])
-        ax.set_ylim(*limits[b])
-        ax.set_xlabel(f"{names[a]} (m)")
-        ax.set_ylabel(f"{names[b]} (m)")
-        ax.set_title(f"{names[a]}-{names[b]} view")
-        if (a, b) == (0, 1):  # the formation's shape: true to scale
-            ax.set_aspect("equal", adjustable="box")
-        ax.grid(True, alpha=0.3)
     ax3.set_xlim(*limits[0]); ax3.set_ylim(*limits[1]); ax3.set_zlim(*limits[2])
     aspect = box_aspect(limits)
     ax3.set_box_aspect(aspect, zoom=BOX_ZOOM)
@@ -235,9 +225,71 @@ def trajectories_figure(res: SimResult) -> Figure:
     stretch = aspect[2] / (limits[2][1] - limits[2][0]) * (limits[0][1] - limits[0][0]) \
         / aspect[0]
     ax3.set_title("3-D view" + (f" (z stretched {stretch:.1f}x)" if stretch > 1.05 else ""))
+
+
+def _altitude_view(ax, t: np.ndarray, pos: np.ndarray) -> None:
+    """Altitude against time, for a level flight (its side views would be flat lines)."""
+    for i in range(pos.shape[1]):
+        ax.plot(t, pos[:, i, 2], color=_colour(i), lw=2.0 if i == 0 else 1.3, label=_label(i))
+    ax.set_ylim(*padded_limits(pos[..., 2], min_span=2 * LEVEL_SPAN_M))
+    ax.set_xlim(t[0], t[-1])
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("z (m)")
+    ax.set_title(f"altitude against time (level flight: all within {100 * LEVEL_SPAN_M:.0f} "
+                 "cm, the y-z and x-z views would be flat lines)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+
+
+def trajectories_figure(res: SimResult) -> Figure:
+    """3-D view plus x-y, y-z and x-z views, start (o) and end (s) markers (Figs. 6-12).
+
+    The 3-D view takes the top row's larger part, its legend in the panel beside the box
+    and each drone named at its end. A level flight (:func:`is_level`) shows altitude
+    against time instead of the y-z and x-z views, which would be flat lines. Every
+    position axis spans at least :data:`MIN_SPAN_M`; the x-y view (the formation's shape)
+    has equal aspect, and so has the 3-D box in x and y (:func:`box_aspect`; its title says
+    when z is stretched).
+    """
+    res, every = drawn_view(res)  # a long run: every k-th sample
+    pos = res.positions
+    names = ("x", "y", "z")
+    limits = [padded_limits(pos[..., a]) for a in range(3)]
+    level = is_level(pos)
+    # a 3-D axes is square (matplotlib keeps its projection so): it gets a square cell,
+    # the top left, or the whole left of a level flight with x-y and altitude beside it
+    fig = Figure(figsize=(15, 7.6) if level else (15, 13), layout="constrained")
+    if level:
+        gs = fig.add_gridspec(2, 2, width_ratios=[1, 1.3])
+        ax3 = fig.add_subplot(gs[:, 0], projection="3d")
+        axes2 = [fig.add_subplot(gs[0, 1])]
+        _altitude_view(fig.add_subplot(gs[1, 1]), res.t, pos)
+    else:
+        gs = fig.add_gridspec(2, 2, height_ratios=[1.4, 1])
+        ax3 = fig.add_subplot(gs[0, 0], projection="3d")
+        axes2 = [fig.add_subplot(gs[0, 1]), fig.add_subplot(gs[1, 0]),
+                 fig.add_subplot(gs[1, 1])]
+    _view_3d(ax3, pos, limits)
+    views = [(0, 1), (1, 2), (0, 2)]
+    for ax, (a, b) in zip(axes2, views):
+        for i in range(res.n_drones):
+            c = _colour(i)
+            ax.plot(pos[:, i, a], pos[:, i, b], color=c, lw=2.0 if i == 0 else 1.3)
+            ax.plot(pos[0, i, a], pos[0, i, b], "o", color=c, ms=6, mfc="white")
+            ax.plot(pos[-1, i, a], pos[-1, i, b], "s", color=c, ms=6)
+        _formation_polygon(ax, pos[0], (a, b), "--", 0.6)
+        _formation_polygon(ax, pos[-1], (a, b), "-", 0.9)
+        ax.set_xlim(*limits[a])
+        ax.set_ylim(*limits[b])
+        ax.set_xlabel(f"{names[a]} (m)")
+        ax.set_ylabel(f"{names[b]} (m)")
+        ax.set_title(f"{names[a]}-{names[b]} view")
+        if (a, b) == (0, 1):  # the formation's shape: true to scale
+            ax.set_aspect("equal", adjustable="box")
+        ax.grid(True, alpha=0.3)
+    # one legend for every panel (the colours are the same in each), under them
     handles = ax3.get_legend_handles_labels()[0] + _marker_handles()
-    # beside the box, left of the axes (the 3-D tick labels stay inside it at this zoom)
-    ax3.legend(handles=handles, loc="center right", bbox_to_anchor=(0.0, 0.5), fontsize=8)
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9,
+               frameon=False)
     sc = res.scenario
     drawn = f", 1 sample in {every} drawn" if every > 1 else ""
     fig.suptitle(f"{sc.name}: {sc.description}  [{res.status}, t = {res.sim_time_s:.1f} s"
@@ -250,9 +302,17 @@ def plot_trajectories(res: SimResult, path: Path, *, fmt: str | None = None) -> 
     return _save(trajectories_figure(res), path, fmt)
 
 
-def distances_figure(res: SimResult) -> Figure:
+def distances_figure(res: SimResult, *, convergence_time_s: float | None = None) -> Figure:
     """Leader-follower and nearest-neighbour distances over time, with R and d drawn, each
-    follower's height against the leader's plane, and the leader's tracking error."""
+    follower's height against the leader's plane, and the leader's tracking error.
+
+    Parameters
+    ----------
+    res : the run.
+    convergence_time_s : s, when the formation converged (a metric's value, e.g.
+        ``getattr(metrics, "convergence_time_s", None)``), drawn as a line on the two
+        distance panels; None draws none (not converged, or not measured).
+    """
     res, every = drawn_view(res)  # a long run: every k-th sample
     from quadformation.metrics import leader_distances, nearest_follower_distances
 
@@ -284,6 +344,10 @@ def distances_figure(res: SimResult) -> Figure:
     a3.plot(t, err * 100, color=_colour(0), label="leader tracking error")
     a3.set_ylabel("leader error (cm)")
     a3.set_xlabel("time (s)")
+    if convergence_time_s is not None and np.isfinite(convergence_time_s):
+        for ax in (a1, a2):
+            ax.axvline(convergence_time_s, color="0.25", ls="-.", lw=1,
+                       label=f"converged at {convergence_time_s:.2f} s")
     w0 = t[-1] - min(sc.sim.final_window, t[-1])
     for ax in (a1, a2, a_h, a3):
         ax.axvspan(w0, t[-1], color="0.9", zorder=0, label="final window of the metrics")
@@ -293,9 +357,11 @@ def distances_figure(res: SimResult) -> Figure:
     return fig
 
 
-def plot_distances(res: SimResult, path: Path, *, fmt: str | None = None) -> Path:
+def plot_distances(res: SimResult, path: Path, *, fmt: str | None = None,
+                   convergence_time_s: float | None = None) -> Path:
     """Write :func:`distances_figure` to ``path`` (``fmt``, default the path's suffix or PNG)."""
-    return _save(distances_figure(res), path, fmt)
+    kw = {} if convergence_time_s is None else {"convergence_time_s": convergence_time_s}
+    return _save(distances_figure(res, **kw), path, fmt)
 
 
 def inputs_figure(res: SimResult) -> Figure:

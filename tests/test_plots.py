@@ -76,9 +76,15 @@ def test_level_flight_is_drawn_on_a_metre_not_a_millimetre():
     ax3 = fig.axes[0]
     lo, hi = ax3.get_zlim()
     assert hi - lo >= plots.MIN_SPAN_M - 1e-12
-    for ax in fig.axes[1:4]:
+    views = [ax for ax in fig.axes[1:] if ax.get_title().endswith(" view")]
+    assert [ax.get_title() for ax in views] == ["x-y view"]  # level: no flat side views
+    for ax in views:
         for lim in (ax.get_xlim(), ax.get_ylim()):
             assert lim[1] - lim[0] >= plots.MIN_SPAN_M - 1e-9
+    # altitude against time instead, its span at least twice the level band
+    (alt,) = [ax for ax in fig.axes if ax.get_title().startswith("altitude against time")]
+    lo, hi = alt.get_ylim()
+    assert hi - lo >= 2 * plots.LEVEL_SPAN_M - 1e-12 and hi - lo < plots.MIN_SPAN_M
     # and a wide axis keeps its data range (plus the pad)
     x = res.positions[..., 0]
     lo, hi = ax3.get_xlim()
@@ -95,7 +101,7 @@ def test_padded_limits_closed_form(values, span):
 
 def test_every_drawn_element_is_in_a_legend():
     res = fake_result()
-    labels = [t.get_text() for t in plots.trajectories_figure(res).axes[0].get_legend().texts]
+    labels = [t.get_text() for t in plots.trajectories_figure(res).legends[0].texts]
     for want in ("leader", "follower 1", "start", "end", "formation at start",
                  "formation at end", "leader-follower links"):
         assert want in labels
@@ -169,7 +175,7 @@ def test_3d_tick_labels_axis_labels_and_legend_do_not_collide():
     fig = plots.trajectories_figure(fake_result())
     renderer = _drawn(fig)
     ax3 = fig.axes[0]
-    legend = ax3.get_legend().get_window_extent(renderer)
+    legend = fig.legends[0].get_window_extent(renderer)
     for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
         ticks = [t.get_window_extent(renderer) for t in axis.get_ticklabels()
                  if t.get_visible() and t.get_text()]
@@ -181,6 +187,45 @@ def test_3d_tick_labels_axis_labels_and_legend_do_not_collide():
         label = axis.label.get_window_extent(renderer)
         assert not any(_overlap(label, t) for t in ticks), axis.get_label_text()
         assert not _overlap(label, legend)
+
+
+def test_the_3d_view_has_the_room_and_the_legend_labels_every_panel():
+    """The 3-D panel is the largest, its drones named at their ends; the one legend sits
+    under the panels, clear of every one of them."""
+    for res in (fake_result(), fake_result(z_ripple=1.0)):
+        fig = plots.trajectories_figure(res)
+        renderer = _drawn(fig)
+        ax3, others = fig.axes[0], fig.axes[1:]
+        area = [ax.get_position().width * ax.get_position().height * fig.bbox.width
+                * fig.bbox.height for ax in fig.axes]
+        assert area[0] == max(area) and area[0] > 1.3 * max(area[1:])
+        assert [t.get_text().strip() for t in ax3.texts] == [
+            "leader", *(f"follower {i}" for i in range(1, res.n_drones))]
+        legend = fig.legends[0].get_window_extent(renderer)
+        for ax in fig.axes:
+            assert not _overlap(legend, ax.get_tightbbox(renderer)), ax.get_title()
+        assert legend.y1 < min(ax.get_tightbbox(renderer).y0 for ax in fig.axes) + 1
+
+
+def test_a_flight_with_vertical_motion_keeps_its_side_views():
+    res = fake_result(z_ripple=1.0)              # a metre of altitude: not level
+    assert not plots.is_level(res.positions) and plots.is_level(fake_result().positions)
+    fig = plots.trajectories_figure(res)
+    assert [ax.get_title() for ax in fig.axes[1:]] == ["x-y view", "y-z view", "x-z view"]
+    # the boundary: a 4.9 cm band is level, 5.1 cm is not
+    assert plots.is_level(fake_result(z_ripple=0.0245).positions)
+    assert not plots.is_level(fake_result(z_ripple=0.0255).positions)
+
+
+def test_distances_figure_draws_a_convergence_time_when_given():
+    res = fake_result()
+    labels = [t.get_text() for t in plots.distances_figure(
+        res, convergence_time_s=2.5).axes[0].get_legend().texts]
+    assert "converged at 2.50 s" in labels
+    for none in (None, float("nan")):
+        fig = plots.distances_figure(res, convergence_time_s=none)
+        assert not any(t.get_text().startswith("converged")
+                       for t in fig.axes[0].get_legend().texts)
 
 
 def test_validation_note_does_not_overprint_the_axes():
