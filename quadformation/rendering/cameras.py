@@ -161,7 +161,8 @@ def fit_distances(points: np.ndarray, lookat: np.ndarray, *, azimuth: float, ele
 
 
 def camera_path(pos_frames: np.ndarray, pos_all: np.ndarray, *, fps: float, camera: str,
-                fovy: float, aspect: float = 16 / 9, lag: float = 0.0) -> CameraPath:
+                fovy: float, aspect: float = 16 / 9, lag: float = 0.0,
+                keep_in_view: np.ndarray | None = None) -> CameraPath:
     """Free camera for every frame (the main view of ``composite`` is ``chase``).
 
     Parameters
@@ -173,6 +174,8 @@ def camera_path(pos_frames: np.ndarray, pos_all: np.ndarray, *, fps: float, came
     fovy : vertical field of view, deg (``model.vis.global_.fovy``).
     aspect : width / height of the picture.
     lag : s, time constant of the chase camera's lag behind the formation's centroid.
+    keep_in_view : (F, P, 3) m, more points per frame the moving cameras (tracking, chase)
+        fit into the picture, e.g. the ends of the leg the leader flies; None: none.
 
     Returns
     -------
@@ -215,7 +218,8 @@ def camera_path(pos_frames: np.ndarray, pos_all: np.ndarray, *, fps: float, came
     bottom = 1.0 - 2 * BOTTOM_BAND  # the band's top edge, from the centre (NDC)
     ground = pos_frames.copy()
     ground[..., 2] = FLOOR_Z
-    pts = np.concatenate([pos_frames, ground], axis=1)
+    pts = np.concatenate([pos_frames, ground] + ([] if keep_in_view is None else
+                                                 [np.asarray(keep_in_view, float)]), axis=1)
     need_ground = fit_distances(pts, lookat, azimuth=CAMERA_AZIMUTH, elevation=elevation,
                                 fovy=fovy, aspect=aspect, bottom_fill=min(FIT_FILL, bottom))
     need = np.maximum(need, need_ground)

@@ -20,7 +20,7 @@ from quadformation.rendering.decoration import (CIRCLE_SEGMENTS, PATH_AHEAD_STEP
                                                 trail_stride)
 from quadformation.rendering.hud import HudFrames, _draw_hud, _inset_rect, hud_frames
 from quadformation.rendering.markers import (drone_markers, failure_mark, scale_bar,
-                                              scale_bar_left, text_width)
+                                              scale_bar_left, text_width, waypoint_labels)
 from quadformation.config.video import VideoOptions
 from quadformation.rendering.timebase import frame_times, nearest_samples
 from quadformation.scene import Scene
@@ -172,6 +172,18 @@ class _Plan:
         return len(self.t_frames)
 
 
+def _leg_in_flight(annotation: Annotation, hud: HudFrames) -> np.ndarray | None:
+    """(F, 2, 3) m: the waypoint the leader reached last and the one it flies to next at
+    each frame (the same one at either end of the path), which the moving cameras keep in
+    view so that a frame shows where the formation comes from and goes; None without
+    waypoints."""
+    if hud.waypoints_reached is None:
+        return None
+    wp = np.asarray(annotation.waypoints, float)
+    last = np.clip(hud.waypoints_reached - 1, 0, len(wp) - 1)
+    return np.stack([wp[last], wp[np.minimum(last + 1, len(wp) - 1)]], axis=1)
+
+
 def _plan(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptions,
           annotation: Annotation) -> _Plan:
     """The :class:`_Plan` of the video of a log (inputs checked by the caller)."""
@@ -186,10 +198,12 @@ def _plan(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptio
     fovy = float(scene.model.vis.global_.fovy)
     ngeom = int(scene.model.ngeom)
 
+    hud = hud_frames(times, qpos, samples, t_frames, annotation)
     composite = options.camera == "composite"
     cam_path = camera_path(pos_frames, qpos[..., :3], fps=fps,
                            camera="chase" if composite else options.camera, fovy=fovy,
-                           aspect=options.width / options.height, lag=options.chase_lag)
+                           aspect=options.width / options.height, lag=options.chase_lag,
+                           keep_in_view=_leg_in_flight(annotation, hud))
     cams = [(cam_path, None)]
     if composite:
         inset_path = inset_camera_path(pos_frames, fps=fps, fovy=fovy, radius=annotation.radius)
@@ -202,7 +216,6 @@ def _plan(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptio
     colours = hull_colours(scene)
     decoration = _Decoration(pos_frames, t_frames, stride, colours, options, annotation,
                              times)
-    hud = hud_frames(times, qpos, samples, t_frames, annotation)
 
     # The model's own geoms (every geom is drawn once with the default visual options) plus
     # the decoration, with headroom for anything mjv_updateScene adds.
@@ -273,6 +286,14 @@ class _Painter:
             if rect is None:
                 plan.decoration.add(scn, f)
                 mujoco.mjr_render(canvas.rect, scn, canvas.con)
+                wps = plan.annotation.waypoints
+                if options.hud and wps is not None and len(wps):
+                    waypoint_labels(project(wps, lookat=path.lookat[f],
+                                            distance=path.distance[f],
+                                            azimuth=path.azimuth, elevation=path.elevation,
+                                            fovy=fovy, width=view.width,
+                                            height=view.height), view, options.height,
+                                    font, canvas.con)
             else:
                 half = path.distance[f] * math.tan(math.radians(fovy) / 2)
                 plan.decoration.add_inset(scn, f, half=half,

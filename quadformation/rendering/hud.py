@@ -15,10 +15,20 @@ from quadformation.rendering.colours import WAYPOINT_LEGEND_RGB, drone_rgb
 from quadformation.rendering.geometry import FLOOR_Z, formation_errors, plane_heights
 from quadformation.config.video import VideoOptions
 
-#: ``mjr_overlay`` backs its text with black at 50 % opacity; the HUD draws it this many
-#: times over, so its panel is 1 - 0.5**3 = 87.5 % opaque and the trails and guides
-#: beneath it do not show through the text.
-HUD_LAYERS = 3
+#: The HUD's panel, RGB: fully opaque, so no trail, guide or waypoint shows through it.
+PANEL_RGB = (0.07, 0.07, 0.09)
+#: Its labels' and values' text colours, RGB (labels dimmer: the values are what changes).
+LABEL_RGB = (0.72, 0.74, 0.78)
+VALUE_RGB = (1.0, 1.0, 1.0)
+#: Layout of the panel at a 720 px high picture (scaled with the height), px: margin from
+#: the picture's corner, padding inside the panel, the gap between the label and value
+#: columns, and the extra space between rows (beyond the font's height).
+HUD_MARGIN_PX = 6
+HUD_PAD_PX = 7
+HUD_COLUMN_GAP_PX = 18
+HUD_ROW_GAP_PX = 4
+#: A waypoint counts as reached when the leader's reference comes this close to it, m.
+WAYPOINT_REACHED_M = 0.01
 #: Followers whose heights against the leader's plane the HUD lists (one row); with more,
 #: the row gives the one farthest from it.
 HEIGHT_ROWS_MAX = 4
@@ -44,6 +54,10 @@ class HudFrames:
         counter-clockwise in the x-y plane (nan in still air), or None (no wind logged).
     status, detail : (F,) str, the run's status at each frame's time and, once it stopped
         early, which drone and why (:func:`annotation.status_at`).
+    waypoints_reached : (F,) int, how many of the leader's waypoints its reference has
+        reached, in order, by each frame (:func:`waypoints_reached`), or None (no waypoints).
+    n_waypoints : how many waypoints the leader's path has (0: none).
+    distance_flown : (F,) m, the leader's path length from the start to each frame.
     """
 
     t: np.ndarray
@@ -56,6 +70,36 @@ class HudFrames:
     wind_heading: np.ndarray | None = None
     status: tuple[str, ...] = ()
     detail: tuple[str, ...] = ()
+    waypoints_reached: np.ndarray | None = None
+    n_waypoints: int = 0
+    distance_flown: np.ndarray | None = None
+
+
+def waypoints_reached(path: np.ndarray, waypoints: np.ndarray, *,
+                      tol: float = WAYPOINT_REACHED_M) -> np.ndarray:
+    """How many waypoints ``path`` has reached, in order, at each of its samples.
+
+    Parameters
+    ----------
+    path : (T, 3) m, the leader's reference (or position) at each logged sample.
+    waypoints : (K, 3) m, in the order they are flown.
+    tol : m, how close counts as reached.
+
+    Returns
+    -------
+    (T,) int in 0..K: waypoint j counts from the first sample, at or after waypoint j - 1
+    was reached, within ``tol`` of it.
+    """
+    path = np.asarray(path, float)
+    out = np.zeros(len(path), dtype=int)
+    start = 0
+    for w in np.asarray(waypoints, float):
+        near = np.flatnonzero(np.linalg.norm(path[start:] - w, axis=-1) <= tol)
+        if near.size == 0:
+            break
+        start += int(near[0])
+        out[start:] += 1
+    return out
 
 
 def hud_frames(times: np.ndarray, qpos: np.ndarray, samples: np.ndarray, t_frames: np.ndarray,
@@ -78,13 +122,21 @@ def hud_frames(times: np.ndarray, qpos: np.ndarray, samples: np.ndarray, t_frame
                            np.degrees(np.arctan2(mean[:, 1], mean[:, 0])) % 360.0)
     t_end = float(times[-1])
     statuses = [status_at(annotation, float(t), t_end) for t in t_frames]
+    flown = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos[:, 0], axis=0),
+                                                             axis=-1))])
+    reached, n_wp = None, 0
+    if annotation.waypoints is not None and len(annotation.waypoints):
+        n_wp = len(annotation.waypoints)
+        path = pos[:, 0] if annotation.leader_ref is None else annotation.leader_ref
+        reached = waypoints_reached(path, annotation.waypoints)[samples]
     return HudFrames(t=np.asarray(t_frames, float),
                      leader_speed=np.linalg.norm(vel[samples], axis=-1),
                      altitude=pos[samples, 0, 2] - FLOOR_Z, radius_error=radius_error,
                      neighbour_error=neighbour_error, wind_speed=wind,
                      heights=plane_heights(pos[samples]), wind_heading=heading,
                      status=tuple(s for s, _ in statuses),
-                     detail=tuple(d for _, d in statuses))
+                     detail=tuple(d for _, d in statuses), waypoints_reached=reached,
+                     n_waypoints=n_wp, distance_flown=flown[samples])
 
 
 def _cm(v: float) -> str:
@@ -110,10 +162,15 @@ def height_row(dz: np.ndarray, names) -> tuple[str, str]:
 
 def hud_text(hud: HudFrames, frame: int, annotation: Annotation) -> tuple[str, str]:
     """The HUD's two columns (labels, values) at one frame, lines joined by newlines."""
-    rows = [("scenario", annotation.title or "-"),
-            ("time", f"{hud.t[frame]:6.2f} s"),
-            ("leader speed", f"{hud.leader_speed[frame]:.2f} m/s"),
-            ("leader altitude", f"{hud.altitude[frame]:.2f} m")]
+    rows = [("scenario, time", f"{annotation.title or '-'}, {hud.t[frame]:.2f} s"),
+            ("leader speed, altitude",
+             f"{hud.leader_speed[frame]:.2f} m/s, {hud.altitude[frame]:.2f} m")]
+    if hud.distance_flown is not None:  # the leader's progress: frames of a flight differ
+        flown = f"{hud.distance_flown[frame]:.1f} m flown"
+        if hud.waypoints_reached is not None:
+            k = int(hud.waypoints_reached[frame])
+            flown = f"waypoint {max(k, 1)} of {hud.n_waypoints}, {flown}"
+        rows.append(("leader progress", flown))
     if math.isfinite(annotation.radius):
         rows.append((f"radius error (R {annotation.radius:g} m)",
                      _cm(hud.radius_error[frame])))
@@ -149,15 +206,67 @@ def legend_entries(annotation: Annotation, colours: np.ndarray) -> list[tuple[st
     return entries
 
 
+@dataclass(frozen=True)
+class HudLayout:
+    """Where the HUD's panel and each of its texts go, px from the picture's bottom-left
+    corner (OpenGL's convention, as ``mjr_rectangle`` takes them).
+
+    Attributes
+    ----------
+    panel : (left, bottom, width, height) of the opaque panel.
+    boxes : (left, bottom, width, height, text, rgb) of each label and value, the labels
+        in the left column and the values in the right one, a row per line.
+    """
+
+    panel: tuple[int, int, int, int]
+    boxes: tuple[tuple[int, int, int, int, str, tuple], ...]
+
+
+def hud_layout(labels: str, values: str, char_width, char_height: int, *, width: int,
+               height: int) -> HudLayout:
+    """The HUD's layout at the top left of a ``width`` x ``height`` px picture: a label
+    column, a gap of :data:`HUD_COLUMN_GAP_PX` (at 720 px), a value column, each text box
+    exactly as wide as its text in MuJoCo's font (``char_width``: px of each ASCII
+    character; ``char_height``: px of a line)."""
+    cw = np.asarray(char_width)
+
+    def px(v: float) -> int:
+        return max(1, int(round(v * height / 720)))
+
+    def text_px(s: str) -> int:
+        return int(sum(int(cw[ord(c)]) if ord(c) < len(cw) else 0 for c in s))
+
+    rows = list(zip(labels.split("\n"), values.split("\n")))
+    label_w = max((text_px(a) for a, _ in rows), default=0)
+    value_w = max((text_px(b) for _, b in rows), default=0)
+    pad, pitch = px(HUD_PAD_PX), int(char_height) + px(HUD_ROW_GAP_PX)
+    w = 2 * pad + label_w + px(HUD_COLUMN_GAP_PX) + value_w
+    h = 2 * pad + len(rows) * pitch - px(HUD_ROW_GAP_PX)
+    left, top = px(HUD_MARGIN_PX), height - px(HUD_MARGIN_PX)
+    x_value = left + pad + label_w + px(HUD_COLUMN_GAP_PX)
+    boxes = []
+    for k, (a, b) in enumerate(rows):
+        y = top - pad - (k + 1) * pitch + px(HUD_ROW_GAP_PX)
+        if a:
+            boxes.append((left + pad, y, text_px(a), int(char_height), a, LABEL_RGB))
+        if b:
+            boxes.append((x_value, y, text_px(b), int(char_height), b, VALUE_RGB))
+    return HudLayout(panel=(left, top - h, w, h), boxes=tuple(boxes))
+
+
 def _draw_hud(canvas: _Canvas, options: VideoOptions, annotation: Annotation, hud: HudFrames,
               frame: int, colours: np.ndarray) -> None:
     con, rect = canvas.con, canvas.rect
     font = mujoco.mjtFont.mjFONT_NORMAL
     if options.hud:
         labels, values = hud_text(hud, frame, annotation)
-        for _ in range(HUD_LAYERS):
-            mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, rect, labels, values,
-                               con)
+        layout = hud_layout(labels, values, con.charWidth, con.charHeight,
+                            width=options.width, height=options.height)
+        mujoco.mjr_rectangle(mujoco.MjrRect(*layout.panel), *PANEL_RGB, 1.0)
+        for x, y, w, h, text, rgb in layout.boxes:
+            # the box in the panel's own colour, opaque: the text is drawn over the panel
+            mujoco.mjr_label(mujoco.MjrRect(x, y, w, h), font, text, *PANEL_RGB, 1.0, *rgb,
+                             con)
     legend_end = 0
     if options.legend and annotation.names:
         scale = options.height / 720.0

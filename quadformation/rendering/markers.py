@@ -1,5 +1,6 @@
 """2-D marks drawn over a rendered view with ``mjr_rectangle`` and ``mjr_label``: each drone's
-map marker in its exact colour, the failing drone's ring and tag, and a scale bar.
+map marker in its exact colour, the failing drone's ring and tag, the waypoints' numbers and
+a scale bar.
 
 They are flat (no lighting), so a drone's marker has exactly its colour from the one colour
 table, as its legend entry does. Positions come from :func:`cameras.project`.
@@ -12,7 +13,7 @@ import math
 import mujoco
 import numpy as np
 
-from quadformation.rendering.colours import FAIL_RGB
+from quadformation.rendering.colours import FAIL_RGB, WAYPOINT_LEGEND_RGB
 
 #: Side of a drone's map marker and of its dark outline, px at 720 px picture height.
 MARKER_SIDE_720 = 13
@@ -89,6 +90,28 @@ def failure_mark(p: np.ndarray, rect: mujoco.MjrRect, height: int, font, con,
         box = _clip(int(round(p[0] - w / 2)), y0 + side + line, w, h, rect)
         if box is not None and box.width == w and box.height == h:
             mujoco.mjr_label(box, font, tag, r, g, b, 1.0, 1.0, 1.0, 1.0, con)
+
+
+#: A waypoint's number sits this far right of and above its projected marker, px at 720 px.
+WAYPOINT_LABEL_OFFSET_720 = 10
+
+
+def waypoint_labels(px: np.ndarray, rect: mujoco.MjrRect, height: int, font, con) -> None:
+    """Each waypoint's number (1, 2, ... in the order flown) on a tag of the waypoints'
+    legend colour beside its projected marker ``px`` (K, 2) px; a waypoint outside ``rect``
+    or behind the camera (nan) gets none. Drawn before the HUD, inset and legend, which
+    cover it where they lie."""
+    off = _px(WAYPOINT_LABEL_OFFSET_720, height)
+    h = int(con.charHeight)
+    r, g, b = WAYPOINT_LEGEND_RGB
+    for k, p in enumerate(px):
+        if not np.all(np.isfinite(p)) or not _inside(p, rect):
+            continue
+        text = str(k + 1)
+        w = text_width(con, text) + _px(8, height)
+        box = _clip(int(round(p[0])) + off, int(round(p[1])) + off, w, h, rect)
+        if box is not None and box.width == w and box.height == h:
+            mujoco.mjr_label(box, font, text, r, g, b, 1.0, 1.0, 1.0, 1.0, con)
 
 
 def scale_length(px_per_m: float, width_px: float) -> float:
