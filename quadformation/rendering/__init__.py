@@ -13,10 +13,12 @@ What a frame shows (every part a :class:`VideoOptions` field, i.e. a ``[video]``
   leader-to-follower links, a drop-line from each drone to the floor with a ground marker
   (altitude reads without shadows) and, on each follower's line, a dark tick at the
   leader's height (a follower off the leader's plane reads at a glance), the leader's
-  reference path for the next ``path_ahead`` seconds and its waypoints drawn faintly, and
-  the target circle of radius R around the leader.
-* A HUD drawn with MuJoCo's own overlay (``mjr_overlay``, ``mjr_label``) on a near-opaque
-  panel: scenario name and case, simulated time, the leader's speed and altitude, the live
+  reference path for the next ``path_ahead`` seconds and its waypoints drawn faintly (each
+  with its number), and the target circle of radius R around the leader.
+* A HUD drawn with MuJoCo's own 2-D calls (``mjr_rectangle``, ``mjr_label``) on an opaque
+  panel laid out by :func:`hud.hud_layout` (a label and a value column, no text box over
+  another): scenario name and case, simulated time, the leader's speed and altitude, its
+  progress (waypoint k of n, distance flown), the live
   formation radius and neighbour errors, each follower's height against the leader's
   plane, the wind's speed and heading when the log carries a wind array, and the run's
   status at that frame's time (``flying`` until the run stopped; then which drone
@@ -27,7 +29,7 @@ What a frame shows (every part a :class:`VideoOptions` field, i.e. a ``[video]``
   inset map and the ``top`` view, paint each drone exactly in its hull colour; both maps
   have a scale bar, the inset a wind arrow.
 * Cameras: ``chase`` follows the formation with a first-order lag (motion reads against the
-  floor grid), ``tracking`` follows it without lag, ``overview`` is fixed and fitted to the
+  floor grid) and keeps the leg being flown (last waypoint reached, next one) in view, ``tracking`` follows it without lag, ``overview`` is fixed and fitted to the
   whole flight's bounding box, ``top`` looks straight down on that box, and ``composite``
   (the default) is the chase view with a top-down inset map that shows the formation
   against its target polygon.
