@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from quadformation import __version__, files, signals
+from quadformation import replay as replay_cli
 from quadformation.sweeps import cli as sweep_cli
 from quadformation.errors import DivergenceError, QuadformationError
 from quadformation.resources import names_for_help
@@ -62,6 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("laws", help="list the control laws (built in and from installed plug-ins), "
                    "their packages and scenario tables; and plug-ins that failed to load")
     sweep_cli.add_parsers(sub)
+    replay_cli.add_parser(sub)
     return p
 
 
@@ -332,7 +334,8 @@ def _dispatch(args) -> int:
         print(f"error: {problem}", file=sys.stderr)
         return EXIT_INPUT
     handler = {"run": cmd_run, "render": cmd_render, "list": cmd_list, "validate": cmd_validate,
-               "keys": cmd_keys, "laws": cmd_laws, **sweep_cli.COMMANDS}[args.command]
+               "keys": cmd_keys, "laws": cmd_laws, **sweep_cli.COMMANDS,
+               **replay_cli.COMMANDS}[args.command]
     try:
         return handler(args)
     except DivergenceError as exc:
