@@ -214,9 +214,9 @@ def links_layer(rec, run: ReplayRun) -> None:
 
 
 def errors_layer(rec, run: ReplayRun) -> None:
-    """Formation and tracking errors over time, m."""
-    from quadformation.metrics import leader_distances, nearest_follower_distances
-
+    """Formation and tracking errors over time, m (the HUD's and the metrics' definitions:
+    | |p_i - p_0| - R | per follower, |nearest-follower distance - d|; computed here: the
+    metrics module's import brings scipy.signal, 3 s, for its wind models)."""
     rr = _rerun()
     times = _times(rr, run.t)
 
@@ -228,12 +228,15 @@ def errors_layer(rec, run: ReplayRun) -> None:
     series("errors/leader_tracking_m", np.linalg.norm(run.pos[:, 0] - run.leader_ref,
                                                       axis=-1), run.colours[0])
     if run.n_drones > 1:
-        radial = np.abs(leader_distances(run.pos) - run.radius)         # (T, N - 1)
+        f = run.pos[:, 1:]
+        radial = np.abs(np.linalg.norm(f - run.pos[:, :1], axis=-1) - run.radius)  # (T, N-1)
         for i in range(1, run.n_drones):
             series(f"errors/radius_m/{run.names[i]}", radial[:, i - 1], run.colours[i])
         series("errors/radius_m/worst", radial.max(axis=1), [0, 0, 0])
     if run.n_drones > 2:
-        near = np.abs(nearest_follower_distances(run.pos) - run.neighbour_distance)
+        gaps = np.linalg.norm(f[:, :, None] - f[:, None, :], axis=-1)   # (T, N-1, N-1)
+        gaps[:, np.arange(f.shape[1]), np.arange(f.shape[1])] = np.inf
+        near = np.abs(gaps.min(axis=2) - run.neighbour_distance)
         series("errors/neighbour_m/worst", near.max(axis=1), [0, 0, 0])
 
 
