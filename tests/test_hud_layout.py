@@ -22,7 +22,7 @@ from quadformation.scene import build_scene
 
 START = np.array([[1, 0, 2], [0.5, -1.4, 2], [0.1, 1.2, 2], [2.5, 0.2, 2]], float)
 WAYPOINTS = np.array([[1.0 + k, 0.0, 2.0] for k in range(7)])
-W, H, FPS = 1280, 720, 5.0
+W, H, FPS = 640, 360, 5.0
 
 
 def _overlap(a, b) -> bool:
