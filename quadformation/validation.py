@@ -266,6 +266,8 @@ EXPECTED_LARGE = {
 }
 #: Where the docs explain the two design checks.
 DOCS_LQR, DOCS_LMI = "docs/control.md, section 3", "docs/control.md, section 7"
+#: The name of the PDC LMI check (its value: the best certified decay rate, 1/s).
+LMI_CHECK = "PDC LMI, best certified decay rate"
 
 
 @dataclass(frozen=True)
@@ -274,7 +276,7 @@ class Check:
 
     Attributes
     ----------
-    name : what is checked, e.g. "T-S z NRMSE", "PDC LMI".
+    name : what is checked, e.g. "T-S z NRMSE", :data:`LMI_CHECK`.
     value : the measured number (NRMSE dimensionless, errors in ``unit``, decay rate 1/s),
         or None if not measured.
     bound : the acceptance bound ``value`` must not exceed (None: not bounded).
@@ -336,16 +338,16 @@ def checks(result: ValidationResult) -> tuple[Check, ...]:
                      "a rule's LQR loop is unstable: check the LQR weights", DOCS_LQR))
     st = result.stability
     if st.feasible is None:
-        lmi = Check("PDC LMI", st.decay_rate, None, "1/s", "not run", st.message, DOCS_LMI)
+        lmi = Check(LMI_CHECK, st.decay_rate, None, "1/s", "not run", st.message, DOCS_LMI)
     elif st.feasible:
-        lmi = Check("PDC LMI", st.decay_rate, None, "1/s", "certified",
+        lmi = Check(LMI_CHECK, st.decay_rate, None, "1/s", "certified",
                     "a common quadratic Lyapunov function proves the blended PDC loop "
                     "stable", DOCS_LMI)
     else:
         why = ("expected for the paper's rule base: no single quadratic Lyapunov function "
                "fits its yaw rules 120 deg apart; " if result.rule_base in ("paper", "grid")
                else "no common quadratic Lyapunov function was found; ")
-        lmi = Check("PDC LMI", st.decay_rate, None, "1/s", "not certified",
+        lmi = Check(LMI_CHECK, st.decay_rate, None, "1/s", "not certified",
                     why + "the test is only sufficient (it allows arbitrarily fast rule "
                     "switching), it does not show instability, and the closed-loop flights "
                     "are stable", DOCS_LMI)

@@ -135,8 +135,9 @@ def verdict_lines(result: ValidationResult) -> list[str]:
         if key in said:  # T-S z and z_dot share one explanation: say it once
             continue
         said.add(key)
-        values = ", ".join(f"{d.name} {_num(d.value)}" for d in shown
-                           if (d.verdict, d.reason) == key)
+        values = ", ".join(f"{d.name} {_num(d.value)}"
+                           + (f" {d.unit}" if d.unit and d.bound is None else "")
+                           for d in shown if (d.verdict, d.reason) == key)
         bound = f" (bound {c.bound:g}{' ' + c.unit if c.unit else ''})" if c.bound is not None \
             else ""
         lines.append(f"  {values}{bound}: {c.verdict}" + (f": {c.reason}" if c.reason else "")

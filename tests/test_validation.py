@@ -182,7 +182,7 @@ def test_each_bounded_check_carries_its_bound_and_sets_the_exit_code(result):
         *(f"T-S {n} NRMSE" for n in ("phi", "theta", "psi", "x", "y")),
         *(f"MuJoCo {n} NRMSE" for n in ("phi", "theta", "x", "y", "z")),
         "MuJoCo psi max |error|"]
-    assert not cs["PDC LMI"].gates and not cs["LQR closed loop, max Re eig over rules"].gates
+    assert not cs[V.LMI_CHECK].gates and not cs["LQR closed loop, max Re eig over rules"].gates
 
 
 def test_the_large_unbounded_errors_are_expected_and_point_to_the_docs(result):
@@ -211,17 +211,17 @@ def test_the_pdc_lmi_gets_a_verdict_not_a_bare_infeasible(result):
     def lmi(feasible):
         st = dataclasses.replace(result.stability, feasible=feasible, decay_rate=-0.448,
                                  message="infeasible: ...")
-        return by_name(dataclasses.replace(result, stability=st))["PDC LMI"]
+        return by_name(dataclasses.replace(result, stability=st))[V.LMI_CHECK]
 
     no = lmi(False)
     assert no.verdict == "not certified" and "expected for the paper's rule base" in no.reason
     assert "section 7" in no.docs
     assert lmi(True).verdict == "certified"
-    assert by_name(result)["PDC LMI"].verdict == "not run"       # lmi=False
+    assert by_name(result)[V.LMI_CHECK].verdict == "not run"       # lmi=False
     other = dataclasses.replace(result, rule_base="custom",
                                 stability=dataclasses.replace(result.stability,
                                                               feasible=False))
-    assert "paper" not in by_name(other)["PDC LMI"].reason
+    assert "paper" not in by_name(other)[V.LMI_CHECK].reason
 
 
 def test_terminal_and_json_say_the_verdicts(result, tmp_path):
