@@ -162,3 +162,14 @@ def test_the_panel_hides_what_is_behind_it():
     panel = np.round(255 * np.array(PANEL_RGB)).astype(int)
     hud_px = frames[True, True][rows, cols]
     assert (np.abs(hud_px - panel).max(axis=-1) <= 1).mean() > 0.6
+
+
+def test_a_path_without_waypoints_shows_the_distance_flown():
+    times, qpos, ref = _log(t_end=2.0)
+    ann = _annotation(ref, waypoints=None, status="completed", stop_time=math.nan,
+                      failed_drone=-1)
+    t_frames = video_frame_times(times, FPS, ann)
+    hud = hud_frames(times, qpos, nearest_samples(times, t_frames), t_frames, ann)
+    assert hud.waypoints_reached is None and _leg_in_flight(ann, hud) is None
+    values = hud_text(hud, len(t_frames) - 1, ann)[1]
+    assert "1.5 m flown" in values and "waypoint" not in values
