@@ -30,7 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="a scenario TOML file, or a bundled name ("
                      f"{names_for_help('scenarios')})")
     run.add_argument("--out", metavar="DIR", type=files.path_arg,
-                     help="output folder (default renders/<name>/)")
+                     help="output folder (default renders/<name>/, and "
+                     "renders/<name>--KEY=VALUE.../ with --set or --duration)")
     run.add_argument("--duration", type=float, metavar="S", help="simulated seconds (sets "
                      "sim.duration, and shortens sim.final_window to fit)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
@@ -58,11 +59,23 @@ def _parser() -> argparse.ArgumentParser:
                          "inputs (paper Fig. 4)")
     val.add_argument("--out", metavar="DIR", type=files.path_arg,
                      help="output folder (default renders/validation/)")
-    sub.add_parser("keys", help="print every scenario key with default, unit and meaning")
+    keys = sub.add_parser("keys", help="print every scenario key (or one table's) with its "
+                          "default, unit and meaning")
+    keys.add_argument("table", nargs="?", metavar="TABLE", help="only this table's keys, e.g. "
+                      "sim, formation, wind or a law's table such as pid ('top' for name, "
+                      "seed, ...)")
+    keys.add_argument("--markdown", action="store_true", help="as the Markdown table of "
+                      "scenarios/README.md")
     sub.add_parser("laws", help="list the control laws (built in and from installed plug-ins), "
                    "their packages and scenario tables; and plug-ins that failed to load")
     sweep_cli.add_parsers(sub)
     return p
+
+
+def _progress(args) -> bool:
+    """Progress bars where a person watches: stderr is a terminal and no --no-progress (a
+    log file or a CI job gets the summary alone)."""
+    return not args.no_progress and sys.stderr.isatty()
 
 
 def _seconds(s: float) -> str:
@@ -184,7 +197,10 @@ def cmd_run(args) -> int:
     sc = load_scenario(args.scenario, list(args.overrides), duration=args.duration)
     # --video PATH asks for a video even where the scenario turns it off
     video = (sc.output.video or args.video is not None) and not args.no_video
-    out_dir = sc.output_dir(args.out)
+    # without --out or [output] dir, a folder per resolved scenario: renders/x, and
+    # renders/x--control.law=lqr for `--set control.law=lqr` (outputs.default_run_dir)
+    out_dir = (sc.output_dir(args.out) if args.out or sc.output.dir else
+               outputs.default_run_dir(sc.name, args.overrides, duration=args.duration))
     video_path = Path(args.video) if args.video else out_dir / f"{sc.name}.mp4"
     if video and video_path.suffix.lower() != ".mp4":
         raise QuadformationError(f"--video {args.video}: the video is an H.264 MP4; give a "
@@ -199,7 +215,7 @@ def cmd_run(args) -> int:
 
             files.prepare_dir(video_path.parent, flag="--video")
             check_gl()  # EGL missing: say so now, not after the flight
-        progress = not args.no_progress
+        progress = _progress(args)
         try:
             loop = Loop.build(sc)
             # notes and warnings only for a flight that will fly: a design that fails (e.g. the
@@ -260,19 +276,29 @@ def cmd_render(args) -> int:
     from quadformation.render import render_saved_run
 
     info = render_saved_run(args.run_dir, camera=args.camera, out=args.out,
-                            progress=not args.no_progress)
+                            progress=_progress(args))
     print(f"video: {info.path}  ({info.frames} frames, {info.width}x{info.height}, "
           f"{info.fps:g} fps, rendered in {info.seconds_wall:.1f} s)")
     return EXIT_OK
 
 
+def _terminal_width() -> int:
+    return max(60, min(shutil.get_terminal_size((100, 24)).columns, 120))
+
+
 def cmd_list(_args) -> int:
+    import textwrap
+
+    from quadformation.resources import scenario_dir
     from quadformation.scenario import bundled_scenarios, load_scenario
 
-    scenarios = [(load_scenario(path), path) for path in bundled_scenarios()]
-    width = max(len(sc.name) for sc, _ in scenarios)
-    for sc, path in scenarios:
-        print(f"{sc.name:{width}s} {path}  {sc.description}")
+    scenarios = [load_scenario(path) for path in bundled_scenarios()]
+    width = max(len(sc.name) for sc in scenarios)
+    indent = " " * (width + 2)
+    for sc in scenarios:  # descriptions in one column, wrapped under themselves
+        print(textwrap.fill(sc.description, _terminal_width(), initial_indent=indent,
+                            subsequent_indent=indent).replace(indent, f"{sc.name:{width}s}  ", 1))
+    print(f"\n(files in {scenario_dir()}/; fly one with `quadformation run NAME`)")
     return EXIT_OK
 
 
@@ -282,10 +308,36 @@ def cmd_validate(args) -> int:
     return run_validate_cli(args.out)
 
 
-def cmd_keys(_args) -> int:
-    from quadformation.scenario import describe_schema
+def cmd_keys(args) -> int:
+    """Every scenario key (or one table's): a listing for the terminal, grouped by table, or
+    the Markdown table of scenarios/README.md with --markdown."""
+    import textwrap
 
-    print(describe_schema())
+    from quadformation.config.keys import describe_schema, key_rows
+
+    rows = key_rows()
+    if args.table:
+        wanted = args.table.strip("[]")
+        rows = [r for r in rows if r.key.startswith(wanted + ".") or r.key == wanted
+                or (wanted == "top" and not r.table)]
+        if not rows:
+            tables = ", ".join(dict.fromkeys(r.key.split(".")[0] for r in key_rows()
+                                             if r.table))
+            raise QuadformationError(f"keys {args.table}: no scenario key in that table; the "
+                                     f"tables are: top (name, seed, ...), {tables}")
+    if args.markdown:
+        print(describe_schema(rows))
+        return EXIT_OK
+    width = _terminal_width()
+    table = None
+    for r in rows:
+        if r.table != table:
+            table = r.table
+            head = f"[{table}]" if table else "top level (above any table)"
+            print(("\n" if r is not rows[0] else "") + head + r.owner)
+        unit = f"  [{r.unit}]" if r.unit not in ("", "-") else ""
+        print(f"  {r.key}" + (f" = {r.default}" if r.default else "") + unit)
+        print(textwrap.fill(r.doc, width, initial_indent="      ", subsequent_indent="      "))
     return EXIT_OK
 
 

@@ -1,6 +1,7 @@
 """The one module that writes a run's files: logs, resolved scenario, metrics, figures, video.
 
-Layout of an output folder (default ``renders/<scenario>/``)::
+Layout of an output folder (default :func:`default_run_dir`: ``renders/<scenario>/``, or
+``renders/<scenario>--<key>=<value>.../`` for a run with ``--set`` or ``--duration``)::
 
     trajectory.npz     time-major arrays (T, N, ...) of every drone, names and units
     trajectory.csv     the same, one row per (time, drone), for spreadsheets
@@ -25,8 +26,10 @@ or the new one, never a truncated one (docs/reliability.md).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -136,6 +139,46 @@ def run_files(out_dir: Path) -> list[Path]:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         pass
     return [out_dir / name for name in names if (out_dir / name).is_file()]
+
+
+#: Characters a default output folder's name keeps from a ``--set`` override; any other
+#: (a slash, a space, brackets, quotes) becomes "_", and the name then ends in a short hash
+#: of the overrides as given, so two different override lists never share a folder.
+_NAME_CHARS = re.compile(r"[^A-Za-z0-9._=+,-]+")
+#: Longest default folder name, characters (file systems allow 255 bytes); a longer one is
+#: cut and ends in the hash too.
+RUN_DIR_MAX_CHARS = 120
+
+
+def default_run_dir(name: str, overrides: list[str] = (), *,
+                    duration: float | None = None, root: str | Path = "renders") -> Path:
+    """The folder ``quadformation run`` writes into without ``--out`` or ``[output] dir``.
+
+    ``root/<name>`` for the scenario as its file declares it; each ``--set KEY=VALUE`` (in
+    the order given) and ``--duration S`` add ``--KEY=VALUE`` to the name, e.g.
+    ``renders/x--control.law=lqr`` or ``renders/x--formation.k_att=2--duration=20``: runs of
+    different resolved scenarios land in different folders, and :func:`check_overwrite`
+    still refuses a folder of another scenario (e.g. the file was edited since).
+
+    Parameters
+    ----------
+    name : the scenario's name (``name=`` among the overrides is the name, not a suffix).
+    overrides : the ``--set`` strings, ``KEY=VALUE``.
+    duration : s, ``--duration``.
+    """
+    parts = []
+    for item in overrides:
+        key, _, value = item.partition("=")
+        if key.strip() != "name":
+            parts.append(f"{key.strip()}={value.strip()}")
+    if duration is not None:
+        parts.append(f"duration={duration:g}")
+    given = "--".join([name, *parts])
+    shown = _NAME_CHARS.sub("_", given)
+    if shown != given or len(shown) > RUN_DIR_MAX_CHARS:
+        digest = hashlib.sha1(given.encode("utf-8")).hexdigest()[:8]
+        shown = f"{shown[:RUN_DIR_MAX_CHARS - 9]}-{digest}"
+    return Path(root) / shown
 
 
 def check_overwrite(out_dir: Path, sc, *, force: bool = False) -> list[Path]:
@@ -288,7 +331,7 @@ def keep_streamed_log(res: SimResult, log_dir: Path) -> Path:
     return log_dir
 
 
-def write_video(res: SimResult, scene, path: Path, *, progress: bool = True):
+def write_video(res: SimResult, scene, path: Path, *, progress: bool = False):
     """Render the run's logged motion to an MP4 (off-screen, its own MjData: the physics
     that produced ``res`` is not touched) with the scenario's ``[video]`` options, which
     are the renderer's own :class:`render.VideoOptions`. Returns render.VideoInfo."""

@@ -330,7 +330,7 @@ def _fly(run: _Run, *, n_steps: int, dt: float, bar) -> tuple[int, int, int, str
     return n_steps + 1, loop_kernel.OK, -1, ""
 
 
-def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = True,
+def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = False,
              loop: Loop | None = None, log_dir: str | Path | None = None,
              law=None) -> SimResult:
     """Fly a scenario on MuJoCo.
@@ -344,7 +344,9 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
         function: :mod:`quadformation.laws.host`). Not with ``loop``.
     duration : s, overrides ``sc.sim.duration`` (and shortens ``final_window`` to fit); the
         result's scenario records it.
-    progress : show a progress bar on stderr.
+    progress : show a progress bar on stderr (off by default: a script or notebook asks
+        for it; ``quadformation run`` shows it in a terminal). The bar stays when the flight
+        ends, showing how far it flew.
     loop : a prebuilt :class:`Loop` (e.g. to reuse its scene for rendering).
     log_dir : stream the log into this folder as it is flown (memory-mapped ``.npy`` files
         and a progress mark, :mod:`quadformation.logstore`): the flight is bounded by disk
@@ -362,8 +364,9 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     run, t = prepare_run(sc, loop, log_dir=None if log_dir is None else Path(log_dir))
     n_steps = len(t) - 1
     dt_c = 1.0 / sc.sim.control_rate
+    # leave=True: a fast flight's bar would otherwise vanish before it was ever drawn full
     bar = tqdm(total=n_steps, desc=f"{sc.name}: flying", unit="step", disable=not progress,
-               leave=False, mininterval=0.5)
+               leave=True, mininterval=0.5)
     wall0 = time.perf_counter()
     try:
         keep, code, drone, problem = _fly(run, n_steps=n_steps, dt=dt_c, bar=bar)

@@ -24,14 +24,24 @@ def _owner(table: str) -> str:
     return f" (read by control.law = {' / '.join(names)})" if names else ""
 
 
-def describe_schema() -> str:
-    """Markdown reference of every key: the body of scenarios/README.md."""
-    lines = ["| key | default | unit | meaning |", "| --- | --- | --- | --- |"]
-    for key, doc in TOP_LEVEL.items():
-        shown = repr(TOP_DEFAULTS[key]).replace("'", '"') if key in TOP_DEFAULTS else ""
-        lines.append(f"| `{key}` | {shown} | - | {doc} |")
+@dataclasses.dataclass(frozen=True)
+class KeyRow:
+    """One scenario key as the key table shows it."""
 
-    def rows(prefix: str, cls: type, note: str = ""):
+    table: str    # the section's table ("sim", "leader.sine"), "" for the top-level keys
+    key: str      # dotted key, e.g. "sim.duration"
+    default: str  # as TOML writes it; "computed" for a default derived from other keys
+    unit: str
+    doc: str      # meaning, choices and source
+    owner: str = ""  # ", read by control.law = ..." on a law's table
+
+
+def key_rows() -> list[KeyRow]:
+    """Every scenario key, top-level keys first, then each section's in declaration order."""
+    out = [KeyRow("", key, repr(TOP_DEFAULTS[key]).replace("'", '"') if key in TOP_DEFAULTS
+                  else "", "-", doc) for key, doc in TOP_LEVEL.items()]
+
+    def rows(prefix: str, cls: type, owner: str = ""):
         inst = cls()
         for f in dataclasses.fields(cls):
             value = getattr(inst, f.name)
@@ -49,12 +59,22 @@ def describe_schema() -> str:
                 doc += " (one of: " + ", ".join(choices) + ")"
             if meta.get("source"):
                 doc += f"; source: {meta['source']}"
-            lines.append(f"| `{prefix}.{f.name}` | {default} | {meta.get('unit', '')} | "
-                         f"{doc}{note} |")
-            note = ""
+            out.append(KeyRow(prefix, f"{prefix}.{f.name}", default, meta.get("unit", ""), doc,
+                              owner))
 
     for key, cls in sections().items():
         rows(key, cls, _owner(key))
+    return out
+
+
+def describe_schema(rows: list[KeyRow] | None = None) -> str:
+    """Markdown reference of every key (or of ``rows``): the body of scenarios/README.md."""
+    lines = ["| key | default | unit | meaning |", "| --- | --- | --- | --- |"]
+    owned = set()
+    for row in key_rows() if rows is None else rows:
+        note = row.owner if row.owner and row.table not in owned else ""  # once per table
+        owned.add(row.table)
+        lines.append(f"| `{row.key}` | {row.default} | {row.unit} | {row.doc}{note} |")
     return "\n".join(lines)
 
 
