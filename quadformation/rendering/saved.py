@@ -137,7 +137,7 @@ def _camera(camera: str) -> str:
 
 def render_saved_run(run_dir: str | os.PathLike, *, camera: str | None = None,
                      out: str | os.PathLike | None = None,
-                     progress: bool = True) -> VideoInfo:
+                     progress: bool = False) -> VideoInfo:
     """Re-render a saved run without flying it (``quadformation render RUN_DIR``).
 
     Parameters

@@ -53,7 +53,7 @@ def _macro_block(width: int, height: int) -> int:
 
 def render_video(scene: Scene, times: np.ndarray, qpos: np.ndarray, path: str | os.PathLike, *,
                  options: VideoOptions = VideoOptions(), annotation: Annotation | None = None,
-                 progress: bool = True) -> VideoInfo:
+                 progress: bool = False) -> VideoInfo:
     """Render a logged run to an H.264 MP4 (yuv420p), 1 s of simulated time per second.
 
     Parameters
