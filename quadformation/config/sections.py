@@ -259,8 +259,9 @@ class FormationSection(Section):
 class OutputSection(Section):
     table = "output"
 
-    dir: str = key("", "-", "output folder (default renders/<name>/; relative to the current "
-                  "directory)", kind="str")
+    dir: str = key("", "-", "output folder (default renders/<name>/, and "
+                  "renders/<name>--KEY=VALUE.../ for a run with --set or --duration; relative "
+                  "to the current directory)", kind="str")
     video: bool = key(True, "-", "render an MP4 of the run", kind="bool")
     csv: bool = key(True, "-", "also write trajectory.csv", kind="bool")
     figures: bool = key(True, "-", "write the figures", kind="bool")
