@@ -191,3 +191,37 @@ def test_the_docs_speak_of_today_without_tracker_numbers():
                 if re.search(pattern, line, re.I):
                     found.append(f"{page.relative_to(REPO)}:{n}: {line.strip()[:80]}")
     assert found == []
+
+
+@pytest.mark.slow
+def test_the_scatter_figures_match_its_first_40_draws(tmp_path):
+    """docs/sweeps.md gives the scatter study's figures over its first 40 draws (the same
+    file with ``samples = 40``: the draws are those of the full study)."""
+    import statistics
+
+    import pyarrow.parquet as pq
+
+    from quadformation.cli import main
+
+    text = (REPO / "sweeps" / "scatter.toml").read_text(encoding="utf-8")
+    assert "samples = 500" in text
+    study = tmp_path / "scatter40.toml"
+    study.write_text(text.replace("samples = 500", "samples = 40"), encoding="utf-8")
+    assert main(["sweep", str(study), "--out", str(tmp_path / "out"), "--no-progress"]) == 0
+    rows = pq.read_table(tmp_path / "out" / "results.parquet").to_pylist()
+    doc = flat((REPO / "docs" / "sweeps.md").read_text(encoding="utf-8"))
+    said = re.search(r"all (\d+) hold the formation; radius error over the final 5 s "
+                     r"([\d.]+)–([\d.]+) cm \(median ([\d.]+) cm, against ([\d.]+) cm from the "
+                     r"case's own start\), neighbour error ≤ ([\d.]+) cm, smallest separation "
+                     r"during the flight ([\d.]+) m, tilt ≤ (\d+)°", doc)
+    assert said, "the scatter sentence of docs/sweeps.md changed: update this test with it"
+    n, lo, hi, median, own, neighbour, separation, tilt = said.groups()
+    assert int(n) == len(rows) == sum(bool(r["success"]) for r in rows)
+    radius = [100 * r["formation_radius_error_m"] for r in rows]
+    assert shown_equal(lo, min(radius)) and shown_equal(hi, max(radius)), (min(radius),
+                                                                          max(radius))
+    assert shown_equal(median, statistics.median(radius)), statistics.median(radius)
+    assert 100 * max(r["neighbour_distance_error_m"] for r in rows) <= float(neighbour) + 0.05
+    assert shown_equal(separation, min(r["min_separation_m"] for r in rows))
+    assert max(r["max_tilt_deg"] for r in rows) <= float(tilt) + 0.5
+    assert own == "0.66"  # the x-y-z case's own start: the README's table of the four cases
