@@ -225,3 +225,39 @@ def test_the_scatter_figures_match_its_first_40_draws(tmp_path):
     assert shown_equal(separation, min(r["min_separation_m"] for r in rows))
     assert max(r["max_tilt_deg"] for r in rows) <= float(tilt) + 0.5
     assert own == "0.66"  # the x-y-z case's own start: the README's table of the four cases
+
+
+@pytest.mark.slow
+def test_the_readmes_numbers_are_the_four_cases_flown():
+    """The README's table of the four paper cases and its first run's summary are the
+    bundled cases flown at full length, each number to the precision it is shown with."""
+    from quadformation.metrics import compute_metrics
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    table = markdown_table(readme, "## The four paper cases")
+    assert table[0][2:] == ["radius error", "neighbour error", "min separation", "max tilt",
+                            "leader tracking RMSE"]
+    names = {"x": "x", "x–y": "xy", "x–y–z": "xyz", "sine": "sine"}
+    metrics = {}
+    for row in table[1:]:
+        name = names[row[0].split()[1]]
+        m = metrics[name] = compute_metrics(simulate(load_scenario(name)))
+        assert m.status == "completed", name
+        shown = [re.match(r"[\d.]+", cell).group() for cell in row[2:]]
+        for cell, value in zip(shown, (100 * m.formation_radius_error_m,
+                                       100 * m.neighbour_distance_error_m, m.min_separation_m,
+                                       m.max_tilt_deg, 100 * m.leader_tracking_rmse_m)):
+            assert shown_equal(cell, value), (name, row, value)
+    assert len(metrics) == 4
+    summary = readme.split("```text\n", 1)[1].split("```", 1)[0]
+    x = metrics["x"]
+    for label, value in (("leader final error", 100 * x.leader_final_error_m),
+                         ("leader tracking RMSE", 100 * x.leader_tracking_rmse_m),
+                         ("formation radius error", 100 * x.formation_radius_error_m),
+                         ("neighbour distance error", 100 * x.neighbour_distance_error_m),
+                         ("min separation", x.min_separation_m),
+                         ("max tilt", x.max_tilt_deg)):
+        said = re.search(rf"{label}\s+([\d.]+)", summary)
+        assert said and shown_equal(said.group(1), value), (label, value)
