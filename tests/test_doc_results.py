@@ -261,3 +261,33 @@ def test_the_readmes_numbers_are_the_four_cases_flown():
                          ("max tilt", x.max_tilt_deg)):
         said = re.search(rf"{label}\s+([\d.]+)", summary)
         assert said and shown_equal(said.group(1), value), (label, value)
+
+
+@pytest.mark.slow
+def test_the_control_pages_aggressiveness_table_is_its_flights():
+    """docs/control.md's table of single flights at faster moves (`run x --set
+    leader.move_time=T --set control.law=L`): status, divergence time and every number."""
+    from quadformation.metrics import compute_metrics
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    doc = (REPO / "docs" / "control.md").read_text(encoding="utf-8")
+    table = markdown_table(doc, "### Aggressiveness: where each law stops holding the formation")
+    assert table[0] == ["move_time", "law", "status", "tracking RMSE", "radius error",
+                        "min separation", "max tilt"]
+    for row in table[1:]:
+        t, law = float(row[0].rstrip(" s")), row[1]
+        res = simulate(load_scenario("x", [f"leader.move_time={t}", f"control.law={law}"]))
+        m = compute_metrics(res)
+        num = [re.match(r"[\d.]+", c).group() if re.match(r"[\d.]+", c) else None
+               for c in row[3:]]
+        assert shown_equal(num[0], 100 * m.leader_tracking_rmse_m), (row, m)
+        assert shown_equal(num[3], m.max_tilt_deg), (row, m.max_tilt_deg)
+        if "diverged" in row[2]:
+            assert m.status == "diverged", row
+            at = re.search(r"at ([\d.]+) s", row[2]).group(1)
+            assert shown_equal(at, m.sim_time_s), (row, m.sim_time_s)
+            continue
+        assert m.status == row[2] == "completed", row
+        assert shown_equal(num[1], 100 * m.formation_radius_error_m), (row, m)
+        assert shown_equal(num[2], m.min_separation_m), (row, m)
