@@ -83,7 +83,7 @@ def check_design(spec: SweepSpec, samples: list[Sample]) -> None:
 
 
 def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], ExecutorHandle], *,
-              resume: bool = False, keep_logs: set[int] = frozenset(), progress: bool = True,
+              resume: bool = False, keep_logs: set[int] = frozenset(), progress: bool = False,
               flush_s: float = 1.0, figures: bool = True,
               figure_format: str = "png") -> SweepOutcome:
     """Fly every sample not yet done on the executor that ``handle_factory`` makes.
@@ -95,7 +95,8 @@ def run_sweep(spec: SweepSpec, out_dir: Path, handle_factory: Callable[[], Execu
     handle_factory : makes the :class:`ExecutorHandle` (called only if there is work).
     resume : continue a folder that holds part of this sweep.
     keep_logs : sample ids whose trajectory.npz to keep in ``out_dir/logs``.
-    progress : show a progress bar (done, failed, time left) on stderr.
+    progress : show a progress bar (done, failed, time left) on stderr; off unless asked
+        (`quadformation sweep` asks for it).
     flush_s : s; pending rows are written as a chunk at least this often.
     figures : write the figures at the end, in ``figure_format`` (png, svg or pdf).
 
