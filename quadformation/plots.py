@@ -232,7 +232,8 @@ def _altitude_view(ax, t: np.ndarray, pos: np.ndarray) -> None:
     for i in range(pos.shape[1]):
         ax.plot(t, pos[:, i, 2], color=_colour(i), lw=2.0 if i == 0 else 1.3, label=_label(i))
     ax.set_ylim(*padded_limits(pos[..., 2], min_span=2 * LEVEL_SPAN_M))
-    ax.set_xlim(t[0], t[-1])
+    if t[-1] > t[0]:  # a log of one sample keeps matplotlib's default span
+        ax.set_xlim(t[0], t[-1])
     ax.set_xlabel("time (s)")
     ax.set_ylabel("z (m)")
     ax.set_title(f"altitude against time (level flight: all within {100 * LEVEL_SPAN_M:.0f} "

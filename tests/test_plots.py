@@ -207,6 +207,16 @@ def test_the_3d_view_has_the_room_and_the_legend_labels_every_panel():
         assert legend.y1 < min(ax.get_tightbbox(renderer).y0 for ax in fig.axes) + 1
 
 
+def test_a_log_of_one_sample_draws_without_warnings():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")   # e.g. matplotlib's identical-limits warning
+        fig = plots.trajectories_figure(fake_result(seconds=0.0))
+        fig.draw_without_rendering()
+    assert fig.axes[-1].get_title().startswith("altitude against time")
+
+
 def test_a_flight_with_vertical_motion_keeps_its_side_views():
     res = fake_result(z_ripple=1.0)              # a metre of altitude: not level
     assert not plots.is_level(res.positions) and plots.is_level(fake_result().positions)
