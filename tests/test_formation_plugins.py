@@ -196,3 +196,21 @@ def test_quadformation_formations_lists_the_builtins_with_their_docs(capsys):
     assert [line.split()[:2] for line in lines[:2]] == [["potential", "quadformation"],
                                                          ["offsets", "quadformation"]]
     assert "Eq. 30-36" in lines[0] and "Eq. 27" in lines[1]
+
+
+def test_extending_md_shows_the_example_plugins_own_code():
+    """The page's declaration and kernel are the example plug-in's lines (comments aside)."""
+    import re
+
+    text = (REPO / "docs" / "extending.md").read_text(encoding="utf-8")
+    section = text.split("## A formation strategy")[1].split("\n## ")[0]
+    source = "\n".join((PLUGIN / "quadformation_spin" / f).read_text(encoding="utf-8")
+                       for f in ("__init__.py", "kernel.py"))
+    own = {" ".join(line.split("#")[0].split()) for line in source.splitlines()}
+    blocks = re.findall(r"```python\n(.*?)```", section, re.S)
+    assert len(blocks) == 2
+    for block in blocks:
+        for line in block.splitlines():
+            code = " ".join(line.split("#")[0].split())
+            if code:
+                assert code in own, line
