@@ -1,0 +1,1 @@
+"""Formation strategies (placeholder package file; the seam's own comes with its branch)."""
