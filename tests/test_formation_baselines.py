@@ -10,7 +10,7 @@ followers.
 import numpy as np
 import pytest
 
-from quadformation.formations import bearing, consensus, distance, flocking, targets, virtual
+from quadformation.formations import baselines, bearing, consensus, distance, flocking, targets, virtual
 from quadformation.formations.agents import complete_graph, fly_agents, still_leader
 from quadformation.geometry import polygon_offsets
 from quadformation.jit import uncompiled
@@ -20,11 +20,11 @@ R = 1.5
 LEADER = np.array([1.0, 0.0, 2.0])
 #: the x case's followers (scenarios/x.toml)
 X_START = np.array([[0.5, -1.4, 2.0], [0.1, 1.2, 2.0], [2.5, 0.2, 2.0]])
-MODULES = {"consensus": (consensus, consensus.ConsensusGains),
-           "distance": (distance, distance.DistanceGains),
-           "bearing": (bearing, bearing.BearingGains),
-           "flocking": (flocking, flocking.FlockingGains),
-           "virtual": (virtual, virtual.VirtualStructure)}
+MODULES = {"consensus": (consensus, baselines.ConsensusGains),
+           "distance": (distance, baselines.DistanceGains),
+           "bearing": (bearing, baselines.BearingGains),
+           "flocking": (flocking, baselines.FlockingGains),
+           "virtual": (virtual, baselines.VirtualStructure)}
 SHAPED = ("consensus", "distance", "bearing", "virtual")
 
 
@@ -296,7 +296,7 @@ def test_tables_refuse_what_the_theory_does_not_allow():
     from quadformation.config.fields import FieldError
 
     with pytest.raises(FieldError, match="b = 1 < a = 5"):
-        flocking.FlockingGains(b=1.0)
+        baselines.FlockingGains(b=1.0)
     with pytest.raises(FieldError, match="anchor = 7 but there are 3 followers"):
-        bearing.compiled(bearing.BearingGains(anchor=7), *targets.fixed_slots(
+        bearing.compiled(baselines.BearingGains(anchor=7), *targets.fixed_slots(
             polygon_offsets(R, 3)))

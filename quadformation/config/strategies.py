@@ -25,7 +25,12 @@ GROUP = "quadformation.formations"
 #: This package's own strategies: their entry points, used where the installed metadata
 #: lacks them (a source tree run without installing).
 BUILTIN = {"potential": "quadformation.formations.builtin:POTENTIAL",
-           "offsets": "quadformation.formations.builtin:OFFSETS"}
+           "offsets": "quadformation.formations.builtin:OFFSETS",
+           "consensus": "quadformation.formations.baselines:CONSENSUS",
+           "distance": "quadformation.formations.baselines:DISTANCE",
+           "bearing": "quadformation.formations.baselines:BEARING",
+           "flocking": "quadformation.formations.baselines:FLOCKING",
+           "virtual": "quadformation.formations.baselines:VIRTUAL"}
 
 
 @dataclass(frozen=True)

@@ -42,31 +42,15 @@ horizontal target's projections hold the altitudes together, the leader holds th
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from quadformation.config.fields import Section, key
-from quadformation.formations._contract import CompiledFormation, Formation
+from quadformation.formations.base import CompiledFormation
+from quadformation.formations.baselines import BearingGains
 from quadformation.formations.targets import (base_entries, heard_velocity, scenario_slots,
                                               shape_row, slot_of)
 from quadformation.jit import kernel
-
-
-@dataclass(frozen=True)
-class BearingGains(Section):
-    """The bearing-based law's gain and scale anchor (scenario section ``[bearing]``)."""
-
-    table = "bearing"
-
-    gain: float = key(2.0, "-", "m of position-reference shift per m of bearing error "
-                      "(the law divided by the sum of its weights)", gt=0, le=10.0,
-                      source="Zhao & Zelazo 2016 (scale assumed)")
-    anchor: int = key(1, "-", "the follower whose slot is the second known position (a "
-                      "virtual leader: it holds its slot and fixes the scale); 0: none, the "
-                      "scale is left free", kind="int", ge=0,
-                      source="Zhao & Zelazo 2017: two leaders fix translation and scale")
 
 
 class BearingParams(NamedTuple):
@@ -147,10 +131,5 @@ def compiled(gains: BearingGains, slot_times, slots) -> CompiledFormation:
 
 def build(sc) -> CompiledFormation:
     """The strategy of a validated scenario: its ``[bearing]`` table and the formation's
-    slots."""
+    slots (``Formation.build``)."""
     return compiled(sc.bearing, *scenario_slots(sc))
-
-
-BEARING = Formation(
-    name="bearing", build=build, sections={"bearing": BearingGains},
-    doc="bearing-based law, scale fixed by a virtual leader at one slot (Zhao & Zelazo 2016)")

@@ -33,29 +33,14 @@ follower's own heading (:func:`~quadformation.formations.targets.base_entries`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from quadformation.config.fields import Section, key
-from quadformation.formations._contract import CompiledFormation, Formation
+from quadformation.formations.base import CompiledFormation
+from quadformation.formations.baselines import ConsensusGains
 from quadformation.formations.targets import base_entries, scenario_slots, shape_row
 from quadformation.jit import kernel
-
-
-@dataclass(frozen=True)
-class ConsensusGains(Section):
-    """Gains of the displacement-based consensus (scenario section ``[consensus]``)."""
-
-    table = "consensus"
-
-    k_p: float = key(1.0, "-", "leader pinning gain k_p on p_i - delta_i - p_L (the "
-                     "neighbours' terms weigh 1 together)", gt=0, le=100.0,
-                     source="Ren & Beard 2008, ch. 4")
-    k_v: float = key(1.0, "-", "velocity-consensus gain: 1 makes the velocity reference the "
-                     "weighted mean of the neighbours' and the leader's velocities", gt=0,
-                     le=100.0, source="Ren & Beard 2008, ch. 4")
 
 
 class ConsensusParams(NamedTuple):
@@ -108,10 +93,5 @@ def compiled(gains: ConsensusGains, slot_times, slots) -> CompiledFormation:
 
 def build(sc) -> CompiledFormation:
     """The strategy of a validated scenario: its ``[consensus]`` table and the formation's
-    slots."""
+    slots (``Formation.build``)."""
     return compiled(sc.consensus, *scenario_slots(sc))
-
-
-CONSENSUS = Formation(
-    name="consensus", build=build, sections={"consensus": ConsensusGains},
-    doc="displacement-based double-integrator consensus, leader-pinned (Ren & Beard 2008)")

@@ -33,34 +33,15 @@ potential.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from quadformation.config.fields import Section, key
-from quadformation.formations._contract import CompiledFormation, Formation
+from quadformation.formations.base import CompiledFormation
+from quadformation.formations.baselines import DistanceGains
 from quadformation.formations.targets import (base_entries, heard_velocity, plane_entries,
                                               scenario_slots, shape_row, slot_of)
 from quadformation.jit import kernel
-
-
-@dataclass(frozen=True)
-class DistanceGains(Section):
-    """Gain of the distance-based gradient law (scenario section ``[distance]``)."""
-
-    table = "distance"
-
-    gain: float = key(2.0, "-", "m of position-reference shift per m of error along the "
-                      "stiffest direction (the gradient divided by the largest eigenvalue of "
-                      "the follower's block of the Hessian at the target)", gt=0,
-                      le=10.0, source="Krick, Broucke & Francis 2009 (scale assumed)")
-    relative: bool = key(True, "-", "weigh each edge's term by 1 / d_ij^2 (its error relative "
-                         "to its length: short and long edges equally stiff) and the leader's "
-                         "edge as all the follower edges together; false: the unweighted sum, "
-                         "whose short edges (the leader's) are slow",
-                         kind="bool", source="assumed (any positive edge weights keep the "
-                         "theory)")
 
 
 class DistanceParams(NamedTuple):
@@ -120,10 +101,5 @@ def compiled(gains: DistanceGains, slot_times, slots) -> CompiledFormation:
 
 def build(sc) -> CompiledFormation:
     """The strategy of a validated scenario: its ``[distance]`` table and the formation's
-    slots."""
+    slots (``Formation.build``)."""
     return compiled(sc.distance, *scenario_slots(sc))
-
-
-DISTANCE = Formation(
-    name="distance", build=build, sections={"distance": DistanceGains},
-    doc="distance-based gradient law on the graph's edges (Krick, Broucke & Francis 2009)")

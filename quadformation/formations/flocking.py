@@ -36,50 +36,14 @@ damping by K_v: Olfati-Saber's energy argument holds for any positive scales.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from quadformation.config.fields import Section, key
-from quadformation.formations._contract import CompiledFormation, Formation
+from quadformation.formations.base import CompiledFormation
+from quadformation.formations.baselines import FlockingGains
 from quadformation.formations.targets import base_entries, plane_entries, scenario_slots
 from quadformation.jit import kernel
-
-
-@dataclass(frozen=True)
-class FlockingGains(Section):
-    """The alpha-lattice and its navigation (scenario section ``[flocking]``)."""
-
-    table = "flocking"
-
-    d: float = key(math.nan, "m", "lattice distance between neighbours (default: the "
-                   "formation's radius R, the slots' mean distance from the leader: the "
-                   "leader's neighbours sit at R)", kind="optfloat", gt=0,
-                   source="Olfati-Saber 2006, Algorithm 2")
-    ratio: float = key(1.2, "-", "interaction range r / d (kappa)", gt=1.0, le=3.0,
-                       source="Olfati-Saber 2006, Section VIII")
-    epsilon: float = key(0.1, "1/m^2", "sigma-norm parameter", gt=0, le=10.0,
-                         source="Olfati-Saber 2006, Section VIII")
-    h: float = key(0.2, "-", "bump function's plateau (rho_h = 1 below h)", gt=0, le=0.99, source="Olfati-Saber 2006, Section VIII")
-    a: float = key(5.0, "-", "action function's attraction level", gt=0,
-                   source="Olfati-Saber 2006, Section VIII")
-    b: float = key(5.0, "-", "action function's repulsion level (b >= a)", gt=0,
-                   source="Olfati-Saber 2006, Section VIII")
-    gain: float = key(0.5, "m", "m of position-reference shift per unit of the lattice and "
-                      "gamma terms", gt=0, le=10.0, source="assumed (tuned on the x case)")
-    c_v: float = key(0.5, "-", "velocity-consensus gain on a_ij (v_j - v_i)", ge=0, le=10.0,
-                     source="assumed")
-    c1: float = key(0.1, "-", "gamma position gain (pull to the leader, bounded by "
-                    "sigma_1)", ge=0, le=10.0, source="assumed (small: it compresses the "
-                    "lattice)")
-    c2: float = key(1.0, "-", "gamma velocity gain (match the leader's velocity)", ge=0,
-                    le=10.0, source="assumed")
-
-    def check(self) -> None:
-        if self.b < self.a:
-            self.fail(("a", "b"), f"[flocking] b = {self.b:g} < a = {self.a:g}: Olfati-Saber's "
-                      "action function needs 0 < a <= b (phi(0) = 0 then)")
 
 
 class FlockingParams(NamedTuple):
@@ -180,10 +144,5 @@ def compiled(gains: FlockingGains, slot_times, slots) -> CompiledFormation:
 
 def build(sc) -> CompiledFormation:
     """The strategy of a validated scenario: its ``[flocking]`` table and the formation's
-    slots."""
+    slots (``Formation.build``)."""
     return compiled(sc.flocking, *scenario_slots(sc))
-
-
-FLOCKING = Formation(
-    name="flocking", build=build, sections={"flocking": FlockingGains},
-    doc="Olfati-Saber's alpha-lattice flocking with gamma navigation to the leader (2006)")

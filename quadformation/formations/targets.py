@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from quadformation.formations._contract import leader_entries
+from quadformation.formations.base import hears_leader, leader_entries
 from quadformation.jit import kernel
 
 
@@ -40,7 +40,8 @@ def base_entries(i, x, nbr, ref):
     position and velocity when follower i hears it (Eq. 27), else a level attitude at its
     own heading, zero rates, its own position and velocity. Returns whether it hears the
     leader (0 in nbr)."""
-    return leader_entries(i, x, nbr, ref)
+    leader_entries(i, x, nbr, ref)
+    return hears_leader(nbr)
 
 
 @kernel

@@ -27,27 +27,14 @@ Reference: position and velocity as above; attitude and rates the leader's when 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from quadformation.config.fields import Section, key
-from quadformation.formations._contract import CompiledFormation, Formation
+from quadformation.formations.base import CompiledFormation
+from quadformation.formations.baselines import VirtualStructure
 from quadformation.formations.targets import base_entries, scenario_slots, shape_row
 from quadformation.jit import kernel
-
-
-@dataclass(frozen=True)
-class VirtualStructure(Section):
-    """How the structure moves (scenario section ``[virtual]``; its slots are the
-    formation's)."""
-
-    table = "virtual"
-
-    turn: bool = key(True, "-", "turn the frame with the leader's heading (false: a frame "
-                     "of fixed orientation, the paper's Eq. 27 offsets)", kind="bool",
-                     source="Lewis & Tan 1997")
 
 
 class VirtualParams(NamedTuple):
@@ -118,10 +105,5 @@ def compiled(structure: VirtualStructure, slot_times, slots) -> CompiledFormatio
 
 def build(sc) -> CompiledFormation:
     """The strategy of a validated scenario: its ``[virtual]`` table and the formation's
-    slots."""
+    slots (``Formation.build``)."""
     return compiled(sc.virtual, *scenario_slots(sc))
-
-
-VIRTUAL = Formation(
-    name="virtual", build=build, sections={"virtual": VirtualStructure},
-    doc="virtual structure: slots on a rigid frame turning with the leader's heading")
