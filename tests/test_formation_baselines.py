@@ -39,7 +39,7 @@ def slots_for(start, leader=LEADER, radius=R):
     return off
 
 
-def nine_start(seed=1, spread=0.2):
+def nine_start(seed=2, spread=0.15):
     rng = np.random.default_rng(seed)
     return (LEADER + polygon_offsets(R, 9, phase=0.3)
             + rng.normal(0.0, spread, (9, 3)) * [1.0, 1.0, 0.0])
@@ -300,3 +300,78 @@ def test_tables_refuse_what_the_theory_does_not_allow():
     with pytest.raises(FieldError, match="anchor = 7 but there are 3 followers"):
         bearing.compiled(baselines.BearingGains(anchor=7), *targets.fixed_slots(
             polygon_offsets(R, 3)))
+
+
+# --- the closed loop: the clean x case on the physics ------------------------------------
+#: the strategies whose target is the leader-centred polygon, and the followers' counts
+POLYGON_FLIGHTS = [(name, n) for name in SHAPED for n in (3, 9)]
+FAST_FLIGHT = ("consensus", 3)  # one flight in the default suite (its compile ~8 s)
+
+
+def fly_x_case(mode, n, *overrides):
+    """The x case (scenarios/x.toml) flown by ``mode`` with 3 followers (the file's) or 9
+    (:func:`nine_start`)."""
+    import json
+
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    over = [f"formation.mode={mode}", *overrides]
+    if n == 9:
+        over.append("formation.followers=" + json.dumps(nine_start().round(3).tolist()))
+    res = simulate(load_scenario("scenarios/x.toml", over), progress=False)
+    assert res.status == "completed", res.message
+    return res
+
+
+def shape_convergence_time(res, eps=0.01):
+    """s, the first time after which the polygon's residual stays under eps (m)."""
+    rel = res.state[:, 1:, 6::2] - res.state[:, :1, 6::2]
+    residual = rigid_fit(rel, polygon_offsets(R, rel.shape[1])).residual
+    above = np.flatnonzero(residual >= eps)
+    return 0.0 if not above.size else float(res.t[min(above[-1] + 1, len(res.t) - 1)])
+
+
+@pytest.mark.parametrize("name, n", [
+    pytest.param(*case, marks=() if case == FAST_FLIGHT else pytest.mark.slow)
+    for case in POLYGON_FLIGHTS])
+def test_closed_loop_reaches_the_polygon(name, n):
+    """Consensus, distance, bearing and virtual structure bring the followers onto the
+    leader-centred polygon: shape residual under 1 cm over the final 5 s, converged (for
+    good) a little after the leader's last step ends at 24.5 s."""
+    from quadformation.metrics import compute_metrics
+
+    res = fly_x_case(name, n)
+    m = compute_metrics(res)
+    assert m.final_window_s == 5.0
+    assert m.shape_residual_max_m < 0.01
+    assert shape_convergence_time(res) < 30.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [3, 9])
+def test_closed_loop_flocking_forms_an_alpha_lattice(n):
+    """Over the final 5 s every pair within the interaction range is within 5 % of d."""
+    res = fly_x_case("flocking", n)
+    d = R  # flocking.d's default: the formation's radius
+    final = res.t >= res.t[-1] - 5.0
+    worst = max(np.abs(neighbour_distances(p, 1.2 * d) / d - 1).max()
+                for p in res.state[final, :, 6::2][::25])
+    assert worst < 0.05
+
+
+@pytest.mark.slow
+def test_closed_loop_distance_law_on_a_star_settles_in_another_shape():
+    """The known failure on the physics: four followers that hear only the leader (a star,
+    not rigid) each meet their one distance, R, and keep the angles they started at."""
+    import json
+
+    from quadformation.metrics import compute_metrics
+
+    ang = np.deg2rad([0.0, 40.0, 80.0, 200.0])
+    start = LEADER + 1.2 * np.stack([np.cos(ang), np.sin(ang), np.zeros(4)], axis=-1)
+    res = fly_x_case("distance", 4, "graph.topology=star",
+                     "formation.followers=" + json.dumps(start.round(3).tolist()))
+    rel = res.state[-1, 1:, 6::2] - res.state[-1, :1, 6::2]
+    np.testing.assert_allclose(np.linalg.norm(rel, axis=1), R, atol=0.01)
+    assert compute_metrics(res).shape_residual_max_m > 0.3

@@ -89,7 +89,7 @@ class FlockingGains(Section):
                       "gamma terms", gt=0, le=10.0, source="assumed (tuned on the x case)")
     c_v: float = key(0.5, "-", "velocity-consensus gain on a_ij (v_j - v_i)", ge=0, le=10.0,
                      source="assumed")
-    c1: float = key(0.1, "-", "gamma position gain (pull to the leader, bounded by "
+    c1: float = key(0.03, "-", "gamma position gain (pull to the leader, bounded by "
                     "sigma_1)", ge=0, le=10.0, source="assumed (small: it compresses the "
                     "lattice)")
     c2: float = key(1.0, "-", "gamma velocity gain (match the leader's velocity)", ge=0,
