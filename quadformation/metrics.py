@@ -182,9 +182,15 @@ def nearest_follower_distances(pos: np.ndarray) -> np.ndarray:
 
 
 def target_shape(res: SimResult) -> np.ndarray:
-    """(n, 3) m: the shape the followers should hold around the leader: the offsets in
-    offsets mode, else the regular polygon of radius R."""
+    """(n, 3) m: the shape the followers should hold around the leader: the shape of
+    ``formation.shapes`` in force at the end of the run, the offsets in offsets mode, else
+    the regular polygon of radius R."""
     sc = res.scenario
+    if sc.formation.shapes:  # the shape in force at the end of the run
+        from quadformation.config.shapes import scenario_schedule
+
+        times, slots = scenario_schedule(sc)
+        return slots[int(np.searchsorted(times, res.t[-1], side="right")) - 1]
     if sc.formation.mode == "offsets":
         return np.asarray(sc.formation_config().offsets, dtype=float)
     return polygon_offsets(sc.formation.radius, res.n_drones - 1)

@@ -353,7 +353,7 @@ def test_closed_loop_reaches_the_polygon(name, n):
 def test_closed_loop_flocking_forms_an_alpha_lattice(n):
     """Over the final 5 s every pair within the interaction range is within 5 % of d."""
     res = fly_x_case("flocking", n)
-    d = R  # flocking.d's default: the formation's radius
+    d = R  # flocking.spacing = 1: the formation's radius
     final = res.t >= res.t[-1] - 5.0
     worst = max(np.abs(neighbour_distances(p, 1.2 * d) / d - 1).max()
                 for p in res.state[final, :, 6::2][::25])
@@ -375,3 +375,143 @@ def test_closed_loop_distance_law_on_a_star_settles_in_another_shape():
     rel = res.state[-1, 1:, 6::2] - res.state[-1, :1, 6::2]
     np.testing.assert_allclose(np.linalg.norm(rel, axis=1), R, atol=0.01)
     assert compute_metrics(res).shape_residual_max_m > 0.3
+
+
+# --- a schedule of shapes (formation.shapes) -----------------------------------------------
+TRIANGLE_LINE_TRIANGLE = '[{from = 35.0, shape = "line"}, {from = 65.0, shape = "polygon"}]'
+
+
+def test_shape_places_are_their_closed_forms():
+    from quadformation.geometry import line_offsets, v_offsets
+
+    line = line_offsets(1.2, 4)
+    np.testing.assert_allclose(line[:, [0, 2]], 0.0)
+    np.testing.assert_allclose(np.sort(line[:, 1]), [-2.4, -1.2, 1.2, 2.4])
+    v = v_offsets(1.0, 4, angle=np.deg2rad(30.0))
+    np.testing.assert_allclose(np.linalg.norm(v, axis=1), [1.0, 1.0, 2.0, 2.0])
+    np.testing.assert_allclose(np.rad2deg(np.arctan2(np.abs(v[:, 1]), -v[:, 0])), 30.0)
+
+
+def test_a_schedule_moves_each_follower_as_little_as_it_can():
+    """Each new shape's places go to the followers by the least total squared distance from
+    where they were; a polygon again is the formation's own, slot for slot."""
+    import itertools
+
+    from quadformation.config.shapes import shape_schedule
+
+    base = slots_for(X_START)
+    rel = X_START - LEADER
+    phase = float(np.arctan2(rel[:, 1], rel[:, 0]).min())
+    entries = [{"from": 10.0, "shape": "line"}, {"from": 20.0, "shape": "polygon"}]
+    times, slots = shape_schedule(entries, base, radius=R, phase=phase)
+    np.testing.assert_array_equal(times, [0.0, 10.0, 20.0])
+    np.testing.assert_allclose(slots[0], base)
+    np.testing.assert_allclose(slots[2], base, atol=1e-12)
+    cost = min(((slots[0] - slots[1][list(p)]) ** 2).sum()
+               for p in itertools.permutations(range(3)))
+    assert ((slots[0] - slots[1]) ** 2).sum() == pytest.approx(cost)
+
+
+@pytest.mark.parametrize("entry, match", [
+    ({"from": 1.0, "shape": "circle"}, "accepted values are 'polygon'"),
+    ({"shape": "line"}, "needs from = a time"),
+    ({"from": 1.0, "shape": "line", "radius": 2.0}, "radius is not a key of a 'line'"),
+    ({"from": 1.0, "shape": "offsets", "offsets": [[1.0, 0.0, 0.0]]}, "needs offsets = 3 rows"),
+    ({"from": 1.0, "shape": "v", "angle_deg": 95.0}, r"angle_deg = 95.0 must lie in \(0, 90\)"),
+])
+def test_a_bad_schedule_is_refused_naming_the_entry(entry, match):
+    from quadformation.errors import ScenarioError
+    from quadformation.scenario import load_scenario
+
+    from quadformation.config.fields import toml_value
+
+    with pytest.raises(ScenarioError, match=match) as err:
+        load_scenario("scenarios/x.toml", ["formation.mode=consensus",
+                                            "formation.shapes=" + toml_value([entry])])
+    assert "shapes[0]" in str(err.value)
+    with pytest.raises(ScenarioError, match="not after the previous"):
+        load_scenario("scenarios/x.toml", [
+            "formation.shapes=" + toml_value([{"from": 5.0, "shape": "line"},
+                                              {"from": 5.0, "shape": "polygon"}])])
+
+
+@pytest.mark.parametrize("mode", ["potential", "offsets", "flocking"])
+def test_strategies_without_slots_refuse_a_schedule(mode):
+    from quadformation.errors import ParameterError
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import build_formation
+
+    sc = load_scenario("scenarios/x.toml", [f"formation.mode={mode}",
+                                            "formation.shapes=" + TRIANGLE_LINE_TRIANGLE])
+    with pytest.raises(ParameterError, match="formation.shapes is read by the strategies"):
+        build_formation(sc)
+
+
+def _schedule(*entries):
+    from quadformation.config.shapes import shape_schedule
+
+    rel = X_START - LEADER
+    return shape_schedule(list(entries), slots_for(X_START), radius=R,
+                          phase=float(np.arctan2(rel[:, 1], rel[:, 0]).min()))
+
+
+def _settling(flight, slots, start, end, eps=0.01):
+    """s after ``start`` from which the residual to ``slots`` stays under eps until
+    ``end`` (inf if it never does)."""
+    seg = (flight.t >= start) & (flight.t < end)
+    residual = rigid_fit(flight.pos[seg, 1:] - flight.pos[seg, :1], slots).residual
+    above = np.flatnonzero(residual >= eps)
+    if not above.size:
+        return 0.0
+    return np.inf if above[-1] + 1 == len(residual) else flight.t[seg][above[-1] + 1] - start
+
+
+def test_agents_reform_triangle_line_triangle():
+    """Every strategy with slots follows the schedule to a line 1.5 m behind the leader and
+    back: consensus and the virtual structure re-form within 10 s, the distance and bearing
+    laws more slowly (measured on these agents: about 24 and 17 s to the line)."""
+    times, slots = _schedule({"from": 20.0, "shape": "line", "behind": R},
+                             {"from": 60.0, "shape": "polygon"})
+    within = {"consensus": 10.0, "virtual": 10.0, "distance": 35.0, "bearing": 35.0}
+    for name, limit in within.items():
+        mod, section = MODULES[name]
+        flight = fly_agents(mod.compiled(section(), times, slots), X_START, duration=60.0,
+                            leader=still_leader(LEADER))
+        assert _settling(flight, slots[1], 20.0, 60.0) < limit, name
+
+
+def test_a_line_through_the_leader_is_rigid_for_no_graph():
+    """The known failure of a collinear target: leader and followers on one line have no
+    distance or bearing rigidity. Consensus and the virtual structure (positions, not
+    distances or bearings) reach it; the distance law creeps (no first-order stiffness
+    across the line), the bearing law never gets there (positions along the line free)."""
+    times, slots = _schedule({"from": 0.0, "shape": "line"})
+    ends = {}
+    for name in SHAPED:
+        mod, section = MODULES[name]
+        flight = fly_agents(mod.compiled(section(), times, slots), X_START, duration=40.0,
+                            leader=still_leader(LEADER))
+        ends[name] = final_residual(flight, slots[0])
+    assert ends["consensus"] < 0.01 and ends["virtual"] < 0.01
+    assert ends["distance"] > 0.05
+    assert ends["bearing"] > 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["consensus", "virtual"])
+def test_closed_loop_reforms_triangle_line_triangle(name):
+    """The x case held 95 s: the triangle, a line abreast through the leader from 35 s, the
+    triangle again from 65 s. Each shape is re-formed within 10 s of its switch (to 1 cm)
+    and held; the metrics fit the shape in force at the end."""
+    from quadformation.config.shapes import scenario_schedule
+    from quadformation.metrics import compute_metrics
+
+    res = fly_x_case(name, 3, "sim.duration=95", "formation.shapes=" + TRIANGLE_LINE_TRIANGLE)
+    times, slots = scenario_schedule(res.scenario)
+    np.testing.assert_array_equal(times, [0.0, 35.0, 65.0])
+    flight = type("Flight", (), {"t": res.t, "pos": res.state[:, :, 6::2]})
+    for s, (start, end) in enumerate([(35.0, 65.0), (65.0, 95.01)], start=1):
+        assert _settling(flight, slots[s], start, end) < 10.0
+    m = compute_metrics(res)
+    assert m.shape_residual_max_m < 0.01
+    assert m.min_separation_m > 0.5

@@ -34,8 +34,10 @@ def suggest(name: str, accepted) -> str:
 
 
 #: Value kinds: numbers, NaN-able numbers (NaN = "computed"), whole numbers, booleans,
-#: strings (among ``choices``), [x, y, z], lists of [x, y, z], lists of numbers.
-KINDS = ("float", "optfloat", "int", "bool", "str", "vec3", "matrix3", "floats", "pairs")
+#: strings (among ``choices``), [x, y, z], lists of [x, y, z], lists of numbers, lists of
+#: [i, j] pairs, lists of inline tables (each entry checked by its section's ``check``).
+KINDS = ("float", "optfloat", "int", "bool", "str", "vec3", "matrix3", "floats", "pairs",
+         "tables")
 _NUMERIC = ("float", "optfloat", "int")
 
 
@@ -248,6 +250,11 @@ def check_value(table: str, name: str, value: Any, meta, *, default: Any = None)
             _fail(where, name, name, value, "expected a list of [i, j] pairs of whole numbers "
                   ">= 0")
         return [[int(v) for v in r] for r in value]
+    if kind == "tables":
+        if not isinstance(value, (list, tuple)) or not all(isinstance(r, dict) for r in value):
+            _fail(where, name, name, value, "expected a list of inline tables "
+                  "([{key = value, ...}, ...])")
+        return [dict(r) for r in value]
     # matrix3
     if not isinstance(value, (list, tuple)) or not all(
             isinstance(r, (list, tuple)) and len(r) == 3 for r in value):

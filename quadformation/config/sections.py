@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from quadformation.config.fields import LazyChoices, Section, key, subsection
+from quadformation.config.shapes import check_shapes
 from quadformation.config.registry import law_names, why_missing
 from quadformation.config.strategies import formation_names
 from quadformation.config.strategies import why_missing as why_formation_missing
@@ -239,9 +240,15 @@ class FormationSection(Section):
     offsets: list = key([], "m", "offsets mode: follower offsets from the leader (default: "
                        "horizontal polygon of radius R, its vertices given to the followers "
                        "in the order they start around the leader)", kind="matrix3")
+    shapes: list = key([], "-", "a schedule of target shapes, each from a time on: inline "
+                      "tables {from = s, shape = polygon | line | v | offsets, ...} "
+                      "(quadformation/config/shapes.py); read by the strategies with slots "
+                      "(consensus, distance, bearing, virtual); empty: the polygon (or "
+                      "offsets) throughout", kind="tables")
 
     def check(self) -> None:
         n = len(self.followers) if self.followers else self.n_followers
+        check_shapes(self.shapes, n, self.fail)
         if len(self.followers) > MAX_FOLLOWERS:
             self.fail(("followers",), f"[formation] followers lists {len(self.followers)} "
                       f"positions (at most {MAX_FOLLOWERS})")

@@ -12,7 +12,6 @@ imported by ``build``; docs/formations.md sets them side by side.
 from __future__ import annotations
 
 import importlib
-import math
 from dataclasses import dataclass
 
 from quadformation.config.fields import Section, key
@@ -72,10 +71,10 @@ class FlockingGains(Section):
 
     table = "flocking"
 
-    d: float = key(math.nan, "m", "lattice distance between neighbours (default: the "
-                   "formation's radius R, the slots' mean distance from the leader: the "
-                   "leader's neighbours sit at R)", kind="optfloat", gt=0,
-                   source="Olfati-Saber 2006, Algorithm 2")
+    spacing: float = key(1.0, "-", "lattice distance d as a multiple of the formation's "
+                         "radius R (the slots' mean distance from the leader): 1, the "
+                         "leader's neighbours sit at R", gt=0, le=10.0,
+                         source="assumed (so that the lattice compares with the polygon)")
     ratio: float = key(1.2, "-", "interaction range r / d (kappa)", gt=1.0, le=3.0,
                        source="Olfati-Saber 2006, Section VIII")
     epsilon: float = key(0.1, "1/m^2", "sigma-norm parameter", gt=0, le=10.0,

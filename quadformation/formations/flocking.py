@@ -42,7 +42,8 @@ import numpy as np
 
 from quadformation.formations.base import CompiledFormation
 from quadformation.formations.baselines import FlockingGains
-from quadformation.formations.targets import base_entries, plane_entries, scenario_slots
+from quadformation.formations.targets import (base_entries, plane_entries, refuse_shapes,
+                                              scenario_slots)
 from quadformation.jit import kernel
 
 
@@ -125,10 +126,10 @@ def flocking_update(params, i, t, x, nbr, state, ref):
 
 
 def params_of(gains: FlockingGains, slot_times, slots) -> FlockingParams:
-    """The kernel's constants; the lattice distance by default the slots' mean distance from
-    the leader (the formation's radius R for its polygon)."""
+    """The kernel's constants; the lattice distance ``spacing`` times the slots' mean
+    distance from the leader (the formation's radius R for its polygon)."""
     slots = np.asarray(slots, dtype=float)
-    d = float(np.linalg.norm(slots[0], axis=-1).mean()) if math.isnan(gains.d) else float(gains.d)
+    d = gains.spacing * float(np.linalg.norm(slots[0], axis=-1).mean())
     flat = np.zeros_like(slots[:1])  # the leader's plane: a lattice has no slots
     return FlockingParams(d=d, r=gains.ratio * d, epsilon=float(gains.epsilon),
                           h=float(gains.h), a=float(gains.a), b=float(gains.b),
@@ -143,6 +144,7 @@ def compiled(gains: FlockingGains, slot_times, slots) -> CompiledFormation:
 
 
 def build(sc) -> CompiledFormation:
-    """The strategy of a validated scenario: its ``[flocking]`` table and the formation's
-    slots (``Formation.build``)."""
+    """The strategy of a validated scenario: its ``[flocking]`` table, the lattice distance
+    from the formation's radius (``Formation.build``)."""
+    refuse_shapes(sc, "forms a lattice, which has no slots")
     return compiled(sc.flocking, *scenario_slots(sc))

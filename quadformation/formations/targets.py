@@ -101,10 +101,23 @@ def slot_of(slots, row, j):
 
 # --- build side (NumPy) ------------------------------------------------------------------
 def scenario_slots(sc) -> tuple[np.ndarray, np.ndarray]:
-    """(slot_times (S,) s, slots (S, n, 3) m) of a scenario: its formation's offsets (the
-    leader-centred polygon of radius R by default) for the whole flight."""
-    offsets = np.ascontiguousarray(sc.formation_config().offsets, dtype=float)
-    return np.zeros(1), offsets.reshape(1, -1, 3).copy()
+    """(slot_times (S,) s, slots (S, n, 3) m) of a scenario: its formation's offsets, then
+    ``formation.shapes`` (:func:`~quadformation.config.shapes.scenario_schedule`)."""
+    from quadformation.config.shapes import scenario_schedule
+
+    return scenario_schedule(sc)
+
+
+def refuse_shapes(sc, why: str) -> None:
+    """Raise for a scenario with ``formation.shapes`` whose strategy has no slots to move."""
+    if sc.formation.shapes:
+        from quadformation.errors import ParameterError
+
+        raise ParameterError(
+            f"{sc.source or 'the scenario'}: formation.shapes is read by the strategies with "
+            f"slots (consensus, distance, bearing, virtual); formation.mode = "
+            f"{sc.formation.mode!r} {why}. Drop formation.shapes, or choose one of them "
+            "(virtual with virtual.turn = false flies scheduled offsets)")
 
 
 def fixed_slots(offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
