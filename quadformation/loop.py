@@ -17,6 +17,8 @@ Per drone, in order (each piece a kernel of its own module, :mod:`quadformation.
    thrusts MuJoCo applies, scaled to the plant's own b (``[plant]``);
 8. the aerodynamic wrench at the current wind sample (:func:`forces.aero_wrench_of`).
 
+A drone that has failed (``formation.dropout``, :func:`has_failed`) skips steps 2 and the
+law's command check, its thrusts are zero, and no one hears it any more (:func:`drop_failed`).
 A feature that is off is skipped, so its absence and its zero level fly bit-identically.
 :func:`fly_chunk` runs a stretch of updates, each followed by its physics steps
 (:func:`physics_steps`, MuJoCo's C ``mj_step``), in one compiled call: Python is entered
@@ -61,6 +63,9 @@ class LoopConstants(NamedTuple):
     motors_on: bool  #: rotor-speed lag between command and rotor
     motor_decay: float  #: exp(-dt_control / tau)
     motor_max_step: float  #: rad/s per control period (inf: no rate limit)
+    #: (N,) the update from which each drone has failed (formation.dropout: its thrust zero,
+    #: unchecked, heard by no one), or (0,): no drone fails
+    failed_from: np.ndarray = np.zeros(0, dtype=np.int64)
 
 
 class Tables(NamedTuple):
@@ -91,6 +96,26 @@ class LogArrays(NamedTuple):
     rotor_speed: np.ndarray  #: (T, N, 4) rad/s, actual rotor speed
     saturated: np.ndarray  #: (T, N, 4) bool
     law_log: np.ndarray  #: (T, N, log_size) the law's own log (PDC: mu)
+
+
+@kernel
+def has_failed(c, k, i):
+    """True when drone i has failed by update k (``c.failed_from``; never without it)."""
+    return c.failed_from.shape[0] > 0 and k >= c.failed_from[i]
+
+
+@kernel
+def drop_failed(c, k, g):
+    """Remove the drones failed by update k from every neighbour row of the graph table g
+    (in place: a failure is for good; a dynamic table is rebuilt and dropped again)."""
+    for i in range(g.count.shape[0]):
+        kept = 0
+        for q in range(g.count[i]):
+            j = g.nbr[i, q]
+            if not has_failed(c, k, j):
+                g.nbr[i, kept] = j
+                kept += 1
+        g.count[i] = kept
 
 
 @kernel
@@ -130,7 +155,7 @@ def sense_step(k, qpos, qvel, formation, c, tab, log, seen):
         paper_state_of(qpos[i], qvel[i], x[i])
         # checked right after it is written (the compiler then reuses the rates' cos phi and
         # cos theta for the tilt check), every drone's state logged before a failure returns
-        if status == OK:
+        if status == OK and not has_failed(c, k, i):  # a failed drone falls unchecked
             status, drone = state_status(x[i], c.max_cos_tilt, c.max_distance,
                                          c.min_altitude), i
     if status != OK:
@@ -149,6 +174,8 @@ def sense_step(k, qpos, qvel, formation, c, tab, log, seen):
     g = tab.graph
     if c.graph.dynamic:  # who hears whom, from where the drones truly are
         rebuild(x, c.graph, g)
+    if c.failed_from.shape[0] > 0:
+        drop_failed(c, k, g)
     t = k * c.dt_control
     for i in range(1, n):
         nbr = g.nbr[i, :g.count[i]]
@@ -198,6 +225,9 @@ def actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero):
         for m in range(4):
             speed[m] = cmd[m]
             thrust[m] *= c.plant.thrust_scale
+    if has_failed(c, k, i):  # its rotors have stopped
+        for m in range(4):
+            thrust[m] = speed[m] = 0.0
     for m in range(4):
         ctrl[i, m] = thrust[m]
     aero_wrench_of(qpos[i], qvel[i], speed, tab.wind[w_row, i], c.plant, aero[i])
@@ -236,7 +266,7 @@ def control_step(k, qpos, qvel, update, law_params, law_state, formation, c, tab
     thrust_ff = tab.thrust_ff[k]
     for i in range(qpos.shape[0]):
         update(law_params, law_state[i], xm[i], ref[i], thrust_ff, log.u[k, i], log.law_log[k, i])
-        if command_status(log.u[k, i]) != OK:
+        if command_status(log.u[k, i]) != OK and not has_failed(c, k, i):
             return BADCOMMAND, i
         actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero)
     return OK, -1

@@ -77,6 +77,11 @@ class Metrics:
     final_window_s, sim_time_s, wall_time_s, realtime_factor : as named
         (realtime_factor = sim_time_s / wall_time_s).
     radius_m, neighbour_distance_m, n_followers : the formation's targets.
+    dropout_follower, dropout_time_s, reform_time_s : with ``formation.dropout``: the
+        follower whose rotors failed, when, and the s after it until the others' shape
+        residual stays under 1 cm (NaN if it never does); every other metric is then that
+        of the drones still flying, against their shape. Absent from :meth:`as_dict`
+        otherwise.
     preflight_max_eig : 1/s, with control.preflight = "warn" (pdc, lqr): the largest real
         part of the design's blend linearized at hover at the leader's heading (> -0.1: the
         pre-flight check would have refused it); absent from :meth:`as_dict` otherwise.
@@ -107,6 +112,9 @@ class Metrics:
     neighbour_distance_m: float
     n_followers: int
     preflight_max_eig: float | None = None
+    dropout_follower: int | None = None
+    dropout_time_s: float | None = None
+    reform_time_s: float | None = None
 
     def __post_init__(self):
         # numpy scalars (np.float64, np.bool_, np.int64) become the Python floats, bools and
@@ -118,16 +126,20 @@ class Metrics:
                 object.__setattr__(self, f.name, plain(value))
 
     def as_dict(self) -> dict:
-        """The metrics by name; ``preflight_max_eig`` only when it was recorded."""
+        """The metrics by name; ``preflight_max_eig`` and the drop-out's only when they were
+        recorded."""
         out = dataclasses.asdict(self)
-        if out["preflight_max_eig"] is None:
-            del out["preflight_max_eig"]
+        for name in OPTIONAL:
+            if out[name] is None:
+                del out[name]
         return out
 
 
+#: The fields of :class:`Metrics` recorded only by some flights (None otherwise).
+OPTIONAL = ("preflight_max_eig", "dropout_follower", "dropout_time_s", "reform_time_s")
 #: Declared field type (a string under ``from __future__ import annotations``) -> its type.
 _PLAIN_TYPES = {"float": float, "bool": bool, "int": int, float: float, bool: bool, int: int,
-                "float | None": float}
+                "float | None": float, "int | None": int}
 
 
 def bounding_radius(arm_length: float) -> float:
@@ -226,7 +238,49 @@ def compute_metrics(res: SimResult) -> Metrics:
     """The metrics of a run (see :class:`Metrics`). A diverged run's huge or non-finite
     values give inf or NaN metrics, without floating-point warnings."""
     with np.errstate(over="ignore", invalid="ignore"):
+        if res.scenario.formation.dropout:
+            return _dropout_metrics(res)
         return _compute_metrics(res)
+
+
+#: m, the shape residual under which the formation counts as re-formed after a drop-out
+REFORMED = 0.01
+
+
+def _dropout_metrics(res: SimResult) -> Metrics:
+    """The metrics of the drones still flying after a drop-out, against their own shapes,
+    and the drop-out's time and re-forming time."""
+    from quadformation.config.shapes import scenario_schedule
+
+    sc = res.scenario
+    f = sc.formation
+    gone = int(f.dropout)
+    keep = [k for k in range(res.n_drones) if k != gone]
+    times, slots = scenario_schedule(sc)
+    rest = [k - 1 for k in keep[1:]]
+    shapes = [{"from": float(t), "shape": "offsets", "offsets": row[rest].tolist()}
+              for t, row in zip(times, slots)]
+    formation = dataclasses.replace(f, followers=sc.follower_start[rest].tolist(),
+                                    n_followers=len(rest), offsets=[], shapes=shapes,
+                                    dropout=0, dropout_time=0.0)
+    sub = dataclasses.replace(res, scenario=sc.replace(formation=formation),
+                              state=res.state[:, keep], saturated=res.saturated[:, keep],
+                              ref=res.ref[:, keep], leader_ref=res.leader_reference)
+    # from the drop-out to the next change of shape: when the others hold theirs
+    k0 = int(np.searchsorted(res.t, f.dropout_time - 1e-9))
+    s = int(np.searchsorted(times, f.dropout_time, side="right")) - 1
+    k1 = int(np.searchsorted(res.t, times[s + 1] - 1e-9)) if s + 1 < len(times) else len(res.t)
+    reform = float("nan")
+    if k0 < k1:
+        pos = sub.state[k0:k1, :, 6::2]
+        residual = rigid_fit(pos[:, 1:] - pos[:, :1], slots[s][rest]).residual
+        above = np.flatnonzero(~(residual < REFORMED))
+        if not above.size:
+            reform = 0.0
+        elif above[-1] + 1 < len(residual):
+            reform = float(res.t[k0 + above[-1] + 1] - f.dropout_time)
+    return dataclasses.replace(_compute_metrics(sub), dropout_follower=gone,
+                               dropout_time_s=float(f.dropout_time), reform_time_s=reform)
 
 
 def _abs_max(a: np.ndarray) -> float:

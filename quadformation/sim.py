@@ -648,5 +648,18 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
         max_distance=float(sc.sim.max_distance), min_altitude=float(sc.sim.min_altitude),
         sensors_on=sensors_on, links_on=links_on,
         motors_on=m.active, motor_decay=math.exp(-dt / m.tau) if m.tau > 0 else 0.0,
-        motor_max_step=m.rate_limit * dt if m.rate_limit > 0 else math.inf)
+        motor_max_step=m.rate_limit * dt if m.rate_limit > 0 else math.inf,
+        failed_from=failure_table(sc, n))
     return t, tables, consts
+
+
+def failure_table(sc: Scenario, n_drones: int) -> np.ndarray:
+    """(N,) the control update from which each drone has failed (``formation.dropout``:
+    the first update at or after ``dropout_time``; never for the others), or (0,) without a
+    drop-out (:attr:`quadformation.loop.LoopConstants.failed_from`)."""
+    f = sc.formation
+    if not f.dropout:
+        return np.zeros(0, dtype=np.int64)
+    out = np.full(int(n_drones), np.iinfo(np.int64).max, dtype=np.int64)
+    out[f.dropout] = int(math.ceil(f.dropout_time * sc.sim.control_rate - 1e-9))
+    return out

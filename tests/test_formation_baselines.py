@@ -515,3 +515,70 @@ def test_closed_loop_reforms_triangle_line_triangle(name):
     m = compute_metrics(res)
     assert m.shape_residual_max_m < 0.01
     assert m.min_separation_m > 0.5
+
+
+# --- a follower that drops out (formation.dropout) ------------------------------------------
+DROPOUT = ("formation.followers=[]", "formation.n_followers=4", "formation.dropout=2",
+           "formation.dropout_time=30", "sim.duration=50")
+
+
+def test_after_a_drop_out_the_others_get_the_polygon_of_n_minus_1():
+    from quadformation.config.shapes import shape_schedule
+
+    base = polygon_offsets(R, 4, phase=0.1)
+    times, slots = shape_schedule([], base, radius=R, phase=0.1, dropout=2, dropout_time=30.0)
+    np.testing.assert_array_equal(times, [0.0, 30.0])
+    np.testing.assert_allclose(slots[1][1], base[1])  # the failed follower keeps its slot
+    rest = slots[1][[0, 2, 3]]
+    assert rigid_fit(rest[None], polygon_offsets(R, 3)).residual[0] < 1e-12
+    # ... matched to where they were: the least total squared move of all matchings
+    import itertools
+
+    moved = ((rest - base[[0, 2, 3]]) ** 2).sum()
+    assert moved == pytest.approx(min(((rest[list(p)] - base[[0, 2, 3]]) ** 2).sum()
+                                      for p in itertools.permutations(range(3))))
+
+
+def test_no_drop_out_is_exactly_off():
+    from quadformation.loop import LoopConstants
+    from quadformation.metrics import OPTIONAL
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import failure_table
+
+    sc = load_scenario("scenarios/x.toml")
+    assert failure_table(sc, 4).shape == (0,)
+    assert LoopConstants._field_defaults["failed_from"].shape == (0,)
+    assert "dropout_follower" in OPTIONAL  # absent from metrics.json unless recorded
+    table = failure_table(load_scenario("scenarios/x.toml", list(DROPOUT)), 5)
+    assert table[2] == 30 * 250 and (np.delete(table, 2) == np.iinfo(np.int64).max).all()
+
+
+def test_a_drop_out_names_a_follower():
+    from quadformation.errors import ScenarioError
+    from quadformation.scenario import load_scenario
+
+    with pytest.raises(ScenarioError, match=r"dropout = 5: give a follower 1..4"):
+        load_scenario("scenarios/x.toml", ["formation.n_followers=4", "formation.followers=[]",
+                                            "formation.dropout=5"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["consensus", "virtual"])
+def test_closed_loop_rest_reform_after_a_rotor_failure(name):
+    """Four followers; follower 2's rotors stop at 30 s: it falls to the floor, unchecked
+    (the flight completes), and the other three re-form the triangle, within 10 s; the
+    metrics and the summary are theirs and say so."""
+    from quadformation.cli import _summary
+    from quadformation.metrics import compute_metrics
+
+    res = fly_x_case(name, 4, *DROPOUT)
+    after = res.t >= 30.0
+    assert (res.thrust[after, 2] == 0.0).all() and (res.thrust[~after, 2] > 0.0).all()
+    assert res.state[-1, 2, 10] < 0.3  # on the floor
+    m = compute_metrics(res)
+    assert (m.dropout_follower, m.dropout_time_s, m.n_followers) == (2, 30.0, 3)
+    assert 0.0 < m.reform_time_s < 10.0
+    assert m.shape_residual_max_m < 0.01 and m.min_altitude_m > 1.9  # the others'
+    written = type("Written", (), {"files": {}, "notes": {}, "errors": {}})()
+    assert "drop-out                  follower 2 at 30 s; the others re-formed in" in _summary(
+        res.scenario, m, written, None)

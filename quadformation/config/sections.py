@@ -245,10 +245,19 @@ class FormationSection(Section):
                       "(quadformation/config/shapes.py); read by the strategies with slots "
                       "(consensus, distance, bearing, virtual); empty: the polygon (or "
                       "offsets) throughout", kind="tables")
+    dropout: int = key(0, "-", "the follower (1..n) whose rotors fail at dropout_time: its "
+                       "thrust goes to zero, it falls and is parked as failed (no state "
+                       "checks, heard by no one) while the rest re-form, the strategies with "
+                       "slots on the polygon (or shape) of n - 1; 0 = off", kind="int", ge=0)
+    dropout_time: float = key(0.0, "s", "when the dropout follower's rotors fail", ge=0)
 
     def check(self) -> None:
         n = len(self.followers) if self.followers else self.n_followers
         check_shapes(self.shapes, n, self.fail)
+        if self.dropout > n or (self.dropout and n < 2):
+            self.fail(("dropout", "followers", "n_followers"),
+                      f"[formation] dropout = {self.dropout}: give a follower 1..{n} (and at "
+                      "least two followers), or 0 for none")
         if len(self.followers) > MAX_FOLLOWERS:
             self.fail(("followers",), f"[formation] followers lists {len(self.followers)} "
                       f"positions (at most {MAX_FOLLOWERS})")

@@ -97,41 +97,65 @@ def shape_offsets(entry: dict, n: int, *, radius: float, phase: float = 0.0):
     return np.asarray(entry["offsets"], dtype=float)
 
 
-def shape_schedule(entries: list, start_slots, *, radius: float, phase: float = 0.0):
+def shape_schedule(entries: list, start_slots, *, radius: float, phase: float = 0.0,
+                   dropout: int = 0, dropout_time: float = 0.0):
     """(slot_times (S,) s, slots (S, n, 3) m) of a schedule: the first row the formation's
     own slots ``start_slots`` (n, 3) m, from 0 s (replaced by an entry from 0 s), then each
     entry's places, matched to the followers by least total squared distance from the
     places they held before. Polygons turn as the formation's own (first vertex at bearing
-    ``phase`` rad), so a polygon from 0 s is the formation's own."""
+    ``phase`` rad), so a polygon from 0 s is the formation's own.
+
+    ``dropout`` (a follower, 1..n; 0: none): from ``dropout_time`` on, every shape is made
+    for the n - 1 others (the shape in force then re-made at that time); the follower that
+    dropped out keeps the slot it had (no one reads it)."""
     import numpy as np
     from scipy.optimize import linear_sum_assignment
 
     current = np.asarray(start_slots, dtype=float)
     n = len(current)
+    first = {"from": 0.0, "shape": "polygon"} if dropout else None
+    steps = sorted(entries, key=lambda e: e["from"])
+    if dropout:  # the shape in force at the drop-out, re-made for the n - 1 others
+        before = [e for e in steps if e["from"] <= dropout_time]
+        again = dict(before[-1]) if before else dict(first)
+        again["from"] = float(dropout_time)
+        if again["shape"] == "offsets" and len(again["offsets"]) == n:
+            again["offsets"] = [r for k, r in enumerate(again["offsets"]) if k != dropout - 1]
+        steps = [e for e in steps if e["from"] < dropout_time] + [again] + [
+            e for e in steps if e["from"] > dropout_time]
     times, rows = [0.0], [current]
-    for e in entries:
-        places = shape_offsets(e, n, radius=radius, phase=phase)
-        if e["shape"] != "offsets":  # listed offsets belong to the followers as listed
-            cost = ((current[:, None] - places[None]) ** 2).sum(axis=-1)
+    for e in steps:
+        gone = dropout if dropout and e["from"] >= dropout_time else 0
+        keep = [k for k in range(n) if k != gone - 1]
+        if e["shape"] == "offsets":
+            offsets = np.asarray(e["offsets"], dtype=float)
+            places = offsets[keep] if len(offsets) == n else offsets
+        else:
+            places = shape_offsets(e, len(keep), radius=radius, phase=phase)
+            cost = ((current[keep][:, None] - places[None]) ** 2).sum(axis=-1)
             places = places[linear_sum_assignment(cost)[1]]
+        row = current.copy()
+        row[keep] = places
         if float(e["from"]) == 0.0:
             times, rows = [], []
         times.append(float(e["from"]))
-        rows.append(places)
-        current = places
+        rows.append(row)
+        current = row
     return np.array(times), np.ascontiguousarray(np.stack(rows))
 
 
 def scenario_schedule(sc):
     """(slot_times (S,) s, slots (S, n, 3) m) of a scenario: its formation's offsets (the
     leader-centred polygon of radius R by default, :meth:`Scenario.formation_config`), then
-    each shape of ``formation.shapes`` from its time on (:func:`shape_schedule`)."""
+    each shape of ``formation.shapes`` from its time on, and the n - 1 others' shapes after
+    a ``formation.dropout`` (:func:`shape_schedule`)."""
     import numpy as np
 
+    f = sc.formation
     offsets = np.ascontiguousarray(sc.formation_config().offsets, dtype=float)
-    if not sc.formation.shapes:
+    if not f.shapes and not f.dropout:
         return np.zeros(1), offsets.reshape(1, -1, 3).copy()
     rel = sc.follower_start - np.asarray(sc.leader.start, dtype=float)
     phase = float(np.arctan2(rel[:, 1], rel[:, 0]).min())  # the formation's own polygon's
-    return shape_schedule(sc.formation.shapes, offsets, radius=float(sc.formation.radius),
-                          phase=phase)
+    return shape_schedule(f.shapes, offsets, radius=float(f.radius), phase=phase,
+                          dropout=int(f.dropout), dropout_time=float(f.dropout_time))
