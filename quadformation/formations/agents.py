@@ -54,7 +54,7 @@ def complete_graph(n: int) -> list[np.ndarray]:
 
 
 def fly_agents(formation, start: np.ndarray, *, duration: float, leader: Callable[[float], tuple],
-               neighbours: Sequence[np.ndarray] | None = None, dt: float = 0.01,
+               neighbours: Sequence[np.ndarray] | None = None, dt: float = 0.02,
                model: str = "double", k_p: float = 2.0, k_v: float = 2.4,
                update: Callable | None = None) -> AgentFlight:
     """Fly followers at ``start`` (n, 3) m from rest under ``formation``.
@@ -83,22 +83,22 @@ def fly_agents(formation, start: np.ndarray, *, duration: float, leader: Callabl
     refs = np.zeros((steps, n + 1, NX))
     p, v = np.zeros((n + 1, 3)), np.zeros((n + 1, 3))
     p[1:] = start
+    rows = [np.concatenate([[i], nbr[i]]).astype(np.int64) if i else None for i in range(n + 1)]
     x = np.full((n + 1, NX), np.nan)
+    full = np.zeros((n + 1, NX))
     for k in range(steps):
         t = k * dt
         pl, vl, psi, rate = leader(t)
         p[0], v[0] = pl, vl
         pos[k], vel[k] = p, v
-        full = np.zeros((n + 1, NX))
         full[:, 6::2], full[:, 7::2] = p, v
         full[0, 4], full[0, 5] = psi, rate
         full[1:, 4] = psi  # the followers fly the leader's heading
         refs[k, 0] = full[0]
         for i in range(1, n + 1):
-            x[:] = np.nan
-            rows = np.concatenate([[i], nbr[i]])
-            x[rows] = full[rows]
+            x[rows[i]] = full[rows[i]]
             update(formation.params, i, t, x, nbr[i], state[i], refs[k, i])
+            x[rows[i]] = np.nan  # what follower i was not given stays unreadable
         if k == steps - 1:
             break
         p_ref, v_ref = refs[k, 1:, 6::2], refs[k, 1:, 7::2]
