@@ -10,7 +10,8 @@ followers.
 import numpy as np
 import pytest
 
-from quadformation.formations import baselines, bearing, consensus, distance, flocking, targets, virtual
+from quadformation.formations import (baselines, bearing, consensus, distance, flocking,
+                                     targets, virtual)
 from quadformation.formations.agents import complete_graph, fly_agents, still_leader
 from quadformation.geometry import polygon_offsets
 from quadformation.jit import uncompiled

@@ -12,8 +12,9 @@ from       s, when the shape starts (ascending; before the first, the default po
 shape      polygon: the regular polygon of radius ``radius`` (default formation.radius);
            line: a line abreast (along y), followers ``spacing`` m apart: through the
            leader at +s, -s, +2 s, ... (its place left free), or, with ``behind`` m,
-           that far behind it (along -x), centred on its track; v: a V opening backwards from the leader, its arms
-           ``angle_deg`` from the track, followers ``spacing`` m apart along them;
+           that far behind it (along -x), centred on its track; v: a V opening
+           backwards from the leader, its arms ``angle_deg`` from the track, followers
+           ``spacing`` m apart along them;
            offsets: the listed ``offsets`` (n rows [x, y, z] m from the leader)
 ========== ===========================================================================
 

@@ -79,7 +79,8 @@ class FlockingGains(Section):
                        source="Olfati-Saber 2006, Section VIII")
     epsilon: float = key(0.1, "1/m^2", "sigma-norm parameter", gt=0, le=10.0,
                          source="Olfati-Saber 2006, Section VIII")
-    h: float = key(0.2, "-", "bump function's plateau (rho_h = 1 below h)", gt=0, le=0.99, source="Olfati-Saber 2006, Section VIII")
+    h: float = key(0.2, "-", "bump function's plateau (rho_h = 1 below h)", gt=0, le=0.99,
+                   source="Olfati-Saber 2006, Section VIII")
     a: float = key(5.0, "-", "action function's attraction level", gt=0,
                    source="Olfati-Saber 2006, Section VIII")
     b: float = key(5.0, "-", "action function's repulsion level (b >= a)", gt=0,
@@ -122,18 +123,28 @@ def _builder(module: str):
     return build
 
 
+def _slots(sc):
+    """The slots the strategies with slots hold (the metrics' target shape): the
+    formation's offsets, the leader-centred polygon of radius R by default."""
+    return sc.formation_config().offsets
+
+
 CONSENSUS = Formation(
-    name="consensus", build=_builder("consensus"), sections={"consensus": ConsensusGains},
+    name="consensus", build=_builder("consensus"), target=_slots,
+    sections={"consensus": ConsensusGains},
     doc="displacement-based double-integrator consensus, leader-pinned (Ren & Beard 2008)")
 DISTANCE = Formation(
-    name="distance", build=_builder("distance"), sections={"distance": DistanceGains},
+    name="distance", build=_builder("distance"), target=_slots,
+    sections={"distance": DistanceGains},
     doc="distance-based gradient law on the graph's edges (Krick, Broucke & Francis 2009)")
 BEARING = Formation(
-    name="bearing", build=_builder("bearing"), sections={"bearing": BearingGains},
+    name="bearing", build=_builder("bearing"), target=_slots,
+    sections={"bearing": BearingGains},
     doc="bearing-based law, scale fixed by a virtual leader at one slot (Zhao & Zelazo 2016)")
 FLOCKING = Formation(
     name="flocking", build=_builder("flocking"), sections={"flocking": FlockingGains},
     doc="Olfati-Saber's alpha-lattice flocking with gamma navigation to the leader (2006)")
 VIRTUAL = Formation(
-    name="virtual", build=_builder("virtual"), sections={"virtual": VirtualStructure},
+    name="virtual", build=_builder("virtual"), target=_slots,
+    sections={"virtual": VirtualStructure},
     doc="virtual structure: slots on a rigid frame turning with the leader's heading")

@@ -4,10 +4,12 @@ Krick, Broucke & Francis (2009), "Stabilisation of infinitesimally rigid formati
 multi-robot networks", Int. J. Control 82(3): the gradient of the potential
 (1/4) sum_edges (|p_i - p_j|^2 - d_ij^2)^2::
 
-    u_i = - sum_{j in N_i} (|p_i - p_j|^2 - d_ij^2) (p_i - p_j)
+    u_i = - sum_{j in N_i} w_ij (|p_i - p_j|^2 - d_ij^2) (p_i - p_j)
 
-with d_ij the horizontal distance of the slots of i and j in the target shape (the leader, when heard,
-a neighbour at the shape's origin that does not move in response: it pins the translation).
+with d_ij the horizontal distance of the slots of i and j in the target shape, w_ij = 1 as
+printed (``relative = false``) or 1 / d_ij^2 (the default: see ``[distance] relative``);
+the leader, when heard, is a neighbour at the shape's origin that does not move in
+response: it pins the translation.
 Theory: near a target that is infinitesimally rigid with its graph, the target's orbit
 (rotations about the leader, and reflections) is locally exponentially stable; the law
 holds distances, not a heading, so the shape settles at whatever rotation the start leads
