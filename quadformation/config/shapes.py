@@ -78,6 +78,18 @@ def check_shapes(entries: list, n_followers: int, fail) -> None:
                      "[x, y, z] m (one per follower)")
 
 
+def refuse_shapes(sc, why: str) -> None:
+    """Raise for a scenario with ``formation.shapes`` whose strategy has no slots to move."""
+    if sc.formation.shapes:
+        from quadformation.errors import ParameterError
+
+        raise ParameterError(
+            f"{sc.source or 'the scenario'}: formation.shapes is read by the strategies with "
+            f"slots (consensus, distance, bearing, virtual); formation.mode = "
+            f"{sc.formation.mode!r} {why}. Drop formation.shapes, or choose one of them "
+            "(virtual with virtual.turn = false flies scheduled offsets)")
+
+
 def shape_offsets(entry: dict, n: int, *, radius: float, phase: float = 0.0):
     """(n, 3) m: the places of one schedule entry relative to the leader, in its own
     order (the matching to followers is :func:`shape_schedule`'s); a polygon's first vertex

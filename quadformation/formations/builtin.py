@@ -28,7 +28,7 @@ def compile_config(config, n_followers: int):
 
 
 def _build(sc):
-    from quadformation.formations.targets import refuse_shapes
+    from quadformation.config.shapes import refuse_shapes
 
     refuse_shapes(sc, "holds one shape (formation.offsets, or R and d)")
     return compile_config(sc.formation_config(), sc.n_followers)

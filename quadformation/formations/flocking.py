@@ -42,8 +42,8 @@ import numpy as np
 
 from quadformation.formations.base import CompiledFormation
 from quadformation.formations.baselines import FlockingGains
-from quadformation.formations.targets import (base_entries, plane_entries, refuse_shapes,
-                                              scenario_slots)
+from quadformation.config.shapes import refuse_shapes
+from quadformation.formations.targets import base_entries, plane_entries, scenario_slots
 from quadformation.jit import kernel
 
 

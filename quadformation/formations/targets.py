@@ -108,18 +108,6 @@ def scenario_slots(sc) -> tuple[np.ndarray, np.ndarray]:
     return scenario_schedule(sc)
 
 
-def refuse_shapes(sc, why: str) -> None:
-    """Raise for a scenario with ``formation.shapes`` whose strategy has no slots to move."""
-    if sc.formation.shapes:
-        from quadformation.errors import ParameterError
-
-        raise ParameterError(
-            f"{sc.source or 'the scenario'}: formation.shapes is read by the strategies with "
-            f"slots (consensus, distance, bearing, virtual); formation.mode = "
-            f"{sc.formation.mode!r} {why}. Drop formation.shapes, or choose one of them "
-            "(virtual with virtual.turn = false flies scheduled offsets)")
-
-
 def fixed_slots(offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(slot_times, slots) of one shape ``offsets`` (n, 3) m for the whole flight."""
     offsets = np.ascontiguousarray(offsets, dtype=float).reshape(1, -1, 3)
