@@ -144,12 +144,17 @@ def _world(sc: Scenario) -> _World:
                              "one world at a time (batched worlds run compiled laws)")
     law = controller.law()
     formation = build_formation(sc)
+    if not hasattr(formation, "params"):
+        raise ParameterError(f"formation.mode = {sc.formation.mode!r} is a plain-Python "
+                             "strategy: it flies one world at a time (batched worlds run "
+                             "compiled strategies)")
     n = 1 + sc.n_followers
     t, tables, consts = flight_inputs(
         sc, mixer=Mixer(p).constants, formation=formation,
         plant=plant_constants(flown, aero=sc.aero, controller_thrust_coeff=p.thrust_coeff))
     names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
-    return _World(sc=sc, law=law, formation=formation, law_state=law.new_state(n), consts=consts, tables=tables,
+    return _World(sc=sc, law=law, formation=formation, law_state=law.new_state(n),
+                  consts=consts, tables=tables,
                   log=None, t=t, names=names, flown=flown)
 
 
