@@ -116,7 +116,7 @@ def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=Non
         f"  max tilt                  {m.max_tilt_deg:8.2f} deg",
         f"  rotor saturation          {m.rotor_saturation_fraction * 100:8.3f} % of commands",
     ]
-    if m.dropout_follower is not None:  # formation.dropout
+    if getattr(m, "dropout_follower", None) is not None:  # formation.dropout
         reform = (f"re-formed in {m.reform_time_s:.2f} s (shape residual under 1 cm)"
                   if m.reform_time_s == m.reform_time_s else "did not re-form (shape residual "
                   "over 1 cm to the end)")
