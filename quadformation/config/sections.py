@@ -241,7 +241,7 @@ class FormationSection(Section):
                        "horizontal polygon of radius R, its vertices given to the followers "
                        "in the order they start around the leader)", kind="matrix3")
     shapes: list = key([], "-", "a schedule of target shapes, each from a time on: inline "
-                      "tables {from = s, shape = polygon | line | v | offsets, ...} "
+                      "tables {from = s, shape = polygon, line, v or offsets, ...} "
                       "(quadformation/config/shapes.py); read by the strategies with slots "
                       "(consensus, distance, bearing, virtual); empty: the polygon (or "
                       "offsets) throughout", kind="tables")
