@@ -45,8 +45,8 @@ from quadformation.config.vehicle import QuadrotorParams
 from quadformation.scenario import Scenario
 from quadformation.scene import build_scene
 from quadformation.logstore import LogBuffers
-from quadformation.sim import (allocate_log, build_controller, flight_inputs, mujoco_warnings,
-                               outcome, result_of)
+from quadformation.sim import (allocate_log, build_controller, collision_of_row, flight_inputs,
+                               mujoco_warnings, outcome, result_of)
 
 #: Keys every sample of a batch must share, and the value each batched flight uses.
 BATCH_SETTINGS = {"sim.actuation": "wrench", "sim.contacts": "off", "sim.damping": "explicit"}
@@ -198,9 +198,15 @@ def fly_batch_chunk(k0, k1, k_last, model, data, nsub, qpos, qvel, update, param
                                             state[w], world_of(consts, w),
                                             world_of(tables, w), wlog, seen, ctrl[w],
                                             aero[w])
+            hit = loop_kernel.collided_drone(k, world_of(consts, w), wlog) if s == \
+                loop_kernel.OK else -1
             if s != loop_kernel.OK:
                 active[w] = False
                 rows[w], status[w], drone[w] = k, s, d
+                _park(w, start[w], qpos, qvel, weights[w], ctrl, qfrc, parked)
+            elif hit >= 0:
+                active[w] = False
+                rows[w], status[w], drone[w] = k + 1, loop_kernel.COLLIDED, hit
                 _park(w, start[w], qpos, qvel, weights[w], ctrl, qfrc, parked)
             elif k == k_last[w]:
                 active[w] = False
@@ -352,7 +358,9 @@ def simulate_batch(scenarios: list[Scenario], *, progress: bool = False,
         keep, code, who = int(rows[wi]), int(status[wi]), int(drone[wi])
         if active[wi]:  # stopped by a MuJoCo warning
             keep, code, who = k, -1, -1
-        keep, state, message = outcome(w.names, w.t, keep, code, who, problem)
+        keep, state, message = outcome(w.names, w.t, keep, code, who, problem,
+                                       collision=collision_of_row(w.sc, w.log, keep, code,
+                                                                  w.names))
         res = result_of(w.sc, w.t, w, keep=keep, status=state, message=message,
                         wall=wall / W, names=w.names, unkept=unkept)
         results.append(res if consume is None else consume(wi, res))

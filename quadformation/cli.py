@@ -250,6 +250,9 @@ def cmd_run(args) -> int:
     if res.status == "diverged":
         print(f"error: the simulation diverged: {res.message}", file=sys.stderr)
         return EXIT_DIVERGED
+    if res.status == "collided":  # an outcome of the flight, as a divergence is
+        print(f"error: a collision ended the flight: {res.message}", file=sys.stderr)
+        return EXIT_DIVERGED
     if res.status == "interrupted":
         print(f"interrupted: {res.message}; partial results written", file=sys.stderr)
         return EXIT_INTERRUPTED

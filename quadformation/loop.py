@@ -38,10 +38,12 @@ from quadformation.frames import paper_state_of
 from quadformation.jit import kernel
 from quadformation.mixer import MixerParams, mix_of
 from quadformation.mjc import mj_step
+from quadformation.obstacles.distance import ObstacleTable, collision_of
 
 #: Status codes of :func:`control_step` (and :func:`state_status`); BADCOMMAND: a law's
-#: command was not finite; GROUNDED: a drone fell below sim.min_altitude (hit the ground).
-OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND, GROUNDED = 0, 1, 2, 3, 4, 5
+#: command was not finite; GROUNDED: a drone fell below sim.min_altitude (hit the ground);
+#: COLLIDED: a drone's envelope touched an obstacle or another's (collision checks on).
+OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND, GROUNDED, COLLIDED = 0, 1, 2, 3, 4, 5, 6
 
 
 class LoopConstants(NamedTuple):
@@ -58,6 +60,9 @@ class LoopConstants(NamedTuple):
     motors_on: bool  #: rotor-speed lag between command and rotor
     motor_decay: float  #: exp(-dt_control / tau)
     motor_max_step: float  #: rad/s per control period (inf: no rate limit)
+    obstacles: ObstacleTable  #: the scenario's obstacles (count 0: none)
+    collide_stop: bool  #: end the flight at the first collision (sim.on_collision = "stop")
+    collide_radius: float  #: m, radius of a drone's envelope (sim.collision_radius)
 
 
 class Tables(NamedTuple):
@@ -225,6 +230,16 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
     return OK, -1
 
 
+@kernel
+def collided_drone(k, c, log):
+    """The first drone whose envelope touches an obstacle or another's at row k, when the
+    flight stops at a collision (``c.collide_stop``); -1 otherwise. Checked after update k
+    is complete, so that the row of the collision is a whole row of the log."""
+    if not c.collide_stop:
+        return -1
+    return collision_of(log.state[k], c.obstacles, c.collide_radius, c.min_altitude)[0]
+
+
 @kernel(cache=False)
 def physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, speed, wind,
                   plant, aero, ctrl, qfrc):
@@ -276,13 +291,17 @@ def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench,
     Returns
     -------
     (k, status, drone): the first row not flown (k1, or k_last + 1 at the end) and OK, or
-    the row whose state check failed, its status and the drone.
+    the row whose state check failed, its status and the drone, or the row after a
+    collision, COLLIDED and the drone (:func:`collided_drone`).
     """
     for k in range(k0, k1):
         status, drone = control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log,
                                      seen, ctrl, aero)
         if status != OK:
             return k, status, drone
+        drone = collided_drone(k, c, log)
+        if drone >= 0:
+            return k + 1, COLLIDED, drone
         if k == k_last:
             return k + 1, OK, -1
         w_row = 0 if tab.wind.shape[0] == 1 else k

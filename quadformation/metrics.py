@@ -80,6 +80,11 @@ class Metrics:
     preflight_max_eig : 1/s, with control.preflight = "warn" (pdc, lqr): the largest real
         part of the design's blend linearized at hover at the leader's heading (> -0.1: the
         pre-flight check would have refused it); absent from :meth:`as_dict` otherwise.
+    collisions, first_collision_s, min_clearance_m : with the collision checks on
+        (``sim.collision_check``; :mod:`quadformation.obstacles.collisions`): contacts
+        begun (a drone's envelope touching an obstacle, the ground or another's), the first
+        one's time (NaN: none), and the least distance from a drone's envelope to an
+        obstacle's surface (m; NaN without obstacles); absent otherwise.
     """
 
     status: str
@@ -107,6 +112,9 @@ class Metrics:
     neighbour_distance_m: float
     n_followers: int
     preflight_max_eig: float | None = None
+    collisions: int | None = None
+    first_collision_s: float | None = None
+    min_clearance_m: float | None = None
 
     def __post_init__(self):
         # numpy scalars (np.float64, np.bool_, np.int64) become the Python floats, bools and
@@ -118,16 +126,22 @@ class Metrics:
                 object.__setattr__(self, f.name, plain(value))
 
     def as_dict(self) -> dict:
-        """The metrics by name; ``preflight_max_eig`` only when it was recorded."""
+        """The metrics by name; the optional ones (:data:`OPTIONAL`) only when recorded."""
         out = dataclasses.asdict(self)
-        if out["preflight_max_eig"] is None:
-            del out["preflight_max_eig"]
+        for name in OPTIONAL:
+            if out[name] is None:
+                del out[name]
         return out
+
+
+#: Metrics a run records only where they apply (absent from :meth:`Metrics.as_dict`, and
+#: so from a sweep's rows, otherwise).
+OPTIONAL = ("preflight_max_eig", "collisions", "first_collision_s", "min_clearance_m")
 
 
 #: Declared field type (a string under ``from __future__ import annotations``) -> its type.
 _PLAIN_TYPES = {"float": float, "bool": bool, "int": int, float: float, bool: bool, int: int,
-                "float | None": float}
+                "float | None": float, "int | None": int}
 
 
 def bounding_radius(arm_length: float) -> float:
@@ -354,7 +368,18 @@ def _compute_metrics(res: SimResult) -> Metrics:
         neighbour_distance_m=float(d),
         n_followers=int(n),
         preflight_max_eig=_preflight_max_eig(sc),
+        **_collision_metrics(res),
     )
+
+
+def _collision_metrics(res: SimResult) -> dict:
+    """The collision metrics of a run with the collision checks on (else none)."""
+    from quadformation.obstacles import collision_checked
+    from quadformation.obstacles.collisions import collision_metrics
+
+    if not collision_checked(res.scenario):
+        return {}
+    return collision_metrics(res.scenario, res.t, res.state)
 
 
 def _preflight_max_eig(sc) -> float | None:

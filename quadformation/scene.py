@@ -194,6 +194,29 @@ def _world_spec(*, gravity: float, timestep: float, integrator: str, contacts: b
     return spec
 
 
+#: Collision bits of obstacles and of the drones' envelopes (the floor and the drones' hulls
+#: keep MuJoCo's default bit 1, so they touch as ever and the envelopes do not touch the floor).
+OBSTACLE_BIT = 2
+#: Geom group of the drones' envelopes (not drawn: the renderer shows groups 0-2).
+ENVELOPE_GROUP = 3
+#: Colour of obstacles in the video.
+OBSTACLE_RGBA = (0.55, 0.45, 0.35, 1.0)
+_GEOM_TYPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+               "sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE}
+
+
+def _add_obstacles(spec: mujoco.MjSpec, obstacles) -> None:
+    """Each obstacle as a static geom of the world body (colliding with the drones'
+    envelopes through :data:`OBSTACLE_BIT`)."""
+    for o in obstacles.items:
+        half = o.yaw / 2
+        spec.worldbody.add_geom(name=o.name, type=_GEOM_TYPES[o.kind],
+                                size=list(o.size) + [0.0] * (3 - len(o.size)),
+                                pos=list(o.pos), quat=[np.cos(half), 0.0, 0.0, np.sin(half)],
+                                rgba=list(OBSTACLE_RGBA), contype=OBSTACLE_BIT,
+                                conaffinity=OBSTACLE_BIT)
+
+
 def build_scene(
     params: QuadrotorParams | Sequence[QuadrotorParams],
     initial_positions: np.ndarray,
@@ -208,6 +231,8 @@ def build_scene(
     contacts: bool = True,
     visual: bool = True,
     damping: str = "implicit",
+    obstacles=None,
+    envelope: float | None = None,
 ) -> Scene:
     """Compile a scene of ``len(initial_positions)`` drones; the first is the leader.
 
@@ -236,6 +261,12 @@ def build_scene(
         friction, integrated implicitly through a factorization of M + h D each step) or
         "explicit" (``mjDSBL_EULERDAMP``: the damping force from the step's velocity, like
         every other force; a cheaper step). Euler only.
+    obstacles : :class:`quadformation.obstacles.Obstacles`, static geoms of the world body
+        (None or empty: none, today's scene).
+    envelope : m, a sphere of this radius around each drone (geom ``envelope``, group
+        :data:`ENVELOPE_GROUP`, not drawn, no mass) that collides with the obstacles and
+        the other drones' envelopes: the collision checks' sphere, as MuJoCo's contacts see
+        it. None: no envelope (today's drones).
     """
     pos0 = np.asarray(initial_positions, dtype=float)
     if pos0.ndim != 2 or pos0.shape[1] != 3 or len(pos0) < 1:
@@ -266,6 +297,8 @@ def build_scene(
 
     spec = _world_spec(gravity=params.gravity, timestep=timestep, integrator=integrator,
                        contacts=contacts, damping=damping, render_size=render_size, floor_size=floor_size)
+    if obstacles is not None and len(obstacles):
+        _add_obstacles(spec, obstacles)
 
     names = tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
     quat0 = euler_to_quat(np.stack([np.zeros(n), np.zeros(n), yaw0], axis=-1))
@@ -278,6 +311,11 @@ def build_scene(
         if child is None:
             child = children[per_drone[i]] = _apply_params(template.copy(), per_drone[i],
                                                            QUADROTOR_XML)
+            if envelope is not None:
+                child.body("quadrotor").add_geom(
+                    name="envelope", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[envelope, 0, 0],
+                    group=ENVELOPE_GROUP, contype=OBSTACLE_BIT, conaffinity=OBSTACLE_BIT,
+                    rgba=[1.0, 1.0, 1.0, 0.0])
         if visual:
             rgba = DRONE_COLOURS[i % len(DRONE_COLOURS)]
             child.geom("hull").rgba = np.array(rgba)

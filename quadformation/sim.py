@@ -88,15 +88,20 @@ class Loop:
                 "body and the path is first order (0.81 mm and 8 urad from an exact rigid body "
                 "over 1 s). Use integrator = 'euler' or 'implicitfast', or actuation = "
                 "'rotors' (site motors, which RK4 integrates to 1e-13 m)")
+        from quadformation import obstacles as obs
+
         p = sc.quadrotor  # the controller's model
         flown = disturbances.plant_params(p, sc.plant)  # the drone MuJoCo flies
+        checked = obs.collision_checked(sc)
         scene = build_scene(flown, sc.initial_positions,
                             initial_yaw=np.full(1 + sc.n_followers, np.deg2rad(sc.leader.yaw_deg)),
                             timestep=sc.sim.timestep, integrator=sc.sim.integrator,
                             damping=sc.sim.damping,
                             trans_friction=sc.aero.trans_friction,
                             render_size=(sc.video.width, sc.video.height),
-                            actuation=resolve_actuation(sc), contacts=sc.sim.contacts == "on")
+                            actuation=resolve_actuation(sc), contacts=sc.sim.contacts == "on",
+                            obstacles=obs.scenario_obstacles(sc),
+                            envelope=obs.collision_radius(sc) if checked else None)
         aero = sc.aero
         plant = MujocoPlant(scene, aero=aero, aero_update=sc.sim.aero_update,
                             constants=plant_constants(flown, aero=aero,
@@ -139,7 +144,8 @@ _WHY = {loop_kernel.NONFINITE: "has a non-finite state",
         loop_kernel.TILTED: "tilted beyond sim.max_tilt_deg",
         loop_kernel.RUNAWAY: "went beyond sim.max_distance",
         loop_kernel.BADCOMMAND: "got a non-finite command from its control law",
-        loop_kernel.GROUNDED: "fell below sim.min_altitude (hit the ground)"}
+        loop_kernel.GROUNDED: "fell below sim.min_altitude (hit the ground)",
+        loop_kernel.COLLIDED: "collided"}
 
 #: MuJoCo's warnings that mean its state can no longer be trusted (it may have reset it).
 FATAL_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
@@ -265,6 +271,9 @@ class _Run:
             log.u[k] = u
             if size:
                 log.law_log[k] = extra
+            hit = loop_kernel.collided_drone.py_func(k, c, log)
+            if hit >= 0:
+                return k + 1, loop_kernel.COLLIDED, hit
             status, drone = self.fly(k, k_last, model, data, self.loop.scenario.substeps,
                                      pl.per_step_forces, pl.aero_update == "physics",
                                      pl.actuation == "wrench", pl.qpos, pl.qvel, c, tab, log,
@@ -314,7 +323,8 @@ def _fly(run: _Run, *, n_steps: int, dt: float, bar) -> tuple[int, int, int, str
         k_new, status, drone = run.chunk(k, k1, n_steps)
         # MuJoCo resets an unstable simulation (time back to 0) and warns: find the update
         # whose physics it happened in; the rows after it are not this flight's.
-        stepped = min(k_new, n_steps)  # updates whose physics steps ran
+        # updates whose physics steps ran (not the row of a collision, the last one)
+        stepped = min(k_new - (status == loop_kernel.COLLIDED), n_steps)
         if data.time < stepped * dt - 1e-9 * (stepped + 1):
             reset_row = stepped - 1 - int(math.floor(data.time / dt + 1e-9))
             return reset_row + 1, -1, -1, "MuJoCo reset the simulation: " + (
@@ -367,7 +377,9 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
     wall0 = time.perf_counter()
     try:
         keep, code, drone, problem = _fly(run, n_steps=n_steps, dt=dt_c, bar=bar)
-        keep, status, message = outcome(loop.scene.names, t, keep, code, drone, problem)
+        keep, status, message = outcome(loop.scene.names, t, keep, code, drone, problem,
+                                        collision=collision_of_row(sc, run.log, keep, code,
+                                                                   loop.scene.names))
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (quadformation.signals.Terminated)
         # the row being written may be partial: keep the ones before it
         done = int(np.searchsorted(t, loop.plant.time - 1e-9))
@@ -382,12 +394,29 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Tr
                      names=loop.scene.names)
 
 
-def outcome(names, t: np.ndarray, keep: int, code: int, drone: int, problem: str
-            ) -> tuple[int, str, str]:
+def collision_of_row(sc: Scenario, log, row: int, code: int, names) -> str:
+    """What touched what at row ``row`` of a flight that stopped with ``code``, when that
+    is a collision (COLLIDED, or GROUNDED with the collision checks on); else ""."""
+    from quadformation.obstacles import collision_checked
+    from quadformation.obstacles.collisions import describe_collision
+
+    if code not in (loop_kernel.COLLIDED, loop_kernel.GROUNDED) or not collision_checked(sc):
+        return ""
+    if code == loop_kernel.COLLIDED:
+        row -= 1  # the flight stopped after the row of the collision
+    return describe_collision(sc, log.state[min(row, len(log.state) - 1)], names)
+
+
+def outcome(names, t: np.ndarray, keep: int, code: int, drone: int, problem: str, *,
+            collision: str = "") -> tuple[int, str, str]:
     """(rows kept, status, message) of a flight that stopped at row ``keep`` with status
-    ``code`` (and MuJoCo's ``problem``, if any)."""
+    ``code`` (and MuJoCo's ``problem``, if any); ``collision`` (:func:`collision_of_row`)
+    makes it ``"collided"``."""
     if code == loop_kernel.OK:
         return keep, "completed", ""
+    if collision:  # the row of the collision is the last one kept
+        return max(keep, 1), "collided", (f"{collision} at t = {t[max(keep - 1, 0)]:.3f} s; "
+                                          "the log up to there is kept")
     why = problem or _WHY[code]
     return max(keep, 1), "diverged", _divergence_message(names, drone, t[min(keep, len(t) - 1)],
                                                          why, code)
@@ -600,11 +629,17 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
     tables = loop_kernel.Tables(leader_ref=leader_refs, thrust_ff=thrust_ff,
                                 sensor_error=sensor_error, links=links, wind=wind)
     m = sc.motors
+    from quadformation import obstacles as obs
+
+    checked = obs.collision_checked(sc)
     consts = loop_kernel.LoopConstants(
         mixer=mixer, formation=formation,
         plant=plant, max_cos_tilt=math.cos(math.radians(sc.sim.max_tilt_deg)),
         max_distance=float(sc.sim.max_distance), min_altitude=float(sc.sim.min_altitude),
         sensors_on=sensors_on, links_on=links_on,
         motors_on=m.active, motor_decay=math.exp(-dt / m.tau) if m.tau > 0 else 0.0,
-        motor_max_step=m.rate_limit * dt if m.rate_limit > 0 else math.inf)
+        motor_max_step=m.rate_limit * dt if m.rate_limit > 0 else math.inf,
+        obstacles=obs.scenario_obstacles(sc).table(),
+        collide_stop=checked and sc.sim.on_collision == "stop",
+        collide_radius=obs.collision_radius(sc))
     return t, tables, consts

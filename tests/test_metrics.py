@@ -358,11 +358,12 @@ def test_metrics_fields_are_plain_python_scalars():
     from quadformation.scenario import load_scenario
     from quadformation.sim import simulate
 
-    declared = {"float": float, "bool": bool, "int": int, "str": str, "float | None": float}
+    declared = {"float": float, "bool": bool, "int": int, "str": str, "float | None": float,
+                "int | None": int}
     m = compute_metrics(simulate(load_scenario("x", duration=0.3), progress=False))
     for f in dataclasses.fields(m):
-        if f.type == "float | None" and getattr(m, f.name) is None:
-            continue  # recorded only with control.preflight = "warn"
+        if f.type in ("float | None", "int | None") and getattr(m, f.name) is None:
+            continue  # recorded only with control.preflight = "warn", or collision checks
         assert type(getattr(m, f.name)) is declared[f.type], f.name
     numpy_valued = {f.name: ("completed" if f.type == "str" else
                              np.bool_(True) if f.type == "bool" else

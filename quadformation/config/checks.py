@@ -46,6 +46,7 @@ def cross_checks(sc: Scenario, fail: Callable[[tuple[str, ...], str], None]) -> 
     _check_output_dir(sc.output.dir, fail)
     _check_start(sc, fail)
     _check_path(sc, fail)
+    _check_obstacles(sc, fail)
     try:
         sc.rule_base()
         sc.formation_config()
@@ -139,6 +140,20 @@ def _check_path(sc: Scenario, fail) -> None:
             fail(("leader.sine.phase",), "[leader.sine] phase: keep each within +-1e6 rad")
 
 
+
+
+def _check_obstacles(sc: Scenario, fail) -> None:
+    """Obstacles placed, clear of the starts, a window a drone passes (:mod:`obstacles`)."""
+    from quadformation.config.obstacles import has_obstacles
+
+    if not has_obstacles(sc):
+        return  # (and the compiled distances are not imported)
+    from quadformation.obstacles import PlacementError, check_obstacles
+
+    try:
+        check_obstacles(sc)
+    except PlacementError as exc:
+        fail(exc.keys, str(exc))
 
 
 #: A follower farther than this from the plane through the leader that best fits the

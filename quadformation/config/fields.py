@@ -291,6 +291,42 @@ class Section:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
+class Entries(tuple):
+    """A top-level array of tables (``[[obstacles]]``): a tuple of entries, each a
+    :class:`Section` of the one class ``entry`` declares, so every key of an entry is
+    declared (and validated, tabled, documented) once, with :func:`key`.
+
+    Subclasses set ``table`` (the array's name), ``entry`` (the Section class of one entry)
+    and ``max_entries``, and may override :meth:`check` with rules across entries. The
+    default is no entries; constructing one runs :meth:`check`.
+    """
+
+    table: ClassVar[str] = ""
+    entry: ClassVar[type] = Section
+    max_entries: ClassVar[int] = 1000
+
+    def __new__(cls, items=()):
+        items = tuple(items)
+        for item in items:
+            if not isinstance(item, cls.entry):
+                raise TypeError(f"[[{cls.table}]] entries are {cls.entry.__name__}, got "
+                                f"{type(item).__name__}")
+        if len(items) > cls.max_entries:
+            raise FieldError(f"[[{cls.table}]] lists {len(items)} entries (at most "
+                             f"{cls.max_entries})", keys=())
+        obj = super().__new__(cls, items)
+        obj.check()
+        return obj
+
+    def check(self) -> None:
+        """Rules across entries (none by default)."""
+
+
+def is_entries(cls) -> bool:
+    """True for an :class:`Entries` class (an array of tables), False for a Section."""
+    return isinstance(cls, type) and issubclass(cls, Entries)
+
+
 def subsection(cls: type):
     """A field holding a nested section (``[leader.sine]``), its defaults by default."""
     return field(default_factory=cls, metadata={"kind": "section", "section": cls})

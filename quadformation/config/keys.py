@@ -11,6 +11,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+from quadformation.config.fields import is_entries
 from quadformation.config.registry import laws
 from quadformation.config.scenario import TOP_DEFAULTS, TOP_LEVEL, sections
 from quadformation.resources import scenario_dir
@@ -54,6 +55,9 @@ def describe_schema() -> str:
             note = ""
 
     for key, cls in sections().items():
+        if is_entries(cls):  # an array of tables: its entry's keys
+            rows(f"[[{key}]]", cls.entry)
+            continue
         rows(key, cls, _owner(key))
     return "\n".join(lines)
 

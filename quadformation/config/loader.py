@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from quadformation.config import checks
-from quadformation.config.fields import (FieldError, Section, check_value, suggest,
-                                         toml_value)
+from quadformation.config.fields import (FieldError, Section, check_value, is_entries,
+                                         suggest, toml_value)
 from quadformation.config.registry import law_names
 from quadformation.config.scenario import TOP_DEFAULTS, TOP_LEVEL, Scenario, sections
 from quadformation.config.sections import SimSection
@@ -138,8 +138,11 @@ def _unknown(origin: Origin, prefix: str, unknown: list[str], accepted: list[str
 def build_section(cls: type, table: Any, origin: Origin, prefix: str) -> Section:
     """Build one section from a TOML table: unknown keys refused, every value validated.
 
-    ``prefix`` is the section's dotted path (``quadrotor``, ``leader.sine``).
+    ``prefix`` is the section's dotted path (``quadrotor``, ``leader.sine``). An array
+    of tables (:class:`~quadformation.config.fields.Entries`) is built entry by entry.
     """
+    if is_entries(cls):
+        return _build_entries(cls, table, origin, prefix)
     if not isinstance(table, dict):
         raise ScenarioError(f"{origin.of(prefix)}: [{prefix}] must be a table, got "
                             f"{type(table).__name__}")
@@ -165,6 +168,29 @@ def build_section(cls: type, table: Any, origin: Origin, prefix: str) -> Section
     except ParameterError as exc:
         where = origin.of(*(f"{prefix}.{k}" for k in values)) if values else origin.source
         raise ScenarioError(f"{where}: [{prefix}] {exc}") from None
+
+
+def _build_entries(cls: type, value: Any, origin: Origin, prefix: str):
+    """An array of tables (``[[obstacles]]``): each entry built as its Section, errors
+    naming the entry by its place (and name, if it has one)."""
+    if value is _MISSING:
+        return cls()
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise ScenarioError(f"{origin.of(prefix)}: {prefix} must be an array of tables "
+                            f"([[{prefix}]] entries, or {prefix} = [{{...}}, ...] with --set), "
+                            f"got {type(value).__name__}")
+    items = []
+    for i, entry in enumerate(value):
+        try:
+            items.append(build_section(cls.entry, entry, origin, prefix))
+        except ScenarioError as exc:
+            name = entry.get("name")
+            what = f"entry {i + 1}" + (f" ({name!r})" if isinstance(name, str) and name else "")
+            raise ScenarioError(f"{exc} [{what} of [[{prefix}]]]") from None
+    try:
+        return cls(items)
+    except FieldError as exc:
+        raise ScenarioError(f"{origin.of(prefix)}: {exc}") from None
 
 
 _TOKENS = re.compile(r'"""(?:\\.|[^\\])*?"""|\'\'\'.*?\'\'\'|"(?:\\.|[^"\\\n])*"|\'[^\'\n]*\'|'
@@ -257,6 +283,8 @@ def _check_replaced(replaced: dict, source: str, tables: dict[str, type]) -> Non
     for dotted, value in replaced.items():
         *path, name = dotted.split(".")
         cls = tables.get(path[0]) if path else None
+        if is_entries(cls):
+            continue  # an array of tables is replaced whole; its entries are validated
         for part in path[1:]:
             f = {f.name: f for f in dataclasses.fields(cls)}.get(part) if cls else None
             cls = f.metadata.get("section") if f is not None else None
@@ -325,7 +353,7 @@ def scenario_from_dict(raw: dict, *, source: str = "<scenario>", default_name: s
             quadrotor_origin = _WithVehicle(
                 origin.source, origin.overridden, vehicle_file=vehicle,
                 vehicle_keys=frozenset(values) - frozenset(given), own_keys=frozenset(given))
-    built = {key: build_section(cls, raw.get(key, {}),
+    built = {key: build_section(cls, raw.get(key, _MISSING if is_entries(cls) else {}),
                                 quadrotor_origin if key == "quadrotor" else origin, key)
              for key, cls in tables.items()}
     # errors found later (sim.Loop.build) name the file and the keys --set changed

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from quadformation.config.disturbances import SECTIONS as DISTURBANCES
+from quadformation.config.obstacles import SECTIONS as OBSTACLES
 from quadformation.config.registry import BUILTIN, get_law, law_sections, laws
 from quadformation.config.sections import (ControlSection, FormationSection, FuzzySection,
                                            LeaderSection, OutputSection, SimSection)
@@ -30,7 +31,10 @@ CORE_HEAD: dict[str, type] = {"sim": SimSection, "quadrotor": QuadrotorParams,
                               "aero": AeroSwitches, "fuzzy": FuzzySection}
 CORE_TAIL: dict[str, type] = {"control": ControlSection, "leader": LeaderSection,
                               "formation": FormationSection, "output": OutputSection,
-                              "video": VideoOptions, **DISTURBANCES}
+                              "video": VideoOptions, **DISTURBANCES, **OBSTACLES}
+#: Tables a resolved scenario writes only when they are not at their defaults (newer
+#: options: a resolved scenario of a flight without them reads as before).
+OPTIONAL_TABLES = frozenset(OBSTACLES)
 #: Defaults of the top-level keys (the loader's, and the key table's "default" column); the
 #: name's is the scenario file's stem.
 TOP_DEFAULTS = {"description": "", "seed": 0, "vehicle": DEFAULT_VEHICLE}
@@ -201,8 +205,10 @@ class Scenario:
         own = {t for name in BUILTIN if name in registered for t in registered[name].sections}
         law = registered.get(self.control.law)
         selected = set(law.sections) if law is not None else set()
-        return [t for t in self.tables if t in CORE_HEAD or t in CORE_TAIL or t in own
-                or t in selected or self.tables[t] != type(self.tables[t])()]
+        return [t for t in self.tables
+                if (t in CORE_HEAD or t in CORE_TAIL or t in own or t in selected
+                    or self.tables[t] != type(self.tables[t])())
+                and not (t in OPTIONAL_TABLES and self.tables[t] == type(self.tables[t])())]
 
     def resolved(self) -> dict:
         """The scenario as a plain dict with every computed default written out."""
@@ -215,7 +221,7 @@ class Scenario:
                 return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
             if isinstance(obj, np.ndarray):
                 return obj.tolist()
-            if isinstance(obj, list):
+            if isinstance(obj, (list, tuple)):  # a list, or an array of tables' entries
                 return [plain(v) for v in obj]
             return obj
         out: dict[str, Any] = {"name": self.name, "description": self.description,
@@ -235,6 +241,11 @@ class Scenario:
         out["formation"]["followers"] = self.follower_start.tolist()
         out["formation"]["n_followers"] = self.n_followers
         out["formation"]["offsets"] = self.formation_config().offsets.tolist()
+        from quadformation.config.obstacles import collision_radius, safety_radius
+
+        out["sim"]["collision_radius"] = collision_radius(self)
+        if "safety" in out:
+            out["safety"]["radius"] = safety_radius(self)
         return out
 
 

@@ -73,6 +73,18 @@ class SimSection(Section):
                              "(the floor is at 0) is taken to have hit the ground: the run "
                              "stops as diverged (a value below 0, e.g. -1, turns the check "
                              "off)", le=0.3)
+    collision_check: str = key("auto", "-", "auto: drones are checked against obstacles, the "
+                               "ground and each other when the scenario has obstacles or a "
+                               "[safety] filter (else not: the paper's flights as ever); on; "
+                               "off", kind="str", choices=("auto", "on", "off"))
+    on_collision: str = key("stop", "-", "stop: a collision ends the flight as 'collided' "
+                            "(which drones or obstacle, when, where); record: collisions are "
+                            "counted (metrics collisions, first_collision_s) and the flight "
+                            "goes on", kind="str", choices=("stop", "record"))
+    collision_radius: float = key(math.nan, "m", "radius of the sphere that holds a drone, "
+                                  "checked against obstacles and other drones (default: "
+                                  "quadrotor.arm_length + 0.1 m, the rotor disks' reach)",
+                                  kind="optfloat", gt=0, le=10.0)
 
     def check(self) -> None:
         ratio = 1.0 / (self.control_rate * self.timestep)

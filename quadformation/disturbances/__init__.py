@@ -35,7 +35,7 @@ from quadformation.errors import ParameterError
 
 #: Feature names in the fixed order their generators are spawned from the scenario seed.
 #: Append new features at the end only: the position of a name fixes its random stream.
-FEATURES = ("wind", "sensors", "links", "plant", "motors")
+FEATURES = ("wind", "sensors", "links", "plant", "motors", "obstacles")
 
 
 def feature_generators(seed: int) -> dict[str, np.random.Generator]:

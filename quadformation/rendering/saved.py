@@ -73,11 +73,12 @@ def scene_inputs(sc, render_size: tuple[int, int] | None = None) -> tuple:
     the framebuffer size (default the ``[video]`` size). Equal (``==``) inputs build equal
     scenes: a caller may keep a scene for as long as they do."""
     from quadformation.disturbances import plant_params
+    from quadformation.obstacles import scenario_obstacles
 
     size = (sc.video.width, sc.video.height) if render_size is None else tuple(render_size)
     start = np.ascontiguousarray(sc.initial_positions, dtype=float)
     return (plant_params(sc.quadrotor, sc.plant), start.shape, start.tobytes(),
-            float(sc.leader.yaw_deg), (int(size[0]), int(size[1])))
+            float(sc.leader.yaw_deg), (int(size[0]), int(size[1])), scenario_obstacles(sc))
 
 
 def render_scene(sc, render_size: tuple[int, int] | None = None) -> Scene:
@@ -86,10 +87,10 @@ def render_scene(sc, render_size: tuple[int, int] | None = None) -> Scene:
     size."""
     from quadformation.scene import build_scene
 
-    params, shape, start, yaw_deg, size = scene_inputs(sc, render_size)
+    params, shape, start, yaw_deg, size, obstacles = scene_inputs(sc, render_size)
     return build_scene(params, np.frombuffer(start).reshape(shape),
                        initial_yaw=np.full(shape[0], np.deg2rad(yaw_deg)), render_size=size,
-                       actuation="wrench")
+                       actuation="wrench", obstacles=obstacles)
 
 
 def saved_run_of(res, *, scene: Scene | None = None) -> SavedRun:

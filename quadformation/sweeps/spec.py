@@ -33,9 +33,9 @@ SETUP_METRICS = ("final_window_s", "sim_time_s", "wall_time_s", "realtime_factor
                  "neighbour_distance_m", "n_followers")
 #: Columns that depend on the machine's speed, not on the flight.
 TIMING_COLUMNS = ("wall_time_s", "realtime_factor", "sample_wall_time_s")
-STATUSES = ("completed", "diverged", "interrupted", "error")
+STATUSES = ("completed", "diverged", "collided", "interrupted", "error")
 #: Statuses that are final: a resumed sweep does not fly these samples again.
-DONE_STATUSES = ("completed", "diverged", "error")
+DONE_STATUSES = ("completed", "diverged", "collided", "error")
 #: The bundled studies (the checkout's sweeps/, or the wheel's copy: quadformation.resources).
 SWEEP_DIR = resources.sweep_dir()
 

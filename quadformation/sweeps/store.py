@@ -46,7 +46,7 @@ def row_schema(spec: SweepSpec, samples: Sequence[Sample]):
     cols += [(k, _column_type([s.values[k] for s in samples])) for k in spec.axes]
     cols += [("overrides", pa.string()), ("status", pa.string()), ("message", pa.string()),
              ("success", pa.bool_())]
-    kinds = {"int": pa.int64(), "bool": pa.bool_(), "str": pa.string()}
+    kinds = {"int": pa.int64(), "int | None": pa.int64(), "bool": pa.bool_(), "str": pa.string()}
     for name, typ in _metric_fields():
         cols.append((name, kinds.get(getattr(typ, "__name__", typ), pa.float64())))
     cols.append(("sample_wall_time_s", pa.float64()))
