@@ -1,0 +1,174 @@
+"""The safety filter: its QP against a reference solver, "inactive means unchanged", and the
+barrier's guarantee on double integrators (head-on pair, six-drone antipodal swap)."""
+
+import numpy as np
+import pytest
+
+from quadformation.obstacles import Obstacle, Obstacles
+from quadformation.obstacles.distance import empty_table
+from quadformation.safety import (CENTRALIZED, DECENTRALIZED, SafetyParams, build_rows,
+                                  filter_references, nearest_safe, qp_work, safety_work)
+
+qpsolvers = pytest.importorskip("qpsolvers")
+pytestmark = pytest.mark.filterwarnings("ignore::qpsolvers.warnings.SparseConversionWarning")
+
+
+def reference_qp(A, b, u0, weight):
+    """The same QP, slack and all, solved by Clarabel through qpsolvers."""
+    m, n = A.shape
+    P = np.diag(np.r_[np.ones(n), np.full(m, weight)])
+    q = np.r_[-u0, np.zeros(m)]
+    G = np.hstack([A, -np.eye(m)])
+    x = qpsolvers.solve_qp(P, q, G, b, solver="clarabel", tol_gap_abs=1e-12,
+                           tol_gap_rel=1e-12, tol_feas=1e-12, max_iter=500)
+    return x[:n]
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_nearest_safe_equals_clarabel_on_random_instances(seed):
+    rng = np.random.default_rng(seed)
+    m, n = int(rng.integers(1, 25)), int(rng.integers(1, 13))
+    weight = float(10.0 ** rng.uniform(1, 4))
+    A = rng.normal(size=(m, n))
+    b = rng.normal(size=m)
+    u0 = rng.normal(size=n) * 3
+    work = qp_work(m + 3, n + 2)  # larger than needed: only [:m, :n] is read
+    work.A[:m, :n], work.b[:m], work.u0[:n] = A, b, u0
+    active = nearest_safe(work, m, n, weight)
+    assert active >= 0
+    want = reference_qp(A, b, u0, weight)
+    np.testing.assert_allclose(work.u[:n], want, atol=1e-6, rtol=0)
+
+
+def test_a_nominal_input_that_meets_every_constraint_is_returned_bit_for_bit():
+    rng = np.random.default_rng(0)
+    m, n = 12, 6
+    work = qp_work(m, n)
+    work.A[:] = rng.normal(size=(m, n))
+    work.u0[:] = rng.normal(size=n) / 3 + 1e-3 * np.pi
+    work.b[:] = work.A @ work.u0 + rng.uniform(0, 1, m)
+    assert nearest_safe(work, m, n, 1e6) == 0
+    assert work.u.tobytes() == work.u0.tobytes()
+
+
+def params(mode, radius=1.0, obstacles=None, leader=False):
+    return SafetyParams(mode=mode, radius=radius, obstacle_radius=0.4, alpha=4.0, gamma=2.0,
+                        kp=2.0, kv=2.5, range=5.0, leader=leader, weight=1e6,
+                        obstacles=empty_table() if obstacles is None else obstacles)
+
+
+def states(pos, vel=None):
+    """Paper states (N, 12) at positions (N, 3) and velocities."""
+    x = np.zeros((len(pos), 12))
+    x[:, 6::2] = pos
+    if vel is not None:
+        x[:, 7::2] = vel
+    return x
+
+
+@pytest.mark.parametrize("mode", [CENTRALIZED, DECENTRALIZED])
+def test_references_far_apart_are_left_bit_for_bit(mode):
+    x = states(np.array([[0.0, 0, 2], [3, 0, 2], [0, 3, 2], [-3, 0, 2]]))
+    ref = x.copy()
+    ref[1:, 6] += np.array([0.3, -0.2, 0.1]) * np.pi
+    before = ref.copy()
+    assert filter_references(x, ref, params(mode), safety_work(4, mode)) == 0
+    assert ref.tobytes() == before.tobytes()
+
+
+def fly(x0, targets, sp, *, seconds, dt=0.002):
+    """Double integrators a = kp (p_ref - p) - kv v, the references filtered (or not, with
+    sp None); returns the positions (T, N, 3)."""
+    x = x0.copy()
+    work = safety_work(len(x), sp.mode) if sp is not None else None
+    out = []
+    for _ in range(int(seconds / dt)):
+        ref = np.zeros_like(x)
+        ref[:, 6::2] = targets
+        if sp is not None:
+            assert filter_references(x, ref, sp, work) >= 0
+        a = 2.0 * (ref[:, 6::2] - x[:, 6::2]) - 2.5 * x[:, 7::2]
+        a[0] = 0.0  # the leader (far away) holds still
+        x[:, 7::2] += dt * a
+        x[:, 6::2] += dt * x[:, 7::2]
+        out.append(x[:, 6::2].copy())
+    return np.array(out)
+
+
+def min_pair_distance(pos, first=1):
+    p = pos[:, first:]
+    d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
+    d[:, np.arange(p.shape[1]), np.arange(p.shape[1])] = np.inf
+    return d.min()
+
+
+@pytest.mark.parametrize("mode", [CENTRALIZED, DECENTRALIZED])
+def test_two_drones_head_on_collide_without_the_filter_and_keep_the_radius_with_it(mode):
+    start = np.array([[0.0, 20, 2], [-3, 0, 2], [3, 0, 2]])
+    targets = np.array([[0.0, 20, 2], [3, 0, 2], [-3, 0, 2]])
+    x0 = states(start)
+    bare = fly(x0, targets, None, seconds=6)
+    assert min_pair_distance(bare) < 0.05  # through each other
+    kept = fly(x0, targets, params(mode, radius=1.0), seconds=6)
+    assert min_pair_distance(kept) >= 1.0
+
+
+#: How far below the radius a pair may come: the barrier's guarantee is for a continuous
+#: input, the filter's input is held over each step (2 ms here: measured 2e-5 m at most).
+SAMPLING = 1e-4
+
+
+def swap(perturbation):
+    """Six followers on a ring of 3 m (angles perturbed), each to its antipode."""
+    angle = np.arange(6) * np.pi / 3 + perturbation * np.sin(np.arange(6) * 2.3 + 0.4)
+    ring = np.stack([3 * np.cos(angle), 3 * np.sin(angle), 2 + 0.05 * np.sin(3 * angle + 1)],
+                    axis=1)
+    return (np.vstack([[0.0, 30, 2], ring]),
+            np.vstack([[0.0, 30, 2], np.c_[-ring[:, :2], ring[:, 2]]]))
+
+
+@pytest.mark.parametrize("mode", [CENTRALIZED, DECENTRALIZED])
+def test_six_drones_swap_antipodal_positions_keeping_the_radius(mode):
+    start, targets = swap(0.05)
+    bare = fly(states(start), targets, None, seconds=2)
+    assert min_pair_distance(bare) < 0.1  # all meet at the centre
+    pos = fly(states(start), targets, params(mode, radius=0.8), seconds=40)
+    assert min_pair_distance(pos) >= 0.8 - SAMPLING
+    np.testing.assert_allclose(pos[-1, 1:], targets[1:], atol=0.01)  # the swap completed
+
+
+def test_the_decentralized_filter_deadlocks_on_a_perfectly_symmetric_swap():
+    """The known failure (Wang, Ames & Egerstedt 2017): with every follower taking half of
+    each constraint, the exactly symmetric ring stops short, safe but stuck; the
+    centralized filter completes it."""
+    start, targets = swap(0.0)
+    stuck = fly(states(start), targets, params(DECENTRALIZED, radius=0.8), seconds=25)
+    assert min_pair_distance(stuck) >= 0.8 - SAMPLING
+    assert np.abs(stuck[-1, 1:] - targets[1:]).max() > 1.0
+    done = fly(states(start), targets, params(CENTRALIZED, radius=0.8), seconds=25)
+    np.testing.assert_allclose(done[-1, 1:], targets[1:], atol=0.01)
+
+
+def test_obstacle_rows_keep_a_drone_off_a_post():
+    post = Obstacles((Obstacle(kind="cylinder", pos=(0.0, 0.0, 2.0), size=(0.5, 2.0),
+                               yaw=0.0, name="post", key="obstacles"),)).table()
+    start = np.array([[0.0, 30, 2], [-4, 0.02, 2]])
+    targets = np.array([[0.0, 30, 2], [4, 0, 2]])
+    sp = params(DECENTRALIZED, obstacles=post)
+    pos = fly(states(start), targets, sp, seconds=8)
+    radial = np.hypot(pos[:, 1, 0], pos[:, 1, 1]) - 0.5
+    assert radial.min() >= sp.obstacle_radius - SAMPLING
+    bare = fly(states(start), targets, None, seconds=8)
+    assert (np.hypot(bare[:, 1, 0], bare[:, 1, 1]) - 0.5).min() < 0
+
+
+def test_the_rows_are_the_barrier_of_the_paper():
+    """One pair at rest at distance d: bound = gamma sqrt(2 A (d - D)) d (no velocity)."""
+    x = states(np.array([[0.0, 30, 2], [0, 0, 2], [2, 0, 2]]))
+    ref = x.copy()
+    sp = params(CENTRALIZED, radius=1.0)
+    work = safety_work(3, CENTRALIZED)
+    m, n = build_rows(x, ref, sp, work, 0)
+    assert (m, n) == (1, 6)
+    np.testing.assert_array_equal(work.A[0, :6], [2, 0, 0, -2, 0, 0])
+    assert work.b[0] == pytest.approx(2.0 * np.sqrt(2 * 8.0 * 1.0) * 2.0)
