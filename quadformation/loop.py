@@ -10,6 +10,8 @@ Per drone, in order (each piece a kernel of its own module, :mod:`quadformation.
    has *received* of its graph neighbours (``[graph]``'s table, rebuilt here for knn and
    range graphs: :func:`formations.graph.rebuild`; link-delay table, ``[links]``, per
    edge) through the formation strategy's kernel (:mod:`quadformation.formations.base`);
+   then, with ``[safety]``, the followers' references moved as little as keeps every
+   barrier h >= 0 (:func:`safety.barrier.filter_references`, from the measured states);
 5. the control law, whichever it is (:mod:`quadformation.laws.base`): commands u, which
    must be finite (else the flight ends as diverged, naming the law and the drone);
 6. the mixer with reported saturation (:func:`mixer.mix_of`): commanded rotor speeds;
@@ -40,6 +42,8 @@ from quadformation.jit import kernel
 from quadformation.mixer import MixerParams, mix_of
 from quadformation.mjc import mj_step
 from quadformation.obstacles.distance import ObstacleTable, collision_of
+from quadformation.safety.barrier import SafetyParams, filter_references
+from quadformation.safety.qp import QPWork
 
 #: Status codes of :func:`control_step` (and :func:`state_status`); BADCOMMAND: a law's
 #: command was not finite; GROUNDED: a drone fell below sim.min_altitude (hit the ground);
@@ -66,6 +70,7 @@ class LoopConstants(NamedTuple):
     obstacles: ObstacleTable  #: the scenario's obstacles (count 0: none)
     collide_stop: bool  #: end the flight at the first collision (sim.on_collision = "stop")
     collide_radius: float  #: m, radius of a drone's envelope (sim.collision_radius)
+    safety: SafetyParams  #: the safety filter (``[safety]``; mode OFF: none)
 
 
 class Tables(NamedTuple):
@@ -78,6 +83,7 @@ class Tables(NamedTuple):
     wind: np.ndarray  #: (T, N, 3) m/s world-frame wind at each drone ((1, N, 3) zeros when off)
     graph: GraphArrays  #: the neighbour table (rewritten every update for knn and range)
     formation_state: np.ndarray  #: (N, state_size) the formation strategy's memory per drone
+    safety_work: QPWork  #: the safety filter's scratch
 
 
 class LogArrays(NamedTuple):
@@ -168,6 +174,8 @@ def sense_step(k, qpos, qvel, formation, c, tab, log, seen):
             formation(c.formation, i, t, seen, nbr, tab.formation_state[i], ref[i])
         else:
             formation(c.formation, i, t, xm, nbr, tab.formation_state[i], ref[i])
+    if c.safety.mode != 0:  # the nearest references that keep every barrier h >= 0
+        filter_references(xm, ref, c.safety, tab.safety_work)
     return OK, -1
 
 

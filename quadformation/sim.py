@@ -658,6 +658,10 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
         t = np.arange(T) * dt
         leader_refs, thrust_ff = _leader_table(sc, t, dt)
     n, T = 1 + sc.n_followers, len(t)
+    from quadformation import obstacles as obs
+    from quadformation import safety
+
+    safety_consts = safety.safety_params(sc)
     rng = disturbances.feature_generators(sc.seed)
     sensors_on, links_on = sc.sensors.active, sc.links.active
     sensor_error = (disturbances.sensor_noise_table(sc.sensors, T, n, rng["sensors"])
@@ -669,9 +673,9 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
     tables = loop_kernel.Tables(leader_ref=leader_refs, thrust_ff=thrust_ff,
                                 sensor_error=sensor_error, links=links, wind=wind,
                                 graph=graph_arrays(sc.graph, n),
-                                formation_state=formation.new_state(n))
+                                formation_state=formation.new_state(n),
+                                safety_work=safety.safety_work(n, safety_consts.mode))
     m = sc.motors
-    from quadformation import obstacles as obs
 
     checked = obs.collision_checked(sc)
     consts = loop_kernel.LoopConstants(
@@ -683,5 +687,5 @@ def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | No
         motor_max_step=m.rate_limit * dt if m.rate_limit > 0 else math.inf,
         obstacles=obs.scenario_obstacles(sc).table(),
         collide_stop=checked and sc.sim.on_collision == "stop",
-        collide_radius=obs.collision_radius(sc))
+        collide_radius=obs.collision_radius(sc), safety=safety_consts)
     return t, tables, consts

@@ -137,16 +137,14 @@ def test_six_drones_swap_antipodal_positions_keeping_the_radius(mode):
     np.testing.assert_allclose(pos[-1, 1:], targets[1:], atol=0.01)  # the swap completed
 
 
-def test_the_decentralized_filter_deadlocks_on_a_perfectly_symmetric_swap():
-    """The known failure (Wang, Ames & Egerstedt 2017): with every follower taking half of
-    each constraint, the exactly symmetric ring stops short, safe but stuck; the
-    centralized filter completes it."""
+@pytest.mark.parametrize("mode", [CENTRALIZED, DECENTRALIZED])
+def test_an_exactly_symmetric_ring_swaps_too(mode):
+    """No angle perturbed (the heights still differ by up to 5 cm): the acceleration bounds
+    break the tie that stalls a filter without them."""
     start, targets = swap(0.0)
-    stuck = fly(states(start), targets, params(DECENTRALIZED, radius=0.8), seconds=25)
-    assert min_pair_distance(stuck) >= 0.8 - SAMPLING
-    assert np.abs(stuck[-1, 1:] - targets[1:]).max() > 1.0
-    done = fly(states(start), targets, params(CENTRALIZED, radius=0.8), seconds=25)
-    np.testing.assert_allclose(done[-1, 1:], targets[1:], atol=0.01)
+    pos = fly(states(start), targets, params(mode, radius=0.8), seconds=40)
+    assert min_pair_distance(pos) >= 0.8 - SAMPLING
+    np.testing.assert_allclose(pos[-1, 1:], targets[1:], atol=0.01)
 
 
 def test_obstacle_rows_keep_a_drone_off_a_post():
@@ -169,6 +167,26 @@ def test_the_rows_are_the_barrier_of_the_paper():
     sp = params(CENTRALIZED, radius=1.0)
     work = safety_work(3, CENTRALIZED)
     m, n = build_rows(x, ref, sp, work, 0)
-    assert (m, n) == (1, 6)
+    assert (m, n) == (1 + 2 * 6, 6)  # the pair, and each follower's acceleration bounds
     np.testing.assert_array_equal(work.A[0, :6], [2, 0, 0, -2, 0, 0])
     assert work.b[0] == pytest.approx(2.0 * np.sqrt(2 * 8.0 * 1.0) * 2.0)
+    np.testing.assert_array_equal(work.A[1:7, :3], np.kron(np.eye(3), [[1], [-1]]))
+    np.testing.assert_array_equal(work.b[1:13], 4.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["centralized", "decentralized"])
+def test_a_flight_whose_filter_never_acts_is_the_flight_without_it_bit_for_bit(mode):
+    """The x case with the filter on: no constraint is active, so every reference, every
+    command and every state equals the flight without it (and its collision checks, with
+    an envelope around each drone in the scene, touch nothing)."""
+    from quadformation.scenario import load_scenario
+    from quadformation.sim import simulate
+
+    short = ["sim.duration=3", "sim.final_window=1"]
+    off = simulate(load_scenario("x", short), progress=False)
+    on = simulate(load_scenario("x", short + [f"safety.mode={mode}", "safety.radius=0.8"]),
+                  progress=False)
+    assert on.status == off.status == "completed"
+    for key, arr in off.arrays().items():
+        np.testing.assert_array_equal(on.arrays()[key], arr, err_msg=key)

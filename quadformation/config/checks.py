@@ -146,6 +146,10 @@ def _check_obstacles(sc: Scenario, fail) -> None:
     """Obstacles placed, clear of the starts, a window a drone passes (:mod:`obstacles`)."""
     from quadformation.config.obstacles import has_obstacles
 
+    if sc.safety.mode == "centralized" and sc.n_followers > 64:
+        fail(("safety.mode", "formation.n_followers"), f"[safety] mode = 'centralized' solves "
+             f"one QP over all {sc.n_followers} followers' accelerations (at most 64: its rows "
+             "grow with the square of the formation); use mode = 'decentralized'")
     if not has_obstacles(sc):
         return  # (and the compiled distances are not imported)
     from quadformation.obstacles import PlacementError, check_obstacles

@@ -159,9 +159,9 @@ class SafetySection(Section):
                         "margin)", kind="optfloat", gt=0, le=100.0)
     margin: float = key(0.1, "m", "added to the default radius, and kept from obstacles",
                         ge=0, le=10.0)
-    accel_max: float = key(4.0, "m/s^2", "braking acceleration the barrier assumes each "
-                           "drone has (alpha in h = sqrt(2 alpha (d - D)) + d_dot)", gt=0,
-                           le=100.0)
+    accel_max: float = key(4.0, "m/s^2", "bound of each follower's acceleration per axis in "
+                           "the filter's model, and the braking its barriers assume (alpha in "
+                           "h = sqrt(2 alpha (d - D)) + d_dot)", gt=0, le=100.0)
     gamma: float = key(2.0, "1/s", "class-K gain: the filter keeps h_dot >= -gamma h",
                        gt=0, le=1000.0)
     kp: float = key(2.0, "1/s^2", "stiffness of the double-integrator model of the tracking "

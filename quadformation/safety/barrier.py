@@ -18,7 +18,8 @@ n . a: the constraint is the conservative side):
 
     -n . a_i <= gamma h + alpha (n . v_i) / sqrt(2 alpha (d - D)),  h = sqrt(2 alpha (d - D)) + n . v_i.
 
-The leader flies its own path and does not take part: a follower carries the whole
+Each follower's acceleration is bounded, -alpha <= a_axis <= alpha (the braking the
+barriers assume is then always available). The leader flies its own path and does not take part: a follower carries the whole
 leader-follower constraint with A = alpha. Centralized, one QP over every follower's
 acceleration keeps every row; decentralized, each follower solves its own, taking half of
 each follower-follower row (Wang et al.'s split), all of its leader and obstacle rows. The
@@ -46,6 +47,8 @@ MODES = {"off": OFF, "centralized": CENTRALIZED, "decentralized": DECENTRALIZED}
 MAX_CENTRALIZED = 64
 #: Obstacles within range that enter one follower's constraints, nearest first.
 MAX_OBSTACLE_ROWS = 16
+#: Rows of a follower's acceleration bound, -alpha <= a_axis <= alpha.
+BOUND_ROWS = 6
 #: Least d - D under the square root (m): at the boundary the barrier's slope is unbounded.
 MIN_GAP = 1e-9
 
@@ -82,10 +85,11 @@ def safety_params(sc) -> SafetyParams:
 def safety_work(n_drones: int, mode: int) -> QPWork:
     """The filter's scratch for a formation of ``n_drones`` (leader included)."""
     n = n_drones - 1
+    own = 1 + MAX_OBSTACLE_ROWS + BOUND_ROWS  # a follower's leader, obstacle and bound rows
     if mode == CENTRALIZED:
-        return qp_work(n * (n - 1) // 2 + n * (1 + MAX_OBSTACLE_ROWS), 3 * n)
+        return qp_work(n * (n - 1) // 2 + n * own, 3 * n)
     if mode == DECENTRALIZED:
-        return qp_work(n + MAX_OBSTACLE_ROWS, 3)
+        return qp_work(n - 1 + own, 3)
     return qp_work(1, 1)
 
 
@@ -202,6 +206,13 @@ def build_rows(x, ref, sp, work, i_only):
                 _set_pair(A, b, row, dx, dy, dz, col, -1, 0.5 * bound)
             row += 1
         row = _obstacle_rows(x, i, sp, A, b, row, col)
+        for axis in range(3):  # the acceleration the barrier assumes: |a_axis| <= alpha
+            for sign in (1.0, -1.0):
+                for q in range(A.shape[1]):
+                    A[row, q] = 0.0
+                A[row, col + axis] = sign
+                b[row] = sp.alpha
+                row += 1
     return row, 3 * (last - first)
 
 
