@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from quadformation.obstacles import Obstacle, Obstacles
-from quadformation.obstacles.distance import empty_table
+from quadformation.obstacles.sensing import ObstacleSensing, no_sensing
 from quadformation.safety import (CENTRALIZED, DECENTRALIZED, SafetyParams, build_rows,
                                   filter_references, nearest_safe, qp_work, safety_work)
 
@@ -13,12 +13,15 @@ qpsolvers = pytest.importorskip("qpsolvers")
 pytestmark = pytest.mark.filterwarnings("ignore::qpsolvers.warnings.SparseConversionWarning")
 
 
-def reference_qp(A, b, u0, weight):
-    """The same QP, slack and all, solved by Clarabel through qpsolvers."""
+def reference_qp(A, b, u0, weight, hard):
+    """The same QP, slack on the soft rows, solved by Clarabel through qpsolvers."""
     m, n = A.shape
-    P = np.diag(np.r_[np.ones(n), np.full(m, weight)])
-    q = np.r_[-u0, np.zeros(m)]
-    G = np.hstack([A, -np.eye(m)])
+    soft = np.flatnonzero(~hard)
+    P = np.diag(np.r_[np.ones(n), np.full(len(soft), weight)])
+    q = np.r_[-u0, np.zeros(len(soft))]
+    slack = np.zeros((m, len(soft)))
+    slack[soft, np.arange(len(soft))] = -1.0
+    G = np.hstack([A, slack])
     x = qpsolvers.solve_qp(P, q, G, b, solver="clarabel", tol_gap_abs=1e-12,
                            tol_gap_rel=1e-12, tol_feas=1e-12, max_iter=500)
     return x[:n]
@@ -26,18 +29,29 @@ def reference_qp(A, b, u0, weight):
 
 @pytest.mark.parametrize("seed", range(40))
 def test_nearest_safe_equals_clarabel_on_random_instances(seed):
+    """Random soft rows (some unmeetable together) and, in half the instances, hard box
+    rows |u_q| <= c around the origin (always feasible)."""
     rng = np.random.default_rng(seed)
     m, n = int(rng.integers(1, 25)), int(rng.integers(1, 13))
     weight = float(10.0 ** rng.uniform(1, 4))
     A = rng.normal(size=(m, n))
     b = rng.normal(size=m)
+    hard = np.zeros(m, dtype=bool)
+    if seed % 2:
+        c = rng.uniform(0.5, 2.0)
+        A = np.vstack([A, np.eye(n), -np.eye(n)])
+        b = np.r_[b, np.full(2 * n, c)]
+        hard = np.r_[hard, np.ones(2 * n, dtype=bool)]
+        m = len(b)
     u0 = rng.normal(size=n) * 3
     work = qp_work(m + 3, n + 2)  # larger than needed: only [:m, :n] is read
     work.A[:m, :n], work.b[:m], work.u0[:n] = A, b, u0
-    active = nearest_safe(work, m, n, weight)
+    work.inv_weight[:m] = np.where(hard, 0.0, 1.0 / weight)
+    active = nearest_safe(work, m, n)
     assert active >= 0
-    want = reference_qp(A, b, u0, weight)
+    want = reference_qp(A, b, u0, weight, hard)
     np.testing.assert_allclose(work.u[:n], want, atol=1e-6, rtol=0)
+    assert np.all(A[hard] @ work.u[:n] <= b[hard] + 1e-9)  # the bounds held (to rounding)
 
 
 def test_a_nominal_input_that_meets_every_constraint_is_returned_bit_for_bit():
@@ -47,14 +61,16 @@ def test_a_nominal_input_that_meets_every_constraint_is_returned_bit_for_bit():
     work.A[:] = rng.normal(size=(m, n))
     work.u0[:] = rng.normal(size=n) / 3 + 1e-3 * np.pi
     work.b[:] = work.A @ work.u0 + rng.uniform(0, 1, m)
-    assert nearest_safe(work, m, n, 1e6) == 0
+    work.inv_weight[:] = 1e-6
+    assert nearest_safe(work, m, n) == 0
     assert work.u.tobytes() == work.u0.tobytes()
 
 
 def params(mode, radius=1.0, obstacles=None, leader=False):
     return SafetyParams(mode=mode, radius=radius, obstacle_radius=0.4, alpha=4.0, gamma=2.0,
                         kp=2.0, kv=2.5, range=5.0, leader=leader, weight=1e6,
-                        obstacles=empty_table() if obstacles is None else obstacles)
+                        sensing=no_sensing() if obstacles is None else
+                        ObstacleSensing(table=obstacles, range=5.0, radius=0.3))
 
 
 def states(pos, vel=None):

@@ -246,6 +246,15 @@ class FormationSection(Section):
                            "altitude plus the offset's vertical component (m of reference "
                            "shift per m of out-of-plane error), both modes; 0 = off; stable "
                            "range in docs/formation.md", ge=0, le=1000.0)
+    k_obs: float = key(0.0, "-", "not in the paper: potential mode's obstacle repulsion (m of "
+                       "reference shift per m that a sensed obstacle's clearance falls short "
+                       "of obstacle_distance); 0 = off; docs/obstacles.md", ge=0, le=1000.0)
+    obstacle_distance: float = key(1.0, "m", "influence distance of the obstacle repulsion: the "
+                                   "envelope's clearance below which an obstacle pushes", gt=0,
+                                   le=100.0)
+    sensing_range: float = key(5.0, "m", "a follower senses the obstacles whose surface is "
+                               "within this of its centre (the same for every strategy)", gt=0,
+                               le=1000.0)
     followers: list = key([], "m", "initial follower positions [x, y, z] (default: polygon of "
                          "radius R around the leader start)", kind="matrix3")
     offsets: list = key([], "m", "offsets mode: follower offsets from the leader (default: "

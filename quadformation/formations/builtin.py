@@ -28,7 +28,17 @@ def compile_config(config, n_followers: int):
 
 
 def _build(sc):
-    return compile_config(sc.formation_config(), sc.n_followers)
+    built = compile_config(sc.formation_config(), sc.n_followers)
+    f = sc.formation
+    if f.mode == "potential" and f.k_obs > 0:  # the obstacle term (not in the paper)
+        import dataclasses
+
+        from quadformation.obstacles.sensing import obstacle_sensing
+
+        built = dataclasses.replace(built, params=built.params._replace(
+            k_obs=float(f.k_obs), obstacle_distance=float(f.obstacle_distance),
+            sensing=obstacle_sensing(sc)))
+    return built
 
 
 POTENTIAL = Formation(name="potential", build=_build,

@@ -8,7 +8,9 @@ P = (x, y, z) only (an angle is not a distance)::
     F    = F_0 + sum_{j in N_i} F_ij + D_a,   D_a = k_damp (v_0 - v_i)  (Eq. 32)
 
 and, not in the paper (``plane_gain`` k_pl, 0 = off), a vertical attraction to the leader's
-altitude: F_z += k_pl (z_0 - z_i). Entering the loop as in Fig. 5: the follower's position
+altitude: F_z += k_pl (z_0 - z_i); and (``k_obs``, 0 = off) a repulsion from each sensed
+obstacle whose clearance c is below the influence distance d_o, in the style of F_ij:
+F += k_obs (d_o - c) n, n its outward normal (:func:`obstacle_repulsion`). Entering the loop as in Fig. 5: the follower's position
 reference is its own position displaced by F; as in Eq. (27), every other entry of its
 reference (attitude, rates, velocity) is the leader's current state. Eq. (36) as printed
 doubles (P_i - P_j); the gradient is used instead (docs/model.md, Errata and readings).
@@ -30,6 +32,7 @@ from quadformation.formations.base import (CompiledFormation, complete_neighbour
                                            hears_leader, leader_entries)
 from quadformation.jit import kernel
 from quadformation.layout import NX, POS
+from quadformation.obstacles.sensing import ObstacleSensing, no_sensing, obstacle_repulsion
 
 
 class PotentialParams(NamedTuple):
@@ -41,6 +44,9 @@ class PotentialParams(NamedTuple):
     k_rep: float  #: repulsion gain, m per m
     k_damp: float  #: s, velocity-matching gain
     plane_gain: float = 0.0  #: m per m, vertical attraction to the leader's plane (0: off)
+    k_obs: float = 0.0  #: m per m, obstacle repulsion (0: off; not in the paper)
+    obstacle_distance: float = 1.0  #: m, its influence distance
+    sensing: ObstacleSensing = no_sensing()  #: the obstacles a follower senses
 
 
 def potential_energy(p_leader: np.ndarray, p_followers: np.ndarray, *, radius: float,
@@ -103,6 +109,12 @@ def update(p, i, t, x, nbr, state, ref):
             fz += p.k_damp * (x[0, 11] - x[i, 11])
         if p.plane_gain != 0.0:
             fz += p.plane_gain * (x[0, 10] - x[i, 10])
+    if p.k_obs != 0.0:  # not in the paper: pushed off the sensed obstacles
+        ox, oy, oz = obstacle_repulsion(p.sensing, x[i, 6], x[i, 8], x[i, 10],
+                                        p.obstacle_distance)
+        fx += p.k_obs * ox
+        fy += p.k_obs * oy
+        fz += p.k_obs * oz
     ref[6] = x[i, 6] + fx
     ref[8] = x[i, 8] + fy
     ref[10] = x[i, 10] + fz

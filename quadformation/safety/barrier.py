@@ -18,8 +18,10 @@ n . a: the constraint is the conservative side):
 
     -n . a_i <= gamma h + alpha (n . v_i) / sqrt(2 alpha (d - D)),  h = sqrt(2 alpha (d - D)) + n . v_i.
 
-Each follower's acceleration is bounded, -alpha <= a_axis <= alpha (the braking the
-barriers assume is then always available). The leader flies its own path and does not take part: a follower carries the whole
+Each follower's acceleration is bounded, -alpha <= a_axis <= alpha, a hard constraint (the
+braking the barriers assume is then always available); the barriers are soft (a slack of
+weight ``slack_weight``): when the tracking loop has let one go negative, the filter asks for
+as much as the bounds allow instead of an unbounded acceleration. The leader flies its own path and does not take part: a follower carries the whole
 leader-follower constraint with A = alpha. Centralized, one QP over every follower's
 acceleration keeps every row; decentralized, each follower solves its own, taking half of
 each follower-follower row (Wang et al.'s split), all of its leader and obstacle rows. The
@@ -36,7 +38,7 @@ from typing import NamedTuple
 import numpy as np
 
 from quadformation.jit import kernel
-from quadformation.obstacles.distance import ObstacleTable, empty_table, signed_distance_of
+from quadformation.obstacles.sensing import ObstacleSensing, next_sensed, no_sensing
 from quadformation.safety.qp import QPWork, nearest_safe, qp_work
 
 #: Filter modes of the compiled code (``safety.mode``).
@@ -63,23 +65,23 @@ class SafetyParams(NamedTuple):
     gamma: float  #: 1/s, class-K gain
     kp: float  #: 1/s^2, the tracking loop's stiffness (model)
     kv: float  #: 1/s, its damping
-    range: float  #: m, obstacles and drones farther than this enter no constraint
+    range: float  #: m, drones farther than this (beyond the radius) enter no constraint
     leader: bool  #: keep the followers off the leader
     weight: float  #: slack weight
-    obstacles: ObstacleTable
+    sensing: ObstacleSensing  #: the obstacles within ``range`` of a follower
 
 
 def safety_params(sc) -> SafetyParams:
     """The compiled constants of a scenario's ``[safety]`` (mode OFF when it is off)."""
     from quadformation.config.obstacles import collision_radius, safety_radius
-    from quadformation.obstacles import scenario_obstacles
+    from quadformation.obstacles.sensing import obstacle_sensing
 
     s = sc.safety
-    table = scenario_obstacles(sc).table() if s.active else empty_table()
+    sensing = obstacle_sensing(sc, sensing_range=s.range) if s.active else no_sensing()
     return SafetyParams(mode=MODES[s.mode], radius=safety_radius(sc),
                         obstacle_radius=collision_radius(sc) + s.margin, alpha=s.accel_max,
                         gamma=s.gamma, kp=s.kp, kv=s.kv, range=s.range, leader=s.leader,
-                        weight=s.slack_weight, obstacles=table)
+                        weight=s.slack_weight, sensing=sensing)
 
 
 def safety_work(n_drones: int, mode: int) -> QPWork:
@@ -123,17 +125,10 @@ def _nominal(x, ref, i, kp, kv, a):
 def _obstacle_rows(x, i, sp, A, b, row, col):
     """Follower i's rows for the obstacles within range, nearest first (at most
     MAX_OBSTACLE_ROWS), into A[row:, col:col + 3] and b; returns the next row."""
-    t = sp.obstacles
     used = 0
-    last = -math.inf
+    best, who = -math.inf, -1
     while used < MAX_OBSTACLE_ROWS:
-        best, who = math.inf, -1
-        bx = by = bz = 0.0
-        for o in range(t.count):  # the next nearest after the ones taken
-            d, nx, ny, nz = signed_distance_of(x[i, 6], x[i, 8], x[i, 10], t.kind[o],
-                                               t.pos[o], t.size[o], t.rot[o])
-            if (d > last or (d == last and o > who)) and d < best and d <= sp.range:
-                best, who, bx, by, bz = d, o, nx, ny, nz
+        best, who, bx, by, bz = next_sensed(sp.sensing, x[i, 6], x[i, 8], x[i, 10], best, who)
         if who < 0:
             break
         nv = bx * x[i, 7] + by * x[i, 9] + bz * x[i, 11]
@@ -145,13 +140,12 @@ def _obstacle_rows(x, i, sp, A, b, row, col):
         b[row] = sp.gamma * h + sp.alpha * nv / root
         row += 1
         used += 1
-        last = best
     return row
 
 
 @kernel
 def _set_pair(A, b, row, dx, dy, dz, col_i, col_j, bound):
-    """Row -dp . a_i (+ dp . a_j when col_j >= 0) <= bound."""
+    """Row -dp . a_i (+ dp . a_j when col_j >= 0) <= bound (a soft row)."""
     for q in range(A.shape[1]):
         A[row, q] = 0.0
     A[row, col_i], A[row, col_i + 1], A[row, col_i + 2] = -dx, -dy, -dz
@@ -182,6 +176,9 @@ def build_rows(x, ref, sp, work, i_only):
     (``i_only`` = 0) or follower i_only's own (decentralized). Returns (m, n)."""
     N = x.shape[0]
     A, b = work.A, work.b
+    soft = 1.0 / sp.weight
+    for j in range(work.inv_weight.shape[0]):  # every barrier row soft, the bounds hard
+        work.inv_weight[j] = soft
     row = 0
     first, last = (1, N) if i_only == 0 else (i_only, i_only + 1)
     reach = sp.range + sp.radius
@@ -212,6 +209,7 @@ def build_rows(x, ref, sp, work, i_only):
                     A[row, q] = 0.0
                 A[row, col + axis] = sign
                 b[row] = sp.alpha
+                work.inv_weight[row] = 0.0
                 row += 1
     return row, 3 * (last - first)
 
@@ -228,7 +226,7 @@ def filter_references(x, ref, sp, work):
     N = x.shape[0]
     if sp.mode == CENTRALIZED:
         m, n = build_rows(x, ref, sp, work, 0)
-        active = nearest_safe(work, m, n, sp.weight)
+        active = nearest_safe(work, m, n)
         if active != 0:
             for i in range(1, N):
                 _apply(ref, i, work, 3 * (i - 1), sp.kp)
@@ -236,7 +234,7 @@ def filter_references(x, ref, sp, work):
     total = 0
     for i in range(1, N):
         m, n = build_rows(x, ref, sp, work, i)
-        active = nearest_safe(work, m, n, sp.weight)
+        active = nearest_safe(work, m, n)
         if active != 0:
             _apply(ref, i, work, 0, sp.kp)
         total = -1 if active < 0 or total < 0 else total + active

@@ -2,20 +2,22 @@
 
 The safety filter's problem (:mod:`quadformation.safety.barrier`) is the projection
 
-    minimize    1/2 |u - u0|^2 + w/2 |s|^2     over u (n,) and the slack s (m,)
+    minimize    1/2 |u - u0|^2 + sum_j w_j/2 s_j^2     over u (n,) and the slack s (m,)
     subject to  A u <= b + s
 
-of the nominal input u0 onto the barrier constraints A u <= b, each constraint softened by
-a slack of weight w so that a set of constraints no input meets is violated as little as
-w allows (never dropped, never a failed solve). Its dual is a non-negative quadratic
-program in the multipliers lambda (m,):
+of the nominal input u0 onto the constraints A u <= b. A soft row (the barriers) has a
+slack of weight w_j, so that a set of barriers no input meets is violated as little as
+w_j allows (never dropped, never a failed solve); a hard row (an acceleration bound) has
+none (1 / w_j = 0, ``work.inv_weight``), and the hard rows must admit some input. Its dual
+is a non-negative quadratic program in the multipliers lambda (m,):
 
-    minimize 1/2 lambda' G lambda - c' lambda,  lambda >= 0,  G = A A' + I / w,  c = A u0 - b,
+    minimize 1/2 lambda' G lambda - c' lambda,  lambda >= 0,
+    G = A A' + diag(1 / w),  c = A u0 - b,
 
-with u = u0 - A' lambda and s = lambda / w. G is positive definite, so Lawson and Hanson's
-active-set method (their NNLS, written with G and c) reaches the exact optimum in finitely
-many steps; each step solves G_PP z = c_P for the passive set P by a Cholesky
-factorization. ``tests/test_safety.py`` holds the result to Clarabel's (through qpsolvers)
+with u = u0 - A' lambda and s_j = lambda_j / w_j. Lawson and Hanson's active-set method
+(their NNLS, written with G and c) reaches the exact optimum in finitely many steps, its
+passive rows independent; each step solves G_PP z = c_P for the passive set P by a
+Cholesky factorization. ``tests/test_safety.py`` holds the result to Clarabel's (through qpsolvers)
 on random instances. A u0 that meets every constraint is returned as it is, bit for bit.
 """
 
@@ -41,6 +43,7 @@ class QPWork(NamedTuple):
 
     A: np.ndarray  #: (m, n) constraint rows
     b: np.ndarray  #: (m,) bounds
+    inv_weight: np.ndarray  #: (m,) 1 / slack weight of each row (0: a hard row)
     u0: np.ndarray  #: (n,) nominal input
     u: np.ndarray  #: (n,) the nearest safe input
     lam: np.ndarray  #: (m,) multipliers
@@ -55,28 +58,29 @@ class QPWork(NamedTuple):
 def qp_work(m: int, n: int) -> QPWork:
     """Scratch of :func:`nearest_safe` for up to m constraints and n variables."""
     m, n = max(m, 1), max(n, 1)
-    return QPWork(A=np.zeros((m, n)), b=np.zeros(m), u0=np.zeros(n), u=np.zeros(n),
+    return QPWork(A=np.zeros((m, n)), b=np.zeros(m), inv_weight=np.zeros(m), u0=np.zeros(n),
+                  u=np.zeros(n),
                   lam=np.zeros(m), z=np.zeros(m), grad=np.zeros(m),
                   passive=np.zeros(m, dtype=np.bool_), index=np.zeros(m, dtype=np.int64),
                   chol=np.zeros((m, m)), rhs=np.zeros(m))
 
 
 @kernel
-def _gram(A, j, k, n, inv_w):
-    """G_jk = a_j . a_k (+ 1/w on the diagonal)."""
+def _gram(work, j, k, n):
+    """G_jk = a_j . a_k (+ 1 / w_j on the diagonal)."""
     g = 0.0
     for q in range(n):
-        g += A[j, q] * A[k, q]
-    return g + inv_w if j == k else g
+        g += work.A[j, q] * work.A[k, q]
+    return g + work.inv_weight[j] if j == k else g
 
 
 @kernel
-def _solve_passive(work, size, n, inv_w):
+def _solve_passive(work, size, n):
     """z_P = G_PP^-1 c_P (c = A u0 - b) by Cholesky, into work.z at the passive rows."""
     A, idx, L, y = work.A, work.index, work.chol, work.rhs
     for r in range(size):
         for col in range(r + 1):
-            s = _gram(A, idx[r], idx[col], n, inv_w)
+            s = _gram(work, idx[r], idx[col], n)
             for q in range(col):
                 s -= L[r, q] * L[col, q]
             L[r, col] = math.sqrt(s) if r == col else s / L[col, col]
@@ -98,7 +102,7 @@ def _solve_passive(work, size, n, inv_w):
 
 
 @kernel
-def _gradient(work, m, n, inv_w):
+def _gradient(work, m, n):
     """grad = c - G lambda = (A u - b) - lambda / w, with u = u0 - A' lambda (into work.u)."""
     A = work.A
     for q in range(n):
@@ -107,16 +111,16 @@ def _gradient(work, m, n, inv_w):
             s -= A[j, q] * work.lam[j]
         work.u[q] = s
     for j in range(m):
-        s = -work.b[j] - work.lam[j] * inv_w
+        s = -work.b[j] - work.lam[j] * work.inv_weight[j]
         for q in range(n):
             s += A[j, q] * work.u[q]
         work.grad[j] = s
 
 
 @kernel
-def nearest_safe(work, m, n, weight):
+def nearest_safe(work, m, n):
     """The nearest input to ``work.u0[:n]`` that meets ``work.A[:m, :n] u <= work.b[:m]``
-    (slack of weight ``weight``), into ``work.u[:n]``.
+    (each row's slack weighted by 1 / ``work.inv_weight[j]``), into ``work.u[:n]``.
 
     Returns
     -------
@@ -137,13 +141,12 @@ def nearest_safe(work, m, n, weight):
         for q in range(n):
             work.u[q] = work.u0[q]
         return 0
-    inv_w = 1.0 / weight
     for j in range(m):
         work.lam[j] = 0.0
         work.passive[j] = False
     size = 0
     for _ in range(MAX_STEPS):
-        _gradient(work, m, n, inv_w)
+        _gradient(work, m, n)
         best, t = TOLERANCE, -1
         for j in range(m):
             if not work.passive[j] and work.grad[j] > best:
@@ -154,7 +157,7 @@ def nearest_safe(work, m, n, weight):
         work.index[size] = t
         size += 1
         while True:  # Lawson-Hanson's inner loop: keep the passive multipliers positive
-            _solve_passive(work, size, n, inv_w)
+            _solve_passive(work, size, n)
             alpha = 2.0
             for r in range(size):
                 j = work.index[r]
@@ -179,5 +182,5 @@ def nearest_safe(work, m, n, weight):
             size = kept
             if size == 0:
                 break
-    _gradient(work, m, n, inv_w)
+    _gradient(work, m, n)
     return -1
