@@ -199,8 +199,8 @@ def _world_spec(*, gravity: float, timestep: float, integrator: str, contacts: b
 OBSTACLE_BIT = 2
 #: Geom group of the drones' envelopes (not drawn: the renderer shows groups 0-2).
 ENVELOPE_GROUP = 3
-#: Colour of obstacles in the video.
-OBSTACLE_RGBA = (0.55, 0.45, 0.35, 1.0)
+#: Colour of obstacles in the video (half transparent).
+OBSTACLE_RGBA = (0.55, 0.45, 0.35, 0.55)  # see-through: the drones stay in view
 _GEOM_TYPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
                "sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE}
 

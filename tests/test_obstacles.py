@@ -204,3 +204,52 @@ def test_batched_worlds_see_only_their_own_obstacles_and_equal_their_single_flig
         assert (alone.status, alone.message) == (b.status, b.message)
         for key, arr in alone.arrays().items():
             np.testing.assert_array_equal(b.arrays()[key], arr, err_msg=key)
+
+
+@pytest.mark.slow
+def test_run_exits_3_on_a_collision_and_writes_every_output(tmp_path):
+    from quadformation.cli import main
+
+    code = main(["run", "x", "--out", str(tmp_path), "--set", "sim.duration=4",
+                 "--set", "sim.final_window=1", "--set", "output.video=false",
+                 "--set", 'obstacles=[{kind="box", pos=[3.5, 0, 2], size=[0.2, 0.2, 0.5], '
+                 'name="crate"}]'])
+    assert code == 3
+    import json
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["status"] == "collided" and metrics["collisions"] == 1
+    assert (tmp_path / "trajectory.npz").is_file() and (tmp_path / "scenario.toml").is_file()
+
+
+def _flown(name, *extra):
+    res = simulate(load_scenario(name, list(extra)), progress=False)
+    return res, compute_metrics(res).as_dict()
+
+
+@pytest.mark.slow
+def test_the_forest_is_crossed_without_a_collision_with_the_obstacle_term_and_the_filter():
+    res, m = _flown("forest")
+    assert res.status == "completed" and m["collisions"] == 0 and m["min_clearance_m"] > 0
+    res, m = _flown("forest", "formation.k_obs=0", "safety.mode=off")
+    assert res.status == "completed" and m["collisions"] > 0  # measured, not hidden
+
+
+@pytest.mark.slow
+def test_the_swap_completes_without_a_collision_with_the_filter_and_collides_without():
+    res, m = _flown("swap")
+    assert res.status == "completed" and m["collisions"] == 0
+    target = np.asarray(res.scenario.formation.offsets) + [0.0, 0.0, 4.5]
+    np.testing.assert_allclose(res.state[-1, 1:, 6::2], target, atol=0.01)
+    assert m["min_separation_m"] > 2 * 0.325  # envelopes apart
+    res, m = _flown("swap", "safety.mode=off")
+    assert m["collisions"] > 0
+
+
+@pytest.mark.slow
+def test_the_window_is_met_without_a_collision_and_its_local_minimum_is_measured():
+    res, m = _flown("window")
+    assert res.status == "completed" and m["collisions"] == 0 and m["min_clearance_m"] > 0
+    x_followers = res.state[-1, 1:, 6]
+    assert (x_followers < 4.5).sum() >= 2  # the two abreast held behind the wall
+    res, m = _flown("window", "formation.k_obs=0", "safety.mode=off")
+    assert m["collisions"] > 0
