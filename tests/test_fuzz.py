@@ -23,6 +23,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from quadformation import cli
+from quadformation.config.fields import is_entries
 from quadformation.scenario import SCENARIO_DIR, SECTIONS, TOP_LEVEL
 
 #: A top-level key no scenario has (its error names it in quotes).
@@ -46,6 +47,8 @@ def _leaves():
                 out.append((f"{prefix}.{f.name}", dict(f.metadata), default))
 
     for key, cls in SECTIONS.items():
+        if is_entries(cls):
+            continue  # an array of tables ([[obstacles]]) is not set key by key
         walk(key, cls)
     return out
 

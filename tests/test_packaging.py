@@ -32,7 +32,8 @@ def test_resources_resolve_to_the_checkouts_top_level_folders():
     assert Path(quadformation.__file__).resolve().parent == REPO / "quadformation"
     assert resources.model_path() == REPO / "models" / "quadrotor.xml"
     assert resources.scenario_dir() == REPO / "scenarios"
-    assert {p.stem for p in resources.bundled_scenarios()} == PAPER_CASES | {"gusty", "x_crazyflie"}
+    assert {p.stem for p in resources.bundled_scenarios()} == PAPER_CASES | {
+        "gusty", "x_crazyflie", "forest", "swap", "window"}
     assert all(p.parent == REPO / "scenarios" for p in resources.bundled_scenarios())
     # the modules that read them use the same paths
     from quadformation.scenario import SCENARIO_DIR

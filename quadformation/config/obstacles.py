@@ -134,9 +134,9 @@ class WallSection(Section):
         (u, z), (w, h) = self.gap_centre, self.gap_size
         if abs(u) + w / 2 >= self.width / 2 or z - h / 2 <= 0 or z + h / 2 >= self.height:
             self.fail(("gap_centre", "gap_size", "width", "height"),
-                      f"[obstacles_wall] the window (centre {self.gap_centre}, size "
-                      f"{self.gap_size} m) must lie inside the wall ({self.width:g} m wide, "
-                      f"{self.height:g} m high) with wall on every side")
+                      f"[obstacles_wall] the window (gap_centre = {self.gap_centre}, gap_size = "
+                      f"{self.gap_size} m) must lie inside the wall (width = {self.width:g} m, "
+                      f"height = {self.height:g} m) with wall on every side")
 
     @property
     def active(self) -> bool:

@@ -139,13 +139,15 @@ def _forest(sc, rng: np.random.Generator) -> list[Obstacle]:
         tries += 1
         if tries > FOREST_TRIES * f.count:
             raise PlacementError(
-                f"[obstacles_forest] {len(trunks)} of count = {f.count} trunks could be "
-                f"placed in area = {f.area} m (radius up to {f.radius_max:g} m, corridor "
-                f"{f.corridor:g} m around the leader's path, spacing {f.spacing:g} m, clear of "
-                "the drones' starts) after "
-                f"{FOREST_TRIES * f.count} draws; lower count, widen area, or narrow corridor",
+                f"[obstacles_forest] only {len(trunks)} of obstacles_forest.count = {f.count} "
+                f"trunks could be placed in obstacles_forest.area = {f.area} m (radius up to "
+                f"{f.radius_max:g} m, obstacles_forest.corridor = {f.corridor:g} m around the "
+                f"leader's path, obstacles_forest.spacing = {f.spacing:g} m, clear of the "
+                f"drones' starts) after {FOREST_TRIES * f.count} draws; lower the count, "
+                "widen the area, or narrow the corridor or the spacing",
                 keys=("obstacles_forest.count", "obstacles_forest.area",
-                      "obstacles_forest.corridor"))
+                      "obstacles_forest.corridor", "obstacles_forest.spacing",
+                      "obstacles_forest.radius_max"))
         x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
         r = rng.uniform(f.radius_min, f.radius_max)
         p = np.array([x, y])
@@ -161,6 +163,11 @@ def _forest(sc, rng: np.random.Generator) -> list[Obstacle]:
             for i, (x, y, r) in enumerate(trunks)]
 
 
+#: The last few scenarios' obstacles, by what they are made from (a flight asks for them
+#: several times: the checks, the scene, the loop's tables, the metrics).
+_MADE: dict[tuple, Obstacles] = {}
+
+
 def scenario_obstacles(sc) -> Obstacles:
     """Every obstacle of a scenario: its entries, its wall's boxes, its forest's trunks.
 
@@ -171,6 +178,19 @@ def scenario_obstacles(sc) -> Obstacles:
     """
     if not has_obstacles(sc):
         return Obstacles()
+    key = (sc.seed, repr(sc.obstacles), repr(sc.obstacles_wall), repr(sc.obstacles_forest),
+           repr(sc.leader), sc.sim.duration, collision_radius(sc),
+           sc.initial_positions.tobytes())
+    made = _MADE.get(key)
+    if made is None:
+        made = _make(sc)
+        if len(_MADE) >= 8:
+            _MADE.pop(next(iter(_MADE)))
+        _MADE[key] = made
+    return made
+
+
+def _make(sc) -> Obstacles:
     from quadformation.disturbances import feature_generators
 
     items = _declared(sc) + _wall(sc) + _forest(sc, feature_generators(sc.seed)["obstacles"])
@@ -209,8 +229,10 @@ def check_obstacles(sc) -> None:
     if len(bad):
         i, o = int(bad[0]), obstacles.items[int(which[bad[0]])]
         who = "the leader" if i == 0 else f"follower {i}"
+        start = "[leader] start" if i == 0 else "[formation] followers"
         raise PlacementError(
             f"[{o.key}] obstacle {o.name!r} ({o.kind} at {list(np.round(o.pos, 3))} m) is "
-            f"{d[i]:.3f} m from {who}'s start, closer than its collision radius {radius:g} m; "
-            "move the obstacle or the start", keys=(o.key, "leader.start" if i == 0
-                                                    else "formation.followers"))
+            f"{d[i]:.3f} m from {who}'s start, closer than its collision radius {radius:g} m "
+            f"(sim.collision_radius); move the obstacle or {start}",
+            keys=(o.key, "leader.start" if i == 0 else "formation.followers",
+                  "sim.collision_radius"))
