@@ -174,6 +174,10 @@ def preflight_warnings(sc: Scenario) -> list[str]:
     (``[pid]``) set away from its defaults while another law flies, which reads none of it.
     """
     out = unread_law_tables(sc)
+    if sc.formation.k_obs > 0 and sc.formation.mode != "potential":
+        out.append(f"{sc.source}: [formation] k_obs = {sc.formation.k_obs:g} is the potential "
+                   f"fields' obstacle term; formation.mode = {sc.formation.mode!r} does not "
+                   "read it (the safety filter, [safety], works with every strategy)")
     n = sc.n_followers
     if sc.formation.mode == "potential" and n >= 4:
         rel = sc.follower_start - np.asarray(sc.leader.start, dtype=float)
