@@ -168,7 +168,7 @@ set_item = st.one_of(
         lambda a: ("+", f"{a[0][0]}={set_text(a[0][1])}\n{a[1][0]}={set_text(a[1][1])}")),
 )
 
-KEYISH = re.compile(r"\[[a-z.]+\]|[a-z_]+\.[A-Za-z_]+")
+KEYISH = re.compile(r"\[[a-z._]+\]|[a-z_]+\.[A-Za-z_]+")  # tables may hold "_"
 
 
 def _concerns(message: str, key: str) -> bool:
