@@ -130,7 +130,7 @@ def test_two_drones_head_on_collide_without_the_filter_and_keep_the_radius_with_
 
 
 #: How far below the radius a pair may come: the barrier's guarantee is for a continuous
-#: input, the filter's input is held over each step (2 ms here: measured 2e-5 m at most).
+#: input, the filter's input is held over each step (2 ms here: measured 6e-5 m at most).
 SAMPLING = 1e-4
 
 
@@ -155,9 +155,10 @@ def test_six_drones_swap_antipodal_positions_keeping_the_radius(mode):
 
 @pytest.mark.parametrize("mode", [CENTRALIZED, DECENTRALIZED])
 def test_an_exactly_symmetric_ring_swaps_too(mode):
-    """No angle perturbed (the heights still differ by up to 5 cm): the acceleration bounds
-    break the tie that stalls a filter without them."""
+    """No angle perturbed and every height equal: the acceleration bounds break the tie
+    that stalls a filter without them."""
     start, targets = swap(0.0)
+    start[1:, 2] = targets[1:, 2] = 2.0
     pos = fly(states(start), targets, params(mode, radius=0.8), seconds=40)
     assert min_pair_distance(pos) >= 0.8 - SAMPLING
     np.testing.assert_allclose(pos[-1, 1:], targets[1:], atol=0.01)
