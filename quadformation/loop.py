@@ -10,6 +10,8 @@ Per drone, in order (each piece a kernel of its own module, :mod:`quadformation.
    has *received* of its graph neighbours (``[graph]``'s table, rebuilt here for knn and
    range graphs: :func:`formations.graph.rebuild`; link-delay table, ``[links]``, per
    edge) through the formation strategy's kernel (:mod:`quadformation.formations.base`);
+   then, with ``[safety]``, the followers' references moved as little as keeps every
+   barrier h >= 0 (:func:`safety.barrier.filter_references`, from the measured states);
 5. the control law, whichever it is (:mod:`quadformation.laws.base`): commands u, which
    must be finite (else the flight ends as diverged, naming the law and the drone);
 6. the mixer with reported saturation (:func:`mixer.mix_of`): commanded rotor speeds;
@@ -41,10 +43,14 @@ from quadformation.frames import paper_state_of
 from quadformation.jit import kernel
 from quadformation.mixer import MixerParams, mix_of
 from quadformation.mjc import mj_step
+from quadformation.obstacles.distance import ObstacleTable, collision_of
+from quadformation.safety.barrier import SafetyParams, filter_references
+from quadformation.safety.qp import QPWork
 
 #: Status codes of :func:`control_step` (and :func:`state_status`); BADCOMMAND: a law's
-#: command was not finite; GROUNDED: a drone fell below sim.min_altitude (hit the ground).
-OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND, GROUNDED = 0, 1, 2, 3, 4, 5
+#: command was not finite; GROUNDED: a drone fell below sim.min_altitude (hit the ground);
+#: COLLIDED: a drone's envelope touched an obstacle or another's (collision checks on).
+OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND, GROUNDED, COLLIDED = 0, 1, 2, 3, 4, 5, 6
 
 
 class LoopConstants(NamedTuple):
@@ -62,6 +68,10 @@ class LoopConstants(NamedTuple):
     motors_on: bool  #: rotor-speed lag between command and rotor
     motor_decay: float  #: exp(-dt_control / tau)
     motor_max_step: float  #: rad/s per control period (inf: no rate limit)
+    obstacles: ObstacleTable  #: the scenario's obstacles (count 0: none)
+    collide_stop: bool  #: end the flight at the first collision (sim.on_collision = "stop")
+    collide_radius: float  #: m, radius of a drone's envelope (sim.collision_radius)
+    safety: SafetyParams  #: the safety filter (``[safety]``; mode OFF: none)
     #: (N,) the update from which each drone has failed (formation.dropout: its thrust zero,
     #: unchecked, heard by no one), or (0,): no drone fails
     failed_from: np.ndarray = np.zeros(0, dtype=np.int64)
@@ -77,6 +87,7 @@ class Tables(NamedTuple):
     wind: np.ndarray  #: (T, N, 3) m/s world-frame wind at each drone ((1, N, 3) zeros when off)
     graph: GraphArrays  #: the neighbour table (rewritten every update for knn and range)
     formation_state: np.ndarray  #: (N, state_size) the formation strategy's memory per drone
+    safety_work: QPWork  #: the safety filter's scratch
 
 
 class LogArrays(NamedTuple):
@@ -189,6 +200,8 @@ def sense_step(k, qpos, qvel, formation, formation_params, c, tab, log, seen):
             formation(formation_params, i, t, seen, nbr, tab.formation_state[i], ref[i])
         else:
             formation(formation_params, i, t, xm, nbr, tab.formation_state[i], ref[i])
+    if c.safety.mode != 0:  # the nearest references that keep every barrier h >= 0
+        filter_references(xm, ref, c.safety, tab.safety_work)
     return OK, -1
 
 
@@ -285,6 +298,16 @@ def command_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, ctrl
     return OK, -1
 
 
+@kernel
+def collided_drone(k, c, log):
+    """The first drone whose envelope touches an obstacle or another's at row k, when the
+    flight stops at a collision (``c.collide_stop``); -1 otherwise. Checked after update k
+    is complete, so that the row of the collision is a whole row of the log."""
+    if not c.collide_stop:
+        return -1
+    return collision_of(log.state[k], c.obstacles, c.collide_radius, c.min_altitude)[0]
+
+
 @kernel(cache=False)
 def physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, speed, wind,
                   plant, aero, ctrl, qfrc):
@@ -339,12 +362,16 @@ def law_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qp
 
     Returns
     -------
-    (status, drone) of update k's commands, or of update k + 1's checks.
+    (status, drone) of update k's commands, or COLLIDED (:func:`collided_drone`), or of
+    update k + 1's checks.
     """
     status, drone = command_step(k, qpos, qvel, update, law_params, law_state, c, tab, log,
                                  ctrl, aero)
     if status != OK or k == k_last:
         return status, drone
+    drone = collided_drone(k, c, log)
+    if drone >= 0:
+        return COLLIDED, drone  # row k is whole; its physics is not run
     w_row = 0 if tab.wind.shape[0] == 1 else k
     physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
                   log.rotor_speed[k], tab.wind[w_row], c.plant, aero, ctrl, qfrc)
@@ -360,13 +387,17 @@ def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench,
     Returns
     -------
     (k, status, drone): the first row not flown (k1, or k_last + 1 at the end) and OK, or
-    the row whose state check failed, its status and the drone.
+    the row whose state check failed, its status and the drone, or the row after a
+    collision, COLLIDED and the drone (:func:`collided_drone`).
     """
     for k in range(k0, k1):
         status, drone = control_step(k, qpos, qvel, update, law_params, law_state, formation,
                                      formation_params, c, tab, log, seen, ctrl, aero)
         if status != OK:
             return k, status, drone
+        drone = collided_drone(k, c, log)
+        if drone >= 0:
+            return k + 1, COLLIDED, drone
         if k == k_last:
             return k + 1, OK, -1
         w_row = 0 if tab.wind.shape[0] == 1 else k

@@ -91,6 +91,11 @@ class Metrics:
         to the target shape; convergence below 5 cm); None (null in JSON) where there is
         nothing to measure (a formation that never converged, no links between followers,
         no follower).
+    collisions, first_collision_s, min_clearance_m : with the collision checks on
+        (``sim.collision_check``; :mod:`quadformation.obstacles.collisions`): contacts
+        begun (a drone's envelope touching an obstacle, the ground or another's), the first
+        one's time (NaN: none), and the least distance from a drone's envelope to an
+        obstacle's surface (m; NaN without obstacles); absent otherwise.
     """
 
     status: str
@@ -128,6 +133,9 @@ class Metrics:
     dropout_follower: int | None = None
     dropout_time_s: float | None = None
     reform_time_s: float | None = None
+    collisions: int | None = None
+    first_collision_s: float | None = None
+    min_clearance_m: float | None = None
 
     def __post_init__(self):
         # numpy scalars (np.float64, np.bool_, np.int64) become the Python floats, bools and
@@ -139,8 +147,7 @@ class Metrics:
                 object.__setattr__(self, f.name, plain(value))
 
     def as_dict(self) -> dict:
-        """The metrics by name; ``preflight_max_eig`` and the drop-out's only when they were
-        recorded."""
+        """The metrics by name; the optional ones (:data:`OPTIONAL`) only when recorded."""
         out = dataclasses.asdict(self)
         for name in OPTIONAL:
             if out[name] is None:
@@ -148,8 +155,12 @@ class Metrics:
         return out
 
 
-#: The fields of :class:`Metrics` recorded only by some flights (None otherwise).
-OPTIONAL = ("preflight_max_eig", "dropout_follower", "dropout_time_s", "reform_time_s")
+#: Metrics a run records only where they apply (absent from :meth:`Metrics.as_dict`, and
+#: so from a sweep's rows, otherwise): the drop-out's and the collision checks'.
+OPTIONAL = ("preflight_max_eig", "dropout_follower", "dropout_time_s", "reform_time_s",
+            "collisions", "first_collision_s", "min_clearance_m")
+
+
 #: Declared field type (a string under ``from __future__ import annotations``) -> its type.
 _PLAIN_TYPES = {"float": float, "bool": bool, "int": int, float: float, bool: bool, int: int,
                 "float | None": float, "int | None": int}
@@ -436,7 +447,18 @@ def _compute_metrics(res: SimResult) -> Metrics:
         n_followers=int(n),
         preflight_max_eig=_preflight_max_eig(sc),
         **measures,
+        **_collision_metrics(res),
     )
+
+
+def _collision_metrics(res: SimResult) -> dict:
+    """The collision metrics of a run with the collision checks on (else none)."""
+    from quadformation.obstacles import collision_checked
+    from quadformation.obstacles.collisions import collision_metrics
+
+    if not collision_checked(res.scenario):
+        return {}
+    return collision_metrics(res.scenario, res.t, res.state)
 
 
 def _preflight_max_eig(sc) -> float | None:

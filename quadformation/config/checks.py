@@ -46,6 +46,7 @@ def cross_checks(sc: Scenario, fail: Callable[[tuple[str, ...], str], None]) -> 
     _check_output_dir(sc.output.dir, fail)
     _check_start(sc, fail)
     _check_path(sc, fail)
+    _check_obstacles(sc, fail)
     try:
         sc.rule_base()
         sc.formation_config()
@@ -141,6 +142,24 @@ def _check_path(sc: Scenario, fail) -> None:
 
 
 
+def _check_obstacles(sc: Scenario, fail) -> None:
+    """Obstacles placed, clear of the starts, a window a drone passes (:mod:`obstacles`)."""
+    from quadformation.config.obstacles import has_obstacles
+
+    if sc.safety.mode == "centralized" and sc.n_followers > 64:
+        fail(("safety.mode", "formation.n_followers"), f"[safety] mode = 'centralized' solves "
+             f"one QP over all {sc.n_followers} followers' accelerations (at most 64: its rows "
+             "grow with the square of the formation); use mode = 'decentralized'")
+    if not has_obstacles(sc):
+        return  # (and the compiled distances are not imported)
+    from quadformation.obstacles import PlacementError, check_obstacles
+
+    try:
+        check_obstacles(sc)
+    except PlacementError as exc:
+        fail(exc.keys, str(exc))
+
+
 #: A follower farther than this from the plane through the leader that best fits the
 #: followers' start counts as off-plane (preflight_warnings).
 PLANE_TOLERANCE = 0.01
@@ -155,6 +174,10 @@ def preflight_warnings(sc: Scenario) -> list[str]:
     (``[pid]``) set away from its defaults while another law flies, which reads none of it.
     """
     out = unread_law_tables(sc) + unread_strategy_tables(sc)
+    if sc.formation.k_obs > 0 and sc.formation.mode != "potential":
+        out.append(f"{sc.source}: [formation] k_obs = {sc.formation.k_obs:g} is the potential "
+                   f"fields' obstacle term; formation.mode = {sc.formation.mode!r} does not "
+                   "read it (the safety filter, [safety], works with every strategy)")
     n = sc.n_followers
     if sc.formation.mode == "potential" and n >= 4:
         rel = sc.follower_start - np.asarray(sc.leader.start, dtype=float)

@@ -77,6 +77,18 @@ class SimSection(Section):
                              "(the floor is at 0) is taken to have hit the ground: the run "
                              "stops as diverged (a value below 0, e.g. -1, turns the check "
                              "off)", le=0.3)
+    collision_check: str = key("auto", "-", "auto: drones are checked against obstacles, the "
+                               "ground and each other when the scenario has obstacles or a "
+                               "[safety] filter (else not: the paper's flights as ever); on; "
+                               "off", kind="str", choices=("auto", "on", "off"))
+    on_collision: str = key("stop", "-", "stop: a collision ends the flight as 'collided' "
+                            "(which drones or obstacle, when, where); record: collisions are "
+                            "counted (metrics collisions, first_collision_s) and the flight "
+                            "goes on", kind="str", choices=("stop", "record"))
+    collision_radius: float = key(math.nan, "m", "radius of the sphere that holds a drone, "
+                                  "checked against obstacles and other drones (default: "
+                                  "quadrotor.arm_length + 0.1 m, the rotor disks' reach)",
+                                  kind="optfloat", gt=0, le=10.0)
 
     def check(self) -> None:
         ratio = 1.0 / (self.control_rate * self.timestep)
@@ -235,6 +247,15 @@ class FormationSection(Section):
                            "altitude plus the offset's vertical component (m of reference "
                            "shift per m of out-of-plane error), both modes; 0 = off; stable "
                            "range in docs/formation.md", ge=0, le=1000.0)
+    k_obs: float = key(0.0, "-", "not in the paper: potential mode's obstacle repulsion (m of "
+                       "reference shift per m that a sensed obstacle's clearance falls short "
+                       "of obstacle_distance); 0 = off; docs/obstacles.md", ge=0, le=1000.0)
+    obstacle_distance: float = key(1.0, "m", "influence distance of the obstacle repulsion: the "
+                                   "envelope's clearance below which an obstacle pushes", gt=0,
+                                   le=100.0)
+    sensing_range: float = key(5.0, "m", "a follower senses the obstacles whose surface is "
+                               "within this of its centre (the same for every strategy)", gt=0,
+                               le=1000.0)
     followers: list = key([], "m", "initial follower positions [x, y, z] (default: polygon of "
                          "radius R around the leader start)", kind="matrix3")
     offsets: list = key([], "m", "offsets mode: follower offsets from the leader (default: "
