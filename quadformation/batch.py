@@ -44,9 +44,9 @@ from quadformation.config.vehicle import QuadrotorParams
 from quadformation.scenario import Scenario
 from quadformation.scene import build_scene
 from quadformation.logstore import LogBuffers
-from quadformation.sim import (allocate_log, build_controller, build_formation,
-                               collision_of_row, flight_inputs,
-                               mujoco_warnings, outcome, result_of)
+from quadformation.inputs import flight_inputs
+from quadformation.outcomes import collision_of_row, mujoco_warnings, outcome
+from quadformation.sim import allocate_log, build_controller, build_formation, result_of
 
 #: Keys every sample of a batch must share, and the value each batched flight uses.
 BATCH_SETTINGS = {"sim.actuation": "wrench", "sim.contacts": "off", "sim.damping": "explicit"}

@@ -136,26 +136,26 @@ def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=Non
 
 
 #: Bytes per control update of the leader's table: its 12-state reference and thrust
-#: feedforward (sim.flight_inputs).
+#: feedforward (inputs.flight_inputs).
 LEADER_BYTES_PER_UPDATE = 12 * 8 + 8
 #: Bytes per control update held in memory ahead of the loop, besides the disturbance
 #: tables: the time t and the leader's table twice (sim's per-process cache of the table and
 #: the flight's own copy).
 HELD_BYTES_PER_UPDATE = 8 + 2 * LEADER_BYTES_PER_UPDATE
-#: The same as files beside a streamed log (sim.INPUTS): the time and the table, once.
+#: The same as files beside a streamed log (inputs.INPUTS): the time and the table, once.
 STREAMED_BYTES_PER_UPDATE = 8 + LEADER_BYTES_PER_UPDATE
 
 
 def _streams_inputs(sc, streamed: bool) -> bool:
     from quadformation.scenario import control_updates
-    from quadformation.sim import INPUT_CHUNK
+    from quadformation.inputs import INPUT_CHUNK
 
     return streamed and control_updates(sc) > INPUT_CHUNK
 
 
 def held_bytes(sc, *, streamed: bool = False) -> int:
     """Memory a flight of ``sc`` holds ahead of the loop, bytes: the disturbance tables, and
-    the time and leader tables unless ``streamed`` and longer than ``sim.INPUT_CHUNK``
+    the time and leader tables unless ``streamed`` and longer than ``inputs.INPUT_CHUNK``
     updates (then they are files beside the streamed log, as the log itself is)."""
     from quadformation.scenario import control_updates, input_table_bytes
 

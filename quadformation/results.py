@@ -36,7 +36,7 @@ FROM_LOG = ("state", "measured", "qpos", "qvel", "ref", "u", "thrust", "rotor_sp
             "rotor_speed", "saturated", "law_log")
 #: Folder of a run's output where ``quadformation run`` streams the log while flying.
 STREAMED = "log"
-#: Its folder of the tables a long flight computes ahead of it (``sim.INPUTS`` is this).
+#: Its folder of the tables a long flight computes ahead of it (``inputs.INPUTS`` is this).
 STREAMED_INPUTS = "inputs"
 
 

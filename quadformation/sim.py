@@ -15,7 +15,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 from tqdm import tqdm
 
@@ -26,13 +25,14 @@ from quadformation.formations import host as host_formation
 from quadformation.formations.build import build_formation
 from quadformation.forces import plant_constants
 from quadformation.frames import NX
+from quadformation.inputs import INPUTS, flight_inputs
 from quadformation.jit import uncompiled
 from quadformation.laws import host
 from quadformation.laws.base import CompiledLaw, Controller
 from quadformation.mixer import Mixer
+from quadformation.outcomes import collision_of_row, mujoco_warnings, outcome
 from quadformation.plant import MujocoPlant
-from quadformation.references import leader_reference_table
-from quadformation.results import STREAMED_INPUTS, SimResult
+from quadformation.results import SimResult
 from quadformation.scenario import Scenario
 from quadformation.scene import Scene, build_scene
 
@@ -148,40 +148,6 @@ def build_controller(sc: Scenario) -> Controller:
     except TypeError as exc:
         raise ParameterError(f"control.law = {law.name!r} (from {law.package}): its build() "
                              f"returned {type(built).__name__}: {exc}") from None
-
-
-_WHY = {loop_kernel.NONFINITE: "has a non-finite state",
-        loop_kernel.TILTED: "tilted beyond sim.max_tilt_deg",
-        loop_kernel.RUNAWAY: "went beyond sim.max_distance",
-        loop_kernel.BADCOMMAND: "got a non-finite command from its control law",
-        loop_kernel.GROUNDED: "fell below sim.min_altitude (hit the ground)",
-        loop_kernel.COLLIDED: "collided"}
-
-#: MuJoCo's warnings that mean its state can no longer be trusted (it may have reset it).
-FATAL_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
-
-
-def mujoco_warnings(data: mujoco.MjData) -> list[str]:
-    """Names and counts of the fatal MuJoCo warnings raised so far (MuJoCo's own counters)."""
-    out = []
-    for name in FATAL_WARNINGS:
-        stat = data.warning[int(getattr(mujoco.mjtWarning, name))]
-        if stat.number > 0:
-            out.append(f"{name} x{stat.number} (info {stat.lastinfo})")
-    return out
-
-
-#: What to look at, by the check that stopped a flight (the rest: an unstable flight).
-_ADVICE = {loop_kernel.BADCOMMAND: "Check the control law's commands.",
-           loop_kernel.GROUNDED: "Check the thrust the control law commands (sim.min_altitude "
-                                 "= -1 lets drones rest on the floor instead)."}
-
-
-def _divergence_message(names, drone: int, t: float, why: str, code: int = -1) -> str:
-    who = f"drone {drone} ({names[drone]}) " if drone >= 0 else ""
-    advice = _ADVICE.get(code, "Lower the formation gains, slow the leader, or check the "
-                               "parameters.")
-    return f"{who}{why} at t = {t:.3f} s; the log up to there is kept. {advice}"
 
 
 def allocate_log(T: int, n: int, law_log_size: int, *, measured: bool,
@@ -453,34 +419,6 @@ def simulate(sc: Scenario, *, duration: float | None = None, progress: bool = Fa
                      names=loop.scene.names)
 
 
-def collision_of_row(sc: Scenario, log, row: int, code: int, names) -> str:
-    """What touched what at row ``row`` of a flight that stopped with ``code``, when that
-    is a collision (COLLIDED, or GROUNDED with the collision checks on); else ""."""
-    from quadformation.obstacles import collision_checked
-    from quadformation.obstacles.collisions import describe_collision
-
-    if code not in (loop_kernel.COLLIDED, loop_kernel.GROUNDED) or not collision_checked(sc):
-        return ""
-    if code == loop_kernel.COLLIDED:
-        row -= 1  # the flight stopped after the row of the collision
-    return describe_collision(sc, log.state[min(row, len(log.state) - 1)], names)
-
-
-def outcome(names, t: np.ndarray, keep: int, code: int, drone: int, problem: str, *,
-            collision: str = "") -> tuple[int, str, str]:
-    """(rows kept, status, message) of a flight that stopped at row ``keep`` with status
-    ``code`` (and MuJoCo's ``problem``, if any); ``collision`` (:func:`collision_of_row`)
-    makes it ``"collided"``."""
-    if code == loop_kernel.OK:
-        return keep, "completed", ""
-    if collision:  # the row of the collision is the last one kept
-        return max(keep, 1), "collided", (f"{collision} at t = {t[max(keep - 1, 0)]:.3f} s; "
-                                          "the log up to there is kept")
-    why = problem or _WHY[code]
-    return max(keep, 1), "diverged", _divergence_message(names, drone, t[min(keep, len(t) - 1)],
-                                                         why, code)
-
-
 def result_of(sc: Scenario, t: np.ndarray, run, *, keep: int, status: str, message: str,
               wall: float, names: tuple[str, ...],
               unkept: frozenset[str] = frozenset()) -> SimResult:
@@ -615,124 +553,3 @@ def _check_log_room(sc: Scenario, log_dir: Path | None, law_log_size: int) -> No
             f"{keys}: the log of {sc.sim.duration:g} s for {1 + sc.n_followers} drones would "
             f"take {size / 2**30:.1f} GiB and {probe} has {free / 2**30:.1f} GiB free; "
             "choose another output folder (--out) or shorten [sim] duration")
-
-
-#: The last few leader tables, by what they are computed from: a sweep's samples mostly share
-#: the leader's path, and the table costs more than a batched world's gains (bounded; each
-#: caller gets its own copy).
-_LEADER_TABLES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _leader_table(sc: Scenario, t: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`leader_reference_table` of the scenario, computed once per distinct input."""
-    key = (repr(sc.leader), len(t), dt, sc.quadrotor.gravity)
-    hit = _LEADER_TABLES.get(key)
-    if hit is None:  # per unit mass: m (1 z_ddot) is m z_ddot to the bit
-        hit = leader_reference_table(
-            sc.leader_path(), t, yaw=np.deg2rad(sc.leader.yaw_deg),
-            gravity=sc.quadrotor.gravity, mass=1.0, feedforward=sc.leader.feedforward, dt=dt)
-        if len(_LEADER_TABLES) >= 8:
-            _LEADER_TABLES.pop(next(iter(_LEADER_TABLES)))
-        _LEADER_TABLES[key] = hit
-    return hit[0].copy(), sc.quadrotor.mass * hit[1]
-
-
-#: Sub-folder of a streamed log that holds the time and the leader's table (not log arrays);
-#: declared in :mod:`quadformation.results`, which reads the times back from it.
-INPUTS = STREAMED_INPUTS
-#: Control updates per piece of a streamed flight's time and leader table (about 30 MB of
-#: temporaries; every entry depends on its own time only, so pieces give the same bits).
-INPUT_CHUNK = 1 << 16
-
-
-def _streamed_leader_table(sc: Scenario, T: int, dt: float, directory: Path
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The control times t (T,), the leader's reference (T, 12) and thrust feedforward (T,)
-    of :func:`_leader_table`, computed piece by piece into memory-mapped files of
-    ``directory``: a long flight holds them on disk, not in memory."""
-    directory.mkdir(parents=True, exist_ok=True)
-
-    def mapped(name: str, shape: tuple) -> np.ndarray:
-        return np.lib.format.open_memmap(directory / f"{name}.npy", mode="w+", dtype=float,
-                                         shape=shape).view(np.ndarray)
-
-    t, refs, thrust_ff = (mapped("t", (T,)), mapped("leader_ref", (T, NX)),
-                          mapped("thrust_ff", (T,)))
-    path = sc.leader_path()
-    for k0 in range(0, T, INPUT_CHUNK):
-        k1 = min(k0 + INPUT_CHUNK, T)
-        t[k0:k1] = np.arange(k0, k1) * dt
-        refs[k0:k1], ff = leader_reference_table(
-            path, t[k0:k1], yaw=np.deg2rad(sc.leader.yaw_deg), gravity=sc.quadrotor.gravity,
-            mass=1.0, feedforward=sc.leader.feedforward, dt=dt)
-        thrust_ff[k0:k1] = sc.quadrotor.mass * ff
-    return t, refs, thrust_ff
-
-
-def flight_inputs(sc: Scenario, *, mixer, formation, plant, directory: Path | None = None
-                  ) -> tuple[np.ndarray, loop_kernel.Tables, loop_kernel.LoopConstants]:
-    """What a flight reads at every update, computed ahead of it: the control times t (T,),
-    the tables (the leader's reference and thrust feedforward; the disturbance tables drawn
-    from the scenario seed's generators, one per feature; the graph's neighbour table and
-    the formation strategy's fresh states) and the loop's constants, from the mixer's and
-    plant's constants and the formation strategy (a
-    :class:`~quadformation.formations.base.CompiledFormation`). A feature that is off gets
-    no table and its switch off. With ``directory`` (a streamed flight longer than :data:`INPUT_CHUNK`
-    updates) the time and the leader's table are files there, the same values."""
-    from quadformation.formations.graph import graph_arrays, graph_params
-    from quadformation.scenario import control_updates
-
-    dt = 1.0 / sc.sim.control_rate
-    T = control_updates(sc)  # the rows the log is sized for
-    # thrust_ff goes to every drone: the followers track the leader's velocity, so they
-    # share its vertical acceleration
-    if directory is not None and T > INPUT_CHUNK:
-        t, leader_refs, thrust_ff = _streamed_leader_table(sc, T, dt, directory)
-    else:
-        t = np.arange(T) * dt
-        leader_refs, thrust_ff = _leader_table(sc, t, dt)
-    n, T = 1 + sc.n_followers, len(t)
-    from quadformation import obstacles as obs
-    from quadformation import safety
-
-    safety_consts = safety.safety_params(sc)
-    rng = disturbances.feature_generators(sc.seed)
-    sensors_on, links_on = sc.sensors.active, sc.links.active
-    sensor_error = (disturbances.sensor_noise_table(sc.sensors, T, n, rng["sensors"])
-                    if sensors_on else np.zeros((0, n, NX)))
-    links = (disturbances.link_table(sc.links, T, n, rng["links"], dt=dt)
-             if links_on else np.zeros((0, n, n), dtype=np.int32))
-    wind = (disturbances.wind_table(sc.wind, t, n, rng["wind"]) if sc.wind.active
-            else np.zeros((1, n, 3)))
-    tables = loop_kernel.Tables(leader_ref=leader_refs, thrust_ff=thrust_ff,
-                                sensor_error=sensor_error, links=links, wind=wind,
-                                graph=graph_arrays(sc.graph, n),
-                                formation_state=formation.new_state(n),
-                                safety_work=safety.safety_work(n, safety_consts.mode))
-    m = sc.motors
-
-    checked = obs.collision_checked(sc)
-    consts = loop_kernel.LoopConstants(
-        mixer=mixer, graph=graph_params(sc.graph), dt_control=dt,
-        plant=plant, max_cos_tilt=math.cos(math.radians(sc.sim.max_tilt_deg)),
-        max_distance=float(sc.sim.max_distance), min_altitude=float(sc.sim.min_altitude),
-        sensors_on=sensors_on, links_on=links_on,
-        motors_on=m.active, motor_decay=math.exp(-dt / m.tau) if m.tau > 0 else 0.0,
-        motor_max_step=m.rate_limit * dt if m.rate_limit > 0 else math.inf,
-        obstacles=obs.scenario_obstacles(sc).table(),
-        collide_stop=checked and sc.sim.on_collision == "stop",
-        collide_radius=obs.collision_radius(sc), safety=safety_consts,
-        failed_from=failure_table(sc, n))
-    return t, tables, consts
-
-
-def failure_table(sc: Scenario, n_drones: int) -> np.ndarray:
-    """(N,) the control update from which each drone has failed (``formation.dropout``:
-    the first update at or after ``dropout_time``; never for the others), or (0,) without a
-    drop-out (:attr:`quadformation.loop.LoopConstants.failed_from`)."""
-    f = sc.formation
-    if not f.dropout:
-        return np.zeros(0, dtype=np.int64)
-    out = np.full(int(n_drones), np.iinfo(np.int64).max, dtype=np.int64)
-    out[f.dropout] = int(math.ceil(f.dropout_time * sc.sim.control_rate - 1e-9))
-    return out

@@ -544,7 +544,7 @@ def test_no_drop_out_is_exactly_off():
     from quadformation.loop import LoopConstants
     from quadformation.metrics import OPTIONAL
     from quadformation.scenario import load_scenario
-    from quadformation.sim import failure_table
+    from quadformation.inputs import failure_table
 
     sc = load_scenario("scenarios/x.toml")
     assert failure_table(sc, 4).shape == (0,)

@@ -44,7 +44,8 @@ def _inputs(over):
     from quadformation.formations.host import PLACEHOLDER
     from quadformation.mixer import Mixer
     from quadformation.scenario import load_scenario
-    from quadformation.sim import allocate_log, flight_inputs
+    from quadformation.inputs import flight_inputs
+    from quadformation.sim import allocate_log
 
     sc = load_scenario("x", ["sim.duration=1", "sim.final_window=0.5", *over])
     t, tab, c = flight_inputs(sc, mixer=Mixer(sc.quadrotor).constants, formation=PLACEHOLDER,

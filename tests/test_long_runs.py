@@ -11,7 +11,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from quadformation import cli, metrics, outputs, plots, sim
+from quadformation import cli, inputs, metrics, outputs, plots, sim
 from quadformation.frames import POS, Z
 from quadformation.results import STREAMED, STREAMED_INPUTS, SimResult, write_npz
 from quadformation.scenario import load_scenario
@@ -24,13 +24,13 @@ MEANS = ("leader_tracking_rmse_m", "radius_error_rms_m", "neighbour_error_rms_m"
 @pytest.fixture(scope="module")
 def streamed(tmp_path_factory):
     """A 3 s gusty flight (sensor noise and wind: every optional array) streamed to disk,
-    its time and leader tables too (sim.INPUT_CHUNK lowered): its arrays are maps."""
-    chunk, sim.INPUT_CHUNK = sim.INPUT_CHUNK, 100
+    its time and leader tables too (inputs.INPUT_CHUNK lowered): its arrays are maps."""
+    chunk, inputs.INPUT_CHUNK = inputs.INPUT_CHUNK, 100
     try:
         log = tmp_path_factory.mktemp("flight") / STREAMED
         res = simulate_quietly(load_scenario("gusty", duration=3.0), log)
     finally:
-        sim.INPUT_CHUNK = chunk
+        inputs.INPUT_CHUNK = chunk
     assert (log / STREAMED_INPUTS / "t.npy").is_file()
     return res
 
@@ -167,7 +167,7 @@ def test_a_run_too_large_for_an_npz_keeps_its_log_as_its_trajectory(tmp_path, mo
 
 
 def test_the_streamed_inputs_folder_is_the_flights():
-    assert STREAMED_INPUTS == sim.INPUTS
+    assert STREAMED_INPUTS == inputs.INPUTS
 
 
 def test_a_long_run_is_drawn_from_every_kth_sample_and_its_last(monkeypatch):

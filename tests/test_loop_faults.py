@@ -6,7 +6,8 @@ import pytest
 
 from quadformation.errors import ScenarioError
 from quadformation.scenario import load_scenario
-from quadformation.sim import Loop, mujoco_warnings, simulate
+from quadformation.outcomes import mujoco_warnings
+from quadformation.sim import Loop, simulate
 
 SHORT = ["sim.duration=1", "sim.final_window=0.5"]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from quadformation import cli, sim
+from quadformation import cli, inputs, sim
 from quadformation.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
@@ -18,11 +18,11 @@ def test_the_memory_a_flight_holds_ahead_of_the_loop_is_what_the_error_names(nam
     """cli.held_bytes counts exactly the arrays prepare_run holds: the time vector, the
     leader's table and its cached copy, and the disturbance tables that are on."""
     sc = load_scenario(name, duration=0.5)
-    sim._LEADER_TABLES.clear()
+    inputs._LEADER_TABLES.clear()
     run, t = sim.prepare_run(sc, sim.Loop.build(sc))
     tables = run.tables
     held = t.nbytes + tables.leader_ref.nbytes + tables.thrust_ff.nbytes
-    held += sum(a.nbytes for hit in sim._LEADER_TABLES.values() for a in hit)
+    held += sum(a.nbytes for hit in inputs._LEADER_TABLES.values() for a in hit)
     for feature, table in ((sc.sensors, tables.sensor_error), (sc.links, tables.links),
                            (sc.wind, tables.wind)):
         held += table.nbytes if feature.active else 0
@@ -133,23 +133,23 @@ def test_metrics_that_do_not_fit_keep_the_flight_on_disk_and_say_so(tmp_path, mo
 
 
 def test_a_long_streamed_flight_keeps_its_time_and_leader_table_on_disk(tmp_path):
-    """Longer than sim.INPUT_CHUNK updates, a streamed flight's time and leader table are
+    """Longer than inputs.INPUT_CHUNK updates, a streamed flight's time and leader table are
     files beside its log, computed piece by piece: the same bits as in memory."""
     import numpy as np
 
     from quadformation.results import STREAMED
 
-    sc = load_scenario("x", duration=1.2 * sim.INPUT_CHUNK / 250)
+    sc = load_scenario("x", duration=1.2 * inputs.INPUT_CHUNK / 250)
     loop = sim.Loop.build(sc)
     streamed, t_disk = sim.prepare_run(sc, loop, log_dir=tmp_path / STREAMED)
     memory, t_mem = sim.prepare_run(sc, loop)
-    files = {p.name for p in (tmp_path / STREAMED / sim.INPUTS).iterdir()}
+    files = {p.name for p in (tmp_path / STREAMED / inputs.INPUTS).iterdir()}
     assert files == {"t.npy", "leader_ref.npy", "thrust_ff.npy"}
     for disk, mem in ((t_disk, t_mem), (streamed.tables.leader_ref, memory.tables.leader_ref),
                       (streamed.tables.thrust_ff, memory.tables.thrust_ff)):
         assert isinstance(disk.base, np.memmap) and not isinstance(mem.base, np.memmap)
         assert disk.tobytes() == mem.tobytes()
-    assert len(t_disk) > sim.INPUT_CHUNK
+    assert len(t_disk) > inputs.INPUT_CHUNK
     assert cli.held_bytes(sc, streamed=True) == 0 < cli.held_bytes(sc)
     assert cli.mapped_bytes(sc) == sum(
         p.stat().st_size - 128 for p in (tmp_path / STREAMED).rglob("*.npy"))

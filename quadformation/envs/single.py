@@ -149,7 +149,7 @@ class FormationEnv(gym.Env):
         k_new, status, drone = run.chunk(k, k + 1, last)
         problem = ""
         if status == loop_kernel.OK:
-            from quadformation.sim import mujoco_warnings
+            from quadformation.outcomes import mujoco_warnings
 
             warned = mujoco_warnings(self._loop.plant.data)
             if warned:
@@ -185,7 +185,7 @@ class FormationEnv(gym.Env):
         return (obs, float(np.mean(reward)), terminated, truncated, info)
 
     def _finish(self, rows: int, code: int, drone: int, problem: str) -> None:
-        from quadformation.sim import outcome
+        from quadformation.outcomes import outcome
 
         self._rows, self._status, self._message = outcome(
             self._loop.scene.names, self._t, rows, code, drone, problem)

@@ -156,7 +156,7 @@ class FormationVectorEnv(VectorEnv):
 
     # --- worlds -----------------------------------------------------------------------
     def _inputs(self, w: int, options, seed) -> _WorldInputs:
-        from quadformation.sim import flight_inputs
+        from quadformation.inputs import flight_inputs
 
         try:  # full precision, whatever numpy prints
             key = tuple(option_overrides(options).items())
@@ -221,7 +221,8 @@ class FormationVectorEnv(VectorEnv):
         self._qpos0 = self._qpos.copy()
         self._ctrl = np.zeros((K, N, 4))
         self._aero = np.zeros((K, N, 6))
-        from quadformation.sim import FATAL_WARNINGS, allocate_log
+        from quadformation.outcomes import FATAL_WARNINGS
+        from quadformation.sim import allocate_log
 
         law = worlds[0].commander.law
         self._law = law
@@ -392,7 +393,7 @@ class FormationVectorEnv(VectorEnv):
                                    self._seen, self._ctrl, self._aero, self._qfrc, active,
                                    self._parked, self._status, self._drone)
         if self._warnings[self._fatal].any():  # the worlds' shared state cannot be trusted
-            from quadformation.sim import mujoco_warnings
+            from quadformation.outcomes import mujoco_warnings
 
             warned = mujoco_warnings(self._data)
             self._unbuilt = "MuJoCo warned in the worlds' shared model"
