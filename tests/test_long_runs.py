@@ -145,7 +145,7 @@ def test_trajectory_csv_in_pieces_is_the_text_of_the_whole(streamed, tmp_path, m
 def test_a_run_too_large_for_an_npz_keeps_its_log_as_its_trajectory(tmp_path, monkeypatch,
                                                                    capsys):
     monkeypatch.setattr(outputs, "NPZ_MAX_BYTES", 0)
-    monkeypatch.setattr(sim, "INPUT_CHUNK", 100)  # the times are a file too
+    monkeypatch.setattr(inputs, "INPUT_CHUNK", 100)  # the times are a file too
     out = tmp_path / "run"
     code = cli.main(["run", "x", "--no-video", "--no-progress", "--duration", "1", "--out",
                      str(out)])
