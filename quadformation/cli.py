@@ -90,6 +90,31 @@ def _seconds(s: float) -> str:
     return f"{s:.1f}" if s >= 0.1 or s == 0 else f"{s:.2g}"
 
 
+def _formation_lines(m) -> list[str]:
+    """The summary's lines of the formation layer's metrics (:mod:`formation_metrics`) and
+    the collision checks', those a metrics object has."""
+    from quadformation.formation_metrics import FORMATION_EPS
+
+    lines = []
+    if getattr(m, "n_followers", 0) and hasattr(m, "convergence_time_s"):
+        t = m.convergence_time_s
+        lines.append(f"  formation converged       {t:8.2f} s    (slot error under "
+                     f"{FORMATION_EPS * 100:g} cm from then to the end)" if t is not None else
+                     f"  formation converged       never     (slot error over "
+                     f"{FORMATION_EPS * 100:g} cm at the end)")
+    if getattr(m, "min_connectivity", None) is not None:
+        lines.append(f"  min connectivity          {m.min_connectivity:8.3f}      (smallest "
+                     "eigenvalue of L + B; 0: a follower cut off from the leader)")
+    if getattr(m, "isolated_followers", ""):
+        lines.append(f"  heard nobody              {m.isolated_followers}")
+    if getattr(m, "collisions", None) is not None:
+        first = (f", the first at {m.first_collision_s:.2f} s" if m.collisions else "")
+        clear = ("" if m.min_clearance_m is None else
+                 f"; min clearance {m.min_clearance_m:.3f} m")
+        lines.append(f"  collisions                {m.collisions:8d}{first}{clear}")
+    return lines
+
+
 def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=None) -> str:
     """The run's one-screen summary; ``total_wall_s``: s from the command's start to the
     summary (scenario, gains, compiled kernels, flight, outputs, video)."""
@@ -115,6 +140,7 @@ def _summary(sc, metrics, written, video_path, video_info=None, total_wall_s=Non
         f"  min separation            {m.min_separation_m:8.3f} m",
         f"  max tilt                  {m.max_tilt_deg:8.2f} deg",
         f"  rotor saturation          {m.rotor_saturation_fraction * 100:8.3f} % of commands",
+        *_formation_lines(m),
     ]
     if getattr(m, "dropout_follower", None) is not None:  # formation.dropout
         reform = (f"re-formed in {m.reform_time_s:.2f} s (shape residual under 1 cm)"
