@@ -58,9 +58,14 @@ def test_check_env_passes(mode):
 def test_registered_and_made_by_id():
     env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT)
     obs, info = env.reset(seed=3)
-    assert obs.shape == env.observation_space.shape == (3, 53)
+    assert obs.shape == env.observation_space.shape == (3, 14 + 3 * 2 + 3)  # relative
     assert env.action_space.shape == (3, 3)
     assert info["seed"] == 3
+    full = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT,
+                    observation="full")
+    assert full.reset(seed=3)[0].shape == full.observation_space.shape == (3, 53)
+    absolute = FormationEnv("x", overrides=SHORT, absolute=True)
+    assert absolute.observation_space.shape == (3, 29)
 
 
 @pytest.mark.parametrize("name", [pytest.param("x", marks=pytest.mark.slow), "gusty"])
@@ -313,7 +318,8 @@ def test_a_policy_that_drops_the_followers_is_terminated_with_the_crash_penalty(
     assert term and not trunc and info["status"] == "diverged"
     assert 140 < steps < 175, steps
     assert "hit the ground" in env.unwrapped.result().message
-    assert r < -env.unwrapped.reward_weights.crash
+    w = env.unwrapped.reward_weights  # the crash penalty, beyond every bounded term
+    assert r <= w.slot + w.radius + w.neighbour - w.crash < 0
 
 
 def test_step_after_termination_raises_until_reset():
@@ -326,7 +332,8 @@ def test_step_after_termination_raises_until_reset():
         if term:
             break
     assert term and not trunc and info["status"] == "diverged"
-    assert r < -env.unwrapped.reward_weights.crash  # the crash penalty
+    w = env.unwrapped.reward_weights  # the crash penalty, beyond every bounded term
+    assert r <= w.slot + w.radius + w.neighbour - w.crash < 0
     assert env.unwrapped.result().status == "diverged"
     with pytest.raises(gym.error.ResetNeeded, match="ended"):
         env.step(full)
@@ -424,16 +431,6 @@ def test_render_fps_is_the_episodes_steps_per_simulated_second():
     assert "render_fps" not in FormationEnv.metadata | FormationParallelEnv.metadata
 
 
-class _PlaceholderOptions:
-    """PettingZoo's checker resets with the placeholder ``options={"options": 1}``, which
-    the env refuses as an unknown scenario key (issue 19); this drops exactly that one."""
-
-    def reset(self, seed=None, options=None):
-        if options == {"options": 1}:
-            options = None
-        return super().reset(seed=seed, options=options)
-
-
 def test_parallel_seed_test_passes_to_the_episodes_end():
     from pettingzoo.test import parallel_seed_test
 
@@ -475,18 +472,23 @@ def test_parallel_api_test_passes_and_rewards_are_per_agent():
 
     from quadformation.envs.parallel import FormationParallelEnv
 
-    checked = type("Checked", (_PlaceholderOptions, FormationParallelEnv), {})
-    env = checked("gusty", overrides=SHORT, action_mode="thrust_torque")
-    parallel_api_test(env, num_cycles=60)
+    # as its users call it: its placeholder reset(options={"options": 1}) is not a
+    # scenario key, so the env warns and ignores it
+    env = FormationParallelEnv("gusty", overrides=SHORT, action_mode="thrust_torque")
+    with pytest.warns(UserWarning, match=r"reset options 'options': not scenario keys, "
+                                         r"ignored .*tables and top-level keys: aero"):
+        parallel_api_test(env, num_cycles=60)
     env = FormationParallelEnv("x", overrides=SHORT)
-    with pytest.raises(ScenarioError, match=r"^reset options options: unknown.*the placeholder "
-                                            r"PettingZoo's parallel_api_test resets with"):
-        env.reset(options={"options": 1})
+    # what looks like a scenario key is one, and refused with the accepted names
     with pytest.raises(ScenarioError, match=r"^reset options plant\.mas: .*did you mean 'mass'"):
         env.reset(options={"plant.mas": 1.2})
+    with pytest.raises(ScenarioError, match=r"^reset options windd: unknown.*accepted"):
+        env.reset(options={"windd": {"mean": [1.0, 0.0, 0.0]}})
+    with pytest.raises(ScenarioError, match=r"reset options sim: .*table"):
+        env.reset(options={"sim": 1})
     obs, infos = env.reset(seed=1)
     assert env.agents == ["follower_1", "follower_2", "follower_3"]
-    assert obs["follower_2"].shape == env.observation_space("follower_2").shape == (53,)
+    assert obs["follower_2"].shape == env.observation_space("follower_2").shape == (23,)
     zero = {a: np.zeros(3) for a in env.agents}
     obs, rew, term, trunc, info = env.step(zero)
     assert len(set(rew.values())) == 3 and not any(term.values())
@@ -666,7 +668,7 @@ def test_compiled_observations_and_rewards_give_numpys_bits():
     """observe.py's kernels give the bits of the NumPy expressions of its docstring: the
     norms summed x, y, z in that order, a NaN-propagating min, the mean of squares summed
     then divided (random states, one world with a NaN, followers 1 to 4)."""
-    from quadformation.envs.observe import Observer, RewardWeights
+    from quadformation.envs.observe import Observer, RewardWeights, Tasks, step_rewards
     from quadformation.layout import NX, POS
 
     rng = np.random.default_rng(7)
@@ -688,7 +690,9 @@ def test_compiled_observations_and_rewards_give_numpys_bits():
                 if n > 1 else np.zeros((W, n)))
         assert np.array_equal(got[..., c + 1], near.astype(np.float32), equal_nan=True)
         assert np.array_equal(got[..., NX:2 * NX], lead.astype(np.float32))
-        terms = ob.terms(x, radius, d)
+        task = Tasks(shape=rng.normal(size=(W, n, 3)),
+                     match=np.stack([rng.permutation(n) for _ in range(W)]))
+        terms = ob.task_terms(x, task, radius, d)
         p = x[..., POS]
         r_err = np.abs(np.linalg.norm(p[:, 1:] - p[:, :1], axis=-1) - radius[:, None])
         assert np.array_equal(terms["radius_error"], r_err, equal_nan=True)
@@ -698,11 +702,37 @@ def test_compiled_observations_and_rewards_give_numpys_bits():
             n_err = np.abs(dist.min(axis=-1) - d[:, None])
             assert np.array_equal(terms["neighbour_error"], n_err, equal_nan=True)
             assert np.isnan(terms["neighbour_error"][1]).any()
+        tilt = np.arccos(np.clip(np.cos(x[:, 1:, 0]) * np.cos(x[:, 1:, 2]), -1, 1))
+        np.testing.assert_allclose(terms["tilt"], tilt, rtol=1e-15, atol=1e-15)
+        for w_ in (0, 2):  # the slots: the best yaw of the shape about the leader
+            v = task.shape[w_][task.match[w_]]
+            h = p[w_, 1:] - p[w_, :1]
+
+            def cost(yaw):
+                c, s_ = np.cos(yaw), np.sin(yaw)
+                turned = np.stack([c * v[:, 0] - s_ * v[:, 1], s_ * v[:, 0] + c * v[:, 1],
+                                   v[:, 2]], axis=-1)
+                return np.linalg.norm(h - turned, axis=-1)
+
+            grid = np.linspace(-np.pi, np.pi, 20001)
+            best = min(grid, key=lambda y: np.sum(cost(y) ** 2))
+            np.testing.assert_allclose(terms["slot_error"][w_], cost(best), atol=1e-3)
+            assert np.sum(terms["slot_error"][w_] ** 2) <= np.sum(cost(best) ** 2) + 1e-12
         a, term, w = rng.uniform(-1, 1, (W, n, 4)), np.array([False, True, False]), RewardWeights()
-        r = -(w.radius * terms["radius_error"] + w.neighbour * terms["neighbour_error"]
-              + w.tilt * terms["tilt"] + w.effort * np.mean(np.square(a), axis=-1))
-        assert np.array_equal(ob.rewards(terms, a, term, w), r - w.crash * term[:, None],
-                              equal_nan=True)
+        close = np.nan_to_num(np.exp(-np.stack([terms["slot_error"] / w.slot_scale,
+                                                terms["radius_error"] / w.radius_scale,
+                                                terms["neighbour_error"] / w.neighbour_scale])),
+                              nan=0.0)
+        r = (w.slot * close[0] + w.radius * close[1] + w.neighbour * close[2]
+             - w.effort * np.nan_to_num(terms["tilt"], nan=np.pi)
+             - w.residual * np.mean(np.square(a), axis=-1))
+        acc = np.zeros((W, n))
+        ob.accumulate(terms, a, np.ones(W, dtype=bool), w, acc)
+        ob.accumulate(terms, a, np.array([True, True, False]), w, acc)
+        np.testing.assert_allclose(acc, r * np.array([2, 2, 1])[:, None], rtol=1e-14)
+        got = step_rewards(acc, np.array([2, 2, 1]), term, w)
+        np.testing.assert_allclose(got, r - w.crash * term[:, None], rtol=1e-14)
+        assert (r <= w.slot + w.radius + w.neighbour).all()
 
 
 def test_the_observation_at_truncation_shows_the_formations_references():
@@ -714,7 +744,7 @@ def test_the_observation_at_truncation_shows_the_formations_references():
     from quadformation.envs.actions import REFERENCE_SCALE
     from quadformation.layout import POS
 
-    env = FormationEnv("x", overrides=SHORT)
+    env = FormationEnv("x", overrides=SHORT, observation="full")  # it shows the references
     n = env.action_space.shape
     last = np.full(n, 0.8)
     seen, _, _ = fly(env, [np.full(n, 0.3)] * 49 + [last], seed=4)

@@ -11,9 +11,9 @@ Per step, for the worlds ``active`` marks, with each world at its own update ``k
    drone of every active world, the physics of all worlds at once (the wrench path, as
    :func:`quadformation.batch.fly_batch_chunk`: parked worlds held still), then steps 1-4
    (:func:`quadformation.loop.sense_step`) of update ``k[w] + 1``;
-3. :func:`observe_worlds`: the followers' observations and formation errors at each
-   world's row (:func:`quadformation.envs.observe.observation_of`,
-   :func:`~quadformation.envs.observe.formation_errors_of`).
+3. :func:`task_terms_worlds`: the reward's error terms at each world's row, and at the
+   step's end :func:`observe_worlds`: the followers' observations
+   (:mod:`quadformation.envs.observe`).
 
 World w's records are :func:`quadformation.batch.world_of` views of the stacked ones, so
 each kernel here is the loop's own per-world code; a world's log equals its single
@@ -28,7 +28,8 @@ from quadformation import loop as loop_kernel
 from quadformation import mjc
 from quadformation.batch import _park, world_of
 from quadformation.envs.actions import shift_references
-from quadformation.envs.observe import formation_errors_of, observation_of
+from quadformation.envs.observe import (observation_of, relative_observation_of,
+                                        task_terms_of)
 from quadformation.forces import joint_forces
 from quadformation.jit import kernel
 
@@ -125,16 +126,22 @@ def advance_worlds(k, model, data, nsub, qpos, qvel, consts, tables, log, seen, 
 
 
 @kernel
-def observe_worlds(rows, log, links, sensors, links_on, others, radius, d, rec, obs, r_err,
-                   n_err, x):
-    """Every world's followers' observations obs (W, n, obs_size) float32 and formation
-    errors r_err, n_err (W, n) at its row rows[w], and the true states x (W, N, 12) there.
+def observe_worlds(rows, which, log, links, sensors, links_on, others, radius, d, relative,
+                   shape, match, last, absolute, rec, pos, lead, slots, obs):
+    """The followers' observations obs[w] (n, size) float32 of every world ``which`` marks,
+    at its row rows[w]: the relative ones where ``relative``
+    (:func:`~quadformation.envs.observe.relative_observation_of`: shape (W, n, 3), match
+    (W, n) the worlds' tasks, last (W, n, dim) their last actions), else the full ones
+    (:func:`~quadformation.envs.observe.observation_of`).
 
     Follower i of world w has of drone s its measured state (log.measured where sensors[w],
     else log.state) at row links[w, rows[w], i, s] where links_on[w] (the link table's
-    delayed and lost updates), else at rows[w]; rec (N, 12) is scratch for those rows.
+    delayed and lost updates), else at rows[w]; rec (N, 12) is scratch for those rows, and
+    pos (n, 3), lead (3,), slots (n, 3) for the slots.
     """
     for w in range(rows.shape[0]):
+        if not which[w]:
+            continue
         row = rows[w]
         measured = log.measured[w] if sensors[w] else log.state[w]
         for i in range(1, rec.shape[0]):
@@ -146,12 +153,24 @@ def observe_worlds(rows, log, links, sensors, links_on, others, radius, d, rec, 
                 seen = rec
             else:
                 seen = measured[row]
-            observation_of(measured[row, i], seen, log.ref[w, row, i], radius[w], d[w],
-                           others[i - 1], obs[w, i - 1])
-        for i in range(x.shape[1]):
-            for j in range(x.shape[2]):
-                x[w, i, j] = log.state[w, row, i, j]
-        formation_errors_of(x[w], radius[w], d[w], r_err[w], n_err[w])
+            if relative:
+                relative_observation_of(i - 1, measured[row, i], seen, shape[w], match[w],
+                                        last[w, i - 1], radius[w], d[w], others[i - 1],
+                                        absolute, pos, lead, slots, obs[w, i - 1])
+            else:
+                observation_of(measured[row, i], seen, log.ref[w, row, i], radius[w], d[w],
+                               others[i - 1], obs[w, i - 1])
+
+
+@kernel
+def task_terms_worlds(rows, which, log, shape, match, radius, d, pos, lead, slots, slot_err,
+                      r_err, n_err, tilt):
+    """The reward's error terms (W, n) of every world ``which`` marks, from its true states
+    at row rows[w] (:func:`~quadformation.envs.observe.task_terms_of`)."""
+    for w in range(rows.shape[0]):
+        if which[w]:
+            task_terms_of(log.state[w, rows[w]], shape[w], match[w], radius[w], d[w], pos,
+                          lead, slots, slot_err[w], r_err[w], n_err[w], tilt[w])
 
 
 @kernel(cache=False)

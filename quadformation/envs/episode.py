@@ -18,33 +18,68 @@ import numpy as np
 from quadformation.config.fields import toml_value
 from quadformation.config.loader import relabel_overrides, renamed_overrides
 from quadformation.envs.actions import ACTION_DIM, MODES, Commander
-from quadformation.envs.observe import Observer, finite_or_zero
+from quadformation.envs.observe import OBSERVATIONS, Observer, Tasks, finite_or_zero, relative_size
 from quadformation.errors import ParameterError, ScenarioError
 from quadformation.layout import NX
 from quadformation.scenario import Scenario, load_scenario
 
 
-def option_items(options) -> dict[str, object]:
+def option_items(options, *, top: bool = True) -> dict[str, object]:
     """A reset's ``options`` as dotted scenario keys to values: a nested mapping's keys are
     read as dotted (``{"control": {"law": "lqr"}}`` is ``control.law``), so an option
-    changes the keys it names and leaves the rest of their table as the scenario has it."""
+    changes the keys it names and leaves the rest of their table as the scenario has it.
+
+    A key is a scenario key, validated as ``--set`` (an unknown one refused with the
+    accepted names), when it holds a dot, names a scenario table or top-level key, or holds
+    a mapping. Any other key (a plain name such as PettingZoo's ``parallel_api_test``
+    placeholder ``{"options": 1}``) is not the env's: it is ignored with a warning that
+    names the scenario's tables and top-level keys (:func:`foreign_options`)."""
     if options is None:
         return {}
     if not isinstance(options, dict):
         raise ValueError(f"reset(options=...) takes a dict of scenario keys (e.g. "
                          f"{{'wind.mean': [2.0, 0.0, 0.0]}}), got {type(options).__name__}")
     out = {}
+    foreign = foreign_options(options) if top else []
     for key, value in options.items():
+        if key in foreign:
+            continue
         if not isinstance(key, str) or not key:
             raise ValueError(f"reset options: key {key!r} is not a dotted scenario key")
         if isinstance(value, dict):
             if not value:
                 raise ValueError(f"reset options: {key} = {{}} names no key of [{key}]; give "
                                  f"the keys to change, e.g. {{'{key}.NAME': value}}")
-            out.update({f"{key}.{k}": v for k, v in option_items(value).items()})
+            out.update({f"{key}.{k}": v
+                        for k, v in option_items(value, top=False).items()})
         else:
             out[key] = value
     return out
+
+
+def scenario_names() -> list[str]:
+    """The scenario's top-level keys and tables (plug-in laws' tables included)."""
+    from quadformation.config.scenario import TOP_LEVEL, sections
+
+    return list(TOP_LEVEL) + list(sections())
+
+
+def foreign_options(options: dict) -> list:
+    """The keys of a reset's ``options`` that are not scenario keys (:func:`option_items`):
+    plain names (no dot) of no scenario table or top-level key, with a value that is not a
+    mapping. Each is reported by a warning (Gymnasium's logger) and otherwise ignored."""
+    names = set(scenario_names())
+    foreign = [k for k, v in options.items()
+               if isinstance(k, str) and k and "." not in k and k not in names
+               and not isinstance(v, dict)]
+    if foreign:
+        import gymnasium as gym
+
+        gym.logger.warn(
+            f"reset options {', '.join(map(repr, foreign))}: not scenario keys, ignored (a "
+            "scenario key is dotted, 'TABLE.KEY', or a top-level key; tables and top-level "
+            f"keys: {', '.join(sorted(names))})")
+    return foreign
 
 
 def option_overrides(options) -> dict[str, str]:
@@ -101,11 +136,7 @@ def load_episode(scenario, overrides: list[str], options, seed: int | None) -> S
     except ScenarioError as exc:
         if not options:
             raise
-        text = _as_options(str(exc), keys)
-        if "options" in options and "'options'" in text:
-            text += ("; {'options': 1} is the placeholder PettingZoo's parallel_api_test "
-                     "resets with: drop it before the env's reset (docs/envs.md)")
-        raise ScenarioError(text) from None
+        raise ScenarioError(_as_options(str(exc), keys)) from None
     return sc.replace(source=_label(sc.source, keys))
 
 
@@ -157,12 +188,13 @@ def checked_render_size(size) -> tuple[int, int]:
     return int(width), int(height)
 
 
-def render_fps(sc: Scenario) -> int | float:
-    """Steps an episode of ``sc`` takes per simulated second, its ``sim.control_rate`` (an
-    int when whole): an env's ``metadata["render_fps"]``, as Gymnasium has it (a MuJoCo
-    env's is 1 / dt), so that a recorder that keeps a frame per step (``RecordVideo``)
-    plays the episode at its own pace."""
-    rate = float(sc.sim.control_rate)
+def render_fps(sc: Scenario, policy_rate=None) -> int | float:
+    """Steps an episode of ``sc`` takes per simulated second, its ``sim.control_rate`` over
+    the control updates of a step (``policy_rate``; an int when whole): an env's
+    ``metadata["render_fps"]``, as Gymnasium has it (a MuJoCo env's is 1 / dt), so that a
+    recorder that keeps a frame per step (``RecordVideo``) plays the episode at its own
+    pace."""
+    rate = float(sc.sim.control_rate) / updates_per_step(sc, policy_rate)
     return int(rate) if rate.is_integer() else rate
 
 
@@ -254,10 +286,51 @@ def build_commander(sc: Scenario, action_mode: str, base: str | None = None) -> 
         raise ScenarioError(f"{sc.source}: {exc}") from None
 
 
+def check_observation(observation: str, absolute) -> None:
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"observation = {observation!r}; accepted: {', '.join(OBSERVATIONS)}")
+    if not isinstance(absolute, bool):
+        raise ValueError(f"absolute = {absolute!r}: expected True or False")
+    if absolute and observation != "relative":
+        raise ValueError("absolute=True adds the absolute position and velocity to the "
+                         "relative observation; the full one holds them already")
+
+
+def observation_size(observation: str, n: int, dim: int, absolute: bool) -> int:
+    """Entries of one follower's observation (:mod:`quadformation.envs.observe`)."""
+    return relative_size(n, dim, absolute) if observation == "relative" else Observer(n).size
+
+
+def updates_per_step(sc: Scenario, policy_rate, where: str = "policy_rate") -> int:
+    """Control updates one env step flies: ``sim.control_rate / policy_rate``, a whole
+    number (None: 1, a step per control update).
+
+    Raises
+    ------
+    ValueError
+        naming the rates and the policy rates that divide the control rate.
+    """
+    if policy_rate is None:
+        return 1
+    rate = float(sc.sim.control_rate)
+    if isinstance(policy_rate, bool) or not isinstance(policy_rate, (int, float, np.number)) \
+            or not np.isfinite(policy_rate) or policy_rate <= 0:
+        raise ValueError(f"{where} = {policy_rate!r}: expected a rate in Hz > 0 or None")
+    m = rate / float(policy_rate)
+    if abs(m - round(m)) > 1e-9 or round(m) < 1:
+        ok = [rate / k for k in range(1, 26) if (rate / k).is_integer()]
+        raise ValueError(f"{where} = {policy_rate!r} Hz does not divide sim.control_rate = "
+                         f"{rate:g} Hz into whole control updates per step; accepted, e.g.: "
+                         + ", ".join(f"{r:g}" for r in ok) + " (or None: the control rate)")
+    return int(round(m))
+
+
 def follower_observations(observer: Observer, measured: np.ndarray, links: np.ndarray | None,
-                          row: int, ref: np.ndarray, radius: np.ndarray, d: np.ndarray
+                          row: int, ref: np.ndarray, radius: np.ndarray, d: np.ndarray,
+                          kind: str = "full", task: Tasks | None = None,
+                          last: np.ndarray | None = None, absolute: bool = False
                           ) -> np.ndarray:
-    """(n, obs_size) float32 the followers' observations at control update ``row``
+    """(n, size) float32 the followers' observations at control update ``row``
     (:mod:`quadformation.envs.observe`; NaN entries 0).
 
     Parameters
@@ -266,10 +339,15 @@ def follower_observations(observer: Observer, measured: np.ndarray, links: np.nd
     links : (T, N, N) the flight's link table (:func:`disturbances.link_table`), or None
         with ``[links]`` off.
     ref : (N, 12) the loop's references at ``row``.  radius, d : (1,) m, R and d.
+    kind : ``"full"`` or ``"relative"``; the latter reads ``task`` (one world's
+        :class:`Tasks`), ``last`` (n, dim) the last actions and ``absolute``.
     """
     rows = None if links is None else links[row][None, 1:]
     received = observer.received(measured[None] if rows is not None else measured[row][None],
                                  rows)
+    if kind == "relative":
+        return finite_or_zero(observer.relative(measured[row][None, 1:], received, task,
+                                                last[None], radius, d, absolute)[0])
     return finite_or_zero(observer.observe(measured[row][None, 1:], received, ref[None],
                                            radius, d)[0])
 
@@ -298,18 +376,25 @@ class PolicyLaw:
     sc : the flight's scenario (its seed: the link table).
     policy : ``policy(obs) -> action``: obs (n, obs_size) float32, action (n, dim) in the
         env's action space (clipped to [-1, 1] as the env clips it).
-    action_mode : the env's action mode.
+    action_mode, policy_rate, observation, absolute : the env's (:class:`FormationEnv`):
+        the policy is asked at every ``sim.control_rate / policy_rate``-th update and its
+        action held in between.
     base : the law the actions act on (and the leader's): a registered law's name; None:
         the scenario's ``control.law``.
     name : what results call the law.
     """
 
     def __init__(self, sc: Scenario, policy, *, action_mode: str = "reference",
-                 base: str | None = "pdc", name: str = "policy"):
+                 base: str | None = "pdc", name: str = "policy", policy_rate=None,
+                 observation: str = "relative", absolute: bool = False):
         from quadformation import disturbances
         from quadformation.config.scenario import control_updates
 
         check_mode(action_mode)
+        check_observation(observation, absolute)
+        self.updates = updates_per_step(sc, policy_rate)
+        self.observation, self.absolute = observation, absolute
+        self.task = Tasks.of([sc])
         self.policy = policy
         self.inner = EpisodeLaw(build_commander(sc, action_mode, base))
         self.name = name
@@ -330,6 +415,7 @@ class PolicyLaw:
 
     def reset(self, n_drones: int, dt: float) -> None:
         self.inner.reset(n_drones, dt)
+        self.inner.action = np.zeros(self.shape)
         self.measured[:] = np.nan
         self.k = 0
 
@@ -339,12 +425,17 @@ class PolicyLaw:
         k = self.k
         self.measured[k] = x
         return follower_observations(self.observer, self.measured, self.links, k, ref,
-                                     self.radius, self.d)
+                                     self.radius, self.d, self.observation, self.task,
+                                     self.inner.action, self.absolute)
 
     def update(self, t: float, x: np.ndarray, ref: np.ndarray, thrust_ff: float):
-        obs = self.observe(x, ref)
-        if self.k < len(self.measured) - 1 or self.k == 0:
-            self.inner.action = checked_action(self.policy(obs), self.shape, self.space)[0]
+        if self.k % self.updates:  # within a step: the action held
+            self.measured[self.k] = x
+        else:
+            obs = self.observe(x, ref)
+            if self.k < len(self.measured) - 1 or self.k == 0:
+                self.inner.action = checked_action(self.policy(obs), self.shape,
+                                                   self.space)[0]
         # else the final row: its command is logged without physics, from the last action,
         # as the env's episode ends (its final observation comes with `truncated`)
         self.inner.k = self.k
@@ -353,18 +444,19 @@ class PolicyLaw:
 
 
 def policy_law(policy, *, name: str = "policy", base: str = "pdc",
-               action_mode: str = "reference", doc: str = ""):
+               action_mode: str = "reference", doc: str = "", **env):
     """A :class:`~quadformation.laws.Law` (for :func:`quadformation.laws.register`) that
     flies ``policy`` as :class:`PolicyLaw` on the law ``base``: ``control.law = name``
     then selects it in scenarios and sweeps (in the process that registered it: a sweep
-    flies it on an in-process executor). It logs what ``base`` logs."""
+    flies it on an in-process executor). It logs what ``base`` logs. ``env``: the env's
+    ``policy_rate``, ``observation`` and ``absolute`` (:class:`PolicyLaw`)."""
     from quadformation.config.registry import Law, get_law
 
     check_mode(action_mode)
     law = get_law(base)
     return Law(name=name, log_name=law.log_name, log_size=law.log_size,
                build=lambda sc: PolicyLaw(sc, policy, action_mode=action_mode, base=base,
-                                          name=name),
+                                          name=name, **env),
                doc=doc or f"a policy of the env's {action_mode} mode on {base}")
 
 

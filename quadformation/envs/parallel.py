@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from quadformation.envs.observe import TERMS
 from quadformation.envs.single import ARGS, RENDER_SIZE, FormationEnv
 
 
@@ -26,12 +27,14 @@ class FormationParallelEnv(ParallelEnv):
 
     def __init__(self, scenario="x", overrides=(), action_mode: str = "reference",
                  reward_weights=None, render_mode: str | None = None,
-                 render_size=RENDER_SIZE, **unknown):
+                 render_size=RENDER_SIZE, policy_rate=None, observation: str = "relative",
+                 absolute: bool = False, **unknown):
         if unknown:
             raise TypeError(f"FormationParallelEnv: unknown argument(s) "
                             f"{', '.join(sorted(unknown))}; accepted: {', '.join(ARGS)}")
         self.env = FormationEnv(scenario, overrides, action_mode, reward_weights, render_mode,
-                                render_size)
+                                render_size, policy_rate=policy_rate, observation=observation,
+                                absolute=absolute)
         self.render_mode = render_mode
         self.metadata = {**type(self).metadata, "render_fps": self.env.metadata["render_fps"]}
         n = self.env.n_followers
@@ -77,7 +80,7 @@ class FormationParallelEnv(ParallelEnv):
         obs, _, term, trunc, info = self.env.step(a)
         rewards = self.env.last_rewards
         agents = self.agents
-        per = {k: info[k] for k in ("radius_error", "neighbour_error", "tilt")}
+        per = {k: info[k] for k in TERMS}
         shared = {k: v for k, v in info.items() if k not in per}
         infos = {name: {**shared, **{k: float(v[i]) for k, v in per.items()}}
                  for i, name in enumerate(agents)}

@@ -19,14 +19,16 @@ from gymnasium import spaces
 from quadformation import loop as loop_kernel
 from quadformation.envs.actions import ACTION_DIM
 from quadformation.envs.episode import (EpisodeLaw, build_commander, check_mode,
-                                        check_same_structure, checked_action,
-                                        checked_render_size, draws_undone_if_raising,
-                                        episode_steps, follower_observations, load_episode,
-                                        render_fps)
-from quadformation.envs.observe import Observer, RewardWeights
+                                        check_observation, check_same_structure,
+                                        checked_action, checked_render_size,
+                                        draws_undone_if_raising, episode_steps,
+                                        follower_observations, load_episode,
+                                        observation_size, render_fps, updates_per_step)
+from quadformation.envs.observe import TERMS, Observer, RewardWeights, Tasks, step_rewards
 
 #: Constructor arguments of the env (unknown ones are refused with these names).
-ARGS = ("scenario", "overrides", "action_mode", "reward_weights", "render_mode", "render_size")
+ARGS = ("scenario", "overrides", "action_mode", "reward_weights", "render_mode", "render_size",
+        "policy_rate", "observation", "absolute")
 #: (width, height) px of ``render()``'s frames by default: the videos' 1280 x 720 scaled by
 #: 2/3, their layout (HUD, legend, inset map, line widths scale with the height; at 480 px
 #: MuJoCo's font steps give the HUD text exactly 2/3 of its size in the videos).
@@ -47,9 +49,16 @@ class FormationEnv(gym.Env):
         shows at the end of the episode so far.
     render_size : (width, height) px of those frames, even whole numbers (default
         :data:`RENDER_SIZE`).
+    policy_rate : Hz, the steps per simulated second: an action is held over the
+        ``sim.control_rate / policy_rate`` control updates of a step (a whole number), and
+        the step's reward is their mean (:mod:`quadformation.envs.observe`); None (the
+        default): one control update per step.
+    observation : ``"relative"`` (default) or ``"full"`` (:mod:`quadformation.envs.observe`).
+    absolute : the relative observation with the follower's absolute position and velocity.
 
     Spaces: actions Box(-1, 1, (n, dim), float32), one row per follower (dim 3 in
-    ``reference`` mode, else 4); observations Box(-inf, inf, (n, 12 (n + 1) + 5), float32).
+    ``reference`` mode, else 4); observations Box(-inf, inf, (n, size), float32), size
+    ``14 + 3 (n - 1) + dim`` (relative; + 6 absolute) or ``12 (n + 1) + 5`` (full).
     """
 
     #: an instance's adds ``render_fps``: its episode's steps per second (episode.render_fps)
@@ -57,11 +66,14 @@ class FormationEnv(gym.Env):
 
     def __init__(self, scenario="x", overrides=(), action_mode: str = "reference",
                  reward_weights=None, render_mode: str | None = None,
-                 render_size=RENDER_SIZE, **unknown):
+                 render_size=RENDER_SIZE, policy_rate=None, observation: str = "relative",
+                 absolute: bool = False, **unknown):
         if unknown:
             raise TypeError(f"FormationEnv: unknown argument(s) {', '.join(sorted(unknown))}; "
                             f"accepted: {', '.join(ARGS)}")
         check_mode(action_mode)
+        check_observation(observation, absolute)
+        self.observation, self.absolute, self.policy_rate = observation, absolute, policy_rate
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode = {render_mode!r}; accepted: None, "
                              f"{', '.join(self.metadata['render_modes'])}")
@@ -75,15 +87,16 @@ class FormationEnv(gym.Env):
         self.render_size = checked_render_size(render_size)
         sc = load_episode(scenario, self.overrides, None, None)
         build_commander(sc, action_mode)  # a law it cannot fly is refused here, not at reset
-        self.n_followers = sc.n_followers
+        self._updates = updates_per_step(sc, policy_rate)
+        self.n_followers = n = sc.n_followers
         self.scenario = sc
-        self.metadata = {**type(self).metadata, "render_fps": render_fps(sc)}
-        self.observer = Observer(sc.n_followers)
-        self.action_space = spaces.Box(-1.0, 1.0, (sc.n_followers, ACTION_DIM[action_mode]),
-                                       dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf,
-                                            (sc.n_followers, self.observer.size),
-                                            dtype=np.float32)
+        self.metadata = {**type(self).metadata, "render_fps": render_fps(sc, policy_rate)}
+        self.observer = Observer(n)
+        dim = ACTION_DIM[action_mode]
+        self.action_space = spaces.Box(-1.0, 1.0, (n, dim), dtype=np.float32)
+        self.observation_space = spaces.Box(
+            -np.inf, np.inf, (n, observation_size(observation, n, dim, absolute)),
+            dtype=np.float32)
         self._run = None
         self._reset_failed = False
         self._episodes = 0
@@ -107,11 +120,18 @@ class FormationEnv(gym.Env):
                 seed = int(self.np_random.integers(2**63))
             sc = load_episode(self.scenario_name, self.overrides, options, seed)
             check_same_structure(sc, self.n_followers, "reset")
+            updates = updates_per_step(sc, self.policy_rate)
             law = EpisodeLaw(build_commander(sc, self.action_mode))
             loop = Loop.build(sc, law=law)
             run, t = prepare_run(sc, loop)
         self._law = law
-        self.metadata = {**self.metadata, "render_fps": render_fps(sc)}  # options may set it
+        self._updates = updates
+        self._task = Tasks.of([sc])
+        self._last_action = np.zeros(self.action_space.shape)
+        self._terms = {name: np.zeros((1, self.n_followers)) for name in TERMS}
+        self._acc = np.zeros((1, self.n_followers))
+        # options may set the control rate
+        self.metadata = {**self.metadata, "render_fps": render_fps(sc, self.policy_rate)}
         self._law.ref_log = run.log.ref
         self.scenario, self._loop, self._run, self._t = sc, loop, run, t
         self._n_steps = episode_steps(sc)
@@ -136,16 +156,47 @@ class FormationEnv(gym.Env):
             raise gym.error.ResetNeeded(f"{type(self).__name__}.{what}() before reset(){after}")
 
     def step(self, action):
+        """Fly the action over the step's control updates (``policy_rate``); the reward is
+        their mean (:mod:`quadformation.envs.observe`), the observation the last one's."""
         self._check_started("step")
         if self._done:
             raise gym.error.ResetNeeded(
                 f"FormationEnv.step() after the episode ended ({self._status}); call reset()")
         a, outside = checked_action(action, self.action_space.shape, self.action_space)
         self._clipped_total += outside
+        self._law.action = a
+        acc, one = self._acc, np.ones(1, dtype=bool)
+        acc[:] = 0.0
+        obs, updates, terminated, truncated = None, 0, False, False
+        wall0 = time.perf_counter()
+        while True:
+            row, terminated, truncated, obs = self._update()
+            updates += 1
+            terms = self.observer.task_terms(self._run.log.state[row][None], self._task,
+                                             self._radius, self._d, out=self._terms)
+            self.observer.accumulate(terms, a[None], one, self.reward_weights, acc)
+            if terminated or truncated or updates == self._updates:
+                break
+        self._wall += time.perf_counter() - wall0
+        self._last_action = a
+        reward = step_rewards(acc, np.array([updates]), np.array([terminated]),
+                              self.reward_weights)[0]
+        self.last_rewards = reward  # (n,) per follower (the parallel env's rewards)
+        info = {"t": float(self._t[row]), "clipped": outside,
+                "clipped_total": self._clipped_total,
+                **{name: v[0].copy() for name, v in terms.items()}}
+        if self._done:
+            info.update(self._final_info())
+        if obs is None:
+            obs = self._observe(row)
+        return (obs, float(np.mean(reward)), terminated, truncated, info)
+
+    def _update(self):
+        """One control update of the current action: (row of the true states it ends at,
+        terminated, truncated, the observation at truncation or None)."""
         run, k, last = self._run, self._k, self._n_steps
         obs = None
-        self._law.action, self._law.k = a, k
-        wall0 = time.perf_counter()
+        self._law.k = k
         k_new, status, drone = run.chunk(k, k + 1, last)
         problem = ""
         if status == loop_kernel.OK:
@@ -165,24 +216,13 @@ class FormationEnv(gym.Env):
             if row == last:  # the final row's commands, as a run logs them (no physics)
                 # observed first: from the formation's references, as every other row, not
                 # the ones the final action shifts (which the log keeps, as flown)
+                self._last_action = self._law.action
                 obs = self._observe(row)
                 self._law.k = row
                 run.chunk(row, row + 1, last)
                 truncated = True
                 self._finish(last + 1, loop_kernel.OK, -1, "")
-        self._wall += time.perf_counter() - wall0
-        terms = self.observer.terms(run.log.state[row][None], self._radius, self._d)
-        reward = self.observer.rewards(terms, a[None], np.array([terminated]),
-                                       self.reward_weights)[0]
-        self.last_rewards = reward  # (n,) per follower (the parallel env's rewards)
-        info = {"t": float(self._t[row]), "clipped": outside,
-                "clipped_total": self._clipped_total,
-                **{name: v[0] for name, v in terms.items()}}
-        if self._done:
-            info.update(self._final_info())
-        if obs is None:
-            obs = self._observe(row)
-        return (obs, float(np.mean(reward)), terminated, truncated, info)
+        return row, terminated, truncated, obs
 
     def _finish(self, rows: int, code: int, drone: int, problem: str) -> None:
         from quadformation.sim import outcome
@@ -204,7 +244,8 @@ class FormationEnv(gym.Env):
         return follower_observations(self.observer,
                                      log.measured if c.sensors_on else log.state,
                                      self._run.tables.links if c.links_on else None, row,
-                                     log.ref[row], self._radius, self._d)
+                                     log.ref[row], self._radius, self._d, self.observation,
+                                     self._task, self._last_action, self.absolute)
 
     def law_action(self) -> np.ndarray:
         """The action (n, 4) with which the scenario's own law would fly the followers now

@@ -38,10 +38,12 @@ from quadformation.disturbances import plant_params
 from quadformation.errors import DivergenceError, QuadformationError
 from quadformation.envs import batched
 from quadformation.envs.actions import ACTION_DIM, REFERENCE_SCALE, Commander
-from quadformation.envs.episode import (build_commander, check_mode, check_same_structure,
-                                        checked_action, draws_undone_if_raising,
-                                        episode_steps, load_episode, option_overrides)
-from quadformation.envs.observe import Observer, RewardWeights, finite_or_zero, tilt_of
+from quadformation.envs.episode import (build_commander, check_mode, check_observation,
+                                        check_same_structure, checked_action,
+                                        draws_undone_if_raising, episode_steps, load_episode,
+                                        observation_size, option_overrides, updates_per_step)
+from quadformation.envs.observe import (TERMS, Observer, RewardWeights, Tasks,
+                                        finite_or_zero, step_rewards)
 from quadformation.forces import plant_constants
 from quadformation.formation import FollowerReferences
 from quadformation.layout import NX
@@ -76,6 +78,7 @@ class _Shared:
     mixer: object
     formation: object
     plant: object
+    task: Tasks
 
 
 @dataclasses.dataclass
@@ -101,12 +104,21 @@ class FormationVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, scenario="x", overrides=(),
                  action_mode: str = "reference", reward_weights=None, render_mode=None,
-                 episode_options=None, **unknown):
+                 episode_options=None, policy_rate=None, observation: str = "relative",
+                 absolute: bool = False, autoreset_mode=AutoresetMode.NEXT_STEP, **unknown):
         if unknown:
             raise TypeError(f"FormationVectorEnv: unknown argument(s) "
                             f"{', '.join(sorted(unknown))}; accepted: num_envs, scenario, "
                             "overrides, action_mode, reward_weights, render_mode, "
-                            "episode_options")
+                            "episode_options, policy_rate, observation, absolute, "
+                            "autoreset_mode")
+        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        if autoreset_mode not in modes:
+            raise ValueError(f"autoreset_mode = {autoreset_mode!r}; accepted: "
+                             + ", ".join(str(m) for m in modes))
+        self.metadata = {**type(self).metadata, "autoreset_mode": AutoresetMode(autoreset_mode)}
+        check_observation(observation, absolute)
+        self.observation, self.absolute, self.policy_rate = observation, absolute, policy_rate
         if episode_options is not None and not callable(episode_options):
             raise TypeError("episode_options must be a function (world, rng) -> options "
                             "dict or None")
@@ -127,14 +139,17 @@ class FormationVectorEnv(VectorEnv):
         self.render_mode = None
         sc = load_episode(scenario, self.overrides, None, None)
         build_commander(sc, action_mode)  # a law it cannot fly is refused here, not at reset
+        self._updates = updates_per_step(sc, policy_rate)  # the structure fixes the rate
         self._base_seed = sc.seed
         self._structure = (structure_key(sc), sc.sim.duration)
         self.n_followers = n = sc.n_followers
         self.observer = Observer(n)
         self.single_action_space = spaces.Box(-1.0, 1.0, (n, ACTION_DIM[action_mode]),
                                               dtype=np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (n, self.observer.size),
-                                                   dtype=np.float32)
+        dim = ACTION_DIM[action_mode]
+        self.single_observation_space = spaces.Box(
+            -np.inf, np.inf, (n, observation_size(observation, n, dim, absolute)),
+            dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._rngs = [None] * num_envs
@@ -167,7 +182,8 @@ class FormationVectorEnv(VectorEnv):
                     formation=FollowerReferences(sc.formation_config(),
                                                  sc.n_followers).constants,
                     plant=plant_constants(flown, aero=sc.aero,
-                                          controller_thrust_coeff=p.thrust_coeff))
+                                          controller_thrust_coeff=p.thrust_coeff),
+                    task=Tasks.of([sc]))
             except ValueError as exc:  # bad options (ScenarioError, ...): which world's
                 if not isinstance(exc, QuadformationError) and type(exc) is not ValueError:
                     raise  # another library's error, as it was raised
@@ -237,6 +253,15 @@ class FormationVectorEnv(VectorEnv):
         self._radius = np.array([wi.sc.formation.radius for wi in worlds])
         self._dist = np.array([wi.sc.d for wi in worlds])
         self._sensors = np.array([wi.consts.sensors_on for wi in worlds])
+        self._shape = np.concatenate([wi.shared.task.shape for wi in worlds])
+        self._match = np.concatenate([wi.shared.task.match for wi in worlds])
+        n = self.n_followers
+        self._last_action = np.zeros((K,) + self.single_action_space.shape)
+        self._terms = {name: np.zeros((K, n)) for name in TERMS}
+        self._acc = np.zeros((K, n))
+        self._xs = np.zeros((K, N, NX))
+        self._scratch = (np.empty((n, 3)), np.empty(3), np.empty((n, 3)))
+        self._obs = np.zeros((K,) + self.single_observation_space.shape, dtype=np.float32)
         self._unbuilt = None
 
     def _replace_world(self, w: int, wi: _WorldInputs) -> None:
@@ -271,9 +296,11 @@ class FormationVectorEnv(VectorEnv):
                 setattr(self, name, stack_records([of(x) for x in self._worlds]))
         self._state[w] = wi.commander.law_state
         self._k[w] = 0
+        self._last_action[w] = 0.0
         if not same:
             self._radius[w], self._dist[w] = wi.sc.formation.radius, wi.sc.d
             self._sensors[w] = wi.consts.sensors_on
+            self._shape[w], self._match[w] = wi.shared.task.shape[0], wi.shared.task.match[0]
 
     def _hold_at_start(self, w: int) -> None:
         """World w exactly at its scenario's start: the state its row 0 was sensed at."""
@@ -304,8 +331,8 @@ class FormationVectorEnv(VectorEnv):
         every = np.ones(K, dtype=bool)
         batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
                              self._log, self._seen, every, self._status, self._drone)
-        obs, _ = self._observe(self._k.copy())
-        return obs, {"seed": np.array([wi.sc.seed for wi in self._worlds])}
+        self._observe(self._k.copy(), every)
+        return self._obs.copy(), {"seed": np.array([wi.sc.seed for wi in self._worlds])}
 
     def _per_world(self, value, what: str, *, offset: bool = False) -> list:
         K = self.num_envs
@@ -320,6 +347,10 @@ class FormationVectorEnv(VectorEnv):
                          f"{K} (one per world), got {type(value).__name__}")
 
     def step(self, actions):
+        """Every world flies its action over the step's control updates (``policy_rate``);
+        ended worlds are autoreset on the next step (``AutoresetMode.NEXT_STEP``, the
+        default) or at the end of this one (``SAME_STEP``: the final observation and
+        status in ``infos["final_obs"]``, ``infos["final_info"]``)."""
         if self._unbuilt is not None:
             from gymnasium.error import ResetNeeded
 
@@ -332,29 +363,11 @@ class FormationVectorEnv(VectorEnv):
             outside = np.count_nonzero((raw < -1) | (raw > 1), axis=tuple(range(1, len(shape))))
         else:
             outside = np.zeros(K, dtype=np.intp)
+        same_step = self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
         restart = self._done
         any_restart = bool(restart.any())
         if any_restart:
-            # next-step autoreset: every restarting world's inputs first, so that one that
-            # raises (its episode_options) leaves every world's last episode as it was
-            # (a Ctrl-C in a world's new scene while replacing them leaves some replaced:
-            # either way the env then needs a reset)
-            starts = {}
-            with draws_undone_if_raising(self, self._rngs):
-                try:
-                    for w in np.flatnonzero(restart):
-                        seed = self._episode_seed(w, None)
-                        options = (self.episode_options(int(w), self._rngs[w])
-                                   if self.episode_options is not None else None)
-                        starts[w] = self._inputs(w, options, seed)
-                    for w, inputs in starts.items():
-                        self._replace_world(w, inputs)
-                        self._clipped_total[w] = 0
-                except BaseException:
-                    self._unbuilt = f"world {w}'s autoreset raised"
-                    raise
-            batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
-                                 self._log, self._seen, restart, self._status, self._drone)
+            self._autoreset(restart)
         if self._fresh.any():
             for w in np.flatnonzero(self._fresh & ~restart):  # reset last step: fly from row 0
                 self._hold_at_start(w)
@@ -363,15 +376,86 @@ class FormationVectorEnv(VectorEnv):
         active = ~restart
         if n_outside:
             self._clipped_total[active] += outside[active]
+        self._last_action[active] = a[active]  # what the observations report
+        acc, updates = self._acc, np.zeros(K, dtype=np.int64)
+        acc[:] = 0.0
+        terminated, truncated = np.zeros(K, dtype=bool), np.zeros(K, dtype=bool)
+        rows = self._k.copy()
+        for _ in range(self._updates):
+            term, trunc, at = self._update(active, a)
+            self._task_terms(at, active)
+            self.observer.accumulate(self._terms, a, active, self.reward_weights, acc)
+            updates += active
+            rows[active] = at[active]
+            ended = term | trunc
+            if ended.any():
+                self._end(ended, trunc, rows, a)
+                terminated |= term
+                truncated |= trunc
+                active = active & ~ended
+                if not active.any():
+                    break
+        if any_restart:  # their first row's terms (info)
+            self._task_terms(rows, restart)
+        ended = terminated | truncated
+        self._observe(rows, ~ended)
+        rewards = step_rewards(acc, updates, terminated, self.reward_weights).mean(axis=1)
+        if any_restart:
+            rewards[restart] = 0.0
+        infos = {"t": self._t_of(rows), "clipped": outside, "clipped_total":
+                 self._clipped_total.copy(), "status": self._status.copy(),
+                 **{name: v.copy() for name, v in self._terms.items()}}
+        obs = self._obs.copy()
+        if same_step and ended.any():
+            infos["final_obs"], infos["_final_obs"] = obs.copy(), ended.copy()
+            infos["final_info"] = {"status": self._status.copy(), "t": infos["t"].copy()}
+            infos["_final_info"] = ended.copy()
+            self._autoreset(ended)
+            self._observe(self._k.copy(), ended)
+            obs[ended] = self._obs[ended]
+            self._fresh = ended
+            self._done = np.zeros(K, dtype=bool)
+        else:
+            self._done = ended
+        return obs, rewards, terminated, truncated, infos
+
+    def _autoreset(self, restart: np.ndarray) -> None:
+        """The worlds ``restart`` marks start their next episodes (seeds from their
+        generators, options from ``episode_options``), sensed at row 0 and parked."""
+        # every restarting world's inputs first, so that one that raises (its
+        # episode_options) leaves every world's last episode as it was (a Ctrl-C in a
+        # world's new scene while replacing them leaves some replaced: either way the env
+        # then needs a reset)
+        starts = {}
+        with draws_undone_if_raising(self, self._rngs):
+            try:
+                for w in np.flatnonzero(restart):
+                    seed = self._episode_seed(w, None)
+                    options = (self.episode_options(int(w), self._rngs[w])
+                               if self.episode_options is not None else None)
+                    starts[w] = self._inputs(w, options, seed)
+                for w, inputs in starts.items():
+                    self._replace_world(w, inputs)
+                    self._clipped_total[w] = 0
+            except BaseException:
+                self._unbuilt = f"world {w}'s autoreset raised"
+                raise
+        batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
+                             self._log, self._seen, restart, self._status, self._drone)
+
+    def _update(self, active: np.ndarray, a: np.ndarray):
+        """One control update of the ``active`` worlds: (terminated, truncated, the row of
+        each world's true states after it)."""
         k_before = self._k.copy()
         terminated = self._commands(active, a)  # a command that is not finite
+        flying = active
         if terminated.any():
-            active &= ~terminated
+            flying = active & ~terminated
             self._status[terminated] = loop_kernel.BADCOMMAND
         with mjc.untimed:
             batched.advance_worlds(self._k, self._m, self._d, self._nsub, self._qpos,
                                    self._qvel, self._consts, self._tables, self._log,
-                                   self._seen, self._ctrl, self._aero, self._qfrc, active,
+                                   self._seen, self._ctrl, self._aero, self._qfrc, flying,
                                    self._parked, self._status, self._drone)
         if self._warnings[self._fatal].any():  # the worlds' shared state cannot be trusted
             from quadformation.sim import mujoco_warnings
@@ -380,30 +464,25 @@ class FormationVectorEnv(VectorEnv):
             self._unbuilt = "MuJoCo warned in the worlds' shared model"
             raise DivergenceError("MuJoCo warned (" + ", ".join(warned) + ") in the batched "
                                   "worlds' shared model: every world must be reset()")
-        terminated |= active & (self._status != loop_kernel.OK)
-        truncated = active & ~terminated & (self._k == self._last)
-        rows = np.where(terminated, k_before, self._k)
+        terminated |= flying & (self._status != loop_kernel.OK)
+        truncated = flying & ~terminated & (self._k == self._last)
+        return terminated, truncated, np.where(terminated, k_before, self._k)
+
+    def _end(self, ended: np.ndarray, truncated: np.ndarray, rows: np.ndarray,
+             a: np.ndarray) -> None:
+        """The worlds whose episodes ended in this update: observed at their rows, the
+        final row's commands of the truncated ones logged, all parked."""
         # observed before the final row's commands: from the formation's references, as
         # every other row, not the ones the final action shifts (the log keeps those)
-        obs, terms = self._observe(rows)
+        self._observe(rows, ended)
         if truncated.any():  # the final row's commands, as a run logs them (no physics)
             self._commands(truncated, a)
             batched.actuate_worlds(self._k, self._qpos, self._qvel, self._consts,
                                    self._tables, self._log, self._ctrl, self._aero, truncated)
-        ended = terminated | truncated
-        if ended.any():
-            park_at = np.where(truncated, self._k + 1, k_before + 1)
-            for w in np.flatnonzero(ended):
-                batched.park_world(w, int(park_at[w]), self._qpos,
-                                   self._qvel, self._log, float(self._weights[w]), self._ctrl,
-                                   self._qfrc, self._parked)
-        rewards = self.observer.rewards(terms, a, terminated, self.reward_weights).mean(axis=1)
-        if any_restart:
-            rewards[restart] = 0.0
-        self._done = ended
-        infos = {"t": self._t_of(rows), "clipped": outside, "clipped_total":
-                 self._clipped_total.copy(), "status": self._status.copy(), **terms}
-        return obs, rewards, terminated, truncated, infos
+        park_at = np.where(truncated, self._k + 1, rows + 1)
+        for w in np.flatnonzero(ended):
+            batched.park_world(w, int(park_at[w]), self._qpos, self._qvel, self._log,
+                               float(self._weights[w]), self._ctrl, self._qfrc, self._parked)
 
     def _t_of(self, rows):
         return self._worlds[0].t[rows]
@@ -428,17 +507,24 @@ class FormationVectorEnv(VectorEnv):
             bad[w] = not np.isfinite(log.u[w, row]).all()
         return bad
 
-    def _observe(self, rows: np.ndarray) -> tuple[np.ndarray, dict]:
-        """The observations (K, n, obs_size) at each world's row and the reward terms
-        (:meth:`Observer.terms`) of its true states there."""
-        K, n, N = self.num_envs, self.n_followers, 1 + self.n_followers
-        obs = np.empty((K, n, self.observer.size), dtype=np.float32)
-        r_err, n_err, x = np.empty((K, n)), np.empty((K, n)), np.empty((K, N, NX))
-        batched.observe_worlds(rows, self._log, self._tables.links, self._sensors,
+    def _observe(self, rows: np.ndarray, which: np.ndarray) -> None:
+        """The observations of the worlds ``which`` marks at their rows, into ``_obs``."""
+        pos, lead, slots = self._scratch
+        batched.observe_worlds(rows, which, self._log, self._tables.links, self._sensors,
                                self._consts.links_on, self.observer.others, self._radius,
-                               self._dist, self._rec, obs, r_err, n_err, x)
-        return finite_or_zero(obs), {"radius_error": r_err, "neighbour_error": n_err,
-                                     "tilt": tilt_of(x)}
+                               self._dist, self.observation == "relative", self._shape,
+                               self._match, self._last_action, self.absolute, self._rec, pos,
+                               lead, slots, self._obs)
+        finite_or_zero(self._obs)
+
+    def _task_terms(self, rows: np.ndarray, which: np.ndarray) -> None:
+        """The reward's terms of the worlds ``which`` marks at their rows, into ``_terms``."""
+        pos, lead, slots = self._scratch
+        t = self._terms
+        batched.task_terms_worlds(rows, which, self._log, self._shape, self._match,
+                                  self._radius, self._dist, pos, lead, slots,
+                                  t["slot_error"], t["radius_error"], t["neighbour_error"],
+                                  t["tilt"])
 
     def world_result(self, w: int):
         """World w's current episode as a :class:`~quadformation.results.SimResult` (its
