@@ -63,6 +63,17 @@ PAIRED = (("shape residual", "shape_residual_rms_m"),
 EVAL_SEED = 2026
 #: Seeds of the learning curve's evaluation episodes (world w: EVAL_CURVE_SEED + w).
 EVAL_CURVE_SEED = 10_000
+#: The reset options of a calm training episode (``--calm``): the scenario without its
+#: wind, so that the residual learns to leave the PDC alone where it does well.
+CALM = {"wind.mean": [0.0, 0.0, 0.0], "wind.turbulence": "off", "wind.gust_amplitude": [0.0]}
+
+
+def calm_episodes(fraction: float):
+    """``episode_options(world, rng)`` of the training worlds: :data:`CALM` with
+    probability ``fraction``, else the scenario as it is."""
+    def options(world, rng):
+        return dict(CALM) if rng.random() < fraction else None
+    return options
 
 
 def _window(duration) -> list[str]:
@@ -255,7 +266,8 @@ def train(args, out: Path):
     torch.set_num_threads(1)
     env = dict(scenario=args.scenario, overrides=_window(args.duration),
                policy_rate=args.policy_rate)
-    vec = VecMonitor(FormationSB3VecEnv(args.envs, **env))
+    vec = VecMonitor(FormationSB3VecEnv(args.envs, episode_options=calm_episodes(args.calm),
+                                        **env))
     vec.seed(args.seed)
     model = PPO("MlpPolicy", vec, n_steps=args.n_steps, batch_size=args.batch_size,
                 n_epochs=args.epochs, learning_rate=args.lr, gamma=args.gamma,
@@ -356,6 +368,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--duration", type=float, default=None,
                     help="s per episode in training and evaluation (default: the scenario's)")
     ap.add_argument("--policy-rate", type=float, default=25.0, help="Hz")
+    ap.add_argument("--calm", type=float, default=0.3,
+                    help="fraction of training episodes without wind (CALM)")
     ap.add_argument("--warmup", type=int, default=100_000,
                     help="steps of critic warm-up, the actor frozen")
     ap.add_argument("--n-steps", type=int, default=256, help="PPO rollout steps per world")

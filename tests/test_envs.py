@@ -763,3 +763,157 @@ def test_the_observation_at_truncation_shows_the_formations_references():
 
     np.testing.assert_allclose(seen[-1], observed(formation), rtol=0, atol=1e-6)
     assert np.abs(observed(flown) - seen[-1]).max() > 0.1
+
+
+def test_a_policy_step_holds_its_action_over_the_control_updates_it_flies():
+    """policy_rate = 50 Hz at the 250 Hz control rate: a step is five control updates of
+    one action, the same flight as five 250 Hz steps of it, bit for bit; its reward is
+    their rewards' mean; the observation reports the action held."""
+    rng = np.random.default_rng(3)
+    fast = FormationEnv("gusty", overrides=SHORT)
+    slow = FormationEnv("gusty", overrides=SHORT, policy_rate=50)
+    assert slow.metadata["render_fps"] == 50 and fast.metadata["render_fps"] == 250
+    fast.reset(seed=2)
+    slow.reset(seed=2)
+    for step in range(10):
+        a = rng.uniform(-0.5, 0.5, slow.action_space.shape)
+        rewards = []
+        for _ in range(5):
+            _, r, term, trunc, _ = fast.step(a)
+            rewards.append(fast.unwrapped.last_rewards)
+        obs, r, t2, tr2, info = slow.step(a)
+        assert (term, trunc) == (t2, tr2) == (False, step == 9)
+        np.testing.assert_allclose(slow.unwrapped.last_rewards, np.mean(rewards, axis=0),
+                                   rtol=1e-14)
+        assert np.array_equal(obs[:, -3:], a.astype(np.float32))  # the last action
+    assert_same_flight(slow.unwrapped.result(), fast.unwrapped.result())
+    with pytest.raises(ValueError, match=r"policy_rate = 30 Hz does not divide "
+                                         r"sim.control_rate = 250 Hz.*accepted.*125, 50, 25"):
+        FormationEnv("x", overrides=SHORT, policy_rate=30)
+
+
+def test_zero_reference_action_at_a_policy_rate_flies_the_run_bit_for_bit():
+    env = FormationEnv("gusty", overrides=SHORT, policy_rate=25)
+    seen, _, info = fly(env, seed=0)
+    assert len(seen) == 6 and info["status"] == "completed"
+    assert_same_flight(env.unwrapped.result(),
+                       simulate(load_scenario("gusty", SHORT + ["seed=0"]), progress=False))
+
+
+def test_the_slot_sees_followers_below_the_leaders_plane():
+    """Followers on the cone below the leader (radius and neighbour errors zero) are off
+    their slots by the drop; in the plane they are on them."""
+    from quadformation.envs.observe import Observer, Tasks
+    from quadformation.geometry import polygon_offsets
+    from quadformation.layout import POS
+
+    sc = load_scenario("x", SHORT)
+    task = Tasks.of([sc])
+    R, n = sc.formation.radius, 3
+    x = np.zeros((1, 4, 12))
+    x[0, 0, POS] = [1.0, 0.0, 2.0]
+    drop = 0.45
+    ring = polygon_offsets(np.sqrt(R**2 - drop**2), n, phase=0.3)
+    pos = x[0, :, 6:11:2]  # a view: x, y, z of every drone (POS)
+    assert np.array_equal(pos[:, 0], x[0, :, POS[0]])
+    pos[1:] = pos[0] + ring[task.match[0]] - [0.0, 0.0, drop]
+    side = sc.d * np.sqrt(R**2 - drop**2) / R
+    terms = Observer(n).task_terms(x, task, np.array([R]), np.array([side]))
+    np.testing.assert_allclose(terms["radius_error"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(terms["neighbour_error"], 0.0, atol=1e-12)
+    assert (terms["slot_error"] > drop).all()
+    pos[1:] = pos[0] + polygon_offsets(R, n, phase=0.3)[task.match[0]]
+    terms = Observer(n).task_terms(x, task, np.array([R]), np.array([sc.d]))
+    np.testing.assert_allclose(terms["slot_error"], 0.0, atol=1e-12)
+
+
+def test_same_step_autoreset_returns_the_next_episode_at_once():
+    """A vector env in SAME_STEP mode against one in NEXT_STEP mode, same seeds and
+    actions: an ending step's final observation is the next-step env's, the observation
+    returned with it is the one the next-step env returns a step later, and the episodes
+    that follow are the same."""
+    from gymnasium.vector import AutoresetMode
+
+    from quadformation.envs.vector import FormationVectorEnv
+
+    kw = dict(scenario="gusty", overrides=["sim.duration=0.08", "sim.final_window=0.04"],
+              policy_rate=125)
+    same = FormationVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+    nxt = FormationVectorEnv(2, **kw)
+    assert same.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    rng = np.random.default_rng(0)
+    o1, _ = same.reset(seed=4)
+    o2, _ = nxt.reset(seed=4)
+    assert np.array_equal(o1, o2)
+    ends = 0
+    for _ in range(25):
+        a = rng.uniform(-0.5, 0.5, same.action_space.shape)
+        o1, r1, t1, tr1, i1 = same.step(a)
+        o2, r2, t2, tr2, _ = nxt.step(a)
+        assert np.array_equal(r1, r2) and np.array_equal(t1 | tr1, t2 | tr2)
+        if (tr1 | t1).any():
+            ends += 1
+            assert np.array_equal(i1["final_obs"], o2) and i1["_final_obs"].all()
+            o2, r2, *_ = nxt.step(a)  # its autoreset step
+            assert np.array_equal(r2, [0.0, 0.0])
+        assert np.array_equal(o1, o2)
+    assert ends == 2  # 10 steps an episode
+    with pytest.raises(ValueError, match="autoreset_mode.*accepted"):
+        FormationVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED, **kw)
+
+
+def test_the_stable_baselines3_adapter_is_the_same_step_env():
+    pytest.importorskip("stable_baselines3")
+    from gymnasium.vector import AutoresetMode
+
+    from quadformation.envs.sb3 import FormationSB3VecEnv
+    from quadformation.envs.vector import FormationVectorEnv
+
+    kw = dict(scenario="x", overrides=["sim.duration=0.08", "sim.final_window=0.04"],
+              policy_rate=125)
+    sb3 = FormationSB3VecEnv(2, **kw)
+    ref = FormationVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+    sb3.seed(7)
+    assert np.array_equal(sb3.reset(), ref.reset(seed=7)[0])
+    assert [i["seed"] for i in sb3.reset_infos] == [7, 8]
+    a = np.full(sb3.action_space.shape, 0.2, np.float32)
+    for k in range(10):
+        obs, rew, dones, infos = sb3.step(np.stack([a, a]))
+        o, r, term, trunc, info = ref.step(np.stack([a, a]))
+        assert np.array_equal(obs, o) and np.array_equal(rew, r.astype(np.float32))
+        assert np.array_equal(dones, term | trunc) and dones.all() == (k == 9)
+    assert all(np.array_equal(i["terminal_observation"], info["final_obs"][w])
+               and i["TimeLimit.truncated"] for w, i in enumerate(infos))
+    with pytest.raises(TypeError, match="same step"):
+        FormationSB3VecEnv(2, autoreset_mode=AutoresetMode.NEXT_STEP, **kw)
+
+
+def test_a_policy_flown_as_a_law_at_a_policy_rate_sees_the_envs_observations():
+    """PolicyLaw (the evaluation's law) at policy_rate = 50 Hz, gusty (noise, link delay
+    and loss): asked once every five updates, with the env's relative observations (its
+    last action included) bit for bit, and the same flight."""
+    from quadformation.envs.episode import PolicyLaw
+
+    a0 = np.array([[0.4, -0.2, 0.1], [0.0, 0.6, 0.0], [-0.4, 0.0, 0.2]])
+    seen = []
+
+    def policy(obs):
+        seen.append(obs.copy())
+        return a0 * np.sin(len(seen) / 3.0)
+
+    env = FormationEnv("gusty", overrides=SHORT, policy_rate=50)
+    sc = load_scenario("gusty", SHORT + ["seed=5"])
+    res = simulate(sc, law=PolicyLaw(sc, policy, policy_rate=50), progress=False)
+    obs, _ = env.reset(seed=5)
+    stepped, k, done = [obs], 0, False
+    while not done:
+        k += 1
+        obs, _, term, trunc, _ = env.step(a0 * np.sin(k / 3.0))
+        stepped.append(obs)
+        done = term or trunc
+    assert len(seen) == len(stepped) - 1 == 10
+    assert all(np.array_equal(a, b) for a, b in zip(seen, stepped))
+    for name in ARRAYS:
+        if name != "ref":  # the env's holds the corrected references
+            mine, envs = getattr(res, name), getattr(env.unwrapped.result(), name)
+            assert (mine is None and envs is None) or np.array_equal(mine, envs), name

@@ -373,9 +373,9 @@ class RewardWeights:
     slot: float = 1.0  #: on exp(-e / slot_scale), e the distance to the slot
     slot_scale: float = 0.2  #: m
     radius: float = 0.5  #: on exp(-|r_0i - R| / radius_scale)
-    radius_scale: float = 0.1  #: m
+    radius_scale: float = 0.05  #: m
     neighbour: float = 0.5  #: on exp(-|nearest-neighbour distance - d| / neighbour_scale)
-    neighbour_scale: float = 0.1  #: m
+    neighbour_scale: float = 0.05  #: m
     effort: float = 0.1  #: 1/rad, on the tilt angle
     residual: float = 0.05  #: on the mean squared action entry (the residual's size)
     crash: float = 10.0  #: once, when the episode terminates (a divergence check failed)

@@ -1,6 +1,7 @@
 """``FormationEnv``: a scenario as a Gymnasium task; the learner commands the followers.
 
-The leader flies its path under the scenario's law; each step is one control update of the
+The leader flies its path under the scenario's law; each step flies the action over
+``sim.control_rate / policy_rate`` control updates (one without ``policy_rate``) of the
 loop's host path (:meth:`quadformation.sim._Run.chunk`): the compiled sensing of every
 drone, the commands of the followers' actions (:mod:`quadformation.envs.actions`), the
 compiled actuation, motors, aerodynamics and ``substeps`` MuJoCo steps. Spaces, reward

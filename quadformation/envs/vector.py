@@ -4,9 +4,13 @@
 registration's ``vector_entry_point``). Every world flies its scenario with
 :data:`quadformation.batch.BATCH_SETTINGS` (wrench path, contacts off, explicit damping),
 as a batched sweep does, so world w equals a :class:`FormationEnv` made with those
-overrides, the same seed and the same actions, bit for bit. Autoreset is Gymnasium's
-``AutoresetMode.NEXT_STEP``: the step after a world's episode ends resets that world (its
-action is ignored) and returns its first observation with reward 0.
+overrides, the same seed and the same actions, bit for bit (``policy_rate``: each step
+flies its actions over that many control updates of every world). Autoreset is Gymnasium's
+``AutoresetMode.NEXT_STEP`` by default: the step after a world's episode ends resets that
+world (its action is ignored) and returns its first observation with reward 0; with
+``autoreset_mode=SAME_STEP`` the ending step resets it and returns the new first
+observation, the final one in ``infos["final_obs"]`` (what stable-baselines3 expects:
+:mod:`quadformation.envs.sb3`).
 
 Seeds: ``reset(seed=s)`` gives world w the seed s + w; a list gives one per world; without
 a seed, the first episode of world w has the scenario's seed + w. Later episodes of a world
