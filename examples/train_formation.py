@@ -227,9 +227,24 @@ def actor_parameters(model) -> list:
 
 
 def deterministic(model):
-    """``policy(obs) -> action`` of the model's deterministic action, obs (n, size)."""
+    """``policy(obs) -> action`` of the model's deterministic action, obs (n, size): of the
+    whole formation's, or row by row for a policy shared by the followers (its
+    observation space one row)."""
+    shared = len(model.observation_space.shape) == 1
+
     def act(obs):
-        return model.predict(obs, deterministic=True)[0]
+        return model.predict(obs, deterministic=True)[0] if not shared else \
+            model.predict(obs.reshape(-1, obs.shape[-1]), deterministic=True)[0]
+    return act
+
+
+def batched(model):
+    """``policy(obs (K, n, size)) -> actions (K, n, dim)`` of the model's deterministic
+    action over a vector env's worlds."""
+    one = deterministic(model)
+
+    def act(obs):
+        return np.asarray(one(obs)).reshape(obs.shape[:2] + (-1,))
     return act
 
 
@@ -249,7 +264,8 @@ def episode_returns(venv, policy, seeds: list[int]) -> np.ndarray:
 
 def train(args, out: Path):
     """PPO on the task; returns (model, training curve [(episode, step, return)],
-    evaluation curve [(step, return, zero-action return)], wall time s)."""
+    evaluation curve [(step, return, zero-action return)], wall time s of the training:
+    set-up, learning and the evaluations within it, which ``--minutes`` bounds)."""
     try:
         import torch
         from stable_baselines3 import PPO
@@ -263,11 +279,12 @@ def train(args, out: Path):
     from quadformation.envs.sb3 import FormationSB3VecEnv
     from quadformation.envs.vector import FormationVectorEnv
 
+    t_start = time.perf_counter()  # the budget covers the set-up and evaluations too
     torch.set_num_threads(1)
     env = dict(scenario=args.scenario, overrides=_window(args.duration),
                policy_rate=args.policy_rate)
     vec = VecMonitor(FormationSB3VecEnv(args.envs, episode_options=calm_episodes(args.calm),
-                                        **env))
+                                        agents=args.agents, **env))
     vec.seed(args.seed)
     model = PPO("MlpPolicy", vec, n_steps=args.n_steps, batch_size=args.batch_size,
                 n_epochs=args.epochs, learning_rate=args.lr, gamma=args.gamma,
@@ -283,8 +300,7 @@ def train(args, out: Path):
         evaluator, lambda obs: np.zeros((len(obs), n, dim), np.float32), eval_seeds)))
 
     def policy_return() -> float:
-        return float(np.mean(episode_returns(
-            evaluator, lambda obs: model.predict(obs, deterministic=True)[0], eval_seeds)))
+        return float(np.mean(episode_returns(evaluator, batched(model), eval_seeds)))
 
     curve: list[tuple[int, int, float]] = []
     evals: list[tuple[int, float, float]] = [(0, policy_return(), zero)]
@@ -297,7 +313,6 @@ def train(args, out: Path):
 
         def __init__(self):
             super().__init__()
-            self.t0 = time.perf_counter()
             self.next_eval = args.eval_every
             self.bar = tqdm(total=args.timesteps, unit="step", desc="training",
                             mininterval=2.0, smoothing=0.05)
@@ -322,15 +337,14 @@ def train(args, out: Path):
                 self.next_eval += args.eval_every
                 evals.append((self.num_timesteps, policy_return(), zero))
                 self.bar.set_postfix(eval=f"{evals[-1][1]:.1f}", zero=f"{zero:.1f}")
-            return time.perf_counter() - self.t0 < 60 * args.minutes
+            return time.perf_counter() - t_start < 60 * args.minutes
 
         def _on_training_end(self) -> None:
             self.bar.close()
 
-    t0 = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=Recipe())
-    wall = time.perf_counter() - t0
-    if evals[-1][0] != model.num_timesteps:
+    wall = time.perf_counter() - t_start
+    if evals[-1][0] != model.num_timesteps:  # after the budget: not counted in it
         evals.append((model.num_timesteps, policy_return(), zero))
     evaluator.close()
     vec.close()
@@ -368,6 +382,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--duration", type=float, default=None,
                     help="s per episode in training and evaluation (default: the scenario's)")
     ap.add_argument("--policy-rate", type=float, default=25.0, help="Hz")
+    ap.add_argument("--agents", action=argparse.BooleanOptionalAction, default=False,
+                    help="one policy shared by the followers, each an agent (parameter "
+                         "sharing), instead of one for the formation")
     ap.add_argument("--calm", type=float, default=0.3,
                     help="fraction of training episodes without wind (CALM)")
     ap.add_argument("--warmup", type=int, default=100_000,

@@ -917,3 +917,43 @@ def test_a_policy_flown_as_a_law_at_a_policy_rate_sees_the_envs_observations():
         if name != "ref":  # the env's holds the corrected references
             mine, envs = getattr(res, name), getattr(env.unwrapped.result(), name)
             assert (mine is None and envs is None) or np.array_equal(mine, envs), name
+
+
+def test_the_stable_baselines3_adapter_with_an_agent_per_follower():
+    """agents=True: K n envs, each a follower of a world: its observation row, action row
+    and own reward (the world's reward is their mean), its world's flags."""
+    pytest.importorskip("stable_baselines3")
+    from gymnasium.vector import AutoresetMode
+
+    from quadformation.envs.parallel import FormationParallelEnv
+    from quadformation.envs.sb3 import FormationSB3VecEnv
+    from quadformation.envs.vector import BATCH_OVERRIDES, FormationVectorEnv
+
+    short = ["sim.duration=0.08", "sim.final_window=0.04"]
+    kw = dict(scenario="gusty", overrides=short, policy_rate=125)
+    agents = FormationSB3VecEnv(2, agents=True, **kw)
+    ref = FormationVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+    par = FormationParallelEnv("gusty", overrides=short + list(BATCH_OVERRIDES),
+                               policy_rate=125)
+    assert agents.num_envs == 6 and agents.observation_space.shape == (23,)
+    assert agents.action_space.shape == (3,)
+    agents.seed(3)
+    obs = agents.reset()
+    o, _ = ref.reset(seed=3)
+    p, _ = par.reset(seed=3)
+    assert np.array_equal(obs, o.reshape(6, -1))
+    assert np.array_equal(obs[:3], np.stack([p[a] for a in par.possible_agents]))
+    rng = np.random.default_rng(1)
+    for k in range(10):
+        a = rng.uniform(-0.5, 0.5, (2, 3, 3)).astype(np.float32)
+        obs, rew, dones, infos = agents.step(a.reshape(6, 3))
+        o, r, term, trunc, info = ref.step(a)
+        p, pr, *_ = par.step({name: a[0, i] for i, name in enumerate(par.possible_agents)})
+        assert np.array_equal(rew, info["follower_rewards"].reshape(6).astype(np.float32))
+        assert np.array_equal(rew[:3], np.array([pr[n] for n in par.possible_agents],
+                                                dtype=np.float32))
+        assert np.allclose(info["follower_rewards"].mean(axis=1), r, rtol=0, atol=0)
+        assert np.array_equal(dones, np.repeat(term | trunc, 3)) and dones.all() == (k == 9)
+    assert all(np.array_equal(infos[e]["terminal_observation"], info["final_obs"][e // 3,
+                                                                              e % 3])
+               for e in range(6))

@@ -403,11 +403,13 @@ class FormationVectorEnv(VectorEnv):
             self._task_terms(rows, restart)
         ended = terminated | truncated
         self._observe(rows, ~ended)
-        rewards = step_rewards(acc, updates, terminated, self.reward_weights).mean(axis=1)
+        per_follower = step_rewards(acc, updates, terminated, self.reward_weights)
         if any_restart:
-            rewards[restart] = 0.0
+            per_follower[restart] = 0.0
+        rewards = per_follower.mean(axis=1)
         infos = {"t": self._t_of(rows), "clipped": outside, "clipped_total":
                  self._clipped_total.copy(), "status": self._status.copy(),
+                 "follower_rewards": per_follower,
                  **{name: v.copy() for name, v in self._terms.items()}}
         obs = self._obs.copy()
         if same_step and ended.any():
