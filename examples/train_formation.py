@@ -413,7 +413,8 @@ def main(argv=None) -> dict:
     with open(out / "evaluation_curve.csv", "w", newline="") as fh:
         csv.writer(fh).writerows([("step", "return", "zero_action_return"), *evals])
     plot_curve(evals, out / "learning_curve.png",
-               f"{args.scenario}, {args.policy_rate:g} Hz, {args.envs} worlds")
+               f"{args.scenario}, {args.policy_rate:g} Hz, {args.envs} worlds"
+               + (", a policy shared by the followers" if args.agents else ""))
     print(f"trained {model.num_timesteps} steps ({len(curve)} episodes) in {wall / 60:.1f} min")
     print(f"evaluation return: zero action {evals[0][2]:.2f}, first {evals[0][1]:.2f}, "
           f"best {max(e[1] for e in evals):.2f}, last {evals[-1][1]:.2f}")
