@@ -168,10 +168,8 @@ def pairs(rows: list[dict]) -> list[tuple[dict, dict]]:
 def paired(rows: list[dict]) -> dict:
     """Per metric of :data:`PAIRED`: the mean over seeds of each law, the mean paired
     difference policy - pdc with its 95 % confidence interval (Student's t over the
-    seeds), and the relative change of the mean (difference / pdc mean, the interval
-    scaled alike); ``crashed``: seeds where either law did not complete."""
-    from scipy import stats
-
+    seeds), and the mean over seeds of the relative change (policy - pdc) / pdc with its
+    own interval alike; ``crashed``: seeds where either law did not complete."""
     ps = pairs(rows)
     out = {"seeds": len(ps), "crashed": [p["seed"] for p, q in ps
                                          if p["status"] != "completed"
@@ -180,24 +178,30 @@ def paired(rows: list[dict]) -> dict:
         base = np.array([p[col] for p, _ in ps], dtype=float)
         mine = np.array([q[col] for _, q in ps], dtype=float)
         d = mine - base
-        m = float(np.mean(d))
-        if len(d) > 1 and np.std(d) > 0:
-            half = float(stats.t.ppf(0.975, len(d) - 1) * np.std(d, ddof=1) / np.sqrt(len(d)))
-        else:
-            half = 0.0
-        ref = float(np.mean(base))
-        out[name] = {"pdc": ref, "policy": float(np.mean(mine)), "difference": m,
-                     "ci95": (m - half, m + half),
-                     "relative": m / ref if ref else float("nan"),
-                     "relative_ci95": ((m - half) / ref, (m + half) / ref) if ref
-                     else (float("nan"),) * 2}
+        m, half = float(np.mean(d)), _half_width(d)
+        rel = d / base
+        mr, hr = float(np.mean(rel)), _half_width(rel)
+        out[name] = {"pdc": float(np.mean(base)), "policy": float(np.mean(mine)),
+                     "difference": m, "ci95": (m - half, m + half), "relative": mr,
+                     "relative_ci95": (mr - hr, mr + hr)}
     return out
+
+
+def _half_width(x: np.ndarray) -> float:
+    """Half the 95 % confidence interval of the mean of x (Student's t; 0 for one value
+    or no spread)."""
+    from scipy import stats
+
+    if len(x) < 2 or not np.std(x) > 0:
+        return 0.0
+    return float(stats.t.ppf(0.975, len(x) - 1) * np.std(x, ddof=1) / np.sqrt(len(x)))
 
 
 def paired_table(scenario: str, p: dict) -> str:
     """:func:`paired` as a Markdown table (cm; relative change in %)."""
     lines = [f"{scenario}: {p['seeds']} seeds paired, crashed: {p['crashed'] or 'none'}",
-             "", "| metric | pdc, cm | policy, cm | policy - pdc, cm (95 % CI) | change (95 % CI) |",
+             "", "| metric | pdc, cm | policy, cm | policy - pdc, cm (95 % CI) | "
+             "change per seed, mean (95 % CI) |",
              "| --- | --- | --- | --- | --- |"]
     for name, _ in PAIRED:
         q = p[name]
