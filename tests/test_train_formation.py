@@ -24,6 +24,7 @@ def example():
     return mod
 
 
+@pytest.mark.slow  # torch, PPO, four flights through two sweeps: about 15-50 s
 def test_the_pipeline_trains_saves_and_compares_paired_by_seed(tmp_path, capsys):
     ex = example()
     out = tmp_path / "run"
