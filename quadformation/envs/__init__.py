@@ -10,7 +10,9 @@ Importing this package registers ``quadformation/Formation-v0``::
 
 The core package does not need gymnasium; only this package imports it. Classes:
 :class:`FormationEnv` (single world), :class:`FormationVectorEnv` (K batched worlds,
-``make_vec``), :class:`FormationParallelEnv` (PettingZoo, one agent per follower).
+``make_vec``), :class:`FormationParallelEnv` (PettingZoo, one agent per follower);
+:class:`quadformation.envs.sb3.FormationSB3VecEnv` (the batched worlds as a
+stable-baselines3 ``VecEnv``; extra ``rl``, imported on its own).
 """
 
 from __future__ import annotations
