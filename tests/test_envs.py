@@ -526,7 +526,7 @@ def test_parallel_env_renders_the_worlds_frame():
     single.close()
 
 
-def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0.1):
+def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0.1, **env):
     """Step a vector env of K worlds and K single envs with the batch settings, the same
     seeds, options and actions (next-step autoreset mirrored by hand); every
     observation, reward and flag must be equal, bit for bit."""
@@ -534,9 +534,9 @@ def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0
 
     short = [f"sim.duration={duration}", f"sim.final_window={duration}"]  # 250 steps/s
     venv = gym.make_vec("quadformation/Formation-v0", num_envs=K, scenario=name,
-                        overrides=short, action_mode=mode)
-    singles = [FormationEnv(name, overrides=short + list(BATCH_OVERRIDES), action_mode=mode)
-               for _ in range(K)]
+                        overrides=short, action_mode=mode, **env)
+    singles = [FormationEnv(name, overrides=short + list(BATCH_OVERRIDES), action_mode=mode,
+                            **env) for _ in range(K)]
     obs, info = venv.reset(seed=seed, options=options)
     assert np.array_equal(obs, np.stack([e.reset(seed=seed + i, options=options[i])[0]
                                          for i, e in enumerate(singles)]))
@@ -575,6 +575,19 @@ def test_vector_env_worlds_equal_single_envs_bit_for_bit():
     assert type(venv).__name__ == "FormationVectorEnv"
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
     for w in range(3):
+        assert np.array_equal(venv.world_result(w).state, singles[w].result().state)
+
+
+@pytest.mark.parametrize("observation", ["relative", "full"])
+def test_vector_env_worlds_equal_single_envs_at_a_policy_rate(observation):
+    """policy_rate = 50 Hz (five control updates a step), gusty, random actions, through
+    next-step autoresets: every observation, reward and flag a single env's, bit for bit."""
+    rng = np.random.default_rng(1)
+    venv, singles, ends = _lockstep("gusty", "reference", [None, {"wind.mean": [1.0, 0, 0]}],
+                                    13, lambda k, space: rng.uniform(-0.5, 0.5, space.shape),
+                                    K=2, policy_rate=50, observation=observation)
+    assert sorted(ends) == [(w, "truncated") for w in range(2) for _ in range(2)]
+    for w in range(2):
         assert np.array_equal(venv.world_result(w).state, singles[w].result().state)
 
 
