@@ -12,6 +12,10 @@ import pytest
 
 pytest.importorskip("gymnasium")
 pytest.importorskip("stable_baselines3")
+# torch's optimisers import torch._dynamo, which loads triton (in torch's default wheel)
+# and its LLVM; loaded after Mesa's (llvmpipe, the render tests' EGL) it segfaults in the
+# same process. Loaded here, at collection, it comes first.
+import torch._dynamo  # noqa: E402,F401
 
 REPO = Path(__file__).resolve().parents[1]
 
