@@ -7,8 +7,11 @@ Per drone, in order (each piece a kernel of its own module, :mod:`quadformation.
    the ground check's altitude;
 3. what the drone measures: the true state plus the sensor-noise table's row (``[sensors]``);
 4. its reference: the leader's from the precomputed table; a follower's from the states it
-   has *received* of the others (link-delay table, ``[links]``) through
-   :func:`formation.follower_ref_of`;
+   has *received* of its graph neighbours (``[graph]``'s table, rebuilt here for knn and
+   range graphs: :func:`formations.graph.rebuild`; link-delay table, ``[links]``, per
+   edge) through the formation strategy's kernel (:mod:`quadformation.formations.base`);
+   then, with ``[safety]``, the followers' references moved as little as keeps every
+   barrier h >= 0 (:func:`safety.barrier.filter_references`, from the measured states);
 5. the control law, whichever it is (:mod:`quadformation.laws.base`): commands u, which
    must be finite (else the flight ends as diverged, naming the law and the drone);
 6. the mixer with reported saturation (:func:`mixer.mix_of`): commanded rotor speeds;
@@ -16,6 +19,8 @@ Per drone, in order (each piece a kernel of its own module, :mod:`quadformation.
    thrusts MuJoCo applies, scaled to the plant's own b (``[plant]``);
 8. the aerodynamic wrench at the current wind sample (:func:`forces.aero_wrench_of`).
 
+A drone that has failed (``formation.dropout``, :func:`has_failed`) skips steps 2 and the
+law's command check, its thrusts are zero, and no one hears it any more (:func:`drop_failed`).
 A feature that is off is skipped, so its absence and its zero level fly bit-identically.
 :func:`fly_chunk` runs a stretch of updates, each followed by its physics steps
 (:func:`physics_steps`, MuJoCo's C ``mj_step``), in one compiled call: Python is entered
@@ -33,22 +38,27 @@ import numpy as np
 
 from quadformation.forces import (PlantConstants, aero_wrench_of, aero_wrenches, joint_forces,
                                   motor_speed_of)
-from quadformation.formation import FormationParams, follower_ref_of
+from quadformation.formations.graph import GraphArrays, GraphParams, rebuild
 from quadformation.frames import paper_state_of
 from quadformation.jit import kernel
 from quadformation.mixer import MixerParams, mix_of
 from quadformation.mjc import mj_step
+from quadformation.obstacles.distance import ObstacleTable, collision_of
+from quadformation.safety.barrier import SafetyParams, filter_references
+from quadformation.safety.qp import QPWork
 
 #: Status codes of :func:`control_step` (and :func:`state_status`); BADCOMMAND: a law's
-#: command was not finite; GROUNDED: a drone fell below sim.min_altitude (hit the ground).
-OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND, GROUNDED = 0, 1, 2, 3, 4, 5
+#: command was not finite; GROUNDED: a drone fell below sim.min_altitude (hit the ground);
+#: COLLIDED: a drone's envelope touched an obstacle or another's (collision checks on).
+OK, NONFINITE, TILTED, RUNAWAY, BADCOMMAND, GROUNDED, COLLIDED = 0, 1, 2, 3, 4, 5, 6
 
 
 class LoopConstants(NamedTuple):
     """Everything constant over a run that the control update needs."""
 
     mixer: MixerParams  #: the controller's inverse mixer
-    formation: FormationParams
+    graph: GraphParams  #: the communication graph's rule
+    dt_control: float  #: s, control period (update k is at t = k dt_control)
     plant: PlantConstants  #: the plant's own constants
     max_cos_tilt: float  #: cos of sim.max_tilt_deg
     max_distance: float  #: m, sim.max_distance
@@ -58,6 +68,13 @@ class LoopConstants(NamedTuple):
     motors_on: bool  #: rotor-speed lag between command and rotor
     motor_decay: float  #: exp(-dt_control / tau)
     motor_max_step: float  #: rad/s per control period (inf: no rate limit)
+    obstacles: ObstacleTable  #: the scenario's obstacles (count 0: none)
+    collide_stop: bool  #: end the flight at the first collision (sim.on_collision = "stop")
+    collide_radius: float  #: m, radius of a drone's envelope (sim.collision_radius)
+    safety: SafetyParams  #: the safety filter (``[safety]``; mode OFF: none)
+    #: (N,) the update from which each drone has failed (formation.dropout: its thrust zero,
+    #: unchecked, heard by no one), or (0,): no drone fails
+    failed_from: np.ndarray = np.zeros(0, dtype=np.int64)
 
 
 class Tables(NamedTuple):
@@ -68,6 +85,9 @@ class Tables(NamedTuple):
     sensor_error: np.ndarray  #: (T, N, 12) measured - true state ((0, N, 12) when off)
     links: np.ndarray  #: (T, N, N) int: update index of drone j's state that i uses
     wind: np.ndarray  #: (T, N, 3) m/s world-frame wind at each drone ((1, N, 3) zeros when off)
+    graph: GraphArrays  #: the neighbour table (rewritten every update for knn and range)
+    formation_state: np.ndarray  #: (N, state_size) the formation strategy's memory per drone
+    safety_work: QPWork  #: the safety filter's scratch
 
 
 class LogArrays(NamedTuple):
@@ -89,6 +109,26 @@ class LogArrays(NamedTuple):
 
 
 @kernel
+def has_failed(c, k, i):
+    """True when drone i has failed by update k (``c.failed_from``; never without it)."""
+    return c.failed_from.shape[0] > 0 and k >= c.failed_from[i]
+
+
+@kernel
+def drop_failed(c, k, g):
+    """Remove the drones failed by update k from every neighbour row of the graph table g
+    (in place: a failure is for good; a dynamic table is rebuilt and dropped again)."""
+    for i in range(g.count.shape[0]):
+        kept = 0
+        for q in range(g.count[i]):
+            j = g.nbr[i, q]
+            if not has_failed(c, k, j):
+                g.nbr[i, kept] = j
+                kept += 1
+        g.count[i] = kept
+
+
+@kernel
 def state_status(x, max_cos_tilt, max_distance, min_altitude):
     """OK, NONFINITE, TILTED, RUNAWAY or GROUNDED for one drone's paper state x (12,)."""
     for j in range(12):
@@ -103,10 +143,12 @@ def state_status(x, max_cos_tilt, max_distance, min_altitude):
     return OK
 
 
-@kernel
-def sense_step(k, qpos, qvel, c, tab, log, seen):
+@kernel(cache=False)
+def sense_step(k, qpos, qvel, formation, formation_params, c, tab, log, seen):
     """Steps 1-4 of control update ``k`` for every drone: state (logged), checks, what each
-    drone measures, its reference; rows k of x, xm, qpos, qvel and ref written.
+    drone measures, its reference (``formation``, ``formation_params``: the strategy's
+    kernel and constants, :class:`~quadformation.formations.base.CompiledFormation`); rows k
+    of x, xm, qpos, qvel and ref written.
 
     Returns
     -------
@@ -123,7 +165,7 @@ def sense_step(k, qpos, qvel, c, tab, log, seen):
         paper_state_of(qpos[i], qvel[i], x[i])
         # checked right after it is written (the compiler then reuses the rates' cos phi and
         # cos theta for the tilt check), every drone's state logged before a failure returns
-        if status == OK:
+        if status == OK and not has_failed(c, k, i):  # a failed drone falls unchecked
             status, drone = state_status(x[i], c.max_cos_tilt, c.max_distance,
                                          c.min_altitude), i
     if status != OK:
@@ -139,15 +181,27 @@ def sense_step(k, qpos, qvel, c, tab, log, seen):
     ref = log.ref[k]
     for j in range(12):
         ref[0, j] = tab.leader_ref[k, j]
+    g = tab.graph
+    if c.graph.dynamic:  # who hears whom, from where the drones truly are
+        rebuild(x, c.graph, g)
+    if c.failed_from.shape[0] > 0:
+        drop_failed(c, k, g)
+    t = k * c.dt_control
     for i in range(1, n):
-        if c.links_on:
-            for s in range(n):
+        nbr = g.nbr[i, :g.count[i]]
+        if c.links_on:  # its own state, and its neighbours' as their links delivered them
+            for j in range(12):
+                seen[i, j] = measured[tab.links[k, i, i], i, j]
+            for q in range(nbr.shape[0]):
+                s = nbr[q]
                 row = tab.links[k, i, s]
                 for j in range(12):
                     seen[s, j] = measured[row, s, j]
-            follower_ref_of(i, seen, c.formation, ref[i])
+            formation(formation_params, i, t, seen, nbr, tab.formation_state[i], ref[i])
         else:
-            follower_ref_of(i, xm, c.formation, ref[i])
+            formation(formation_params, i, t, xm, nbr, tab.formation_state[i], ref[i])
+    if c.safety.mode != 0:  # the nearest references that keep every barrier h >= 0
+        filter_references(xm, ref, c.safety, tab.safety_work)
     return OK, -1
 
 
@@ -183,14 +237,17 @@ def actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero):
         for m in range(4):
             speed[m] = cmd[m]
             thrust[m] *= c.plant.thrust_scale
+    if has_failed(c, k, i):  # its rotors have stopped
+        for m in range(4):
+            thrust[m] = speed[m] = 0.0
     for m in range(4):
         ctrl[i, m] = thrust[m]
     aero_wrench_of(qpos[i], qvel[i], speed, tab.wind[w_row, i], c.plant, aero[i])
 
 
 @kernel(cache=False)
-def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen, ctrl,
-                 aero):
+def control_step(k, qpos, qvel, update, law_params, law_state, formation, formation_params, c,
+                 tab, log, seen, ctrl, aero):
     """Control update ``k`` of every drone; row k of every log written, outputs in place.
 
     Parameters
@@ -199,6 +256,10 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
     qpos (N, 7), qvel (N, 6) : MuJoCo free-joint state (views into MjData).
     update, law_params, law_state : the control law (:class:`law.CompiledLaw`), its
         constants and its (N, state_size) per-drone states.
+    formation, formation_params : the formation strategy's kernel and constants (its
+        per-drone states are ``tab.formation_state``). The strategy's constants travel
+        beside its kernel, as the law's do, never inside ``c``: a cached kernel that takes
+        ``c`` (actuate_step) would otherwise record a plug-in's own types in numba's cache.
     c : LoopConstants.  tab : Tables.  log : LogArrays.
     seen : (N, 12) scratch: the states a follower has received (links on).
     ctrl : (N, 4) receives the rotor thrusts, N (a view of ``data.ctrl``, or the plant's
@@ -211,18 +272,40 @@ def control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, seen
     (status, drone): OK, or the first drone's failed check (then only the state rows of
     row k are written), or BADCOMMAND for the first drone whose command is not finite.
     """
-    status, drone = sense_step(k, qpos, qvel, c, tab, log, seen)
+    status, drone = sense_step(k, qpos, qvel, formation, formation_params, c, tab, log, seen)
     if status != OK:
         return status, drone
+    return command_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, ctrl, aero)
+
+
+@kernel(cache=False)
+def command_step(k, qpos, qvel, update, law_params, law_state, c, tab, log, ctrl, aero):
+    """Steps 5-8 of control update ``k`` for every drone, from row k's measured states and
+    references: the law's commands (checked), mixer, rotors, forces.
+
+    Returns
+    -------
+    (status, drone): OK, or BADCOMMAND for the first drone whose command is not finite.
+    """
     xm = log.measured[k] if c.sensors_on else log.state[k]
     ref = log.ref[k]
     thrust_ff = tab.thrust_ff[k]
     for i in range(qpos.shape[0]):
         update(law_params, law_state[i], xm[i], ref[i], thrust_ff, log.u[k, i], log.law_log[k, i])
-        if command_status(log.u[k, i]) != OK:
+        if command_status(log.u[k, i]) != OK and not has_failed(c, k, i):
             return BADCOMMAND, i
         actuate_step(k, i, qpos, qvel, c, tab, log, ctrl, aero)
     return OK, -1
+
+
+@kernel
+def collided_drone(k, c, log):
+    """The first drone whose envelope touches an obstacle or another's at row k, when the
+    flight stops at a collision (``c.collide_stop``); -1 otherwise. Checked after update k
+    is complete, so that the row of the collision is a whole row of the log."""
+    if not c.collide_stop:
+        return -1
+    return collision_of(log.state[k], c.obstacles, c.collide_radius, c.min_altitude)[0]
 
 
 @kernel(cache=False)
@@ -248,8 +331,8 @@ def physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
 
 
 @kernel(cache=False)
-def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, c,
-                 tab, log, seen, ctrl, aero, qfrc):
+def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
+                 formation, formation_params, c, tab, log, seen, ctrl, aero, qfrc):
     """The rest of update ``k`` after a plain-Python law wrote every command into
     ``log.u[k]`` (:mod:`quadformation.laws.host`): steps 6-8 for every drone, then, unless
     k is ``k_last``, the physics steps and steps 1-4 of update k + 1.
@@ -263,26 +346,58 @@ def host_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, q
     if k == k_last:
         return OK, -1
     w_row = 0 if tab.wind.shape[0] == 1 else k
-    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, log.rotor_speed[k],
-                  tab.wind[w_row], c.plant, aero, ctrl, qfrc)
-    return sense_step(k + 1, qpos, qvel, c, tab, log, seen)
+    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
+                  log.rotor_speed[k], tab.wind[w_row], c.plant, aero, ctrl, qfrc)
+    return sense_step(k + 1, qpos, qvel, formation, formation_params, c, tab, log, seen)
+
+
+@kernel(cache=False)
+def law_advance(k, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel, update,
+                law_params, law_state, formation, formation_params, c, tab, log, seen, ctrl,
+                aero, qfrc):
+    """The rest of update ``k`` after a plain-Python formation strategy wrote the followers'
+    references into ``log.ref[k]`` (:mod:`quadformation.formations.host`): steps 5-8 for
+    every drone with the compiled law, then, unless k is ``k_last``, the physics steps and
+    steps 1-4 of update k + 1 (whose followers' references the strategy writes next).
+
+    Returns
+    -------
+    (status, drone) of update k's commands, or COLLIDED (:func:`collided_drone`), or of
+    update k + 1's checks.
+    """
+    status, drone = command_step(k, qpos, qvel, update, law_params, law_state, c, tab, log,
+                                 ctrl, aero)
+    if status != OK or k == k_last:
+        return status, drone
+    drone = collided_drone(k, c, log)
+    if drone >= 0:
+        return COLLIDED, drone  # row k is whole; its physics is not run
+    w_row = 0 if tab.wind.shape[0] == 1 else k
+    physics_steps(model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
+                  log.rotor_speed[k], tab.wind[w_row], c.plant, aero, ctrl, qfrc)
+    return sense_step(k + 1, qpos, qvel, formation, formation_params, c, tab, log, seen)
 
 
 @kernel(cache=False)
 def fly_chunk(k0, k1, k_last, model, data, nsub, per_step, physics_aero, wrench, qpos, qvel,
-              update, law_params, law_state, c, tab, log, seen, ctrl, aero, qfrc):
+              update, law_params, law_state, formation, formation_params, c, tab, log, seen, ctrl,
+              aero, qfrc):
     """Control updates k0 .. k1 - 1, each but row ``k_last`` followed by its physics steps.
 
     Returns
     -------
     (k, status, drone): the first row not flown (k1, or k_last + 1 at the end) and OK, or
-    the row whose state check failed, its status and the drone.
+    the row whose state check failed, its status and the drone, or the row after a
+    collision, COLLIDED and the drone (:func:`collided_drone`).
     """
     for k in range(k0, k1):
-        status, drone = control_step(k, qpos, qvel, update, law_params, law_state, c, tab, log,
-                                     seen, ctrl, aero)
+        status, drone = control_step(k, qpos, qvel, update, law_params, law_state, formation,
+                                     formation_params, c, tab, log, seen, ctrl, aero)
         if status != OK:
             return k, status, drone
+        drone = collided_drone(k, c, log)
+        if drone >= 0:
+            return k + 1, COLLIDED, drone
         if k == k_last:
             return k + 1, OK, -1
         w_row = 0 if tab.wind.shape[0] == 1 else k

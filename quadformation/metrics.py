@@ -27,7 +27,7 @@ TILT_MARGIN = 1e-6
 #: for its metrics keeps just these (:func:`quadformation.batch.simulate_batch`'s ``read``).
 #: Of the references it reads the leader's only, :attr:`SimResult.leader_reference`, which
 #: an unkept ``ref`` leaves in the result as the flight's input table.
-LOG_READ = frozenset({"state", "saturated"})
+LOG_READ = frozenset({"state", "saturated", "u"})
 #: Control updates whose metrics are computed at once (1049 s at 250 Hz; about 100 MB of
 #: work arrays for 4 drones): a longer run's log, e.g. memory-mapped from disk, is read
 #: in pieces of this many and their extremes, sums and counts combined. The extremes are
@@ -77,9 +77,25 @@ class Metrics:
     final_window_s, sim_time_s, wall_time_s, realtime_factor : as named
         (realtime_factor = sim_time_s / wall_time_s).
     radius_m, neighbour_distance_m, n_followers : the formation's targets.
+    dropout_follower, dropout_time_s, reform_time_s : with ``formation.dropout``: the
+        follower whose rotors failed, when, and the s after it until the others' shape
+        residual stays under 1 cm (NaN if it never does); every other metric is then that
+        of the drones still flying, against their shape. Absent from :meth:`as_dict`
+        otherwise.
     preflight_max_eig : 1/s, with control.preflight = "warn" (pdc, lqr): the largest real
         part of the design's blend linearized at hover at the leader's heading (> -0.1: the
         pre-flight check would have refused it); absent from :meth:`as_dict` otherwise.
+    convergence_time_s, hausdorff_m, edge_length_error_max, min_connectivity, near_miss_s,
+    control_effort, isolated_followers : the formation-control literature's metrics,
+        defined in :mod:`quadformation.formation_metrics` (formation error: the slot error
+        to the target shape; convergence below 5 cm); None (null in JSON) where there is
+        nothing to measure (a formation that never converged, no links between followers,
+        no follower).
+    collisions, first_collision_s, min_clearance_m : with the collision checks on
+        (``sim.collision_check``; :mod:`quadformation.obstacles.collisions`): contacts
+        begun (a drone's envelope touching an obstacle, the ground or another's), the first
+        one's time (NaN: none), and the least distance from a drone's envelope to an
+        obstacle's surface (m; NaN without obstacles); absent otherwise.
     """
 
     status: str
@@ -107,6 +123,19 @@ class Metrics:
     neighbour_distance_m: float
     n_followers: int
     preflight_max_eig: float | None = None
+    convergence_time_s: float | None = None
+    hausdorff_m: float | None = None
+    edge_length_error_max: float | None = None
+    min_connectivity: float | None = None
+    near_miss_s: float = 0.0
+    control_effort: float = 0.0
+    isolated_followers: str = ""
+    dropout_follower: int | None = None
+    dropout_time_s: float | None = None
+    reform_time_s: float | None = None
+    collisions: int | None = None
+    first_collision_s: float | None = None
+    min_clearance_m: float | None = None
 
     def __post_init__(self):
         # numpy scalars (np.float64, np.bool_, np.int64) become the Python floats, bools and
@@ -118,16 +147,23 @@ class Metrics:
                 object.__setattr__(self, f.name, plain(value))
 
     def as_dict(self) -> dict:
-        """The metrics by name; ``preflight_max_eig`` only when it was recorded."""
+        """The metrics by name; the optional ones (:data:`OPTIONAL`) only when recorded."""
         out = dataclasses.asdict(self)
-        if out["preflight_max_eig"] is None:
-            del out["preflight_max_eig"]
+        for name in OPTIONAL:
+            if out[name] is None:
+                del out[name]
         return out
+
+
+#: Metrics a run records only where they apply (absent from :meth:`Metrics.as_dict`, and
+#: so from a sweep's rows, otherwise): the drop-out's and the collision checks'.
+OPTIONAL = ("preflight_max_eig", "dropout_follower", "dropout_time_s", "reform_time_s",
+            "collisions", "first_collision_s", "min_clearance_m")
 
 
 #: Declared field type (a string under ``from __future__ import annotations``) -> its type.
 _PLAIN_TYPES = {"float": float, "bool": bool, "int": int, float: float, bool: bool, int: int,
-                "float | None": float}
+                "float | None": float, "int | None": int}
 
 
 def bounding_radius(arm_length: float) -> float:
@@ -182,11 +218,19 @@ def nearest_follower_distances(pos: np.ndarray) -> np.ndarray:
 
 
 def target_shape(res: SimResult) -> np.ndarray:
-    """(n, 3) m: the shape the followers should hold around the leader: the offsets in
-    offsets mode, else the regular polygon of radius R."""
+    """(n, 3) m: the shape the followers should hold around the leader: the shape of
+    ``formation.shapes`` (or after a ``formation.dropout``) in force at the end of the run,
+    else the strategy's own (its Formation's ``target``: the offsets in offsets mode), else
+    the regular polygon of radius R."""
     sc = res.scenario
-    if sc.formation.mode == "offsets":
-        return np.asarray(sc.formation_config().offsets, dtype=float)
+    if sc.formation.shapes or sc.formation.dropout:  # the shape in force at the end
+        from quadformation.config.shapes import scenario_schedule
+
+        times, slots = scenario_schedule(sc)
+        return slots[int(np.searchsorted(times, res.t[-1], side="right")) - 1]
+    target = sc.strategy.target
+    if target is not None:
+        return np.asarray(target(sc), dtype=float).reshape(-1, 3)
     return polygon_offsets(sc.formation.radius, res.n_drones - 1)
 
 
@@ -220,7 +264,49 @@ def compute_metrics(res: SimResult) -> Metrics:
     """The metrics of a run (see :class:`Metrics`). A diverged run's huge or non-finite
     values give inf or NaN metrics, without floating-point warnings."""
     with np.errstate(over="ignore", invalid="ignore"):
+        if res.scenario.formation.dropout:
+            return _dropout_metrics(res)
         return _compute_metrics(res)
+
+
+#: m, the shape residual under which the formation counts as re-formed after a drop-out
+REFORMED = 0.01
+
+
+def _dropout_metrics(res: SimResult) -> Metrics:
+    """The metrics of the drones still flying after a drop-out, against their own shapes,
+    and the drop-out's time and re-forming time."""
+    from quadformation.config.shapes import scenario_schedule
+
+    sc = res.scenario
+    f = sc.formation
+    gone = int(f.dropout)
+    keep = [k for k in range(res.n_drones) if k != gone]
+    times, slots = scenario_schedule(sc)
+    rest = [k - 1 for k in keep[1:]]
+    shapes = [{"from": float(t), "shape": "offsets", "offsets": row[rest].tolist()}
+              for t, row in zip(times, slots)]
+    formation = dataclasses.replace(f, followers=sc.follower_start[rest].tolist(),
+                                    n_followers=len(rest), offsets=[], shapes=shapes,
+                                    dropout=0, dropout_time=0.0)
+    sub = dataclasses.replace(res, scenario=sc.replace(formation=formation),
+                              state=res.state[:, keep], saturated=res.saturated[:, keep],
+                              ref=res.ref[:, keep], leader_ref=res.leader_reference)
+    # from the drop-out to the next change of shape: when the others hold theirs
+    k0 = int(np.searchsorted(res.t, f.dropout_time - 1e-9))
+    s = int(np.searchsorted(times, f.dropout_time, side="right")) - 1
+    k1 = int(np.searchsorted(res.t, times[s + 1] - 1e-9)) if s + 1 < len(times) else len(res.t)
+    reform = float("nan")
+    if k0 < k1:
+        pos = sub.state[k0:k1, :, 6::2]
+        residual = rigid_fit(pos[:, 1:] - pos[:, :1], slots[s][rest]).residual
+        above = np.flatnonzero(~(residual < REFORMED))
+        if not above.size:
+            reform = 0.0
+        elif above[-1] + 1 < len(residual):
+            reform = float(res.t[k0 + above[-1] + 1] - f.dropout_time)
+    return dataclasses.replace(_compute_metrics(sub), dropout_follower=gone,
+                               dropout_time_s=float(f.dropout_time), reform_time_s=reform)
 
 
 def _abs_max(a: np.ndarray) -> float:
@@ -269,6 +355,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
     nan = float("nan")
     # the whole flight, piece by piece: extremes, sums and counts of each piece
     track, tilt, min_z, saturated = [], [], [], 0
+    pair_min2 = np.full(T, np.inf)  # m^2, each sample's closest pair of drones
     near2, r_win, r_all, r_sq, nn_win, nn_all, nn_sq, largest = ([] for _ in range(8))
     for rows in _chunks(0, T):
         phi, theta, c = _columns(res, rows)
@@ -282,6 +369,7 @@ def _compute_metrics(res: SimResult) -> Metrics:
         if n == 0:
             continue
         to_leader2, nearest2 = _squared_distances_from(c, 0), _nearest_squared(c[:, 1:])
+        pair_min2[rows] = np.minimum(to_leader2.min(axis=0), nearest2.min(axis=0))
         near2.append(np.minimum(to_leader2.min(), nearest2.min()))
         r_err = np.sqrt(to_leader2, out=to_leader2)          # (n, rows)
         r_err -= R
@@ -328,6 +416,10 @@ def _compute_metrics(res: SimResult) -> Metrics:
     wall = res.wall_time_s
     min_z = float(np.min(np.array(min_z)))
     reach = bounding_radius(plant_params(sc.quadrotor, sc.plant).arm_length)
+    from quadformation.formation_metrics import formation_measures
+
+    measures = formation_measures(res, target_shape(res), w0=w0, near_rows=pair_min2,
+                                  contact=2 * reach)
     return Metrics(
         status=res.status,
         leader_final_error_m=final_err,
@@ -354,7 +446,19 @@ def _compute_metrics(res: SimResult) -> Metrics:
         neighbour_distance_m=float(d),
         n_followers=int(n),
         preflight_max_eig=_preflight_max_eig(sc),
+        **measures,
+        **_collision_metrics(res),
     )
+
+
+def _collision_metrics(res: SimResult) -> dict:
+    """The collision metrics of a run with the collision checks on (else none)."""
+    from quadformation.obstacles import collision_checked
+    from quadformation.obstacles.collisions import collision_metrics
+
+    if not collision_checked(res.scenario):
+        return {}
+    return collision_metrics(res.scenario, res.t, res.state)
 
 
 def _preflight_max_eig(sc) -> float | None:

@@ -23,6 +23,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from quadformation import cli
+from quadformation.config.fields import is_entries
 from quadformation.scenario import SCENARIO_DIR, SECTIONS, TOP_LEVEL
 
 #: A top-level key no scenario has (its error names it in quotes).
@@ -46,6 +47,8 @@ def _leaves():
                 out.append((f"{prefix}.{f.name}", dict(f.metadata), default))
 
     for key, cls in SECTIONS.items():
+        if is_entries(cls):
+            continue  # an array of tables ([[obstacles]]) is not set key by key
         walk(key, cls)
     return out
 
@@ -165,7 +168,7 @@ set_item = st.one_of(
         lambda a: ("+", f"{a[0][0]}={set_text(a[0][1])}\n{a[1][0]}={set_text(a[1][1])}")),
 )
 
-KEYISH = re.compile(r"\[[a-z.]+\]|[a-z_]+\.[A-Za-z_]+")
+KEYISH = re.compile(r"\[[a-z._]+\]|[a-z_]+\.[A-Za-z_]+")  # tables may hold "_"
 
 
 def _concerns(message: str, key: str) -> bool:

@@ -34,8 +34,10 @@ def suggest(name: str, accepted) -> str:
 
 
 #: Value kinds: numbers, NaN-able numbers (NaN = "computed"), whole numbers, booleans,
-#: strings (among ``choices``), [x, y, z], lists of [x, y, z], lists of numbers.
-KINDS = ("float", "optfloat", "int", "bool", "str", "vec3", "matrix3", "floats")
+#: strings (among ``choices``), [x, y, z], lists of [x, y, z], lists of numbers, lists of
+#: [i, j] pairs, lists of inline tables (each entry checked by its section's ``check``).
+KINDS = ("float", "optfloat", "int", "bool", "str", "vec3", "matrix3", "floats", "pairs",
+         "tables")
 _NUMERIC = ("float", "optfloat", "int")
 
 
@@ -240,6 +242,19 @@ def check_value(table: str, name: str, value: Any, meta, *, default: Any = None)
         if not isinstance(value, (list, tuple)):
             _fail(where, name, name, value, f"expected a list of numbers{unit_txt}")
         return [_number(v, f"{name}[{i}]", *ctx) for i, v in enumerate(value)]
+    if kind == "pairs":
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(r, (list, tuple)) and len(r) == 2 and all(
+                    isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in r)
+                for r in value):
+            _fail(where, name, name, value, "expected a list of [i, j] pairs of whole numbers "
+                  ">= 0")
+        return [[int(v) for v in r] for r in value]
+    if kind == "tables":
+        if not isinstance(value, (list, tuple)) or not all(isinstance(r, dict) for r in value):
+            _fail(where, name, name, value, "expected a list of inline tables "
+                  "([{key = value, ...}, ...])")
+        return [dict(r) for r in value]
     # matrix3
     if not isinstance(value, (list, tuple)) or not all(
             isinstance(r, (list, tuple)) and len(r) == 3 for r in value):
@@ -289,6 +304,42 @@ class Section:
 
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+class Entries(tuple):
+    """A top-level array of tables (``[[obstacles]]``): a tuple of entries, each a
+    :class:`Section` of the one class ``entry`` declares, so every key of an entry is
+    declared (and validated, tabled, documented) once, with :func:`key`.
+
+    Subclasses set ``table`` (the array's name), ``entry`` (the Section class of one entry)
+    and ``max_entries``, and may override :meth:`check` with rules across entries. The
+    default is no entries; constructing one runs :meth:`check`.
+    """
+
+    table: ClassVar[str] = ""
+    entry: ClassVar[type] = Section
+    max_entries: ClassVar[int] = 1000
+
+    def __new__(cls, items=()):
+        items = tuple(items)
+        for item in items:
+            if not isinstance(item, cls.entry):
+                raise TypeError(f"[[{cls.table}]] entries are {cls.entry.__name__}, got "
+                                f"{type(item).__name__}")
+        if len(items) > cls.max_entries:
+            raise FieldError(f"[[{cls.table}]] lists {len(items)} entries (at most "
+                             f"{cls.max_entries})", keys=())
+        obj = super().__new__(cls, items)
+        obj.check()
+        return obj
+
+    def check(self) -> None:
+        """Rules across entries (none by default)."""
+
+
+def is_entries(cls) -> bool:
+    """True for an :class:`Entries` class (an array of tables), False for a Section."""
+    return isinstance(cls, type) and issubclass(cls, Entries)
 
 
 def subsection(cls: type):

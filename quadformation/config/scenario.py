@@ -16,7 +16,11 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from quadformation.config.disturbances import SECTIONS as DISTURBANCES
+from quadformation.config.graph import GraphSection
+from quadformation.config.obstacles import SECTIONS as OBSTACLES
 from quadformation.config.registry import BUILTIN, get_law, law_sections, laws
+from quadformation.config.strategies import BUILTIN as BUILTIN_FORMATIONS
+from quadformation.config.strategies import formation_sections, formations, get_formation
 from quadformation.config.sections import (ControlSection, FormationSection, FuzzySection,
                                            LeaderSection, OutputSection, SimSection)
 from quadformation.config.vehicle import DEFAULT_VEHICLE, AeroSwitches, QuadrotorParams
@@ -29,8 +33,12 @@ LOG_BUDGET_BYTES = 4 * 2**30
 CORE_HEAD: dict[str, type] = {"sim": SimSection, "quadrotor": QuadrotorParams,
                               "aero": AeroSwitches, "fuzzy": FuzzySection}
 CORE_TAIL: dict[str, type] = {"control": ControlSection, "leader": LeaderSection,
-                              "formation": FormationSection, "output": OutputSection,
-                              "video": VideoOptions, **DISTURBANCES}
+                              "formation": FormationSection, "graph": GraphSection,
+                              "output": OutputSection,
+                              "video": VideoOptions, **DISTURBANCES, **OBSTACLES}
+#: Tables a resolved scenario writes only when they are not at their defaults (newer
+#: options: a resolved scenario of a flight without them reads as before).
+OPTIONAL_TABLES = frozenset(OBSTACLES)
 #: Defaults of the top-level keys (the loader's, and the key table's "default" column); the
 #: name's is the scenario file's stem.
 TOP_DEFAULTS = {"description": "", "seed": 0, "vehicle": DEFAULT_VEHICLE}
@@ -49,8 +57,8 @@ TOP_LEVEL = {"name": "scenario name (default: the file name)",
 
 def sections() -> dict[str, type]:
     """Every scenario table and its Section class, in file order: the scenario's own and
-    those of every registered law (plug-ins included)."""
-    return {**CORE_HEAD, **law_sections(), **CORE_TAIL}
+    those of every registered law and formation strategy (plug-ins included)."""
+    return {**CORE_HEAD, **law_sections(), **formation_sections(), **CORE_TAIL}
 
 
 @dataclass(frozen=True)
@@ -93,6 +101,12 @@ class Scenario:
     def law(self):
         """The registered :class:`~quadformation.config.registry.Law` of ``control.law``."""
         return get_law(self.control.law)
+
+    @property
+    def strategy(self):
+        """The registered :class:`~quadformation.config.strategies.Formation` of
+        ``formation.mode``."""
+        return get_formation(self.formation.mode)
 
     # Derived values --------------------------------------------------------------
     @property
@@ -195,14 +209,21 @@ class Scenario:
         return Path("renders") / self.name
 
     def written_tables(self) -> list[str]:
-        """The tables a resolved scenario writes: the scenario's own, the built-in laws',
-        and a plug-in law's when it is selected or not at its defaults."""
-        registered = laws()
-        own = {t for name in BUILTIN if name in registered for t in registered[name].sections}
-        law = registered.get(self.control.law)
-        selected = set(law.sections) if law is not None else set()
-        return [t for t in self.tables if t in CORE_HEAD or t in CORE_TAIL or t in own
-                or t in selected or self.tables[t] != type(self.tables[t])()]
+        """The tables a resolved scenario writes: the scenario's own, the built-in laws' and
+        strategies', and a plug-in's when it is selected or not at its defaults (the
+        :data:`OPTIONAL_TABLES` only when not at their defaults)."""
+        own, selected = set(), set()
+        for registered, builtin, chosen in ((laws(), BUILTIN, self.control.law),
+                                            (formations(), BUILTIN_FORMATIONS,
+                                             self.formation.mode)):
+            own |= {t for name in builtin if name in registered
+                    for t in registered[name].sections}
+            item = registered.get(chosen)
+            selected |= set(item.sections) if item is not None else set()
+        return [t for t in self.tables
+                if (t in CORE_HEAD or t in CORE_TAIL or t in own or t in selected
+                    or self.tables[t] != type(self.tables[t])())
+                and not (t in OPTIONAL_TABLES and self.tables[t] == type(self.tables[t])())]
 
     def resolved(self) -> dict:
         """The scenario as a plain dict with every computed default written out."""
@@ -215,7 +236,7 @@ class Scenario:
                 return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
             if isinstance(obj, np.ndarray):
                 return obj.tolist()
-            if isinstance(obj, list):
+            if isinstance(obj, (list, tuple)):  # a list, or an array of tables' entries
                 return [plain(v) for v in obj]
             return obj
         out: dict[str, Any] = {"name": self.name, "description": self.description,
@@ -235,6 +256,11 @@ class Scenario:
         out["formation"]["followers"] = self.follower_start.tolist()
         out["formation"]["n_followers"] = self.n_followers
         out["formation"]["offsets"] = self.formation_config().offsets.tolist()
+        from quadformation.config.obstacles import collision_radius, safety_radius
+
+        out["sim"]["collision_radius"] = collision_radius(self)
+        if "safety" in out:
+            out["safety"]["radius"] = safety_radius(self)
         return out
 
 

@@ -12,13 +12,17 @@ import math
 from dataclasses import dataclass
 
 from quadformation.config.fields import LazyChoices, Section, key, subsection
+from quadformation.config.shapes import check_shapes
 from quadformation.config.registry import law_names, why_missing
+from quadformation.config.strategies import formation_names
+from quadformation.config.strategies import why_missing as why_formation_missing
 
 #: MuJoCo integrators by scenario name (quadformation.scene maps them to MuJoCo's enum).
 INTEGRATORS = ("euler", "rk4", "implicit", "implicitfast")
 #: Leader path kinds.
 PATHS = ("steps", "waypoints", "sine")
-#: Formation modes: potential fields (Eq. 30-36) or fixed offsets (Eq. 27).
+#: The paper's formation modes: potential fields (Eq. 30-36) or fixed offsets (Eq. 27);
+#: ``formation.mode`` accepts every registered strategy (:mod:`quadformation.config.strategies`).
 MODES = ("potential", "offsets")
 #: Trim of the PDC's thrust: the rules' own trims, or the attitude's exact hover thrust.
 TRIMS = ("rules", "attitude")
@@ -73,6 +77,18 @@ class SimSection(Section):
                              "(the floor is at 0) is taken to have hit the ground: the run "
                              "stops as diverged (a value below 0, e.g. -1, turns the check "
                              "off)", le=0.3)
+    collision_check: str = key("auto", "-", "auto: drones are checked against obstacles, the "
+                               "ground and each other when the scenario has obstacles or a "
+                               "[safety] filter (else not: the paper's flights as ever); on; "
+                               "off", kind="str", choices=("auto", "on", "off"))
+    on_collision: str = key("stop", "-", "stop: a collision ends the flight as 'collided' "
+                            "(which drones or obstacle, when, where); record: collisions are "
+                            "counted (metrics collisions, first_collision_s) and the flight "
+                            "goes on", kind="str", choices=("stop", "record"))
+    collision_radius: float = key(math.nan, "m", "radius of the sphere that holds a drone, "
+                                  "checked against obstacles and other drones (default: "
+                                  "quadrotor.arm_length + 0.1 m, the rotor disks' reach)",
+                                  kind="optfloat", gt=0, le=10.0)
 
     def check(self) -> None:
         ratio = 1.0 / (self.control_rate * self.timestep)
@@ -212,8 +228,10 @@ class LeaderSection(Section):
 class FormationSection(Section):
     table = "formation"
 
-    mode: str = key("potential", "-", "potential: Eq. (30)-(36); offsets: Eq. (27)", kind="str",
-                   choices=MODES)
+    mode: str = key("potential", "-", "the formation strategy (`quadformation formations`): "
+                   "potential: Eq. (30)-(36), the paper's; offsets: Eq. (27); or another "
+                   "registered one", kind="str",
+                   choices=LazyChoices(formation_names, why_formation_missing))
     radius: float = key(1.5, "m", "R, leader-follower distance", gt=0)
     n_followers: int = key(3, "-", "followers placed on a polygon when `followers` is empty",
                           kind="int", gt=0, le=MAX_FOLLOWERS)
@@ -229,14 +247,38 @@ class FormationSection(Section):
                            "altitude plus the offset's vertical component (m of reference "
                            "shift per m of out-of-plane error), both modes; 0 = off; stable "
                            "range in docs/formation.md", ge=0, le=1000.0)
+    k_obs: float = key(0.0, "-", "not in the paper: potential mode's obstacle repulsion (m of "
+                       "reference shift per m that a sensed obstacle's clearance falls short "
+                       "of obstacle_distance); 0 = off; docs/obstacles.md", ge=0, le=1000.0)
+    obstacle_distance: float = key(1.0, "m", "influence distance of the obstacle repulsion: the "
+                                   "envelope's clearance below which an obstacle pushes", gt=0,
+                                   le=100.0)
+    sensing_range: float = key(5.0, "m", "a follower senses the obstacles whose surface is "
+                               "within this of its centre (the same for every strategy)", gt=0,
+                               le=1000.0)
     followers: list = key([], "m", "initial follower positions [x, y, z] (default: polygon of "
                          "radius R around the leader start)", kind="matrix3")
     offsets: list = key([], "m", "offsets mode: follower offsets from the leader (default: "
                        "horizontal polygon of radius R, its vertices given to the followers "
                        "in the order they start around the leader)", kind="matrix3")
+    shapes: list = key([], "-", "a schedule of target shapes, each from a time on: inline "
+                      "tables {from = s, shape = polygon, line, v or offsets, ...} "
+                      "(quadformation/config/shapes.py); read by the strategies with slots "
+                      "(consensus, distance, bearing, virtual); empty: the polygon (or "
+                      "offsets) throughout", kind="tables")
+    dropout: int = key(0, "-", "the follower (1..n) whose rotors fail at dropout_time: its "
+                       "thrust goes to zero, it falls and is parked as failed (no state "
+                       "checks, heard by no one) while the rest re-form, the strategies with "
+                       "slots on the polygon (or shape) of n - 1; 0 = off", kind="int", ge=0)
+    dropout_time: float = key(0.0, "s", "when the dropout follower's rotors fail", ge=0)
 
     def check(self) -> None:
         n = len(self.followers) if self.followers else self.n_followers
+        check_shapes(self.shapes, n, self.fail)
+        if self.dropout > n or (self.dropout and n < 2):
+            self.fail(("dropout", "followers", "n_followers"),
+                      f"[formation] dropout = {self.dropout}: give a follower 1..{n} (and at "
+                      "least two followers), or 0 for none")
         if len(self.followers) > MAX_FOLLOWERS:
             self.fail(("followers",), f"[formation] followers lists {len(self.followers)} "
                       f"positions (at most {MAX_FOLLOWERS})")
@@ -259,8 +301,9 @@ class FormationSection(Section):
 class OutputSection(Section):
     table = "output"
 
-    dir: str = key("", "-", "output folder (default renders/<name>/; relative to the current "
-                  "directory)", kind="str")
+    dir: str = key("", "-", "output folder (default renders/<name>/, and "
+                  "renders/<name>--KEY=VALUE.../ for a run with --set or --duration; relative "
+                  "to the current directory)", kind="str")
     video: bool = key(True, "-", "render an MP4 of the run", kind="bool")
     csv: bool = key(True, "-", "also write trajectory.csv", kind="bool")
     figures: bool = key(True, "-", "write the figures", kind="bool")

@@ -302,12 +302,19 @@ def _closeness(e, sigma):
 
 
 def target_shape_of(sc) -> np.ndarray:
-    """(n, 3) m the target shape around the leader: the offsets in offsets mode, else the
-    regular polygon of radius R (:func:`quadformation.metrics.target_shape`)."""
+    """(n, 3) m the target shape around the leader, as the metrics' shape residual has it
+    (:func:`quadformation.metrics.target_shape`): the strategy's own (the offsets in
+    offsets mode), else the regular polygon of radius R; with ``formation.shapes`` or a
+    ``formation.dropout``, the shape in force at the start."""
     from quadformation.geometry import polygon_offsets
 
-    if sc.formation.mode == "offsets":
-        return np.asarray(sc.formation_config().offsets, dtype=float)
+    if sc.formation.shapes or sc.formation.dropout:
+        from quadformation.config.shapes import scenario_schedule
+
+        return np.asarray(scenario_schedule(sc)[1][0], dtype=float)
+    target = sc.strategy.target
+    if target is not None:
+        return np.asarray(target(sc), dtype=float).reshape(-1, 3)
     return polygon_offsets(sc.formation.radius, sc.n_followers)
 
 

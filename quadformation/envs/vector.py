@@ -49,7 +49,6 @@ from quadformation.envs.episode import (build_commander, check_mode, check_obser
 from quadformation.envs.observe import (TERMS, Observer, RewardWeights, Tasks,
                                         finite_or_zero, step_rewards)
 from quadformation.forces import plant_constants
-from quadformation.formation import FollowerReferences
 from quadformation.layout import NX
 from quadformation.mixer import Mixer
 
@@ -64,10 +63,24 @@ _DOF_FIELDS = ("dof_damping", "dof_armature", "dof_invweight0", "dof_frictionlos
 #: The stacked records of the worlds and where each world's comes from; all but the tables
 #: (drawn from the episode's seed) are its options' own (:class:`_Shared`).
 _RECORDS = {"_params": lambda wi: wi.commander.law.params, "_consts": lambda wi: wi.consts,
-            "_tables": lambda wi: wi.tables}
+            "_tables": lambda wi: wi.tables,
+            "_formation_params": lambda wi: wi.shared.formation.params}
 _SEEDED = ("_tables",)
 #: Distinct options whose :class:`_Shared` pieces are kept.
 _CACHE_SIZE = 16
+
+
+def _compiled_formation(sc):
+    """The scenario's formation strategy; a plain-Python one is refused (the batched
+    worlds run compiled strategies)."""
+    from quadformation.sim import build_formation
+
+    formation = build_formation(sc)
+    if not hasattr(formation, "params"):
+        raise ValueError(f"formation.mode = {sc.formation.mode!r} is a plain-Python strategy: "
+                         "the vector env's batched worlds fly compiled ones (use the "
+                         "single-world FormationEnv)")
+    return formation
 
 
 @dataclasses.dataclass(eq=False)
@@ -183,8 +196,7 @@ class FormationVectorEnv(VectorEnv):
                 hit = _Shared(
                     sc=sc, controller=build_commander(sc, self.action_mode).controller,
                     flown=flown, mixer=Mixer(p).constants,
-                    formation=FollowerReferences(sc.formation_config(),
-                                                 sc.n_followers).constants,
+                    formation=_compiled_formation(sc),
                     plant=plant_constants(flown, aero=sc.aero,
                                           controller_thrust_coeff=p.thrust_coeff),
                     task=Tasks.of([sc]))
@@ -234,10 +246,12 @@ class FormationVectorEnv(VectorEnv):
         law = worlds[0].commander.law
         self._law = law
         self._law_commands = batched.commands_of(law.update)
+        self._formation = worlds[0].shared.formation.update
         self._T = len(worlds[0].t)
         self._log = allocate_log(self._T, N, law.log_size, measured=True, worlds=K)
         self._worlds = worlds
         self._params = stack_records([wi.commander.law.params for wi in worlds])
+        self._formation_params = stack_records([wi.shared.formation.params for wi in worlds])
         self._consts = stack_records([wi.consts for wi in worlds])
         self._tables = stack_records([wi.tables for wi in worlds])
         self._state = np.stack([wi.commander.law_state for wi in worlds])
@@ -333,8 +347,9 @@ class FormationVectorEnv(VectorEnv):
         self._fresh = np.zeros(K, dtype=bool)
         self._clipped_total = np.zeros(K, dtype=np.int64)
         every = np.ones(K, dtype=bool)
-        batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
-                             self._log, self._seen, every, self._status, self._drone)
+        batched.sense_worlds(self._k, self._qpos, self._qvel, self._formation,
+                             self._formation_params, self._consts, self._tables, self._log,
+                             self._seen, every, self._status, self._drone)
         self._observe(self._k.copy(), every)
         return self._obs.copy(), {"seed": np.array([wi.sc.seed for wi in self._worlds])}
 
@@ -446,8 +461,9 @@ class FormationVectorEnv(VectorEnv):
             except BaseException:
                 self._unbuilt = f"world {w}'s autoreset raised"
                 raise
-        batched.sense_worlds(self._k, self._qpos, self._qvel, self._consts, self._tables,
-                             self._log, self._seen, restart, self._status, self._drone)
+        batched.sense_worlds(self._k, self._qpos, self._qvel, self._formation,
+                             self._formation_params, self._consts, self._tables, self._log,
+                             self._seen, restart, self._status, self._drone)
 
     def _update(self, active: np.ndarray, a: np.ndarray):
         """One control update of the ``active`` worlds: (terminated, truncated, the row of
@@ -460,7 +476,8 @@ class FormationVectorEnv(VectorEnv):
             self._status[terminated] = loop_kernel.BADCOMMAND
         with mjc.untimed:
             batched.advance_worlds(self._k, self._m, self._d, self._nsub, self._qpos,
-                                   self._qvel, self._consts, self._tables, self._log,
+                                   self._qvel, self._formation, self._formation_params,
+                                   self._consts, self._tables, self._log,
                                    self._seen, self._ctrl, self._aero, self._qfrc, flying,
                                    self._parked, self._status, self._drone)
         if self._warnings[self._fatal].any():  # the worlds' shared state cannot be trusted

@@ -33,8 +33,8 @@ def _column_type(values: list):
 def _cell(value: Any, kind) -> Any:
     import pyarrow as pa
 
-    if kind == pa.string() and not isinstance(value, str):
-        return toml_value(value)
+    if kind == pa.string() and value is not None and not isinstance(value, str):
+        return toml_value(value)  # (None: a cell the row has no value for, e.g. an error's)
     return value
 
 
@@ -46,7 +46,7 @@ def row_schema(spec: SweepSpec, samples: Sequence[Sample]):
     cols += [(k, _column_type([s.values[k] for s in samples])) for k in spec.axes]
     cols += [("overrides", pa.string()), ("status", pa.string()), ("message", pa.string()),
              ("success", pa.bool_())]
-    kinds = {"int": pa.int64(), "bool": pa.bool_(), "str": pa.string()}
+    kinds = {"int": pa.int64(), "int | None": pa.int64(), "bool": pa.bool_(), "str": pa.string()}
     for name, typ in _metric_fields():
         cols.append((name, kinds.get(getattr(typ, "__name__", typ), pa.float64())))
     cols.append(("sample_wall_time_s", pa.float64()))
