@@ -58,9 +58,14 @@ def test_check_env_passes(mode):
 def test_registered_and_made_by_id():
     env = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT)
     obs, info = env.reset(seed=3)
-    assert obs.shape == env.observation_space.shape == (3, 53)
+    assert obs.shape == env.observation_space.shape == (3, 14 + 3 * 2 + 3)  # relative
     assert env.action_space.shape == (3, 3)
     assert info["seed"] == 3
+    full = gym.make("quadformation/Formation-v0", scenario="x", overrides=SHORT,
+                    observation="full")
+    assert full.reset(seed=3)[0].shape == full.observation_space.shape == (3, 53)
+    absolute = FormationEnv("x", overrides=SHORT, absolute=True)
+    assert absolute.observation_space.shape == (3, 29)
 
 
 @pytest.mark.parametrize("name", [pytest.param("x", marks=pytest.mark.slow), "gusty"])
@@ -313,7 +318,8 @@ def test_a_policy_that_drops_the_followers_is_terminated_with_the_crash_penalty(
     assert term and not trunc and info["status"] == "diverged"
     assert 140 < steps < 175, steps
     assert "hit the ground" in env.unwrapped.result().message
-    assert r < -env.unwrapped.reward_weights.crash
+    w = env.unwrapped.reward_weights  # the crash penalty, beyond every bounded term
+    assert r <= w.slot + w.radius + w.neighbour - w.crash < 0
 
 
 def test_step_after_termination_raises_until_reset():
@@ -326,7 +332,8 @@ def test_step_after_termination_raises_until_reset():
         if term:
             break
     assert term and not trunc and info["status"] == "diverged"
-    assert r < -env.unwrapped.reward_weights.crash  # the crash penalty
+    w = env.unwrapped.reward_weights  # the crash penalty, beyond every bounded term
+    assert r <= w.slot + w.radius + w.neighbour - w.crash < 0
     assert env.unwrapped.result().status == "diverged"
     with pytest.raises(gym.error.ResetNeeded, match="ended"):
         env.step(full)
@@ -424,16 +431,6 @@ def test_render_fps_is_the_episodes_steps_per_simulated_second():
     assert "render_fps" not in FormationEnv.metadata | FormationParallelEnv.metadata
 
 
-class _PlaceholderOptions:
-    """PettingZoo's checker resets with the placeholder ``options={"options": 1}``, which
-    the env refuses as an unknown scenario key (issue 19); this drops exactly that one."""
-
-    def reset(self, seed=None, options=None):
-        if options == {"options": 1}:
-            options = None
-        return super().reset(seed=seed, options=options)
-
-
 def test_parallel_seed_test_passes_to_the_episodes_end():
     from pettingzoo.test import parallel_seed_test
 
@@ -475,18 +472,23 @@ def test_parallel_api_test_passes_and_rewards_are_per_agent():
 
     from quadformation.envs.parallel import FormationParallelEnv
 
-    checked = type("Checked", (_PlaceholderOptions, FormationParallelEnv), {})
-    env = checked("gusty", overrides=SHORT, action_mode="thrust_torque")
-    parallel_api_test(env, num_cycles=60)
+    # as its users call it: its placeholder reset(options={"options": 1}) is not a
+    # scenario key, so the env warns and ignores it
+    env = FormationParallelEnv("gusty", overrides=SHORT, action_mode="thrust_torque")
+    with pytest.warns(UserWarning, match=r"reset options 'options': not scenario keys, "
+                                         r"ignored .*tables and top-level keys: aero"):
+        parallel_api_test(env, num_cycles=60)
     env = FormationParallelEnv("x", overrides=SHORT)
-    with pytest.raises(ScenarioError, match=r"^reset options options: unknown.*the placeholder "
-                                            r"PettingZoo's parallel_api_test resets with"):
-        env.reset(options={"options": 1})
+    # what looks like a scenario key is one, and refused with the accepted names
     with pytest.raises(ScenarioError, match=r"^reset options plant\.mas: .*did you mean 'mass'"):
         env.reset(options={"plant.mas": 1.2})
+    with pytest.raises(ScenarioError, match=r"^reset options windd: unknown.*accepted"):
+        env.reset(options={"windd": {"mean": [1.0, 0.0, 0.0]}})
+    with pytest.raises(ScenarioError, match=r"reset options sim: .*table"):
+        env.reset(options={"sim": 1})
     obs, infos = env.reset(seed=1)
     assert env.agents == ["follower_1", "follower_2", "follower_3"]
-    assert obs["follower_2"].shape == env.observation_space("follower_2").shape == (53,)
+    assert obs["follower_2"].shape == env.observation_space("follower_2").shape == (23,)
     zero = {a: np.zeros(3) for a in env.agents}
     obs, rew, term, trunc, info = env.step(zero)
     assert len(set(rew.values())) == 3 and not any(term.values())
@@ -524,7 +526,7 @@ def test_parallel_env_renders_the_worlds_frame():
     single.close()
 
 
-def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0.1):
+def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0.1, **env):
     """Step a vector env of K worlds and K single envs with the batch settings, the same
     seeds, options and actions (next-step autoreset mirrored by hand); every
     observation, reward and flag must be equal, bit for bit."""
@@ -532,9 +534,9 @@ def _lockstep(name, mode, options, steps, actions_of, *, K=3, seed=5, duration=0
 
     short = [f"sim.duration={duration}", f"sim.final_window={duration}"]  # 250 steps/s
     venv = gym.make_vec("quadformation/Formation-v0", num_envs=K, scenario=name,
-                        overrides=short, action_mode=mode)
-    singles = [FormationEnv(name, overrides=short + list(BATCH_OVERRIDES), action_mode=mode)
-               for _ in range(K)]
+                        overrides=short, action_mode=mode, **env)
+    singles = [FormationEnv(name, overrides=short + list(BATCH_OVERRIDES), action_mode=mode,
+                            **env) for _ in range(K)]
     obs, info = venv.reset(seed=seed, options=options)
     assert np.array_equal(obs, np.stack([e.reset(seed=seed + i, options=options[i])[0]
                                          for i, e in enumerate(singles)]))
@@ -573,6 +575,19 @@ def test_vector_env_worlds_equal_single_envs_bit_for_bit():
     assert type(venv).__name__ == "FormationVectorEnv"
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
     for w in range(3):
+        assert np.array_equal(venv.world_result(w).state, singles[w].result().state)
+
+
+@pytest.mark.parametrize("observation", ["relative", "full"])
+def test_vector_env_worlds_equal_single_envs_at_a_policy_rate(observation):
+    """policy_rate = 50 Hz (five control updates a step), gusty, random actions, through
+    next-step autoresets: every observation, reward and flag a single env's, bit for bit."""
+    rng = np.random.default_rng(1)
+    venv, singles, ends = _lockstep("gusty", "reference", [None, {"wind.mean": [1.0, 0, 0]}],
+                                    13, lambda k, space: rng.uniform(-0.5, 0.5, space.shape),
+                                    K=2, policy_rate=50, observation=observation)
+    assert sorted(ends) == [(w, "truncated") for w in range(2) for _ in range(2)]
+    for w in range(2):
         assert np.array_equal(venv.world_result(w).state, singles[w].result().state)
 
 
@@ -666,7 +681,7 @@ def test_compiled_observations_and_rewards_give_numpys_bits():
     """observe.py's kernels give the bits of the NumPy expressions of its docstring: the
     norms summed x, y, z in that order, a NaN-propagating min, the mean of squares summed
     then divided (random states, one world with a NaN, followers 1 to 4)."""
-    from quadformation.envs.observe import Observer, RewardWeights
+    from quadformation.envs.observe import Observer, RewardWeights, Tasks, step_rewards
     from quadformation.layout import NX, POS
 
     rng = np.random.default_rng(7)
@@ -688,7 +703,9 @@ def test_compiled_observations_and_rewards_give_numpys_bits():
                 if n > 1 else np.zeros((W, n)))
         assert np.array_equal(got[..., c + 1], near.astype(np.float32), equal_nan=True)
         assert np.array_equal(got[..., NX:2 * NX], lead.astype(np.float32))
-        terms = ob.terms(x, radius, d)
+        task = Tasks(shape=rng.normal(size=(W, n, 3)),
+                     match=np.stack([rng.permutation(n) for _ in range(W)]))
+        terms = ob.task_terms(x, task, radius, d)
         p = x[..., POS]
         r_err = np.abs(np.linalg.norm(p[:, 1:] - p[:, :1], axis=-1) - radius[:, None])
         assert np.array_equal(terms["radius_error"], r_err, equal_nan=True)
@@ -698,11 +715,37 @@ def test_compiled_observations_and_rewards_give_numpys_bits():
             n_err = np.abs(dist.min(axis=-1) - d[:, None])
             assert np.array_equal(terms["neighbour_error"], n_err, equal_nan=True)
             assert np.isnan(terms["neighbour_error"][1]).any()
+        tilt = np.arccos(np.clip(np.cos(x[:, 1:, 0]) * np.cos(x[:, 1:, 2]), -1, 1))
+        np.testing.assert_allclose(terms["tilt"], tilt, rtol=1e-15, atol=1e-15)
+        for w_ in (0, 2):  # the slots: the best yaw of the shape about the leader
+            v = task.shape[w_][task.match[w_]]
+            h = p[w_, 1:] - p[w_, :1]
+
+            def cost(yaw):
+                c, s_ = np.cos(yaw), np.sin(yaw)
+                turned = np.stack([c * v[:, 0] - s_ * v[:, 1], s_ * v[:, 0] + c * v[:, 1],
+                                   v[:, 2]], axis=-1)
+                return np.linalg.norm(h - turned, axis=-1)
+
+            grid = np.linspace(-np.pi, np.pi, 20001)
+            best = min(grid, key=lambda y: np.sum(cost(y) ** 2))
+            np.testing.assert_allclose(terms["slot_error"][w_], cost(best), atol=1e-3)
+            assert np.sum(terms["slot_error"][w_] ** 2) <= np.sum(cost(best) ** 2) + 1e-12
         a, term, w = rng.uniform(-1, 1, (W, n, 4)), np.array([False, True, False]), RewardWeights()
-        r = -(w.radius * terms["radius_error"] + w.neighbour * terms["neighbour_error"]
-              + w.tilt * terms["tilt"] + w.effort * np.mean(np.square(a), axis=-1))
-        assert np.array_equal(ob.rewards(terms, a, term, w), r - w.crash * term[:, None],
-                              equal_nan=True)
+        close = np.nan_to_num(np.exp(-np.stack([terms["slot_error"] / w.slot_scale,
+                                                terms["radius_error"] / w.radius_scale,
+                                                terms["neighbour_error"] / w.neighbour_scale])),
+                              nan=0.0)
+        r = (w.slot * close[0] + w.radius * close[1] + w.neighbour * close[2]
+             - w.effort * np.nan_to_num(terms["tilt"], nan=np.pi)
+             - w.residual * np.mean(np.square(a), axis=-1))
+        acc = np.zeros((W, n))
+        ob.accumulate(terms, a, np.ones(W, dtype=bool), w, acc)
+        ob.accumulate(terms, a, np.array([True, True, False]), w, acc)
+        np.testing.assert_allclose(acc, r * np.array([2, 2, 1])[:, None], rtol=1e-14)
+        got = step_rewards(acc, np.array([2, 2, 1]), term, w)
+        np.testing.assert_allclose(got, r - w.crash * term[:, None], rtol=1e-14)
+        assert (r <= w.slot + w.radius + w.neighbour).all()
 
 
 def test_the_observation_at_truncation_shows_the_formations_references():
@@ -714,7 +757,7 @@ def test_the_observation_at_truncation_shows_the_formations_references():
     from quadformation.envs.actions import REFERENCE_SCALE
     from quadformation.layout import POS
 
-    env = FormationEnv("x", overrides=SHORT)
+    env = FormationEnv("x", overrides=SHORT, observation="full")  # it shows the references
     n = env.action_space.shape
     last = np.full(n, 0.8)
     seen, _, _ = fly(env, [np.full(n, 0.3)] * 49 + [last], seed=4)
@@ -733,3 +776,197 @@ def test_the_observation_at_truncation_shows_the_formations_references():
 
     np.testing.assert_allclose(seen[-1], observed(formation), rtol=0, atol=1e-6)
     assert np.abs(observed(flown) - seen[-1]).max() > 0.1
+
+
+def test_a_policy_step_holds_its_action_over_the_control_updates_it_flies():
+    """policy_rate = 50 Hz at the 250 Hz control rate: a step is five control updates of
+    one action, the same flight as five 250 Hz steps of it, bit for bit; its reward is
+    their rewards' mean; the observation reports the action held."""
+    rng = np.random.default_rng(3)
+    fast = FormationEnv("gusty", overrides=SHORT)
+    slow = FormationEnv("gusty", overrides=SHORT, policy_rate=50)
+    assert slow.metadata["render_fps"] == 50 and fast.metadata["render_fps"] == 250
+    fast.reset(seed=2)
+    slow.reset(seed=2)
+    for step in range(10):
+        a = rng.uniform(-0.5, 0.5, slow.action_space.shape)
+        rewards = []
+        for _ in range(5):
+            _, r, term, trunc, _ = fast.step(a)
+            rewards.append(fast.unwrapped.last_rewards)
+        obs, r, t2, tr2, info = slow.step(a)
+        assert (term, trunc) == (t2, tr2) == (False, step == 9)
+        np.testing.assert_allclose(slow.unwrapped.last_rewards, np.mean(rewards, axis=0),
+                                   rtol=1e-14)
+        assert np.array_equal(obs[:, -3:], a.astype(np.float32))  # the last action
+    assert_same_flight(slow.unwrapped.result(), fast.unwrapped.result())
+    with pytest.raises(ValueError, match=r"policy_rate = 30 Hz does not divide "
+                                         r"sim.control_rate = 250 Hz.*accepted.*125, 50, 25"):
+        FormationEnv("x", overrides=SHORT, policy_rate=30)
+
+
+def test_zero_reference_action_at_a_policy_rate_flies_the_run_bit_for_bit():
+    env = FormationEnv("gusty", overrides=SHORT, policy_rate=25)
+    seen, _, info = fly(env, seed=0)
+    assert len(seen) == 6 and info["status"] == "completed"
+    assert_same_flight(env.unwrapped.result(),
+                       simulate(load_scenario("gusty", SHORT + ["seed=0"]), progress=False))
+
+
+def test_the_slot_sees_followers_below_the_leaders_plane():
+    """Followers on the cone below the leader (radius and neighbour errors zero) are off
+    their slots by the drop; in the plane they are on them."""
+    from quadformation.envs.observe import Observer, Tasks
+    from quadformation.geometry import polygon_offsets
+    from quadformation.layout import POS
+
+    sc = load_scenario("x", SHORT)
+    task = Tasks.of([sc])
+    R, n = sc.formation.radius, 3
+    x = np.zeros((1, 4, 12))
+    x[0, 0, POS] = [1.0, 0.0, 2.0]
+    drop = 0.45
+    ring = polygon_offsets(np.sqrt(R**2 - drop**2), n, phase=0.3)
+    pos = x[0, :, 6:11:2]  # a view: x, y, z of every drone (POS)
+    assert np.array_equal(pos[:, 0], x[0, :, POS[0]])
+    pos[1:] = pos[0] + ring[task.match[0]] - [0.0, 0.0, drop]
+    side = sc.d * np.sqrt(R**2 - drop**2) / R
+    terms = Observer(n).task_terms(x, task, np.array([R]), np.array([side]))
+    np.testing.assert_allclose(terms["radius_error"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(terms["neighbour_error"], 0.0, atol=1e-12)
+    assert (terms["slot_error"] > drop).all()
+    pos[1:] = pos[0] + polygon_offsets(R, n, phase=0.3)[task.match[0]]
+    terms = Observer(n).task_terms(x, task, np.array([R]), np.array([sc.d]))
+    np.testing.assert_allclose(terms["slot_error"], 0.0, atol=1e-12)
+
+
+def test_same_step_autoreset_returns_the_next_episode_at_once():
+    """A vector env in SAME_STEP mode against one in NEXT_STEP mode, same seeds and
+    actions: an ending step's final observation is the next-step env's, the observation
+    returned with it is the one the next-step env returns a step later, and the episodes
+    that follow are the same."""
+    from gymnasium.vector import AutoresetMode
+
+    from quadformation.envs.vector import FormationVectorEnv
+
+    kw = dict(scenario="gusty", overrides=["sim.duration=0.08", "sim.final_window=0.04"],
+              policy_rate=125)
+    same = FormationVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+    nxt = FormationVectorEnv(2, **kw)
+    assert same.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    rng = np.random.default_rng(0)
+    o1, _ = same.reset(seed=4)
+    o2, _ = nxt.reset(seed=4)
+    assert np.array_equal(o1, o2)
+    ends = 0
+    for _ in range(25):
+        a = rng.uniform(-0.5, 0.5, same.action_space.shape)
+        o1, r1, t1, tr1, i1 = same.step(a)
+        o2, r2, t2, tr2, _ = nxt.step(a)
+        assert np.array_equal(r1, r2) and np.array_equal(t1 | tr1, t2 | tr2)
+        if (tr1 | t1).any():
+            ends += 1
+            assert np.array_equal(i1["final_obs"], o2) and i1["_final_obs"].all()
+            o2, r2, *_ = nxt.step(a)  # its autoreset step
+            assert np.array_equal(r2, [0.0, 0.0])
+        assert np.array_equal(o1, o2)
+    assert ends == 2  # 10 steps an episode
+    with pytest.raises(ValueError, match="autoreset_mode.*accepted"):
+        FormationVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED, **kw)
+
+
+def test_the_stable_baselines3_adapter_is_the_same_step_env():
+    pytest.importorskip("stable_baselines3")
+    from gymnasium.vector import AutoresetMode
+
+    from quadformation.envs.sb3 import FormationSB3VecEnv
+    from quadformation.envs.vector import FormationVectorEnv
+
+    kw = dict(scenario="x", overrides=["sim.duration=0.08", "sim.final_window=0.04"],
+              policy_rate=125)
+    sb3 = FormationSB3VecEnv(2, **kw)
+    ref = FormationVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+    sb3.seed(7)
+    assert np.array_equal(sb3.reset(), ref.reset(seed=7)[0])
+    assert [i["seed"] for i in sb3.reset_infos] == [7, 8]
+    a = np.full(sb3.action_space.shape, 0.2, np.float32)
+    for k in range(10):
+        obs, rew, dones, infos = sb3.step(np.stack([a, a]))
+        o, r, term, trunc, info = ref.step(np.stack([a, a]))
+        assert np.array_equal(obs, o) and np.array_equal(rew, r.astype(np.float32))
+        assert np.array_equal(dones, term | trunc) and dones.all() == (k == 9)
+    assert all(np.array_equal(i["terminal_observation"], info["final_obs"][w])
+               and i["TimeLimit.truncated"] for w, i in enumerate(infos))
+    with pytest.raises(TypeError, match="same step"):
+        FormationSB3VecEnv(2, autoreset_mode=AutoresetMode.NEXT_STEP, **kw)
+
+
+def test_a_policy_flown_as_a_law_at_a_policy_rate_sees_the_envs_observations():
+    """PolicyLaw (the evaluation's law) at policy_rate = 50 Hz, gusty (noise, link delay
+    and loss): asked once every five updates, with the env's relative observations (its
+    last action included) bit for bit, and the same flight."""
+    from quadformation.envs.episode import PolicyLaw
+
+    a0 = np.array([[0.4, -0.2, 0.1], [0.0, 0.6, 0.0], [-0.4, 0.0, 0.2]])
+    seen = []
+
+    def policy(obs):
+        seen.append(obs.copy())
+        return a0 * np.sin(len(seen) / 3.0)
+
+    env = FormationEnv("gusty", overrides=SHORT, policy_rate=50)
+    sc = load_scenario("gusty", SHORT + ["seed=5"])
+    res = simulate(sc, law=PolicyLaw(sc, policy, policy_rate=50), progress=False)
+    obs, _ = env.reset(seed=5)
+    stepped, k, done = [obs], 0, False
+    while not done:
+        k += 1
+        obs, _, term, trunc, _ = env.step(a0 * np.sin(k / 3.0))
+        stepped.append(obs)
+        done = term or trunc
+    assert len(seen) == len(stepped) - 1 == 10
+    assert all(np.array_equal(a, b) for a, b in zip(seen, stepped))
+    for name in ARRAYS:
+        if name != "ref":  # the env's holds the corrected references
+            mine, envs = getattr(res, name), getattr(env.unwrapped.result(), name)
+            assert (mine is None and envs is None) or np.array_equal(mine, envs), name
+
+
+def test_the_stable_baselines3_adapter_with_an_agent_per_follower():
+    """agents=True: K n envs, each a follower of a world: its observation row, action row
+    and own reward (the world's reward is their mean), its world's flags."""
+    pytest.importorskip("stable_baselines3")
+    from gymnasium.vector import AutoresetMode
+
+    from quadformation.envs.parallel import FormationParallelEnv
+    from quadformation.envs.sb3 import FormationSB3VecEnv
+    from quadformation.envs.vector import BATCH_OVERRIDES, FormationVectorEnv
+
+    short = ["sim.duration=0.08", "sim.final_window=0.04"]
+    kw = dict(scenario="gusty", overrides=short, policy_rate=125)
+    agents = FormationSB3VecEnv(2, agents=True, **kw)
+    ref = FormationVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+    par = FormationParallelEnv("gusty", overrides=short + list(BATCH_OVERRIDES),
+                               policy_rate=125)
+    assert agents.num_envs == 6 and agents.observation_space.shape == (23,)
+    assert agents.action_space.shape == (3,)
+    agents.seed(3)
+    obs = agents.reset()
+    o, _ = ref.reset(seed=3)
+    p, _ = par.reset(seed=3)
+    assert np.array_equal(obs, o.reshape(6, -1))
+    assert np.array_equal(obs[:3], np.stack([p[a] for a in par.possible_agents]))
+    rng = np.random.default_rng(1)
+    for k in range(10):
+        a = rng.uniform(-0.5, 0.5, (2, 3, 3)).astype(np.float32)
+        obs, rew, dones, infos = agents.step(a.reshape(6, 3))
+        o, r, term, trunc, info = ref.step(a)
+        p, pr, *_ = par.step({name: a[0, i] for i, name in enumerate(par.possible_agents)})
+        assert np.array_equal(rew, info["follower_rewards"].reshape(6).astype(np.float32))
+        assert np.array_equal(rew[:3], np.array([pr[n] for n in par.possible_agents],
+                                                dtype=np.float32))
+        assert np.allclose(info["follower_rewards"].mean(axis=1), r, rtol=0, atol=0)
+        assert np.array_equal(dones, np.repeat(term | trunc, 3)) and dones.all() == (k == 9)
+    assert all(np.array_equal(infos[e]["terminal_observation"], info["final_obs"][e // 3,
+                                                                              e % 3])
+               for e in range(6))
