@@ -26,6 +26,7 @@ or the new one, never a truncated one (docs/reliability.md).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -299,7 +300,11 @@ def write_run(res: SimResult, metrics: Metrics, out_dir: Path, *, csv: bool = Tr
         from quadformation import plots
 
         fmt = plots.figure_format(figure_format)
-        figures_of_run = list(zip(RUN_FIGURES, (plots.plot_trajectories, plots.plot_distances,
+        # distances.png marks when the formation converged (the metric's own value)
+        distances = functools.partial(plots.plot_distances,
+                                      convergence_time_s=getattr(metrics, "convergence_time_s",
+                                                                 None))
+        figures_of_run = list(zip(RUN_FIGURES, (plots.plot_trajectories, distances,
                                                 plots.plot_inputs, plots.plot_disturbances)))
         if not plots.has_disturbances(res):
             figures_of_run.pop()
@@ -340,7 +345,7 @@ def write_video(res: SimResult, scene, path: Path, *, progress: bool = False):
 
     annotation = annotation_for(res.scenario, status=res.status, message=res.message,
                                 names=res.drone_names, leader_ref=res.leader_reference[:, POS],
-                                wind=res.wind)
+                                wind=res.wind, state=res.state)
     path = Path(path)
     prepare_dir(path.parent, flag="--video")
     with atomic_path(path) as tmp:

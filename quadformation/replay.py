@@ -20,7 +20,11 @@ entity                           what
 ``world/reference/path``         the leader's whole reference path (static)
 ``world/reference/waypoints``    the waypoints, labelled 1..K in the order flown (static)
 ``world/links/<a>-<b>``          the segment between two drones over time: the leader to
-                                 each follower (a communication graph's edges go here too)
+                                 each follower; with a ``[graph]`` other than the default
+                                 complete one, each of the graph's edges instead, present
+                                 while the graph links the pair, its opacity the link's
+                                 strength (:mod:`quadformation.rendering.graph_view`: a link
+                                 lost to the range or to dropped packets fades out)
 ``errors/...``                   formation radius error per follower and worst, neighbour
                                  error, the leader's tracking error (m)
 ``attitude/<name>/tilt_deg``     each drone's tilt, deg
@@ -86,6 +90,9 @@ class ReplayRun:
     waypoints : (K, 3) m, or None (a path without waypoints).
     radius, neighbour_distance : m, R and d of the formation.
     arm_length : m.  title : the scenario's name and description.
+    graph : the communication graph's edges and their strengths at every row
+        (:class:`~quadformation.rendering.graph_view.GraphView`), or None (the default
+        complete graph without ``[links]``).
     """
 
     t: np.ndarray
@@ -101,6 +108,7 @@ class ReplayRun:
     neighbour_distance: float
     arm_length: float
     title: str
+    graph: object | None = None
 
     @property
     def n_drones(self) -> int:
@@ -126,6 +134,8 @@ def replay_run(res) -> ReplayRun:
     except AttributeError:  # a sine path has none
         waypoints = None
     qpos = np.asarray(res.qpos, dtype=float)
+    from quadformation.rendering.graph_view import graph_view
+
     return ReplayRun(t=np.asarray(res.t, float), names=names, colours=colours,
                      pos=qpos[..., :3],
                      # MuJoCo's free joint is (w, x, y, z) (quadformation.frames); Rerun's
@@ -135,7 +145,8 @@ def replay_run(res) -> ReplayRun:
                      leader_ref=np.asarray(res.leader_reference[:, POS], float),
                      waypoints=waypoints, radius=float(sc.formation.radius),
                      neighbour_distance=float(sc.d), arm_length=float(sc.quadrotor.arm_length),
-                     title=f"{sc.name}: {sc.description}")
+                     title=f"{sc.name}: {sc.description}",
+                     graph=graph_view(sc, np.asarray(res.state)))
 
 
 def _times(rr, t: np.ndarray):
@@ -191,26 +202,56 @@ def reference_layer(rec, run: ReplayRun) -> None:
             labels=[str(k + 1) for k in range(len(run.waypoints))]), static=True)
 
 
-def edges_layer(edges: Sequence[tuple[int, int]], *, root: str = "world/links"
-                ) -> Callable[[object, ReplayRun], None]:
+#: A link's colour in the replay, RGB; its opacity falls to EDGE_FADED_FRACTION of full as
+#: its strength goes to 0 (as in the video).
+LINK_RGB = (120, 120, 120)
+EDGE_FADED_FRACTION = 0.12
+
+
+def edges_layer(edges: Sequence[tuple[int, int]], *, root: str = "world/links",
+                strength: np.ndarray | None = None) -> Callable[[object, ReplayRun], None]:
     """A layer of segments between drones over time, one entity per edge (a, b) of drone
-    indices (leader 0): the leader-follower links, or a communication graph's edge list."""
+    indices (leader 0): the leader-follower links, or a communication graph's edge list.
+
+    ``strength`` : (T, E) in [0, 1] per log row and edge, or None (always drawn, opaque):
+    an edge is drawn at the rows where it is > 0, its opacity rising with it, and cleared
+    (an empty strip) where it is 0.
+    """
     def layer(rec, run: ReplayRun) -> None:
         rr = _rerun()
         rows = run.rows_at(LINK_HZ)
-        for a, b in edges:
+        for e, (a, b) in enumerate(edges):
             seg = np.stack([run.pos[rows, a], run.pos[rows, b]], axis=1)  # (F, 2, 3)
             path = f"{root}/{run.names[a]}-{run.names[b]}"
+            if strength is None:
+                rec.send_columns(path, indexes=_times(rr, run.t[rows]),
+                                 columns=rr.LineStrips3D.columns(strips=list(seg)))
+                rec.log(path, rr.LineStrips3D.from_fields(colors=[LINK_RGB], radii=[0.006]),
+                        static=True)
+                continue
+            s = np.asarray(strength[rows, e], float)
+            on = s > 0
+            alpha = np.round(255 * (EDGE_FADED_FRACTION + (1 - EDGE_FADED_FRACTION) * s[on]))
+            colours = np.column_stack([np.tile(LINK_RGB, (int(on.sum()), 1)), alpha])
+            # one strip at a row where the edge is drawn, none (cleared) where it is not;
+            # the colour is per row, so none is logged static (static data would win)
             rec.send_columns(path, indexes=_times(rr, run.t[rows]),
-                             columns=rr.LineStrips3D.columns(strips=list(seg)))
-            rec.log(path, rr.LineStrips3D.from_fields(colors=[[120, 120, 120]],
-                                                      radii=[0.006]), static=True)
+                             columns=rr.LineStrips3D.columns(
+                                 strips=list(seg[on]), colors=colours.astype(np.uint8)
+                             ).partition(on.astype(np.int32)))
+            rec.log(path, rr.LineStrips3D.from_fields(radii=[0.006]), static=True)
     return layer
 
 
 def links_layer(rec, run: ReplayRun) -> None:
-    """The leader's link to each follower (:func:`edges_layer`)."""
-    edges_layer([(0, i) for i in range(1, run.n_drones)])(rec, run)
+    """The leader's link to each follower, or a communication graph's edges (module
+    docstring; :func:`edges_layer`)."""
+    graph = run.graph
+    if graph is None:
+        edges_layer([(0, i) for i in range(1, run.n_drones)])(rec, run)
+    else:
+        edges_layer([tuple(map(int, p)) for p in graph.pairs],
+                    strength=graph.strength)(rec, run)
 
 
 def errors_layer(rec, run: ReplayRun) -> None:

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadformation.rendering.graph_view import GraphView, graph_view
+
 
 @dataclass(frozen=True)
 class Annotation:
@@ -31,6 +33,9 @@ class Annotation:
         the time is unknown; the stop is then placed at the last logged time).
     failed_drone : int, index of the drone that diverged (-1: none, or not known).
     reason : str, why it stopped, e.g. ``tilted beyond sim.max_tilt_deg``.
+    graph : GraphView, the communication graph's edges at each logged time and its
+        lambda2 (:func:`graph_view.graph_view`), or None: the leader-follower links as
+        they are (the default complete graph without ``[links]``).
     """
 
     title: str = ""
@@ -45,6 +50,7 @@ class Annotation:
     stop_time: float = math.nan
     failed_drone: int = -1
     reason: str = ""
+    graph: GraphView | None = None
 
 
 #: What the simulation's stop message says (``sim._divergence_message``, the interrupt
@@ -103,7 +109,7 @@ def status_at(annotation: Annotation, t: float, t_end: float) -> tuple[str, str]
 
 
 def annotation_for(scenario, *, status: str = "", message: str = "", names=(),
-                   leader_ref=None, wind=None) -> Annotation:
+                   leader_ref=None, wind=None, state=None) -> Annotation:
     """The :class:`Annotation` of a run of ``scenario`` (a ``scenario.Scenario``).
 
     Parameters
@@ -114,7 +120,10 @@ def annotation_for(scenario, *, status: str = "", message: str = "", names=(),
     names : drone names, leader first (default ``leader``, ``follower1``, ...).
     leader_ref : (T, 3) m, the leader's logged reference position, or None.
     wind : (T, N, 3) m/s, the logged wind, or None.
+    state : (T, N, 12) the logged true states, to rebuild the communication graph from
+        (:func:`graph_view.graph_view`); None draws the leader-follower links as they are.
     """
+
     n = 1 + scenario.n_followers
     names = tuple(names) or tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
     try:
@@ -129,4 +138,5 @@ def annotation_for(scenario, *, status: str = "", message: str = "", names=(),
                       leader_ref=None if leader_ref is None else np.asarray(leader_ref, float),
                       waypoints=waypoints,
                       wind=None if wind is None else np.asarray(wind, dtype=float),
-                      stop_time=stop_time, failed_drone=failed, reason=reason)
+                      stop_time=stop_time, failed_drone=failed, reason=reason,
+                      graph=None if state is None else graph_view(scenario, state))

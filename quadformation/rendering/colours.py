@@ -20,6 +20,12 @@ PATH_AHEAD_RGBA = (0.55, 0.1, 0.1, 0.45)
 WAYPOINT_RGBA = (0.55, 0.1, 0.1, 0.5)
 #: Target circle of radius R around the leader (and the inset's target polygon), RGBA.
 TARGET_RGBA = (0.15, 0.15, 0.15, 0.55)
+#: A communication graph's edge between two followers, RGBA (violet: a colour no drone and
+#: no guide has; an edge to the leader is drawn in the follower's colour, as the
+#: leader-follower links are), at full strength; a fading edge's opacity falls to
+#: EDGE_FADED_FRACTION of it as its strength goes to 0.
+EDGE_RGBA = (0.42, 0.2, 0.62, 0.7)
+EDGE_FADED_FRACTION = 0.12
 
 
 def hull_colours(scene: Scene) -> np.ndarray:

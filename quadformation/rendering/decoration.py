@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 
 from quadformation.rendering.annotation import Annotation
-from quadformation.rendering.colours import (DROP_ALPHA, LINK_ALPHA, MARKER_ALPHA,
-                                             PATH_AHEAD_RGBA, PLANE_TICK_RGBA, TARGET_RGBA,
+from quadformation.rendering.colours import (DROP_ALPHA, EDGE_FADED_FRACTION, EDGE_RGBA,
+                                             LINK_ALPHA, MARKER_ALPHA, PATH_AHEAD_RGBA, PLANE_TICK_RGBA, TARGET_RGBA,
                                              TRAIL_MIN_ALPHA, WAYPOINT_RGBA, WIND_RGBA)
 from quadformation.rendering.geometry import FLOOR_Z, target_polygon
 from quadformation.config.video import VideoOptions
@@ -137,12 +137,19 @@ class _Decoration:
     options : VideoOptions.
     annotation : Annotation (R, the leader's reference and waypoints).
     ref_times : (T,) s, times of ``annotation.leader_ref``.
+    samples : (F,) int, the log row of each frame (the graph's edges at the frames); None
+        when ``annotation.graph`` is None.
     """
 
     def __init__(self, pos_frames: np.ndarray, t_frames: np.ndarray, stride: int,
                  colours: np.ndarray, options: VideoOptions, annotation: Annotation,
-                 ref_times: np.ndarray):
+                 ref_times: np.ndarray, samples: np.ndarray | None = None):
         self.pos = pos_frames
+        graph = annotation.graph
+        # the communication graph's edges (drone pairs) and their strengths at the frames,
+        # drawn instead of the leader-follower links
+        self.pairs = None if graph is None else graph.pairs
+        self.edge_strength = None if graph is None else graph.strength[samples]
         self.stride = stride
         self.colours = colours
         self.link_colours = colours.copy()
@@ -212,8 +219,7 @@ class _Decoration:
         if opts.trails:
             self._trails(scn, frame)
         if opts.links:
-            for i in range(1, n):
-                _add_line(scn, now[0], now[i], self.link_colours[i], self.link_width)
+            self._links(scn, frame)
         if opts.drop_lines:
             size = np.array([MARKER_RADIUS, MARKER_HALF_HEIGHT, 0.0])
             for i in range(n):
@@ -270,8 +276,24 @@ class _Decoration:
             for p in poly:
                 _add_shape(scn, mujoco.mjtGeom.mjGEOM_SPHERE,
                            np.array([0.05 * self.radius, 0, 0]), p, np.array(TARGET_RGBA))
-        for i in range(1, n):
-            _add_line(scn, now[0], now[i], self.link_colours[i], self.link_width)
+        self._links(scn, frame)
+
+    def _links(self, scn: mujoco.MjvScene, frame: int) -> None:
+        """The leader-follower links, or the communication graph's edges: each pair with
+        a strength > 0 at the frame, its opacity rising with the strength (a link lost to
+        the range or to dropped packets fades out), an edge to the leader in the
+        follower's colour and one between followers in :data:`EDGE_RGBA`."""
+        now = self.pos[frame]
+        if self.pairs is None:
+            for i in range(1, now.shape[0]):
+                _add_line(scn, now[0], now[i], self.link_colours[i], self.link_width)
+            return
+        strength = self.edge_strength[frame]
+        for e in np.flatnonzero(strength > 0):
+            a, b = self.pairs[e]
+            rgba = (self.link_colours[b] if a == 0 else np.array(EDGE_RGBA, np.float32)).copy()
+            rgba[3] *= EDGE_FADED_FRACTION + (1 - EDGE_FADED_FRACTION) * float(strength[e])
+            _add_line(scn, now[a], now[b], rgba, self.link_width)
 
 
 #: Keep finished trail segments in the geom buffer between frames (see _Decoration).

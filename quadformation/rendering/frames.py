@@ -54,6 +54,12 @@ def _check_annotation(annotation: Annotation, times: np.ndarray, n_drones: int) 
     if annotation.wind is not None and annotation.wind.shape != (len(times), n_drones, 3):
         raise RenderError(f"annotation wind must be (T, N, 3) = ({len(times)}, {n_drones}, 3) "
                           f"m/s, got {annotation.wind.shape}")
+    graph = annotation.graph
+    if graph is not None and (graph.strength.shape != (len(times), len(graph.pairs))
+                              or (graph.pairs.size and graph.pairs.max() >= n_drones)):
+        raise RenderError(f"annotation graph must hold (T, E) = ({len(times)}, E) strengths "
+                          f"of pairs of drones 0..{n_drones - 1}, got {graph.strength.shape} "
+                          f"of pairs up to {graph.pairs.max(initial=0)}")
 
 
 
@@ -215,7 +221,7 @@ def _plan(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptio
     stride = trail_stride(window, n_drones, options.trail_stride)
     colours = hull_colours(scene)
     decoration = _Decoration(pos_frames, t_frames, stride, colours, options, annotation,
-                             times)
+                             times, samples)
 
     # The model's own geoms (every geom is drawn once with the default visual options) plus
     # the decoration, with headroom for anything mjv_updateScene adds.
@@ -223,9 +229,10 @@ def _plan(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptio
     n_guides = (6 * n_drones + CIRCLE_SEGMENTS + 2 * n_drones
                 + int(options.path_ahead / PATH_AHEAD_STEP) + 2
                 + (0 if annotation.waypoints is None else len(annotation.waypoints)))
-    max_geom = (ngeom + n_trail + n_guides + 100,)
+    n_edges = 0 if annotation.graph is None else len(annotation.graph.pairs)
+    max_geom = (ngeom + n_trail + n_guides + n_edges + 100,)
     if composite:
-        max_geom += (ngeom + 2 * CIRCLE_SEGMENTS + 4 * n_drones + 100,)
+        max_geom += (ngeom + 2 * CIRCLE_SEGMENTS + 4 * n_drones + n_edges + 100,)
     return _Plan(qpos=qpos, samples=samples, t_frames=t_frames, pos_frames=pos_frames,
                  stop=stop, failed=failed, cams=cams, wind=wind, decoration=decoration,
                  hud=hud, colours=colours, annotation=annotation, max_geom=max_geom)

@@ -58,6 +58,9 @@ class HudFrames:
         reached, in order, by each frame (:func:`waypoints_reached`), or None (no waypoints).
     n_waypoints : how many waypoints the leader's path has (0: none).
     distance_flown : (F,) m, the leader's path length from the start to each frame.
+    graph_edges : (F,) int, the communication graph's linked pairs at each frame, or None
+        (the default complete graph: no graph row).
+    connectivity : (F,) lambda2 of the graph at each frame (:class:`GraphView`), or None.
     """
 
     t: np.ndarray
@@ -73,6 +76,8 @@ class HudFrames:
     waypoints_reached: np.ndarray | None = None
     n_waypoints: int = 0
     distance_flown: np.ndarray | None = None
+    graph_edges: np.ndarray | None = None
+    connectivity: np.ndarray | None = None
 
 
 def waypoints_reached(path: np.ndarray, waypoints: np.ndarray, *,
@@ -129,6 +134,8 @@ def hud_frames(times: np.ndarray, qpos: np.ndarray, samples: np.ndarray, t_frame
         n_wp = len(annotation.waypoints)
         path = pos[:, 0] if annotation.leader_ref is None else annotation.leader_ref
         reached = waypoints_reached(path, annotation.waypoints)[samples]
+    graph = annotation.graph
+    shown = graph is not None and graph.shows_connectivity
     return HudFrames(t=np.asarray(t_frames, float),
                      leader_speed=np.linalg.norm(vel[samples], axis=-1),
                      altitude=pos[samples, 0, 2] - FLOOR_Z, radius_error=radius_error,
@@ -136,7 +143,9 @@ def hud_frames(times: np.ndarray, qpos: np.ndarray, samples: np.ndarray, t_frame
                      heights=plane_heights(pos[samples]), wind_heading=heading,
                      status=tuple(s for s, _ in statuses),
                      detail=tuple(d for _, d in statuses), waypoints_reached=reached,
-                     n_waypoints=n_wp, distance_flown=flown[samples])
+                     n_waypoints=n_wp, distance_flown=flown[samples],
+                     graph_edges=graph.edges[samples] if shown else None,
+                     connectivity=graph.connectivity[samples] if shown else None)
 
 
 def _cm(v: float) -> str:
@@ -160,6 +169,16 @@ def height_row(dz: np.ndarray, names) -> tuple[str, str]:
     return "farthest from leader height", f"{_signed_cm(dz[i])} ({name})"
 
 
+def graph_row(topology: str, edges: int, connectivity: float) -> tuple[str, str]:
+    """The HUD row of the communication graph: its topology, the pairs linked and lambda2
+    (the pinned connectivity; 0 reads "cut off": a follower does not reach the leader).
+    MuJoCo's font is ASCII: lambda is spelt out."""
+    value = f"{edges} edges, lambda2 {connectivity:.3f}"
+    if not connectivity > 1e-9:
+        value = f"{edges} edges, lambda2 0 (cut off)"
+    return f"graph ({topology})", value
+
+
 def hud_text(hud: HudFrames, frame: int, annotation: Annotation) -> tuple[str, str]:
     """The HUD's two columns (labels, values) at one frame, lines joined by newlines."""
     rows = [("scenario, time", f"{annotation.title or '-'}, {hud.t[frame]:.2f} s"),
@@ -180,6 +199,9 @@ def hud_text(hud: HudFrames, frame: int, annotation: Annotation) -> tuple[str, s
                      _cm(hud.neighbour_error[frame])))
     if hud.heights is not None and hud.heights.shape[1] > 0:
         rows.append(height_row(hud.heights[frame], annotation.names[1:]))
+    if hud.connectivity is not None:
+        rows.append(graph_row(annotation.graph.topology, int(hud.graph_edges[frame]),
+                              float(hud.connectivity[frame])))
     if hud.wind_speed is not None:
         heading = math.nan if hud.wind_heading is None else hud.wind_heading[frame]
         toward = "" if not math.isfinite(heading) else f" toward {heading:.0f} deg"

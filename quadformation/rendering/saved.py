@@ -100,7 +100,7 @@ def saved_run_of(res, *, scene: Scene | None = None) -> SavedRun:
 
     sc = res.scenario
     annotation = annotation_for(sc, status=res.status, message=res.message,
-                                names=res.drone_names, wind=res.wind,
+                                names=res.drone_names, wind=res.wind, state=res.state,
                                 leader_ref=np.asarray(res.leader_reference[:, POS], float))
     return SavedRun(scenario=sc, scene=render_scene(sc) if scene is None else scene,
                     times=np.asarray(res.t, float), qpos=np.asarray(res.qpos, float),
