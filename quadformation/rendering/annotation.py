@@ -36,6 +36,9 @@ class Annotation:
     graph : GraphView, the communication graph's edges at each logged time and its
         lambda2 (:func:`graph_view.graph_view`), or None: the leader-follower links as
         they are (the default complete graph without ``[links]``).
+    target_slots : (T, N - 1, 3) m, world frame, the target shape's slots at each logged
+        time (:func:`target_slots`), or None: the regular polygon of radius R, fitted to
+        the followers' bearings, as the inset map draws it.
     """
 
     title: str = ""
@@ -51,6 +54,43 @@ class Annotation:
     failed_drone: int = -1
     reason: str = ""
     graph: GraphView | None = None
+    target_slots: np.ndarray | None = None
+
+
+def target_slots(scenario, state: np.ndarray) -> np.ndarray | None:
+    """(T, n, 3) m, world frame: the slots of the target shape a formation strategy declares
+    (its ``Formation.target``, e.g. the offsets), about the leader at each logged time and
+    turned about it to fit the followers best, with each follower matched to a slot as at
+    the end of the flight: the shape the formation metrics measure the followers against
+    (:func:`quadformation.formation_metrics.slot_fit`). None for a strategy that declares
+    none (potential fields: the regular polygon of radius R). Rows with a non-finite state
+    are nan.
+
+    Parameters
+    ----------
+    scenario : the run's resolved scenario.  state : (T, N, 12) the logged true states.
+    """
+    declared = getattr(getattr(scenario, "strategy", None), "target", None)
+    state = np.asarray(state, dtype=float)
+    T, N = state.shape[:2]
+    if declared is None or N < 2 or T < 1:
+        return None
+    from types import SimpleNamespace
+
+    from quadformation.formation_metrics import slot_fit
+    from quadformation.layout import POS
+
+    finite = np.flatnonzero(np.isfinite(state[:, :, POS]).all(axis=(1, 2)))
+    if not len(finite):
+        return None
+    end = int(finite[-1]) + 1  # matched as at the last finite sample (a diverged run's)
+    target = np.asarray(declared(scenario), dtype=float).reshape(-1, 3)
+    log = SimpleNamespace(state=state[:end], n_drones=N, t=np.zeros(end))  # slot_fit reads
+    _, rows_of = slot_fit(log, target)
+    _, slots, _ = rows_of(slice(0, end))  # (3, n, end) about the leader
+    out = np.full((T, N - 1, 3), np.nan)
+    out[:end] = slots.transpose(2, 1, 0) + state[:end, :1, POS]
+    return out
 
 
 #: What the simulation's stop message says (``sim._divergence_message``, the interrupt
@@ -139,4 +179,5 @@ def annotation_for(scenario, *, status: str = "", message: str = "", names=(),
                       waypoints=waypoints,
                       wind=None if wind is None else np.asarray(wind, dtype=float),
                       stop_time=stop_time, failed_drone=failed, reason=reason,
-                      graph=None if state is None else graph_view(scenario, state))
+                      graph=None if state is None else graph_view(scenario, state),
+                      target_slots=None if state is None else target_slots(scenario, state))

@@ -27,6 +27,8 @@ GUIDE_WIDTH_720 = 2.0
 PATH_AHEAD_STEP = 0.1
 #: Waypoints of the leader's path: small spheres, radius m.
 WAYPOINT_RADIUS = 0.04
+#: A declared target shape's slots in the main view: spheres, radius m.
+SLOT_RADIUS = 0.06
 #: Segments per circle.
 CIRCLE_SEGMENTS = 48
 #: Ground marker under each drone: a flat disc, radius and half-height m.
@@ -150,6 +152,9 @@ class _Decoration:
         # drawn instead of the leader-follower links
         self.pairs = None if graph is None else graph.pairs
         self.edge_strength = None if graph is None else graph.strength[samples]
+        # a declared target shape's slots at the frames (None: the polygon of radius R)
+        self.slots = (None if annotation.target_slots is None
+                      else annotation.target_slots[samples])
         self.stride = stride
         self.colours = colours
         self.link_colours = colours.copy()
@@ -248,6 +253,25 @@ class _Decoration:
         if opts.target_circle and math.isfinite(self.radius) and n > 1:
             _add_polyline(scn, _circle(now[0], self.radius), np.array(TARGET_RGBA),
                           self.guide_width, closed=True)
+        if opts.target_circle and self.slots is not None:
+            self._slots(scn, frame, SLOT_RADIUS)
+
+    def _slots(self, scn: mujoco.MjvScene, frame: int, radius: float,
+               outline: float = 0.0) -> None:
+        """The declared target shape at a frame: a sphere of ``radius`` m at each slot and,
+        with an ``outline`` width (px), the slots joined in the order of their bearing
+        about their centre (a polygon's outline; a line's segment)."""
+        slots = self.slots[frame]
+        if not np.isfinite(slots).all():
+            return
+        rgba = np.array(TARGET_RGBA)
+        if outline > 0 and len(slots) > 1:
+            rel = slots[:, :2] - slots[:, :2].mean(axis=0)
+            order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")
+            _add_polyline(scn, slots[order], rgba, outline, closed=len(slots) > 2)
+        for p in slots:
+            _add_shape(scn, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]), p,
+                       rgba)
 
     def add_inset(self, scn: mujoco.MjvScene, frame: int, *, half: float = math.nan,
                   wind: np.ndarray | None = None) -> None:
@@ -270,6 +294,10 @@ class _Decoration:
         if n > 1 and math.isfinite(self.radius):
             _add_polyline(scn, _circle(now[0], self.radius), np.array(TARGET_RGBA),
                           self.guide_width, closed=True)
+        if n > 1 and self.slots is not None:  # the declared shape, as the metrics fit it
+            self._slots(scn, frame, 0.05 * self.radius if math.isfinite(self.radius)
+                        else SLOT_RADIUS, outline=self.guide_width * 1.5)
+        elif n > 1 and math.isfinite(self.radius):
             poly = target_polygon(now, self.radius)
             _add_polyline(scn, poly, np.array(TARGET_RGBA), self.guide_width * 1.5,
                           closed=True)

@@ -54,6 +54,10 @@ def _check_annotation(annotation: Annotation, times: np.ndarray, n_drones: int) 
     if annotation.wind is not None and annotation.wind.shape != (len(times), n_drones, 3):
         raise RenderError(f"annotation wind must be (T, N, 3) = ({len(times)}, {n_drones}, 3) "
                           f"m/s, got {annotation.wind.shape}")
+    slots = annotation.target_slots
+    if slots is not None and slots.shape != (len(times), n_drones - 1, 3):
+        raise RenderError(f"annotation target_slots must be (T, N - 1, 3) = ({len(times)}, "
+                          f"{n_drones - 1}, 3) m, got {slots.shape}")
     graph = annotation.graph
     if graph is not None and (graph.strength.shape != (len(times), len(graph.pairs))
                               or (graph.pairs.size and graph.pairs.max() >= n_drones)):
@@ -230,6 +234,7 @@ def _plan(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptio
                 + int(options.path_ahead / PATH_AHEAD_STEP) + 2
                 + (0 if annotation.waypoints is None else len(annotation.waypoints)))
     n_edges = 0 if annotation.graph is None else len(annotation.graph.pairs)
+    n_edges += 0 if annotation.target_slots is None else 2 * n_drones  # slots, outline
     max_geom = (ngeom + n_trail + n_guides + n_edges + 100,)
     if composite:
         max_geom += (ngeom + 2 * CIRCLE_SEGMENTS + 4 * n_drones + n_edges + 100,)
