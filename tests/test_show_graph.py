@@ -319,3 +319,82 @@ def test_a_dropped_link_is_drawn_faded_and_a_lost_one_not_at_all(ring_frames):
     assert (_along(lost, px, 2, 3) < 3).all()
     for a, b in ((0, 1), (1, 2), (1, 3)):  # the other edges as they were
         np.testing.assert_array_equal(_along(faded, px, a, b), _along(full, px, a, b))
+
+
+# --- the target shape -----------------------------------------------------------------------
+LINE = [[1.5, 0.0, 0.0], [-1.5, 0.0, 0.0], [-3.0, 0.0, 0.0]]
+
+
+def line_state(sc, turn: float) -> np.ndarray:
+    """(T, 4, 12): the leader at (1, 0, 2), the followers on LINE turned ``turn`` rad about it."""
+    state = hover_state(sc, seconds=0.2)
+    c, s = math.cos(turn), math.sin(turn)
+    for i, (x, y, z) in enumerate(LINE, start=1):
+        state[:, i, 6] = 1.0 + c * x - s * y
+        state[:, i, 8] = s * x + c * y
+        state[:, i, 10] = 2.0 + z
+    return state
+
+
+def test_a_declared_target_is_drawn_where_the_metrics_fit_it():
+    """Offsets mode declares its offsets as the target: the slots are the leader plus the
+    offsets turned about it to fit the followers (the formation metrics' fit), here exactly
+    where followers on the line turned 30 deg are; potential fields declare none (the
+    inset's polygon of radius R, as today)."""
+    from quadformation.rendering.annotation import target_slots
+
+    sc = x_case("formation.mode=offsets", f"formation.offsets={LINE}")
+    state = line_state(sc, math.radians(30))
+    slots = target_slots(sc, state)
+    assert slots.shape == (len(state), 3, 3)
+    np.testing.assert_allclose(slots, state[:, 1:][..., [6, 8, 10]], atol=1e-9)
+    assert target_slots(x_case(), hover_state(x_case())) is None
+    assert annotation_for(x_case(), state=hover_state(x_case())).target_slots is None
+
+
+@pytest.mark.render
+def test_the_target_slots_are_drawn_in_the_main_view():
+    """Followers off their slots (the line turned 30 deg, the followers left on the
+    triangle): a frame draws a sphere at each slot, nothing where there is none."""
+    from quadformation.rendering import FrameRenderer, VideoOptions, project, render_scene
+    from quadformation.rendering.frames import _checked, _plan
+
+    sc = x_case("formation.mode=offsets", f"formation.offsets={LINE}")
+    state = hover_state(sc, seconds=0.2)
+    # slots inside the view the top camera fits to the drones: a "T" turned 30 deg
+    turn = math.radians(30)
+    rot = np.array([[math.cos(turn), -math.sin(turn), 0], [math.sin(turn), math.cos(turn), 0],
+                    [0, 0, 1]])
+    shape = np.array([[0.8, 0, 0], [-0.8, 0, 0], [0, 0.8, 0]]) @ rot.T
+    slots = np.broadcast_to(np.array([1.0, 0.0, 2.0]) + shape, (len(state), 3, 3)).copy()
+    times = np.arange(len(state)) / sc.sim.control_rate
+    qpos = np.zeros(state.shape[:2] + (7,))
+    qpos[..., 0], qpos[..., 1], qpos[..., 2] = state[..., 6], state[..., 8], state[..., 10]
+    qpos[..., 3] = 1.0
+    scene = render_scene(sc, (320, 240))
+    ann = dataclasses.replace(annotation_for(sc, names=NAMES), target_slots=slots)
+    options = VideoOptions(**{**PLAIN, "target_circle": True})
+    t_, q_, a_ = _checked(scene, times, qpos, options, ann)
+    path = _plan(scene, t_, q_, options, a_).cams[0][0]
+    renderer = FrameRenderer()
+    try:
+        with_slots, without = (renderer.frame(scene, times, qpos, annotation=a,
+                                              options=options).astype(int)
+                               for a in (ann, dataclasses.replace(ann, target_slots=None)))
+    finally:
+        renderer.close()
+    if SAVE_FRAMES:
+        import imageio.v2 as imageio
+
+        imageio.imwrite(f"{SAVE_FRAMES}/slots.png", with_slots.astype(np.uint8))
+    diff = np.abs(with_slots - without).max(axis=-1)
+    px = project(slots[-1], lookat=path.lookat[-1], distance=path.distance[-1],
+                 azimuth=path.azimuth, elevation=path.elevation,
+                 fovy=float(scene.model.vis.global_.fovy), width=320, height=240)
+    for x, y in px:
+        r, c = int(round(239 - y)), int(round(x))
+        assert diff[r - 1:r + 2, c - 1:c + 2].max() > 40, (x, y)
+    changed = np.argwhere(diff > 10)  # and nowhere else: every change near a slot
+    near = np.min(np.hypot(changed[:, 1, None] - px[None, :, 0],
+                           239 - changed[:, 0, None] - px[None, :, 1]), axis=1)
+    assert near.max() < 12
