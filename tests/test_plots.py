@@ -293,7 +293,7 @@ def test_write_run_takes_the_figure_format(tmp_path, monkeypatch):
     from quadformation import outputs
     from quadformation.metrics import compute_metrics
 
-    def small(res):  # the plumbing, not the drawing (that is the slow test above)
+    def small(res, **kw):  # the plumbing, not the drawing (that is the slow test above)
         fig = Figure(figsize=(2, 2))
         fig.add_subplot().plot([0, 1])
         return fig

@@ -14,7 +14,14 @@ What a frame shows (every part a :class:`VideoOptions` field, i.e. a ``[video]``
   (altitude reads without shadows) and, on each follower's line, a dark tick at the
   leader's height (a follower off the leader's plane reads at a glance), the leader's
   reference path for the next ``path_ahead`` seconds and its waypoints drawn faintly (each
-  with its number), and the target circle of radius R around the leader.
+  with its number), and the target circle of radius R around the leader, with a sphere at
+  each slot of a target shape the strategy declares (:func:`annotation.target_slots`).
+* A ``[graph]`` other than the default complete one: its edges instead of the
+  leader-follower links, rebuilt from the log (:mod:`graph_view`), each as opaque as it
+  carried fresh packets over the last :data:`graph_view.FADE_SECONDS` (an edge lost to the
+  range or to dropped packets fades out), and a HUD row with the edges and lambda2. The
+  default graph draws the leader's links as before (fading with their packets when
+  ``[links]`` is on).
 * A HUD drawn with MuJoCo's own 2-D calls (``mjr_rectangle``, ``mjr_label``) on an opaque
   panel laid out by :func:`hud.hud_layout` (a label and a value column, no text box over
   another): scenario name and case, simulated time, the leader's speed and altitude, its
@@ -61,8 +68,8 @@ OpenGL: ``MUJOCO_GL`` is chosen once, in ``quadformation/__init__.py`` (EGL by d
 Modules, one idea each, bottom up
 ---------------------------------
 ``options`` the ``[video]`` options; ``timebase`` frame times and smoothing; ``colours`` the
-one colour table; ``geometry`` what a frame measures of the formation; ``annotation`` what
-a video says about its run; ``cameras`` the free cameras and projection; ``canvas`` OpenGL
+one colour table; ``geometry`` what a frame measures of the formation; ``graph_view`` the
+communication graph rebuilt from a log; ``annotation`` what a video says about its run; ``cameras`` the free cameras and projection; ``canvas`` OpenGL
 and the framebuffer; ``decoration`` the geoms added to the scene; ``hud`` the 2-D overlay;
 ``frames`` the frames put together (one function draws a frame of a log's video, for the
 MP4 writer and for single frames: :class:`FrameRenderer`, an environment's ``render()``);

@@ -1,5 +1,6 @@
-"""Geoms a frame adds to MuJoCo's scene: trails, links, drop-lines with ground markers, the
-leader's path ahead and waypoints, the target circle, and the inset map's guides."""
+"""Geoms a frame adds to MuJoCo's scene: trails, links (or a communication graph's edges),
+drop-lines with ground markers, the leader's path ahead and waypoints, the target circle
+(and a declared target shape's slots), and the inset map's guides."""
 
 from __future__ import annotations
 
@@ -275,9 +276,9 @@ class _Decoration:
 
     def add_inset(self, scn: mujoco.MjvScene, frame: int, *, half: float = math.nan,
                   wind: np.ndarray | None = None) -> None:
-        """The inset map's guides: target circle and polygon, links, and an arrow along
-        the horizontal ``wind`` (m/s, world frame) when given, sized by the map's
-        half-height ``half`` (m)."""
+        """The inset map's guides: target circle and polygon (or the declared target
+        shape), links or graph edges, and an arrow along the horizontal ``wind`` (m/s,
+        world frame) when given, sized by the map's half-height ``half`` (m)."""
         now = self.pos[frame]
         n = self.pos.shape[1]
         if wind is not None and math.isfinite(half) and np.hypot(wind[0], wind[1]) > 1e-6:
