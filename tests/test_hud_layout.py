@@ -98,12 +98,17 @@ def test_the_huds_text_boxes_do_not_overlap(width, height):
     hud = hud_frames(times, qpos, nearest_samples(times, t_frames), t_frames, ann)
     labels, values = hud_text(hud, len(t_frames) - 1, ann)
     assert "neighbour error (d 2.60 m)" in labels and "why" in labels
+    _check_layout(_wide_font_layout(labels, values, width, height), width, height)
+
+
+def _wide_font_layout(labels: str, values: str, width: int, height: int):
+    """hud_layout in MuJoCo's widest digits and letters at this height (12 px a character
+    at 720 px, W and m 16 px)."""
     scale = height / 720
     char_width = np.full(128, round(12 * scale))
     char_width[ord("W")] = char_width[ord("m")] = round(16 * scale)
-    layout = hud_layout(labels, values, char_width, round(28 * scale), width=width,
-                        height=height)
-    _check_layout(layout, width, height)
+    return hud_layout(labels, values, char_width, round(28 * scale), width=width,
+                      height=height)
 
 
 def _check_layout(layout, width, height):

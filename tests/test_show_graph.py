@@ -17,7 +17,7 @@ import pytest
 
 from quadformation.rendering.annotation import annotation_for
 from quadformation.rendering.graph_view import FADE_SECONDS, graph_view
-from quadformation.rendering.hud import graph_row, hud_frames, hud_layout, hud_text
+from quadformation.rendering.hud import graph_row, hud_frames, hud_text
 from quadformation.scenario import load_scenario
 
 NAMES = ("leader", "follower1", "follower2", "follower3")
@@ -131,7 +131,7 @@ def test_the_lambda2_row_overlaps_no_other_text(width, height):
     """The busiest HUD (wind, a failure with its reason, and the graph's row): no two text
     boxes overlap, all inside the panel, the panel clear of the inset map
     (tests/test_hud_layout.py's checks)."""
-    from test_hud_layout import FPS, _annotation, _check_layout, _log
+    from test_hud_layout import FPS, _annotation, _check_layout, _log, _wide_font_layout
 
     from quadformation.rendering.frames import video_frame_times
     from quadformation.rendering.timebase import nearest_samples
@@ -151,12 +151,7 @@ def test_the_lambda2_row_overlaps_no_other_text(width, height):
     assert "graph (range)" in labels and "lambda2 0 (cut off)" in values
     assert labels.split("\n").index("graph (range)") == values.split("\n").index(
         "3 edges, lambda2 0 (cut off)")
-    scale = height / 720
-    char_width = np.full(128, round(12 * scale))
-    char_width[ord("W")] = char_width[ord("m")] = round(16 * scale)
-    layout = hud_layout(labels, values, char_width, round(28 * scale), width=width,
-                        height=height)
-    _check_layout(layout, width, height)
+    _check_layout(_wide_font_layout(labels, values, width, height), width, height)
 
 
 # --- distances.png --------------------------------------------------------------------------
@@ -236,35 +231,46 @@ PLAIN = dict(width=320, height=240, fps=10.0, camera="top", hud=False, legend=Fa
              trails=False, drop_lines=False, path_ahead=0.0, target_circle=False)
 
 
-@pytest.fixture(scope="module")
-def ring_frames():
-    """A hover of the x case on a ring heard by follower 1, seen from the top; a frame
-    of it with the graph's edges, and the pixels where each drone pair's segment runs."""
+def top_view(sc, state: np.ndarray, ann, **options):
+    """A log of ``state`` seen by the ``top`` camera (PLAIN options, updated with
+    ``options``): (frame(annotation, **options) -> the last frame (H, W, 3) int, a function
+    projecting world points (K, 3) m to that frame's px (from the bottom-left), and the
+    renderer to close)."""
     from quadformation.rendering import FrameRenderer, VideoOptions, project, render_scene
     from quadformation.rendering.frames import _checked, _plan
 
-    sc = x_case("graph.topology=ring", "graph.leader=first")
-    state = hover_state(sc, seconds=1.0)
     times = np.arange(len(state)) / sc.sim.control_rate
     qpos = np.zeros(state.shape[:2] + (7,))
     qpos[..., 0], qpos[..., 1], qpos[..., 2] = state[..., 6], state[..., 8], state[..., 10]
     qpos[..., 3] = 1.0
-    scene = render_scene(sc, (320, 240))
-    ann = annotation_for(sc, names=NAMES, state=state)
-    options = VideoOptions(**PLAIN)
-    t_, q_, a_ = _checked(scene, times, qpos, options, ann)
-    plan = _plan(scene, t_, q_, options, a_)
-    path = plan.cams[0][0]
-    px = project(qpos[-1, :, :3], lookat=path.lookat[-1], distance=path.distance[-1],
-                 azimuth=path.azimuth, elevation=path.elevation,
-                 fovy=float(scene.model.vis.global_.fovy), width=320, height=240)
+    scene = render_scene(sc, (PLAIN["width"], PLAIN["height"]))
+    base = VideoOptions(**{**PLAIN, **options})
+    t_log, q_log, a_log = _checked(scene, times, qpos, base, ann)
+    path = _plan(scene, t_log, q_log, base, a_log).cams[0][0]  # the view of every frame
     renderer = FrameRenderer()
 
     def frame(annotation, **kw):
         return renderer.frame(scene, times, qpos, annotation=annotation,
-                              options=VideoOptions(**{**PLAIN, **kw})).astype(int)
+                              options=dataclasses.replace(base, **kw)).astype(int)
 
-    yield ann, px, frame
+    def to_px(points: np.ndarray) -> np.ndarray:
+        return project(points, lookat=path.lookat[-1], distance=path.distance[-1],
+                       azimuth=path.azimuth, elevation=path.elevation,
+                       fovy=float(scene.model.vis.global_.fovy), width=PLAIN["width"],
+                       height=PLAIN["height"])
+
+    return frame, to_px, renderer
+
+
+@pytest.fixture(scope="module")
+def ring_frames():
+    """A hover of the x case on a ring heard by follower 1, seen from the top; a frame
+    of it with the graph's edges, and the pixels where each drone pair's segment runs."""
+    sc = x_case("graph.topology=ring", "graph.leader=first")
+    state = hover_state(sc, seconds=1.0)
+    ann = annotation_for(sc, names=NAMES, state=state)
+    frame, to_px, renderer = top_view(sc, state, ann)
+    yield ann, to_px(state[-1][:, [6, 8, 10]]), frame
     renderer.close()
 
 
@@ -356,9 +362,6 @@ def test_a_declared_target_is_drawn_where_the_metrics_fit_it():
 def test_the_target_slots_are_drawn_in_the_main_view():
     """Followers off their slots (the line turned 30 deg, the followers left on the
     triangle): a frame draws a sphere at each slot, nothing where there is none."""
-    from quadformation.rendering import FrameRenderer, VideoOptions, project, render_scene
-    from quadformation.rendering.frames import _checked, _plan
-
     sc = x_case("formation.mode=offsets", f"formation.offsets={LINE}")
     state = hover_state(sc, seconds=0.2)
     # slots inside the view the top camera fits to the drones: a "T" turned 30 deg
@@ -367,20 +370,11 @@ def test_the_target_slots_are_drawn_in_the_main_view():
                     [0, 0, 1]])
     shape = np.array([[0.8, 0, 0], [-0.8, 0, 0], [0, 0.8, 0]]) @ rot.T
     slots = np.broadcast_to(np.array([1.0, 0.0, 2.0]) + shape, (len(state), 3, 3)).copy()
-    times = np.arange(len(state)) / sc.sim.control_rate
-    qpos = np.zeros(state.shape[:2] + (7,))
-    qpos[..., 0], qpos[..., 1], qpos[..., 2] = state[..., 6], state[..., 8], state[..., 10]
-    qpos[..., 3] = 1.0
-    scene = render_scene(sc, (320, 240))
     ann = dataclasses.replace(annotation_for(sc, names=NAMES), target_slots=slots)
-    options = VideoOptions(**{**PLAIN, "target_circle": True})
-    t_, q_, a_ = _checked(scene, times, qpos, options, ann)
-    path = _plan(scene, t_, q_, options, a_).cams[0][0]
-    renderer = FrameRenderer()
+    frame, to_px, renderer = top_view(sc, state, ann, target_circle=True)
     try:
-        with_slots, without = (renderer.frame(scene, times, qpos, annotation=a,
-                                              options=options).astype(int)
-                               for a in (ann, dataclasses.replace(ann, target_slots=None)))
+        with_slots = frame(ann)
+        without = frame(dataclasses.replace(ann, target_slots=None))
     finally:
         renderer.close()
     if SAVE_FRAMES:
@@ -388,9 +382,7 @@ def test_the_target_slots_are_drawn_in_the_main_view():
 
         imageio.imwrite(f"{SAVE_FRAMES}/slots.png", with_slots.astype(np.uint8))
     diff = np.abs(with_slots - without).max(axis=-1)
-    px = project(slots[-1], lookat=path.lookat[-1], distance=path.distance[-1],
-                 azimuth=path.azimuth, elevation=path.elevation,
-                 fovy=float(scene.model.vis.global_.fovy), width=320, height=240)
+    px = to_px(slots[-1])
     for x, y in px:
         r, c = int(round(239 - y)), int(round(x))
         assert diff[r - 1:r + 2, c - 1:c + 2].max() > 40, (x, y)
