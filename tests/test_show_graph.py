@@ -390,3 +390,22 @@ def test_the_target_slots_are_drawn_in_the_main_view():
     near = np.min(np.hypot(changed[:, 1, None] - px[None, :, 0],
                            239 - changed[:, 0, None] - px[None, :, 1]), axis=1)
     assert near.max() < 12
+
+
+def test_a_formation_too_large_to_draw_shows_lambda2_and_no_links():
+    """More than TABLES_KEPT_MAX followers on a ring: no pairs (no edges drawn, and not
+    the leader's links either: they are not its graph), edges not counted, lambda2 of
+    L_ring + I, whose smallest eigenvalue is 1 (the ring's Laplacian has 0)."""
+    from quadformation.formations.graph import TABLES_KEPT_MAX
+
+    n = TABLES_KEPT_MAX + 1
+    ring = [[1.0 + 6 * math.cos(2 * math.pi * i / n), 6 * math.sin(2 * math.pi * i / n), 2.0]
+            for i in range(n)]
+    sc = x_case(f"formation.followers={ring}", "graph.topology=ring")
+    state = np.zeros((5, n + 1, 12))
+    state[..., 6], state[..., 8], state[..., 10] = np.moveaxis(sc.initial_positions, -1, 0)
+    view = graph_view(sc, state)
+    assert view.pairs.shape == (0, 2) and view.strength.shape == (5, 0)
+    np.testing.assert_array_equal(view.edges, -1)
+    np.testing.assert_allclose(view.connectivity, 1.0, atol=1e-9)
+    assert graph_row("ring", -1, 1.0) == ("graph (ring)", "lambda2 1.000")

@@ -41,7 +41,8 @@ class GraphView:
         update; with the paper's complete graph (``leader_only``), the leader's links only.
     strength : (T, E) float32 in [0, 1], each pair's strength at each log row (module
         docstring); 0: not drawn.
-    edges : (T,) int64, the pairs linked in the table at each row (either way).
+    edges : (T,) int64, the pairs linked in the table at each row (either way); -1: not
+        counted (a formation too large to draw, :func:`graph_view`).
     connectivity : (T,) float, lambda2 of the table at each row: the smallest eigenvalue
         of L + B (:func:`quadformation.formations.graph.connectivity`); 0 when a follower is
         cut off from the leader.
@@ -106,9 +107,13 @@ def _fresh(sc, T: int, N: int, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def graph_view(scenario, state: np.ndarray) -> GraphView | None:
     """The :class:`GraphView` of a flight of ``scenario`` from its logged true states
     (T, N, 12), or None when there is nothing to add to today's video: the default
-    complete graph without ``[links]``, or a formation of more than
-    :data:`~quadformation.formations.graph.TABLES_KEPT_MAX` followers (too many edges to
-    draw; the metrics still report lambda2)."""
+    complete graph without ``[links]`` (or with it, in a formation of more than
+    :data:`~quadformation.formations.graph.TABLES_KEPT_MAX` followers).
+
+    A formation of more than TABLES_KEPT_MAX followers on another graph gets no pairs
+    (too many edges to draw, and no leader-follower links either: they are not its
+    graph), ``edges`` of -1 (not counted) and lambda2 where
+    :func:`~quadformation.formations.graph.history` evaluated it, held until the next."""
     sc = scenario
     leader_only = is_default_graph(sc.graph)
     state = np.asarray(state)
@@ -117,9 +122,16 @@ def graph_view(scenario, state: np.ndarray) -> GraphView | None:
         return None
     from quadformation.formations.graph import TABLES_KEPT_MAX, connectivity, history
 
-    if N - 1 > TABLES_KEPT_MAX:
+    if N - 1 > TABLES_KEPT_MAX and leader_only:
         return None
     hist = history(sc.graph, state)
+    if N - 1 > TABLES_KEPT_MAX:
+        at = np.searchsorted(hist.connectivity_at, np.arange(T), side="right") - 1
+        conn = (hist.connectivity[np.maximum(at, 0)] if len(hist.connectivity)
+                else np.full(T, np.nan))
+        return GraphView(topology=str(sc.graph.topology), pairs=np.zeros((0, 2), np.int64),
+                         strength=np.zeros((T, 0), np.float32),
+                         edges=np.full(T, -1, np.int64), connectivity=conn)
     table_of_row = np.searchsorted(hist.changes, np.arange(T), side="right") - 1
     pairs, ab, ba = _pair_index(hist.tables, leader_only)
     fresh_ab, fresh_ba = _fresh(sc, T, N, pairs)

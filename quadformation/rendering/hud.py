@@ -171,12 +171,12 @@ def height_row(dz: np.ndarray, names) -> tuple[str, str]:
 
 def graph_row(topology: str, edges: int, connectivity: float) -> tuple[str, str]:
     """The HUD row of the communication graph: its topology, the pairs linked and lambda2
-    (the pinned connectivity; 0 reads "cut off": a follower does not reach the leader).
-    MuJoCo's font is ASCII: lambda is spelt out."""
-    value = f"{edges} edges, lambda2 {connectivity:.3f}"
-    if not connectivity > 1e-9:
-        value = f"{edges} edges, lambda2 0 (cut off)"
-    return f"graph ({topology})", value
+    (the pinned connectivity; 0 reads "cut off": a follower does not reach the leader);
+    ``edges`` < 0: not counted. MuJoCo's font is ASCII: lambda is spelt out."""
+    value = f"lambda2 {connectivity:.3f}" if connectivity > 1e-9 else "lambda2 0 (cut off)"
+    if not math.isfinite(connectivity):
+        value = "lambda2 n/a"
+    return f"graph ({topology})", value if edges < 0 else f"{edges} edges, {value}"
 
 
 def hud_text(hud: HudFrames, frame: int, annotation: Annotation) -> tuple[str, str]:
