@@ -69,10 +69,11 @@ Modules, one idea each, bottom up
 ---------------------------------
 ``options`` the ``[video]`` options; ``timebase`` frame times and smoothing; ``colours`` the
 one colour table; ``geometry`` what a frame measures of the formation; ``graph_view`` the
-communication graph rebuilt from a log; ``annotation`` what a video says about its run; ``cameras`` the free cameras and projection; ``canvas`` OpenGL
-and the framebuffer; ``decoration`` the geoms added to the scene; ``hud`` the 2-D overlay;
-``frames`` the frames put together (one function draws a frame of a log's video, for the
-MP4 writer and for single frames: :class:`FrameRenderer`, an environment's ``render()``);
+communication graph rebuilt from a log; ``annotation`` what a video says about its run;
+``cameras`` the free cameras and projection; ``canvas`` OpenGL and the framebuffer;
+``decoration`` the geoms added to the scene; ``hud`` the 2-D overlay; ``frames`` the frames
+put together (one function draws a frame of a log's video, for the MP4 writer and for
+single frames: :class:`FrameRenderer`, an environment's ``render()``);
 ``video`` the MP4 writer; ``saved`` re-rendering a saved run.
 """
 

@@ -11,8 +11,9 @@ import numpy as np
 
 from quadformation.rendering.annotation import Annotation
 from quadformation.rendering.colours import (DROP_ALPHA, EDGE_FADED_FRACTION, EDGE_RGBA,
-                                             LINK_ALPHA, MARKER_ALPHA, PATH_AHEAD_RGBA, PLANE_TICK_RGBA, TARGET_RGBA,
-                                             TRAIL_MIN_ALPHA, WAYPOINT_RGBA, WIND_RGBA)
+                                             LINK_ALPHA, MARKER_ALPHA, PATH_AHEAD_RGBA,
+                                             PLANE_TICK_RGBA, TARGET_RGBA, TRAIL_MIN_ALPHA,
+                                             WAYPOINT_RGBA, WIND_RGBA)
 from quadformation.rendering.geometry import FLOOR_Z, target_polygon
 from quadformation.config.video import VideoOptions
 from quadformation.rendering.timebase import nearest_samples
@@ -140,8 +141,8 @@ class _Decoration:
     options : VideoOptions.
     annotation : Annotation (R, the leader's reference and waypoints).
     ref_times : (T,) s, times of ``annotation.leader_ref``.
-    samples : (F,) int, the log row of each frame (the graph's edges at the frames); None
-        when ``annotation.graph`` is None.
+    samples : (F,) int, the log row of each frame (the graph's edges and the target's
+        slots at the frames); may be None when ``annotation`` has neither.
     """
 
     def __init__(self, pos_frames: np.ndarray, t_frames: np.ndarray, stride: int,

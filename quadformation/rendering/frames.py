@@ -233,11 +233,12 @@ def _plan(scene: Scene, times: np.ndarray, qpos: np.ndarray, options: VideoOptio
     n_guides = (6 * n_drones + CIRCLE_SEGMENTS + 2 * n_drones
                 + int(options.path_ahead / PATH_AHEAD_STEP) + 2
                 + (0 if annotation.waypoints is None else len(annotation.waypoints)))
-    n_edges = 0 if annotation.graph is None else len(annotation.graph.pairs)
-    n_edges += 0 if annotation.target_slots is None else 2 * n_drones  # slots, outline
-    max_geom = (ngeom + n_trail + n_guides + n_edges + 100,)
+    # a graph's edges, and a declared target's slots and outline, in either view
+    n_graph = ((0 if annotation.graph is None else len(annotation.graph.pairs))
+               + (0 if annotation.target_slots is None else 2 * n_drones))
+    max_geom = (ngeom + n_trail + n_guides + n_graph + 100,)
     if composite:
-        max_geom += (ngeom + 2 * CIRCLE_SEGMENTS + 4 * n_drones + n_edges + 100,)
+        max_geom += (ngeom + 2 * CIRCLE_SEGMENTS + 4 * n_drones + n_graph + 100,)
     return _Plan(qpos=qpos, samples=samples, t_frames=t_frames, pos_frames=pos_frames,
                  stop=stop, failed=failed, cams=cams, wind=wind, decoration=decoration,
                  hud=hud, colours=colours, annotation=annotation, max_geom=max_geom)
