@@ -71,16 +71,16 @@ def is_default_graph(section) -> bool:
 def _pair_index(tables, leader_only: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The pairs linked in any of ``tables`` (nbr, count), and for each table and pair
     whether a hears b and whether b hears a: ((E, 2), (C, E) bool, (C, E) bool)."""
-    heard = []
-    for nbr, count in tables:
-        rows = [(i, int(j)) for i in range(len(count)) for j in nbr[i, :count[i]]
-                if not leader_only or j == 0]
-        heard.append(set(rows))
-    pairs = sorted({(min(i, j), max(i, j)) for h in heard for i, j in h})
-    pairs_a = np.array(pairs, dtype=np.int64).reshape(-1, 2)
-    ab = np.array([[(a, b) in h for a, b in pairs] for h in heard], dtype=bool)
-    ba = np.array([[(b, a) in h for a, b in pairs] for h in heard], dtype=bool)
-    return pairs_a, ab.reshape(len(heard), -1), ba.reshape(len(heard), -1)
+    N = len(tables[0][1])
+    hears = np.zeros((len(tables), N, N), dtype=bool)  # [c, i, j]: i hears j in table c
+    for c, (nbr, count) in enumerate(tables):
+        rows = np.repeat(np.arange(N), count)
+        cols = np.concatenate([nbr[i, :count[i]] for i in range(N)])
+        hears[c, rows, cols] = True
+    if leader_only:
+        hears[:, :, 1:] = False
+    a, b = np.nonzero(np.triu((hears | hears.transpose(0, 2, 1)).any(axis=0), k=1))
+    return np.stack([a, b], axis=1).astype(np.int64), hears[:, a, b], hears[:, b, a]
 
 
 def _fresh(sc, T: int, N: int, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
