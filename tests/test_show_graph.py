@@ -68,6 +68,20 @@ def test_a_ring_heard_by_follower1_is_its_table_and_its_lambda2():
         "graph (ring)", "4 edges, lambda2 0.268")
 
 
+def test_a_knn_graph_is_each_followers_nearest_made_two_way():
+    """k = 1 on followers at x = 1, 2 and 4 m (leader 10 m off, heard by all): 1 and 2 pick
+    each other, 3 picks 2; undirected, the pairs 1-2 and 2-3 and the leader's three. L + B
+    is the path's Laplacian plus I, whose smallest eigenvalue is 1."""
+    sc = x_case("graph.topology=knn", "graph.k=1")
+    state = hover_state(sc, seconds=0.1)
+    state[:, :, 6] = [0.0, 1.0, 2.0, 4.0]
+    state[:, :, 8] = [10.0, 0.0, 0.0, 0.0]
+    view = graph_view(sc, state)
+    assert view.pairs.tolist() == [[0, 1], [0, 2], [0, 3], [1, 2], [2, 3]]
+    np.testing.assert_array_equal(view.edges, 5)
+    np.testing.assert_allclose(view.connectivity, 1.0, atol=1e-12)
+
+
 def test_an_edge_lost_to_the_range_fades_out_in_fade_seconds():
     """Range 2.7 m (the triangle's side is 2.60 m, R 1.5 m: everyone in range), the leader
     by the same rule; follower 3 jumps 20 m away at row k0: its three edges stay in the
