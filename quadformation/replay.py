@@ -25,6 +25,9 @@ entity                           what
                                  while the graph links the pair, its opacity the link's
                                  strength (:mod:`quadformation.rendering.graph_view`: a link
                                  lost to the range or to dropped packets fades out)
+``graph/lambda2``                 with such a graph, its algebraic connectivity (leader
+                                 pinned; 0 while a follower is cut off) and
+                                 ``graph/edges`` the pairs it links, over time
 ``errors/...``                   formation radius error per follower and worst, neighbour
                                  error, the leader's tracking error (m)
 ``attitude/<name>/tilt_deg``     each drone's tilt, deg
@@ -254,6 +257,22 @@ def links_layer(rec, run: ReplayRun) -> None:
                     strength=graph.strength)(rec, run)
 
 
+def graph_layer(rec, run: ReplayRun) -> None:
+    """A ``[graph]``'s lambda2 and edge count over time (none for the default graph)."""
+    graph = run.graph
+    if graph is None or not graph.shows_connectivity:
+        return
+    rr = _rerun()
+    times = _times(rr, run.t)
+    series = [("graph/lambda2", graph.connectivity)]
+    if (graph.edges >= 0).all():  # counted (a formation small enough to draw)
+        series.append(("graph/edges", graph.edges.astype(float)))
+    for path, values in series:
+        rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=values))
+        rec.log(path, rr.SeriesLines(colors=[[0, 0, 0]], names=[path.rsplit("/", 1)[-1]]),
+                static=True)
+
+
 def errors_layer(rec, run: ReplayRun) -> None:
     """Formation and tracking errors over time, m (the HUD's and the metrics' definitions:
     | |p_i - p_0| - R | per follower, |nearest-follower distance - d|; computed here: the
@@ -296,7 +315,8 @@ def inputs_layer(rec, run: ReplayRun) -> None:
 
 
 DEFAULT_LAYERS: tuple[Callable[[object, ReplayRun], None], ...] = (
-    drones_layer, trails_layer, reference_layer, links_layer, errors_layer, inputs_layer)
+    drones_layer, trails_layer, reference_layer, links_layer, graph_layer, errors_layer,
+    inputs_layer)
 
 
 def write_replay(res, path: str | os.PathLike, *,

@@ -225,6 +225,13 @@ def test_the_replay_holds_the_graphs_edges_and_clears_a_lost_one(tmp_path):
     assert alpha[0] == 255 and min(alpha) < 128  # fading before it is cleared
     kept = ents["/world/links/follower1-follower2"][1]
     assert all(column(kept, "LineStrips3D:strips"))
+    # lambda2 over time: 1 (everyone in range of everyone), then 0 (follower 3 cut off)
+    t_lambda = seconds(ents["/graph/lambda2"][1])
+    lam = np.array(column(ents["/graph/lambda2"][1], "Scalars:scalars"), float).ravel()
+    np.testing.assert_allclose(lam[t_lambda < 1.0], 1.0, atol=1e-12)
+    np.testing.assert_allclose(lam[t_lambda >= 1.0], 0.0, atol=1e-12)
+    edges = np.array(column(ents["/graph/edges"][1], "Scalars:scalars"), float).ravel()
+    assert set(edges[t_lambda < 1.0]) == {6.0} and set(edges[t_lambda >= 1.0]) == {3.0}
 
 
 def test_the_replay_of_the_default_graph_keeps_the_leaders_links(tmp_path):
