@@ -125,6 +125,8 @@ def graph_view(scenario, state: np.ndarray) -> GraphView | None:
     if N - 1 > TABLES_KEPT_MAX and leader_only:
         return None
     hist = history(sc.graph, state)
+    if not len(hist.changes):  # not one finite row to build a table from
+        return None
     if N - 1 > TABLES_KEPT_MAX:
         at = np.searchsorted(hist.connectivity_at, np.arange(T), side="right") - 1
         conn = (hist.connectivity[np.maximum(at, 0)] if len(hist.connectivity)
