@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadformation.rendering.graph_view import GraphView, graph_view
+
 
 @dataclass(frozen=True)
 class Annotation:
@@ -31,6 +33,12 @@ class Annotation:
         the time is unknown; the stop is then placed at the last logged time).
     failed_drone : int, index of the drone that diverged (-1: none, or not known).
     reason : str, why it stopped, e.g. ``tilted beyond sim.max_tilt_deg``.
+    graph : GraphView, the communication graph's edges at each logged time and its
+        lambda2 (:func:`graph_view.graph_view`), or None: the leader-follower links as
+        they are (the default complete graph without ``[links]``).
+    target_slots : (T, N - 1, 3) m, world frame, the target shape's slots at each logged
+        time (:func:`target_slots`), or None: the regular polygon of radius R, fitted to
+        the followers' bearings, as the inset map draws it.
     """
 
     title: str = ""
@@ -45,6 +53,44 @@ class Annotation:
     stop_time: float = math.nan
     failed_drone: int = -1
     reason: str = ""
+    graph: GraphView | None = None
+    target_slots: np.ndarray | None = None
+
+
+def target_slots(scenario, state: np.ndarray) -> np.ndarray | None:
+    """(T, n, 3) m, world frame: the slots of the target shape a formation strategy declares
+    (its ``Formation.target``, e.g. the offsets), about the leader at each logged time and
+    turned about it to fit the followers best, with each follower matched to a slot as at
+    the end of the flight: the shape the formation metrics measure the followers against
+    (:func:`quadformation.formation_metrics.slot_fit`). None for a strategy that declares
+    none (potential fields: the regular polygon of radius R). Rows with a non-finite state
+    are nan.
+
+    Parameters
+    ----------
+    scenario : the run's resolved scenario.  state : (T, N, 12) the logged true states.
+    """
+    declared = getattr(getattr(scenario, "strategy", None), "target", None)
+    state = np.asarray(state, dtype=float)
+    T, N = state.shape[:2]
+    if declared is None or N < 2 or T < 1:
+        return None
+    from types import SimpleNamespace
+
+    from quadformation.formation_metrics import slot_fit
+    from quadformation.layout import POS
+
+    finite = np.flatnonzero(np.isfinite(state[:, :, POS]).all(axis=(1, 2)))
+    if not len(finite):
+        return None
+    end = int(finite[-1]) + 1  # matched as at the last finite sample (a diverged run's)
+    target = np.asarray(declared(scenario), dtype=float).reshape(-1, 3)
+    log = SimpleNamespace(state=state[:end], n_drones=N, t=np.zeros(end))  # slot_fit reads
+    _, rows_of = slot_fit(log, target)
+    _, slots, _ = rows_of(slice(0, end))  # (3, n, end) about the leader
+    out = np.full((T, N - 1, 3), np.nan)
+    out[:end] = slots.transpose(2, 1, 0) + state[:end, :1, POS]
+    return out
 
 
 #: What the simulation's stop message says (``sim._divergence_message``, the interrupt
@@ -103,7 +149,7 @@ def status_at(annotation: Annotation, t: float, t_end: float) -> tuple[str, str]
 
 
 def annotation_for(scenario, *, status: str = "", message: str = "", names=(),
-                   leader_ref=None, wind=None) -> Annotation:
+                   leader_ref=None, wind=None, state=None) -> Annotation:
     """The :class:`Annotation` of a run of ``scenario`` (a ``scenario.Scenario``).
 
     Parameters
@@ -114,7 +160,10 @@ def annotation_for(scenario, *, status: str = "", message: str = "", names=(),
     names : drone names, leader first (default ``leader``, ``follower1``, ...).
     leader_ref : (T, 3) m, the leader's logged reference position, or None.
     wind : (T, N, 3) m/s, the logged wind, or None.
+    state : (T, N, 12) the logged true states, to rebuild the communication graph from
+        (:func:`graph_view.graph_view`); None draws the leader-follower links as they are.
     """
+
     n = 1 + scenario.n_followers
     names = tuple(names) or tuple(["leader"] + [f"follower{i}" for i in range(1, n)])
     try:
@@ -129,4 +178,6 @@ def annotation_for(scenario, *, status: str = "", message: str = "", names=(),
                       leader_ref=None if leader_ref is None else np.asarray(leader_ref, float),
                       waypoints=waypoints,
                       wind=None if wind is None else np.asarray(wind, dtype=float),
-                      stop_time=stop_time, failed_drone=failed, reason=reason)
+                      stop_time=stop_time, failed_drone=failed, reason=reason,
+                      graph=None if state is None else graph_view(scenario, state),
+                      target_slots=None if state is None else target_slots(scenario, state))

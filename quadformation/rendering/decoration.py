@@ -1,5 +1,6 @@
-"""Geoms a frame adds to MuJoCo's scene: trails, links, drop-lines with ground markers, the
-leader's path ahead and waypoints, the target circle, and the inset map's guides."""
+"""Geoms a frame adds to MuJoCo's scene: trails, links (or a communication graph's edges),
+drop-lines with ground markers, the leader's path ahead and waypoints, the target circle
+(and a declared target shape's slots), and the inset map's guides."""
 
 from __future__ import annotations
 
@@ -9,9 +10,10 @@ import mujoco
 import numpy as np
 
 from quadformation.rendering.annotation import Annotation
-from quadformation.rendering.colours import (DROP_ALPHA, LINK_ALPHA, MARKER_ALPHA,
-                                             PATH_AHEAD_RGBA, PLANE_TICK_RGBA, TARGET_RGBA,
-                                             TRAIL_MIN_ALPHA, WAYPOINT_RGBA, WIND_RGBA)
+from quadformation.rendering.colours import (DROP_ALPHA, EDGE_FADED_FRACTION, EDGE_RGBA,
+                                             LINK_ALPHA, MARKER_ALPHA, PATH_AHEAD_RGBA,
+                                             PLANE_TICK_RGBA, TARGET_RGBA, TRAIL_MIN_ALPHA,
+                                             WAYPOINT_RGBA, WIND_RGBA)
 from quadformation.rendering.geometry import FLOOR_Z, target_polygon
 from quadformation.config.video import VideoOptions
 from quadformation.rendering.timebase import nearest_samples
@@ -27,6 +29,8 @@ GUIDE_WIDTH_720 = 2.0
 PATH_AHEAD_STEP = 0.1
 #: Waypoints of the leader's path: small spheres, radius m.
 WAYPOINT_RADIUS = 0.04
+#: A declared target shape's slots in the main view: spheres, radius m.
+SLOT_RADIUS = 0.06
 #: Segments per circle.
 CIRCLE_SEGMENTS = 48
 #: Ground marker under each drone: a flat disc, radius and half-height m.
@@ -137,12 +141,22 @@ class _Decoration:
     options : VideoOptions.
     annotation : Annotation (R, the leader's reference and waypoints).
     ref_times : (T,) s, times of ``annotation.leader_ref``.
+    samples : (F,) int, the log row of each frame (the graph's edges and the target's
+        slots at the frames); may be None when ``annotation`` has neither.
     """
 
     def __init__(self, pos_frames: np.ndarray, t_frames: np.ndarray, stride: int,
                  colours: np.ndarray, options: VideoOptions, annotation: Annotation,
-                 ref_times: np.ndarray):
+                 ref_times: np.ndarray, samples: np.ndarray | None = None):
         self.pos = pos_frames
+        graph = annotation.graph
+        # the communication graph's edges (drone pairs) and their strengths at the frames,
+        # drawn instead of the leader-follower links
+        self.pairs = None if graph is None else graph.pairs
+        self.edge_strength = None if graph is None else graph.strength[samples]
+        # a declared target shape's slots at the frames (None: the polygon of radius R)
+        self.slots = (None if annotation.target_slots is None
+                      else annotation.target_slots[samples])
         self.stride = stride
         self.colours = colours
         self.link_colours = colours.copy()
@@ -212,8 +226,7 @@ class _Decoration:
         if opts.trails:
             self._trails(scn, frame)
         if opts.links:
-            for i in range(1, n):
-                _add_line(scn, now[0], now[i], self.link_colours[i], self.link_width)
+            self._links(scn, frame)
         if opts.drop_lines:
             size = np.array([MARKER_RADIUS, MARKER_HALF_HEIGHT, 0.0])
             for i in range(n):
@@ -242,12 +255,31 @@ class _Decoration:
         if opts.target_circle and math.isfinite(self.radius) and n > 1:
             _add_polyline(scn, _circle(now[0], self.radius), np.array(TARGET_RGBA),
                           self.guide_width, closed=True)
+        if opts.target_circle and self.slots is not None:
+            self._slots(scn, frame, SLOT_RADIUS)
+
+    def _slots(self, scn: mujoco.MjvScene, frame: int, radius: float,
+               outline: float = 0.0) -> None:
+        """The declared target shape at a frame: a sphere of ``radius`` m at each slot and,
+        with an ``outline`` width (px), the slots joined in the order of their bearing
+        about their centre (a polygon's outline; a line's segment)."""
+        slots = self.slots[frame]
+        if not np.isfinite(slots).all():
+            return
+        rgba = np.array(TARGET_RGBA)
+        if outline > 0 and len(slots) > 1:
+            rel = slots[:, :2] - slots[:, :2].mean(axis=0)
+            order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")
+            _add_polyline(scn, slots[order], rgba, outline, closed=len(slots) > 2)
+        for p in slots:
+            _add_shape(scn, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]), p,
+                       rgba)
 
     def add_inset(self, scn: mujoco.MjvScene, frame: int, *, half: float = math.nan,
                   wind: np.ndarray | None = None) -> None:
-        """The inset map's guides: target circle and polygon, links, and an arrow along
-        the horizontal ``wind`` (m/s, world frame) when given, sized by the map's
-        half-height ``half`` (m)."""
+        """The inset map's guides: target circle and polygon (or the declared target
+        shape), links or graph edges, and an arrow along the horizontal ``wind`` (m/s,
+        world frame) when given, sized by the map's half-height ``half`` (m)."""
         now = self.pos[frame]
         n = self.pos.shape[1]
         if wind is not None and math.isfinite(half) and np.hypot(wind[0], wind[1]) > 1e-6:
@@ -264,14 +296,34 @@ class _Decoration:
         if n > 1 and math.isfinite(self.radius):
             _add_polyline(scn, _circle(now[0], self.radius), np.array(TARGET_RGBA),
                           self.guide_width, closed=True)
+        if n > 1 and self.slots is not None:  # the declared shape, as the metrics fit it
+            self._slots(scn, frame, 0.05 * self.radius if math.isfinite(self.radius)
+                        else SLOT_RADIUS, outline=self.guide_width * 1.5)
+        elif n > 1 and math.isfinite(self.radius):
             poly = target_polygon(now, self.radius)
             _add_polyline(scn, poly, np.array(TARGET_RGBA), self.guide_width * 1.5,
                           closed=True)
             for p in poly:
                 _add_shape(scn, mujoco.mjtGeom.mjGEOM_SPHERE,
                            np.array([0.05 * self.radius, 0, 0]), p, np.array(TARGET_RGBA))
-        for i in range(1, n):
-            _add_line(scn, now[0], now[i], self.link_colours[i], self.link_width)
+        self._links(scn, frame)
+
+    def _links(self, scn: mujoco.MjvScene, frame: int) -> None:
+        """The leader-follower links, or the communication graph's edges: each pair with
+        a strength > 0 at the frame, its opacity rising with the strength (a link lost to
+        the range or to dropped packets fades out), an edge to the leader in the
+        follower's colour and one between followers in :data:`EDGE_RGBA`."""
+        now = self.pos[frame]
+        if self.pairs is None:
+            for i in range(1, now.shape[0]):
+                _add_line(scn, now[0], now[i], self.link_colours[i], self.link_width)
+            return
+        strength = self.edge_strength[frame]
+        for e in np.flatnonzero(strength > 0):
+            a, b = self.pairs[e]
+            rgba = (self.link_colours[b] if a == 0 else np.array(EDGE_RGBA, np.float32)).copy()
+            rgba[3] *= EDGE_FADED_FRACTION + (1 - EDGE_FADED_FRACTION) * float(strength[e])
+            _add_line(scn, now[a], now[b], rgba, self.link_width)
 
 
 #: Keep finished trail segments in the geom buffer between frames (see _Decoration).
