@@ -81,7 +81,7 @@ def _frames(scene, log, annotation, **opts):
 
 # --- the status at each frame's time --------------------------------------------------
 def test_stop_message_of_the_simulation_parses():
-    from quadformation.sim import _divergence_message
+    from quadformation.outcomes import _divergence_message
 
     msg = _divergence_message(("leader", "follower1"), 1, 2.604, "tilted beyond sim.max_tilt_deg")
     assert parse_stop(msg) == (2.604, 1, "tilted beyond sim.max_tilt_deg")

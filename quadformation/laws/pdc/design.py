@@ -59,7 +59,8 @@ def build_pdc(sc, *, single_rule: bool = False) -> PDCController:
     model, gains, eig = design(sc, single_rule=single_rule)
     rules = model.rules
     if eig > -PREFLIGHT_MARGIN:
-        what = (f"[leader] yaw_deg = {sc.leader.yaw_deg:g} with these [lqr] weights, [fuzzy] "
+        what = (f"[leader] yaw_deg = {sc.leader.yaw_deg:g} with these [lqr] weights"
+                f"{_changed_weights(sc.lqr)}, [fuzzy] "
                 f"rules and [quadrotor] values: at this heading the PDC blend of the "
                 f"{rules.name!r} rule base is unstable or too slow even in hover "
                 f"(max Re eig {eig:+.2f} 1/s; needs < -{PREFLIGHT_MARGIN:g}). Near 0 deg the "
@@ -80,6 +81,17 @@ def build_pdc(sc, *, single_rule: bool = False) -> PDCController:
                          heading=sc.control.frame == "heading",
                          dt=1.0 / sc.sim.control_rate, int_limit=sc.lqr.int_limit,
                          preflight_max_eig=eig)
+
+
+def _changed_weights(lqr) -> str:
+    """" ([lqr] vel_xy = 401, ...)": the weights set away from their defaults, which the
+    user changed (empty when none is)."""
+    import dataclasses
+
+    default = type(lqr)()
+    changed = [f"{f.name} = {getattr(lqr, f.name)!r}" for f in dataclasses.fields(lqr)
+               if getattr(lqr, f.name) != getattr(default, f.name)]
+    return f" ([lqr] {', '.join(changed)})" if changed else ""
 
 
 def build_lqr(sc) -> PDCController:
