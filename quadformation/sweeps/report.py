@@ -15,7 +15,7 @@ from quadformation.files import write_atomic
 from quadformation.sweeps.spec import (SETUP_METRICS, STATUSES, SweepError, SweepSpec,
                                        generate_samples, sweep_from_dict, toml_value)
 from quadformation.sweeps.worker import _metric_fields
-from quadformation.sweeps.store import ResultsDir, row_schema
+from quadformation.sweeps.store import ResultsDir, _cell, _column_type, row_schema
 
 
 def write_results(spec: SweepSpec, rd: ResultsDir, table, *, executor: str = "",
@@ -99,11 +99,15 @@ def cell_axes(spec: SweepSpec) -> list[tuple[str, list]]:
     """The axes whose values make a designed cell, in the file's order: each [grid] key with
     its values, and the [zip] block as one axis (its keys joined by ", ", each value the
     tuple of one position). [random] draws are samples within a cell, not an axis."""
-    axes = [(k, list(v)) for k, v in spec.grid.items()]
+    def as_stored(values: list) -> list:  # as the table holds them: a list as its TOML text
+        kind = _column_type(values)
+        return [_cell(v, kind) for v in values]
+
+    axes = [(k, as_stored(list(v))) for k, v in spec.grid.items()]
     if spec.zip:
         n = len(next(iter(spec.zip.values())))
-        axes.append((", ".join(spec.zip), [tuple(v[i] for v in spec.zip.values())
-                                           for i in range(n)]))
+        stored = [as_stored(list(v)) for v in spec.zip.values()]
+        axes.append((", ".join(spec.zip), [tuple(v[i] for v in stored) for i in range(n)]))
     return axes
 
 
