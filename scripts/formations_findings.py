@@ -100,18 +100,19 @@ def ci(m, lo, hi) -> str:
     return "–" if not np.isfinite(m) else f"{100 * m:+.2f} [{100 * lo:+.2f}, {100 * hi:+.2f}]"
 
 
-def against_potential(rows, metric: str = METRIC) -> tuple[str, list]:
-    """Each strategy against the paper's potential fields, per condition and N."""
+def against(rows, ref: str = "potential", metric: str = METRIC,
+            conditions: tuple = tuple(CONDITIONS)) -> tuple[str, list]:
+    """Each strategy against a reference (the paper's potential fields), per condition and N."""
     ns = sorted({r["n"] for r in rows})
     out = ["| condition | strategy | " + " | ".join(
-        f"N = {n}: pairs (only one completed) | N = {n}: it − potential, cm [95 % CI]"
+        f"N = {n}: pairs (only one completed) | N = {n}: it − {ref}, cm [95 % CI]"
         for n in ns) + " |", "| --- " * (2 + 2 * len(ns)) + "|"]
     fig = []
-    for cond in CONDITIONS:
-        for mode in STRATEGIES[1:]:
+    for cond in conditions:
+        for mode in [m for m in STRATEGIES if m != ref]:
             cells = []
             for n in ns:
-                k, oa, ob, (m, lo, hi) = paired(rows, "potential", mode, cond, n=n,
+                k, oa, ob, (m, lo, hi) = paired(rows, ref, mode, cond, n=n,
                                              metric=metric)
                 fig.append((cond, mode, n, m, lo, hi))
                 disc = f" ({oa}–{ob}, p = {mcnemar_p(oa, ob):.2g})" if oa or ob else ""
@@ -133,6 +134,22 @@ def against_clean(rows, metric: str = METRIC) -> str:
             d = np.array([r[metric] - clean[k[:2]][metric] for k, r in other.items()
                           if k[:2] in clean and ok(r, metric) and ok(clean[k[:2]], metric)])
             cells.append(ci(*bootstrap(d)) + f" (n = {len(d)})")
+        out.append(f"| {mode} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def graph_table(rows, cond: str) -> str:
+    """Median shape residual (cm) per strategy and graph under one condition, per N."""
+    ns, graphs = sorted({r["n"] for r in rows}), ["complete", "ring", "knn", "range"]
+    out = ["| strategy | " + " | ".join(f"{g}, N = {n}" for n in ns for g in graphs) + " |",
+           "| --- " * (1 + len(ns) * len(graphs)) + "|"]
+    for mode in STRATEGIES:
+        cells = []
+        for n in ns:
+            for g in graphs:
+                v = [r[METRIC] for k, r in blocks(rows, mode, cond, n=n).items()
+                     if k[0] == g and ok(r)]
+                cells.append(cm(np.median(v)) if v else "–")
         out.append(f"| {mode} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
@@ -176,16 +193,22 @@ def main(argv: list[str]) -> None:
     rows = load(argv[0])
     print(summary_table(rows))
     print()
-    table, fig = against_potential(rows)
+    table, fig = against(rows)
     print(table)
     print()
     print(against_clean(rows))
     print()
     # the whole flight (the gust comes at 12 s, the final window is hover at the goal)
     print(f"### {WHOLE}: whole flight")
-    print(against_potential(rows, WHOLE)[0])
+    print(against(rows, metric=WHOLE)[0])
     print()
     print(against_clean(rows, WHOLE))
+    print()
+    print("### under gusts, against the best median (bearing)")
+    print(against(rows, "bearing", conditions=("gusty",))[0])
+    print()
+    print(f"### {METRIC} under gusts, median per graph (cm)")
+    print(graph_table(rows, "gusty"))
     print()
     for cond in CONDITIONS:
         for n in sorted({r["n"] for r in rows}):
