@@ -3,6 +3,7 @@ docs/findings.md says it is, every cell of it loads, and a tiny slice of it flie
 worlds, as the sweep does) into a table and a summary that name the conditions."""
 
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -73,3 +74,18 @@ def test_a_slice_of_the_study_flies_and_its_summary_names_the_conditions(tmp_pat
     assert any(line.startswith("| clean, false, [0.0, 0.0, 0.0], off") for line in
                summary.splitlines())
     assert "| gusty, true, [3.0, 0.0, 0.0], moderate" in summary
+    # the analysis of docs/findings.md reads the table: one pair per condition, consensus
+    # against the potential fields on the same draw
+    import importlib.util
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "formations_findings.py"
+    mod_spec = importlib.util.spec_from_file_location("formations_findings", path)
+    findings = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(findings)
+    table = findings.load(str(tmp_path / "slice" / "results.parquet"))
+    for cond in findings.CONDITIONS:
+        n, only_a, only_b, (m, lo, hi) = findings.paired(table, "potential", "consensus", cond)
+        d = by["consensus", cond]["shape_residual_max_m"] - by["potential", cond][
+            "shape_residual_max_m"]
+        assert (n, only_a, only_b) == (1, 0, 0) and m == lo == hi == pytest.approx(d)
+    assert "| gusty | consensus | 1/1 |" in findings.summary_table(table)
