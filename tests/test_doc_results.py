@@ -173,9 +173,8 @@ def test_the_gains_header_matches_the_study(tmp_path):
     assert len(table) - 1 == len({k for _, k in by})
 
 
-#: Pages still being rewritten elsewhere (docs/envs.md's "Earlier runs"); drop a page from
-#: here once it speaks of today only.
-DIARY_ALLOWED = {"envs.md"}
+#: Pages still being rewritten (none: every page speaks of today); a page here is skipped.
+DIARY_ALLOWED: set[str] = set()
 
 
 def test_the_docs_speak_of_today_without_tracker_numbers():
