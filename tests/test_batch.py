@@ -212,11 +212,11 @@ def test_a_batch_flown_for_its_metrics_keeps_only_what_they_read():
         r.leader_reference.copy()))
     # a world with [motors] keeps the rotors' last command and speed: the loop reads them
     # (nor qpos: a world whose flight ended is held at its start, not at a logged row; nor
-    # ref: the leader's is the flight's input table, which the result carries instead)
-    assert unkept_arrays([True], LOG_READ) == {"qpos", "qvel", "ref", "u", "thrust",
-                                                "law_log"}
-    assert unkept_arrays([False], LOG_READ) == {"qpos", "qvel", "ref", "u", "thrust",
-                                                 "law_log", "rotor_speed", "rotor_speed_cmd"}
+    # ref: the leader's is the flight's input table, which the result carries instead; the
+    # commands u are read by the control_effort metric, so they are kept)
+    assert unkept_arrays([True], LOG_READ) == {"qpos", "qvel", "ref", "thrust", "law_log"}
+    assert unkept_arrays([False], LOG_READ) == {"qpos", "qvel", "ref", "thrust", "law_log",
+                                                 "rotor_speed", "rotor_speed_cmd"}
     assert unkept_arrays([False], None) == frozenset()
     for f, (status, metrics, arrays, leader_ref) in zip(full, lean):
         assert status == f.status

@@ -216,7 +216,9 @@ def test_wheel_installs_into_a_fresh_venv_and_flies_from_elsewhere(tmp_path):
                                                                    pyproject_version()]
     listed = run(exe, "list")
     assert listed.returncode == 0, listed.stderr
-    assert {line.split()[0] for line in listed.stdout.splitlines()} == PAPER_CASES | {"gusty", "x_crazyflie"}
+    names = {line.split()[0] for line in listed.stdout.splitlines()  # a name starts a line;
+             if line[:1].strip() and not line.startswith("(")}  # not a wrapped line, the footer
+    assert names == PAPER_CASES | {"gusty", "x_crazyflie", "forest", "swap", "window"}
     out = tmp_path / "out"
     flown = run(exe, "run", "x", "--no-video", "--duration", "2", "--no-progress",
                 "--out", str(out))

@@ -206,7 +206,7 @@ def test_plugin_package_installs_into_a_fresh_environment_and_flies(tmp_path):
     assert listed.returncode == 0, listed.stderr
     assert any(line.split()[:2] == ["pd", "quadformation-pd"] for line in
                listed.stdout.splitlines()), listed.stdout
-    keys = cli("keys")
+    keys = cli("keys", "--markdown")  # the key table as scenarios/README.md prints it
     assert "| `pd.kd_att` | 12.0 | 1/s |" in keys.stdout
     out = work / "run"
     flown = cli("run", "x", "--set", "control.law=pd", "--no-video", "--duration", "4",
