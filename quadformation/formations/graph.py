@@ -202,17 +202,22 @@ def _grid(x, h, a):
 
 
 @kernel
-def _cell_size(x, want, capacity):
-    """The smallest cell size >= want (m) whose grid over the drones x has at most
-    ``capacity`` cells (doubling from want: a far-spread swarm gets fuller cells)."""
-    N = x.shape[0]
+def _extent(x):
+    """The extents (3 floats, m) of the box around the drones' positions in x (N, 12)."""
     lox = loy = loz = math.inf
     hix = hiy = hiz = -math.inf
-    for i in range(N):
+    for i in range(x.shape[0]):
         lox, hix = min(lox, x[i, 6]), max(hix, x[i, 6])
         loy, hiy = min(loy, x[i, 8]), max(hiy, x[i, 8])
         loz, hiz = min(loz, x[i, 10]), max(hiz, x[i, 10])
-    ext = (hix - lox, hiy - loy, hiz - loz)
+    return (hix - lox, hiy - loy, hiz - loz)
+
+
+@kernel
+def _cell_size(x, want, capacity):
+    """The smallest cell size >= want (m) whose grid over the drones x has at most
+    ``capacity`` cells (doubling from want: a far-spread swarm gets fuller cells)."""
+    ext = _extent(x)
     h = want
     for _ in range(200):
         nx, ny, nz = _cells(ext, h)
@@ -227,14 +232,7 @@ def _knn_size(x, target, capacity):
     """Cell size of a knn grid: about the smallest (bisected between the box's largest extent
     and a millionth of it) whose grid has at most ``target`` cells, so a cell holds a
     couple of drones on average whatever the swarm's shape (a line, a plane, a cloud)."""
-    N = x.shape[0]
-    lox = loy = loz = math.inf
-    hix = hiy = hiz = -math.inf
-    for i in range(N):
-        lox, hix = min(lox, x[i, 6]), max(hix, x[i, 6])
-        loy, hiy = min(loy, x[i, 8]), max(hiy, x[i, 8])
-        loz, hiz = min(loz, x[i, 10]), max(hiz, x[i, 10])
-    ext = (hix - lox, hiy - loy, hiz - loz)
+    ext = _extent(x)
     hi = max(ext[0], ext[1], ext[2], 1e-6) * (1.0 + GRID_MARGIN)
     lo = hi * 1e-6
     want = min(target, capacity)
